@@ -1,0 +1,78 @@
+"""lqrl: LQR design meets reinforcement learning.
+
+Online least-squares policy iteration (LSPI), and online LSPI with prior
+knowledge about monotonic policies whose directions come from the signs of a
+discounted LQR gain (Busoniu, De Schutter, Babuska, Ernst, AQTR 2010).
+"""
+
+from lqrl.basis import RBFGrid, StateActionBasis
+from lqrl.dc_motor import PAPER_X0, DCMotorParameters, dc_motor_problem, dc_motor_system
+from lqrl.errors import (
+    DependencyError,
+    InvalidParameterError,
+    LqrlError,
+    LqrlWarning,
+    MonotonicityWarning,
+    PlantError,
+    ResultsError,
+    SolverError,
+)
+from lqrl.evaluation import horizon, learning_curve, rollout, score
+from lqrl.improvement import MonotonePolicyFit
+from lqrl.lqr import LQRDesign, discounted_lqr, monotonicity_from_gain
+from lqrl.lstdq import LSTDQ, offline_lspi
+from lqrl.online import LearningResult, LSPIConfig, MonotoneOnlineLSPI, OnlineLSPI
+from lqrl.plants import LinearPlant, Plant, check_plant
+from lqrl.policies import (
+    GreedyQPolicy,
+    MonotoneRBFPolicy,
+    constraint_count,
+    load_policy,
+    monotonicity_constraints,
+    save_policy,
+)
+from lqrl.problem import Problem
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "LSTDQ",
+    "PAPER_X0",
+    "DCMotorParameters",
+    "DependencyError",
+    "GreedyQPolicy",
+    "InvalidParameterError",
+    "LQRDesign",
+    "LSPIConfig",
+    "LearningResult",
+    "LinearPlant",
+    "LqrlError",
+    "LqrlWarning",
+    "MonotoneOnlineLSPI",
+    "MonotonePolicyFit",
+    "MonotoneRBFPolicy",
+    "MonotonicityWarning",
+    "OnlineLSPI",
+    "Plant",
+    "PlantError",
+    "Problem",
+    "RBFGrid",
+    "ResultsError",
+    "SolverError",
+    "StateActionBasis",
+    "__version__",
+    "check_plant",
+    "constraint_count",
+    "dc_motor_problem",
+    "dc_motor_system",
+    "discounted_lqr",
+    "horizon",
+    "learning_curve",
+    "load_policy",
+    "monotonicity_constraints",
+    "monotonicity_from_gain",
+    "offline_lspi",
+    "rollout",
+    "save_policy",
+    "score",
+]

@@ -1,0 +1,56 @@
+"""The ``lqrl`` command line. Each subcommand lives in its own module and
+registers itself through ``add_parser(subparsers)`` and ``run(args)``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from types import ModuleType
+
+from lqrl.errors import LqrlError
+
+__all__ = ["main"]
+
+
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line and exit with status 2."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def _commands() -> list[ModuleType]:
+    from lqrl.cli import lqr_cmd, train_cmd
+
+    return [lqr_cmd, train_cmd]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The full ``lqrl`` argument parser."""
+    from lqrl import __version__
+
+    parser = _Parser(prog="lqrl", description="LQR design meets reinforcement learning: "
+                     "online LSPI with monotone policies (Busoniu et al., AQTR 2010).")
+    parser.add_argument("--version", action="version", version=f"lqrl {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    for module in _commands():
+        module.add_parser(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``lqrl`` console script; returns the exit status."""
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.run(args) or 0)
+    except LqrlError as exc:
+        print(f"lqrl {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"lqrl {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

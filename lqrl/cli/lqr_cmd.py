@@ -1,0 +1,48 @@
+"""``lqrl lqr``: the DC motor model, its discounted LQR gain and δ_mon."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+import numpy as np
+
+from lqrl.dc_motor import dc_motor_problem
+from lqrl.lqr import discounted_lqr
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    """Register the subcommand."""
+    p = sub.add_parser("lqr", help="print A, B, dt, gamma, the discounted LQR gain L and delta_mon",
+                       description="Discounted LQR of the DC motor (python-control dlqr on "
+                       "sqrt(gamma) A, sqrt(gamma) B), in the paper's convention u = L^T x.")
+    p.add_argument("--gamma", type=float, default=None,
+                   help="discount factor in [0, 1) (default: the problem's, 0.95)")
+    p.add_argument("--json", action="store_true",
+                   help="print one JSON object with keys A, B, dt, gamma, L, delta_mon")
+    p.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Execute ``lqrl lqr``."""
+    problem = dc_motor_problem()
+    design = discounted_lqr(problem, args.gamma)
+    data = {
+        "A": problem.A.tolist(),
+        "B": problem.B.tolist(),
+        "dt": problem.dt,
+        "gamma": design.gamma,
+        "L": design.L.tolist(),
+        "delta_mon": design.delta_mon.tolist(),
+    }
+    if args.json:
+        print(json.dumps(data))
+        return 0
+    with np.printoptions(precision=6, suppress=True):
+        print(f"DC motor, dt = {problem.dt} s, gamma = {design.gamma}")
+        print(f"A =\n{problem.A}")
+        print(f"B =\n{problem.B}")
+        print(f"L (u = L^T x, one row per input) = {design.L}")
+        print(f"closed-loop eigenvalues of A + B L^T = {design.closed_loop_eigenvalues}")
+        print(f"delta_mon = {design.delta_mon}")
+    return 0

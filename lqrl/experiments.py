@@ -1,0 +1,182 @@
+"""One learning experiment with the paper's settings, and its files on disk.
+
+:class:`TrainConfig` is the frozen configuration of ``lqrl train``; the CLI
+mirrors its fields one-to-one. :func:`run_experiment` learns, evaluates the
+snapshots and returns everything; :func:`write_run` writes ``curve.csv``,
+``policy.npz`` and ``run.json`` into a directory.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import platform
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from lqrl._validation import check_int, check_positive, fail
+from lqrl.dc_motor import dc_motor_problem
+from lqrl.evaluation import learning_curve
+from lqrl.online import LearningResult, LSPIConfig, MonotoneOnlineLSPI, OnlineLSPI
+from lqrl.plants.base import Plant
+from lqrl.policies import save_policy
+from lqrl.problem import Problem
+
+__all__ = ["ALGORITHMS", "ExperimentResult", "TrainConfig", "make_learner", "package_versions",
+           "run_experiment", "write_run"]
+
+#: Algorithm names accepted by :class:`TrainConfig`.
+ALGORITHMS: tuple[str, ...] = ("monotone", "online")
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Configuration of one learning experiment (``lqrl train``).
+
+    Attributes
+    ----------
+    algorithm : {"monotone", "online"}
+        Algorithm 2 (monotone policies) or Algorithm 1 (original online LSPI).
+    duration : float
+        Simulated learning time (s); 600 in the paper.
+    seed : int
+        Seed of all randomness of the run.
+    lspi : LSPIConfig
+        The learner's settings (the paper's by default).
+    eval_tol : float
+        Truncation tolerance of the score (0.1).
+    """
+
+    algorithm: str = "monotone"
+    duration: float = 600.0
+    seed: int = 0
+    lspi: LSPIConfig = field(default_factory=LSPIConfig)
+    eval_tol: float = 0.1
+
+    def __post_init__(self) -> None:
+        if self.algorithm not in ALGORITHMS:
+            raise fail("algorithm", f"one of {list(ALGORITHMS)}", self.algorithm)
+        check_positive("duration", self.duration)
+        check_int("seed", self.seed, 0)
+        check_positive("eval_tol", self.eval_tol)
+        if self.duration < self.lspi.trial_length:
+            raise fail("duration", f"at least one trial ({self.lspi.trial_length} s)",
+                       self.duration)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-JSON form."""
+        d = asdict(self)
+        d["lspi"] = self.lspi.to_dict()
+        return d
+
+
+@dataclass
+class ExperimentResult:
+    """A learning run together with its evaluated learning curve."""
+
+    config: TrainConfig
+    learning: LearningResult
+    times: np.ndarray
+    scores: np.ndarray
+    eval_time_s: float
+
+
+def make_learner(algorithm: str, problem: Problem, lspi: LSPIConfig,
+                 plant: Plant | None = None) -> MonotoneOnlineLSPI | OnlineLSPI:
+    """The learner for ``algorithm`` (``"monotone"`` or ``"online"``)."""
+    if algorithm == "monotone":
+        return MonotoneOnlineLSPI(problem, lspi, plant=plant)
+    if algorithm == "online":
+        return OnlineLSPI(problem, lspi, plant=plant)
+    raise fail("algorithm", f"one of {list(ALGORITHMS)}", algorithm)
+
+
+def run_experiment(config: TrainConfig, problem: Problem | None = None,
+                   plant: Plant | None = None,
+                   seed: int | np.random.SeedSequence | None = None,
+                   callback: Callable[[int, int], None] | None = None) -> ExperimentResult:
+    """Learn with ``config`` and score every snapshot.
+
+    Parameters
+    ----------
+    config : TrainConfig
+    problem : Problem, optional
+        Default the paper's DC motor.
+    plant : Plant, optional
+        The system to learn on (default a linear plant of ``problem``).
+    seed : int or SeedSequence, optional
+        Overrides ``config.seed`` as the source of randomness (used by
+        ``lqrl reproduce`` to hand each run its own spawned sequence).
+    callback : callable, optional
+        Progress callback ``callback(steps_done, n_steps)``, see
+        :meth:`lqrl.online.OnlineLSPI.learn`.
+    """
+    problem = problem or dc_motor_problem()
+    learner = make_learner(config.algorithm, problem, config.lspi, plant)
+    source = config.seed if seed is None else np.random.default_rng(seed)
+    learning = learner.learn(config.duration, seed=source, callback=callback)
+    t0 = time.perf_counter()
+    times, scores = learning_curve(problem, learning, tol=config.eval_tol)
+    return ExperimentResult(config, learning, times, scores, time.perf_counter() - t0)
+
+
+def package_versions() -> dict[str, str]:
+    """Versions of Python and of the packages lqrl relies on."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    out = {"python": platform.python_version()}
+    for name in ("lqrl", "numpy", "scipy", "control", "casadi", "matplotlib", "fmpy"):
+        try:
+            out[name] = version(name)
+        except PackageNotFoundError:
+            out[name] = "not installed"
+    return out
+
+
+def _atomic_write_text(path: Path, text: str) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text, encoding="utf-8")
+    os.replace(tmp, path)
+
+
+def write_run(result: ExperimentResult, out: str | os.PathLike) -> Path:
+    """Write ``curve.csv``, ``policy.npz`` and ``run.json`` into ``out``.
+
+    ``curve.csv`` has the header ``time_s,score``; ``policy.npz`` is the final
+    policy (see :func:`lqrl.policies.save_policy`); ``run.json`` holds the
+    configuration, ``seed``, ``wall_time_s``, ``n_improvements`` and, for the
+    monotone algorithm, the QP figures ``qp`` (``median_ms``, ``p99_ms``,
+    ``max_ms``, ``failures``).
+    """
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    lr = result.learning
+    with open(out / "curve.csv.tmp", "w", newline="", encoding="utf-8") as f:
+        w = csv.writer(f, lineterminator="\n")
+        w.writerow(["time_s", "score"])
+        for t, s in zip(result.times, result.scores):
+            w.writerow([f"{t:.6g}", repr(float(s))])
+    os.replace(out / "curve.csv.tmp", out / "curve.csv")
+    save_policy(lr.policy(-1), out / "policy.npz", lr.input_low, lr.input_high)
+    info: dict[str, Any] = {
+        "config": result.config.to_dict(),
+        "algorithm": lr.algorithm,
+        "seed": result.config.seed,
+        "wall_time_s": lr.wall_time_s,
+        "eval_time_s": result.eval_time_s,
+        "n_steps": lr.n_steps,
+        "n_improvements": lr.n_improvements,
+        "final_score": float(result.scores[-1]),
+        "versions": package_versions(),
+    }
+    if lr.algorithm == "monotone":
+        info["qp"] = lr.qp
+        info["delta_mon"] = np.asarray(lr.delta_mon).tolist()
+    _atomic_write_text(out / "run.json", json.dumps(info, indent=2) + "\n")
+    return out

@@ -1,0 +1,182 @@
+"""Monotone policy improvement, the paper's eq. (12), as one CasADi QP.
+
+``min_ϑ Σ_s (φ^T(x_s) ϑ_j - u_{s,j})²  s.t.  C ϑ <= 0`` for all inputs ``j`` at
+once. The Hessian ``2 Φ^T Φ`` and the constraint matrix ``C`` depend only on the
+state samples and ``δ_mon``, so they are built once; each improvement changes
+only the linear term. The CasADi ``conic`` object is created once per fit object
+and called again for each improvement, which lets qpOASES hot-start from the
+previous active set.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import sys
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from typing import Any
+
+import casadi
+import numpy as np
+import scipy.sparse as sp
+
+from lqrl._validation import as_matrix, fail
+from lqrl.basis import RBFGrid
+from lqrl.errors import SolverError
+from lqrl.policies import _check_delta, monotonicity_constraints
+
+__all__ = ["DEFAULT_QP_SOLVER", "MonotonePolicyFit", "QPStats"]
+
+#: The CasADi conic plugin used unless another is asked for.
+DEFAULT_QP_SOLVER = "qpoases"
+
+_DEFAULT_OPTIONS: dict[str, dict[str, Any]] = {
+    "qpoases": {"printLevel": "none"},
+    "osqp": {"osqp": {"verbose": False, "eps_abs": 1e-9, "eps_rel": 1e-9, "max_iter": 20000}},
+    "proxqp": {"proxqp": {"eps_abs": 1e-9}},
+    "qrqp": {"print_iter": False, "print_header": False, "print_info": False},
+    "highs": {"highs": {"output_flag": False}},
+    "daqp": {},
+    "hpipm": {"hpipm": {"warm_start": True}},
+}
+
+
+@contextlib.contextmanager
+def _quiet_stdout() -> Iterator[None]:
+    """Silence C-level stdout (qpOASES prints a licence banner once per instance)."""
+    try:
+        fd = sys.stdout.fileno()
+    except (AttributeError, OSError, ValueError):
+        yield
+        return
+    sys.stdout.flush()
+    saved = os.dup(fd)
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), fd)
+            yield
+    finally:
+        os.dup2(saved, fd)
+        os.close(saved)
+
+
+def _to_dm(matrix: sp.spmatrix) -> casadi.DM:
+    csc = sp.csc_matrix(matrix)
+    csc.sort_indices()
+    sparsity = casadi.Sparsity(csc.shape[0], csc.shape[1], csc.indptr.tolist(),
+                               csc.indices.tolist())
+    return casadi.DM(sparsity, csc.data.tolist())
+
+
+@dataclass
+class QPStats:
+    """Solve times (ms) of every improvement QP and the number that failed."""
+
+    solve_ms: list[float] = field(default_factory=list)
+    failures: int = 0
+    messages: list[str] = field(default_factory=list)
+
+    def summary(self) -> dict[str, float | int]:
+        """``median_ms``, ``p99_ms``, ``max_ms``, ``failures`` and ``count``."""
+        t = np.asarray(self.solve_ms)
+        if t.size == 0:
+            return {"median_ms": float("nan"), "p99_ms": float("nan"), "max_ms": float("nan"),
+                    "failures": self.failures, "count": 0}
+        return {"median_ms": float(np.median(t)), "p99_ms": float(np.percentile(t, 99)),
+                "max_ms": float(t.max()), "failures": self.failures, "count": int(t.size)}
+
+
+class MonotonePolicyFit:
+    """Least-squares fit of a monotone RBF policy to target actions (eq. 12).
+
+    Parameters
+    ----------
+    grid : RBFGrid
+        Policy basis functions.
+    delta : array_like, shape (ninputs, D)
+        Monotonicity directions per input (entries in {-1, 0, +1}).
+    samples : array_like, shape (N_s, D)
+        The state samples ``x_1, ..., x_{N_s}``; at least as many as RBFs.
+    solver : str
+        CasADi conic plugin (``"qpoases"`` by default; e.g. ``"osqp"``,
+        ``"proxqp"``, ``"qrqp"``).
+    solver_options : dict, optional
+        Options passed to :func:`casadi.conic`, replacing lqrl's defaults.
+    """
+
+    def __init__(self, grid: RBFGrid, delta: np.ndarray, samples: np.ndarray,
+                 solver: str = DEFAULT_QP_SOLVER,
+                 solver_options: dict[str, Any] | None = None) -> None:
+        self.grid = grid
+        self.delta = _check_delta(delta, grid.ndim)
+        self.samples = as_matrix("samples", samples, (None, grid.ndim))
+        if self.samples.shape[0] < grid.size:
+            raise fail("samples", f"at least {grid.size} state samples (one per RBF)",
+                       f"{self.samples.shape[0]} samples")
+        if not isinstance(solver, str) or not casadi.has_conic(solver):
+            raise fail("solver", "the name of an installed CasADi conic plugin (e.g. 'qpoases')",
+                       solver)
+        self.solver = solver
+        m = self.delta.shape[0]
+        self.ninputs = m
+        self._phi = grid(self.samples)                     # (N_s, N)
+        gram = 2.0 * self._phi.T @ self._phi
+        self._h = _to_dm(sp.kron(sp.identity(m), sp.csr_matrix(gram)))
+        self.constraints = monotonicity_constraints(grid.sizes, self.delta)
+        self._a = _to_dm(self.constraints) if self.constraints.shape[0] else casadi.DM(
+            0, m * grid.size)
+        opts = dict(_DEFAULT_OPTIONS.get(solver, {}) if solver_options is None else solver_options)
+        opts.setdefault("error_on_fail", False)
+        try:
+            with _quiet_stdout():
+                self._conic = casadi.conic("monotone_fit", solver,
+                                           {"h": self._h.sparsity(), "a": self._a.sparsity()},
+                                           opts)
+        except RuntimeError as exc:
+            raise SolverError(f"solver: could not build the CasADi conic {solver!r}: {exc}") from exc
+        self._first_call = True
+        self.stats = QPStats()
+
+    @property
+    def phi(self) -> np.ndarray:
+        """RBF values at the samples, shape (N_s, N)."""
+        return self._phi
+
+    def fit(self, targets: np.ndarray, previous: np.ndarray) -> tuple[np.ndarray, bool]:
+        """Solve eq. (12) for ``targets`` (N_s, ninputs), warm-started at ``previous``.
+
+        Returns
+        -------
+        params : ndarray, shape (ninputs, N)
+            The new parameters, or ``previous`` unchanged if the QP failed.
+        ok : bool
+            Whether the solver reported success. Failures are counted in
+            :attr:`stats` and never raise.
+        """
+        g = -2.0 * (self._phi.T @ targets).T.reshape(-1)
+        args = {"h": self._h, "g": g, "a": self._a, "lba": -np.inf, "uba": 0.0,
+                "x0": previous.reshape(-1)}
+        t0 = time.perf_counter()
+        try:
+            if self._first_call:
+                with _quiet_stdout():
+                    res = self._conic(**args)
+                self._first_call = False
+            else:
+                res = self._conic(**args)
+            ok = bool(self._conic.stats().get("success", False))
+            message = str(self._conic.stats().get("return_status", ""))
+        except RuntimeError as exc:  # a solver that throws counts as a failure too
+            ok, message, res = False, str(exc).splitlines()[0] if str(exc) else "error", None
+        self.stats.solve_ms.append((time.perf_counter() - t0) * 1e3)
+        if ok and res is not None:
+            x = np.asarray(res["x"], dtype=float).reshape(self.ninputs, self.grid.size)
+            if np.all(np.isfinite(x)):
+                return x, True
+            message = "non-finite solution"
+        self.stats.failures += 1
+        if len(self.stats.messages) < 20:
+            self.stats.messages.append(message)
+        return np.array(previous, dtype=float, copy=True), False

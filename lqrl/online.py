@@ -1,0 +1,394 @@
+"""Online LSPI (the paper's Algorithm 1) and online LSPI with monotone policies
+(Algorithm 2).
+
+Both learners share one interaction loop (:class:`_OnlineLearner`): ε-greedy
+exploration with an exponential schedule, trials of fixed length from uniformly
+random initial states, LSTD-Q accumulation of every transition, and a policy
+improvement every ``K_θ`` transitions. They differ only in the policy: greedy
+in ``Q̂`` (Algorithm 1, line 11) or a monotone RBF policy fitted by a QP
+(Algorithm 2, line 11).
+
+Within a block of ``K_θ`` transitions the policy does not change, so the
+``Γ``/``z`` updates of line 7-8 of the block are accumulated in one batch just
+before the block's improvement; this gives the same ``Γ`` as updating after
+every transition (up to floating-point summation order), since ``Γ`` is only
+read when it is solved.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+from lqrl._validation import check_int, check_positive, check_sizes, fail
+from lqrl.basis import RBFGrid, StateActionBasis
+from lqrl.improvement import DEFAULT_QP_SOLVER, MonotonePolicyFit
+from lqrl.lqr import discounted_lqr
+from lqrl.lstdq import LSTDQ
+from lqrl.plants.base import Plant
+from lqrl.policies import GreedyQPolicy, MonotoneRBFPolicy, _check_delta, nearest_action
+from lqrl.problem import Problem
+
+__all__ = ["LSPIConfig", "LearningResult", "MonotoneOnlineLSPI", "OnlineLSPI",
+           "exploration_schedule"]
+
+
+@dataclass(frozen=True)
+class LSPIConfig:
+    """Settings of an online LSPI run; the defaults are the paper's (Sec. IV-B).
+
+    Attributes
+    ----------
+    sizes : tuple of int
+        RBF grid sizes per state dimension (9×9).
+    k_theta : int
+        Transitions between two policy improvements (K_θ = 100).
+    regularization : float
+        ``Γ`` starts as this multiple of the identity (δ = 0.001).
+    epsilon0 : float
+        Initial exploration probability (1).
+    epsilon_final : float
+        Exploration probability reached at ``epsilon_final_time`` (0.1).
+    epsilon_final_time : float
+        Simulated time (s) at which ``epsilon_final`` is reached (200 s).
+    trial_length : float
+        Length of a learning trial (1.5 s); each starts from a uniformly random state.
+    snapshot_interval : float
+        Simulated time (s) between two policy snapshots (5 s).
+    n_samples : int
+        State samples for the monotone policy improvement (N_s = 1000).
+    qp_solver : str
+        CasADi conic plugin for the monotone improvement (qpOASES).
+    """
+
+    sizes: tuple[int, ...] = (9, 9)
+    k_theta: int = 100
+    regularization: float = 1e-3
+    epsilon0: float = 1.0
+    epsilon_final: float = 0.1
+    epsilon_final_time: float = 200.0
+    trial_length: float = 1.5
+    snapshot_interval: float = 5.0
+    n_samples: int = 1000
+    qp_solver: str = DEFAULT_QP_SOLVER
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "sizes", check_sizes("sizes", self.sizes))
+        check_int("k_theta", self.k_theta, 1)
+        check_positive("regularization", self.regularization)
+        for name in ("epsilon0", "epsilon_final"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and 0.0 <= v <= 1.0):
+                raise fail(name, "a probability in [0, 1]", v)
+        if self.epsilon_final > 0 and self.epsilon0 == 0:
+            raise fail("epsilon0", "a probability > 0 when epsilon_final > 0", self.epsilon0)
+        check_positive("epsilon_final_time", self.epsilon_final_time)
+        check_positive("trial_length", self.trial_length)
+        check_positive("snapshot_interval", self.snapshot_interval)
+        check_int("n_samples", self.n_samples, 1)
+        if not isinstance(self.qp_solver, str):
+            raise fail("qp_solver", "a CasADi conic plugin name", self.qp_solver)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-JSON form."""
+        d = asdict(self)
+        d["sizes"] = list(self.sizes)
+        return d
+
+
+def exploration_schedule(config: LSPIConfig, dt: float) -> tuple[float, float]:
+    """``(ε_0, ρ)`` with ``ε_k = ε_0 ρ^k``, so that ``ε`` reaches ``epsilon_final``
+    at ``epsilon_final_time`` (an exponential decay per sample)."""
+    if config.epsilon_final == 0 or config.epsilon0 == 0:
+        return config.epsilon0, 0.0
+    steps = config.epsilon_final_time / dt
+    return config.epsilon0, (config.epsilon_final / config.epsilon0) ** (1.0 / steps)
+
+
+@dataclass
+class LearningResult:
+    """What a learning run returns.
+
+    Attributes
+    ----------
+    algorithm : str
+        ``"monotone"`` or ``"online"``.
+    times : ndarray, shape (S,)
+        Simulated times (s) of the snapshots, starting at 0.
+    params : ndarray, shape (S, P, N)
+        Policy parameters at each snapshot: ϑ (P = ninputs) for ``monotone``,
+        θ as (P = n_actions, N) for ``online``.
+    grid : RBFGrid
+        The RBF grid of the policy / Q-function.
+    actions : ndarray
+        Discrete actions.
+    input_low, input_high : ndarray
+        Input bounds.
+    seed : int or None
+        The seed the run was given (None when a Generator was passed).
+    wall_time_s : float
+        Wall-clock time of :meth:`learn`.
+    n_steps, n_improvements : int
+        Transitions simulated and policy improvements made.
+    qp : dict
+        QP solve-time summary (monotone only; empty for ``online``).
+    delta_mon : ndarray or None
+        The monotonicity directions used (monotone only).
+    config : LSPIConfig
+    """
+
+    algorithm: str
+    times: np.ndarray
+    params: np.ndarray
+    grid: RBFGrid
+    actions: np.ndarray
+    input_low: np.ndarray
+    input_high: np.ndarray
+    seed: int | None
+    wall_time_s: float
+    n_steps: int
+    n_improvements: int
+    config: LSPIConfig
+    qp: dict[str, Any] = field(default_factory=dict)
+    delta_mon: np.ndarray | None = None
+
+    def policy(self, index: int = -1) -> GreedyQPolicy | MonotoneRBFPolicy:
+        """The policy of snapshot ``index`` (default the last)."""
+        p = self.params[index]
+        if self.algorithm == "monotone":
+            return MonotoneRBFPolicy(self.grid, p, self.input_low, self.input_high, self.actions)
+        return GreedyQPolicy(StateActionBasis(self.grid, self.actions), p)
+
+
+class _OnlineLearner:
+    """The interaction loop shared by Algorithms 1 and 2."""
+
+    algorithm = ""
+
+    def __init__(self, problem: Problem, config: LSPIConfig | None = None,
+                 plant: Plant | None = None) -> None:
+        if not isinstance(problem, Problem):
+            raise fail("problem", "an lqrl.Problem", type(problem).__name__)
+        self.problem = problem
+        self.config = config or LSPIConfig()
+        if len(self.config.sizes) != problem.nstates:
+            raise fail("config.sizes", f"{problem.nstates} grid sizes (one per state)",
+                       list(self.config.sizes))
+        self.plant = plant
+        if plant is not None and abs(plant.dt - problem.dt) > 1e-12 * problem.dt:
+            raise fail("plant", f"a plant with dt = {problem.dt} (the problem's)", f"dt={plant.dt}")
+        self.grid = RBFGrid(problem.state_low, problem.state_high, self.config.sizes)
+        self.basis = StateActionBasis(self.grid, problem.actions)
+
+    # -- hooks for the two algorithms ---------------------------------------------
+    def _init_policy(self, rng: np.random.Generator) -> None:
+        raise NotImplementedError
+
+    def _act(self, x: np.ndarray) -> int:
+        """Greedy discrete action index at one state."""
+        raise NotImplementedError
+
+    def _act_batch(self, phi: np.ndarray) -> np.ndarray:
+        """Greedy discrete action indices at states with RBF values ``phi`` (M, N)."""
+        raise NotImplementedError
+
+    def _improve(self, theta: np.ndarray) -> None:
+        raise NotImplementedError
+
+    def _params(self) -> np.ndarray:
+        raise NotImplementedError
+
+    def _extras(self) -> dict[str, Any]:
+        return {}
+
+    # -- the loop -----------------------------------------------------------------
+    def learn(self, duration: float = 600.0, seed: int | np.random.Generator | None = 0,
+              callback: Callable[[int, int], None] | None = None) -> LearningResult:
+        """Run the learner for ``duration`` seconds of simulated time.
+
+        Parameters
+        ----------
+        duration : float
+            Simulated interaction time (s), at least one trial.
+        seed : int or numpy.random.Generator
+            Source of all randomness of the run (initial states, exploration,
+            improvement samples); the same seed gives the same result.
+        callback : callable, optional
+            Called as ``callback(steps_done, n_steps)`` at every snapshot, e.g.
+            to drive a progress bar.
+
+        Returns
+        -------
+        LearningResult
+        """
+        cfg, prob = self.config, self.problem
+        duration = check_positive("duration", duration)
+        dt = prob.dt
+        n_steps = int(round(duration / dt))
+        trial = int(round(cfg.trial_length / dt))
+        if n_steps < trial:
+            raise fail("duration", f"at least one trial ({cfg.trial_length} s)", duration)
+        snap_every = max(1, int(round(cfg.snapshot_interval / dt)))
+        rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+        seed_value = None if isinstance(seed, np.random.Generator) else seed
+        plant = self.plant if self.plant is not None else prob.plant()
+        own_plant = self.plant is None
+        t0 = time.perf_counter()
+
+        self._init_policy(rng)
+        acc = LSTDQ(self.basis, prob.gamma, cfg.regularization)
+        eps, decay = exploration_schedule(cfg, dt)
+        actions, n_act, k_theta = prob.actions, prob.n_actions, cfg.k_theta
+        slo, shi = prob.state_low, prob.state_high
+        Q, R = prob.Q, prob.R
+        xs, xn, aa, rr = [], [], [], []
+        times, snaps = [0.0], [self._params()]
+        n_improve = 0
+        try:
+            x = plant.reset(rng.uniform(slo, shi))
+            for k in range(n_steps):
+                if k and k % trial == 0:
+                    x = plant.reset(rng.uniform(slo, shi))
+                if rng.random() < eps:                    # line 5: explore
+                    a = int(rng.integers(n_act))
+                else:                                     # line 5: exploit
+                    a = self._act(x)
+                eps *= decay
+                u = actions[a]
+                x_next = plant.step(u)                    # line 6
+                xs.append(x)
+                xn.append(x_next)
+                aa.append(a)
+                rr.append(-(x @ Q @ x) - (u @ R @ u))
+                x = x_next
+                if k and k % k_theta == 0:                # line 9: k = (l + 1) K_theta
+                    self._accumulate(acc, xs, aa, rr, xn)  # lines 7-8 of the block
+                    xs, xn, aa, rr = [], [], [], []
+                    self._improve(acc.solve())            # lines 10-11
+                    n_improve += 1
+                if (k + 1) % snap_every == 0:
+                    times.append((k + 1) * dt)
+                    snaps.append(self._params())
+                    if callback is not None:
+                        callback(k + 1, n_steps)
+        finally:
+            if own_plant:
+                plant.close()
+        return LearningResult(
+            algorithm=self.algorithm, times=np.asarray(times), params=np.stack(snaps),
+            grid=self.grid, actions=np.asarray(actions), input_low=prob.input_low,
+            input_high=prob.input_high, seed=seed_value,
+            wall_time_s=time.perf_counter() - t0, n_steps=n_steps, n_improvements=n_improve,
+            config=cfg, **self._extras(),
+        )
+
+    def _accumulate(self, acc: LSTDQ, xs: list, aa: list, rr: list, xn: list) -> None:
+        phi = self.grid(np.asarray(xs))
+        phi_next = self.grid(np.asarray(xn))
+        acc.add(phi, np.asarray(aa), np.asarray(rr), phi_next, self._act_batch(phi_next))
+
+
+class OnlineLSPI(_OnlineLearner):
+    """Online LSPI with ε-greedy exploration (the paper's Algorithm 1).
+
+    The policy is greedy in ``Q̂(x, a) = φ^T(x, a) θ`` with ties going to the
+    first action, so with ``θ = 0`` it applies the first action everywhere.
+
+    Parameters
+    ----------
+    problem : Problem
+    config : LSPIConfig, optional
+    plant : Plant, optional
+        The system to learn on; default a :class:`~lqrl.plants.LinearPlant`
+        of ``problem``.
+    """
+
+    algorithm = "online"
+
+    def _init_policy(self, rng: np.random.Generator) -> None:
+        self._theta = np.zeros((self.basis.n_actions, self.grid.size))
+
+    def _act(self, x: np.ndarray) -> int:
+        return int(np.argmax(self._theta @ self.grid(x)))
+
+    def _act_batch(self, phi: np.ndarray) -> np.ndarray:
+        return np.argmax(phi @ self._theta.T, axis=1)
+
+    def _improve(self, theta: np.ndarray) -> None:
+        self._theta = theta.reshape(self.basis.n_actions, self.grid.size)
+
+    def _params(self) -> np.ndarray:
+        return self._theta.copy()
+
+
+class MonotoneOnlineLSPI(_OnlineLearner):
+    """Online LSPI with monotone RBF policies (the paper's Algorithm 2).
+
+    Parameters
+    ----------
+    problem : Problem
+    config : LSPIConfig, optional
+    delta_mon : array_like, shape (ninputs, nstates), optional
+        Monotonicity directions per input, entries in {-1, 0, +1}. Default:
+        the signs of the problem's discounted LQR gain
+        (:func:`lqrl.lqr.discounted_lqr`).
+    plant : Plant, optional
+    solver_options : dict, optional
+        Options of the CasADi conic (see :class:`~lqrl.improvement.MonotonePolicyFit`).
+
+    Notes
+    -----
+    While learning, the saturated policy action is quantized to the nearest
+    discrete action (Algorithm 2, lines 5 and 7); exploratory actions are
+    drawn uniformly from the discrete actions, since the Q-function only
+    knows those. Evaluation uses the continuous saturated action.
+    """
+
+    algorithm = "monotone"
+
+    def __init__(self, problem: Problem, config: LSPIConfig | None = None,
+                 delta_mon: np.ndarray | None = None, plant: Plant | None = None,
+                 solver_options: dict[str, Any] | None = None) -> None:
+        super().__init__(problem, config, plant)
+        if delta_mon is None:
+            delta_mon = discounted_lqr(problem).delta_mon
+        self.delta_mon = _check_delta(delta_mon, problem.nstates)
+        if self.delta_mon.shape[0] != problem.ninputs:
+            raise fail("delta_mon", f"{problem.ninputs} rows (one per input)", self.delta_mon)
+        if self.config.n_samples < self.grid.size:
+            raise fail("config.n_samples", f"at least {self.grid.size} (the number of RBFs)",
+                       self.config.n_samples)
+        self.solver_options = solver_options
+
+    def _init_policy(self, rng: np.random.Generator) -> None:
+        prob = self.problem
+        samples = rng.uniform(prob.state_low, prob.state_high,
+                              size=(self.config.n_samples, prob.nstates))
+        self._fit = MonotonePolicyFit(self.grid, self.delta_mon, samples, self.config.qp_solver,
+                                      self.solver_options)
+        self._vartheta = np.zeros((prob.ninputs, self.grid.size))
+
+    def _quantize(self, raw: np.ndarray) -> np.ndarray:
+        u = np.clip(raw, self.problem.input_low, self.problem.input_high)
+        return nearest_action(u, self.problem.actions)
+
+    def _act(self, x: np.ndarray) -> int:
+        return int(self._quantize(self._vartheta @ self.grid(x))[0])
+
+    def _act_batch(self, phi: np.ndarray) -> np.ndarray:
+        return self._quantize(phi @ self._vartheta.T)
+
+    def _improve(self, theta: np.ndarray) -> None:
+        q = self.basis.q_values(self._fit.phi, theta)
+        targets = self.problem.actions[np.argmax(q, axis=1)]       # eq. (12) targets
+        self._vartheta, _ = self._fit.fit(targets, self._vartheta)
+
+    def _params(self) -> np.ndarray:
+        return self._vartheta.copy()
+
+    def _extras(self) -> dict[str, Any]:
+        return {"qp": self._fit.stats.summary(), "delta_mon": self.delta_mon}

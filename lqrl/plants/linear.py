@@ -1,0 +1,100 @@
+"""A plant simulating a discrete-time linear model, with state saturation."""
+
+from __future__ import annotations
+
+import control
+import numpy as np
+
+from lqrl._validation import as_bounds, fail
+from lqrl.errors import InvalidParameterError, PlantError
+
+__all__ = ["LinearPlant"]
+
+
+class LinearPlant:
+    """``x' = sat(A x + B u)`` for a discrete :class:`control.StateSpace`.
+
+    Parameters
+    ----------
+    system : control.StateSpace
+        Discrete-time model; its ``dt`` is the plant's sampling period.
+    state_low, state_high : array_like
+        State box; the next state is clipped to it after every step (the
+        paper's "restricted to their domains using saturation"; no wrapping).
+    input_low, input_high : array_like
+        Input box. An input outside it is an error, not clipped: saturating
+        the action is the policy's job.
+    """
+
+    def __init__(
+        self,
+        system: control.StateSpace,
+        state_low: np.ndarray,
+        state_high: np.ndarray,
+        input_low: np.ndarray,
+        input_high: np.ndarray,
+    ) -> None:
+        if not isinstance(system, control.StateSpace) or not system.isdtime(strict=True) or (
+            system.dt is True
+        ):
+            raise fail("system", "a discrete-time control.StateSpace with numeric dt",
+                       getattr(system, "dt", type(system).__name__))
+        self._A = np.asarray(system.A, dtype=float)
+        self._B = np.asarray(system.B, dtype=float)
+        self._dt = float(system.dt)
+        n, m = self._B.shape
+        self._slo, self._shi = as_bounds("state bounds", state_low, state_high, n)
+        self._ilo, self._ihi = as_bounds("input bounds", input_low, input_high, m)
+        self._x = np.zeros(n)
+        self._k = 0
+
+    @property
+    def dt(self) -> float:
+        """Sampling period (s)."""
+        return self._dt
+
+    @property
+    def state_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(low, high)`` of the state box."""
+        return self._slo.copy(), self._shi.copy()
+
+    @property
+    def input_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(low, high)`` of the input box."""
+        return self._ilo.copy(), self._ihi.copy()
+
+    def reset(self, x0: np.ndarray) -> np.ndarray:
+        """Set the state to ``x0`` (must lie inside the state box) and return it."""
+        x = np.asarray(x0, dtype=float)
+        if x.shape != self._slo.shape:
+            raise InvalidParameterError(
+                f"x0: expected shape {self._slo.shape}, got shape {x.shape}")
+        if not np.all(np.isfinite(x)) or np.any((x < self._slo) | (x > self._shi)):
+            raise fail("x0", f"a finite state inside [{self._slo}, {self._shi}]", x)
+        self._x = x.copy()
+        self._k = 0
+        return self._x.copy()
+
+    def step(self, u: np.ndarray) -> np.ndarray:
+        """Apply ``u`` for one sampling period and return the saturated next state."""
+        u = np.asarray(u, dtype=float).reshape(-1)
+        if u.shape != self._ilo.shape:
+            raise InvalidParameterError(f"u: expected shape {self._ilo.shape}, got shape {u.shape}")
+        if not (np.all(u >= self._ilo) and np.all(u <= self._ihi)):
+            raise fail("u", f"an input inside [{self._ilo}, {self._ihi}]", u)
+        x = self._A @ self._x + self._B @ u
+        if not np.all(np.isfinite(x)):
+            raise PlantError(f"LinearPlant.step: non-finite state {x} at step {self._k}")
+        np.clip(x, self._slo, self._shi, out=x)
+        self._x = x
+        self._k += 1
+        return x.copy()
+
+    def close(self) -> None:
+        """Nothing to free; present for the :class:`~lqrl.plants.Plant` contract."""
+
+    def __enter__(self) -> LinearPlant:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
