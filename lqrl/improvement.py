@@ -135,7 +135,8 @@ class MonotonePolicyFit:
                                            {"h": self._h.sparsity(), "a": self._a.sparsity()},
                                            opts)
         except RuntimeError as exc:
-            raise SolverError(f"solver: could not build the CasADi conic {solver!r}: {exc}") from exc
+            raise SolverError(
+                f"solver: could not build the CasADi conic {solver!r}: {exc}") from exc
         self._first_call = True
         self.stats = QPStats()
 

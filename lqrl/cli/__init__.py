@@ -1,9 +1,15 @@
-"""The ``lqrl`` command line. Each subcommand lives in its own module and
-registers itself through ``add_parser(subparsers)`` and ``run(args)``."""
+"""The ``lqrl`` command line.
+
+Each subcommand lives in its own module ``lqrl/cli/<name>_cmd.py`` with
+``add_parser(subparsers)`` (which sets ``run`` as the parser default) and
+``run(args) -> int``; modules are discovered by that name pattern.
+"""
 
 from __future__ import annotations
 
 import argparse
+import importlib
+import pkgutil
 import sys
 from collections.abc import Sequence
 from types import ModuleType
@@ -21,9 +27,12 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _commands() -> list[ModuleType]:
-    from lqrl.cli import lqr_cmd, train_cmd
+    """Every ``lqrl/cli/*_cmd.py`` module, in name order."""
+    import lqrl.cli as package
 
-    return [lqr_cmd, train_cmd]
+    names = sorted(m.name for m in pkgutil.iter_modules(package.__path__)
+                   if m.name.endswith("_cmd"))
+    return [importlib.import_module(f"lqrl.cli.{name}") for name in names]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -14,7 +14,7 @@ from lqrl.plants.spec import make_plant
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     """Register the subcommand."""
-    p = sub.add_parser("train", help="run one learning experiment and write curve, policy, run.json",
+    p = sub.add_parser("train", help="one learning run: writes curve.csv, policy.npz, run.json",
                        description="Learn on the DC motor with online LSPI (online) or online "
                        "LSPI with monotone policies (monotone), then score every 5-s snapshot.")
     p.add_argument("--algorithm", choices=ALGORITHMS, default="monotone")

@@ -19,7 +19,7 @@ def make_plant(spec: str, problem: Problem) -> Plant:
         return problem.plant()
     if spec.startswith("fmu:") and len(spec) > 4:
         try:
-            from lqrl.plants.fmu import FMUPlant  # noqa: PLC0415
+            from lqrl.plants.fmu import FMUPlant
         except ImportError as exc:
             raise fail("plant", "'linear' (FMU plants are not available in this build)",
                        spec) from exc
