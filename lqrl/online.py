@@ -136,6 +136,8 @@ class LearningResult:
         Transitions simulated and policy improvements made.
     qp : dict
         QP solve-time summary (monotone only; empty for ``online``).
+    qp_solve_ms : ndarray
+        Every QP solve time in ms, in order (monotone only; empty for ``online``).
     delta_mon : ndarray or None
         The monotonicity directions used (monotone only).
     config : LSPIConfig
@@ -154,6 +156,7 @@ class LearningResult:
     n_improvements: int
     config: LSPIConfig
     qp: dict[str, Any] = field(default_factory=dict)
+    qp_solve_ms: np.ndarray = field(default_factory=lambda: np.zeros(0))
     delta_mon: np.ndarray | None = None
 
     def policy(self, index: int = -1) -> GreedyQPolicy | MonotoneRBFPolicy:
@@ -391,4 +394,5 @@ class MonotoneOnlineLSPI(_OnlineLearner):
         return self._vartheta.copy()
 
     def _extras(self) -> dict[str, Any]:
-        return {"qp": self._fit.stats.summary(), "delta_mon": self.delta_mon}
+        return {"qp": self._fit.stats.summary(), "delta_mon": self.delta_mon,
+                "qp_solve_ms": np.asarray(self._fit.stats.solve_ms)}
