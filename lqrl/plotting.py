@@ -1,0 +1,231 @@
+"""Figures like the paper's Fig. 1 (learning curves) and Fig. 2 (policies and
+controlled trajectories), drawn with matplotlib's object-oriented API.
+
+The functions take data -- curves, confidence bands, policy maps, trajectories
+-- and never learn anything. No display is needed: figures are
+:class:`matplotlib.figure.Figure` objects rendered by the Agg (PNG) and PDF
+canvases, without pyplot's global state. :func:`save_figure` writes PNG and PDF
+files whose bytes depend only on the data.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from lqrl._validation import check_int
+
+__all__ = [
+    "COLORS",
+    "LABELS",
+    "PolicyPanel",
+    "learning_curves_figure",
+    "policy_map",
+    "policy_trajectories_figure",
+    "save_figure",
+]
+
+#: Colours of the algorithms in every figure.
+COLORS: dict[str, str] = {"monotone": "tab:blue", "online": "tab:orange"}
+#: Legend labels of the algorithms.
+LABELS: dict[str, str] = {"monotone": "online LSPI with monotone policies",
+                          "online": "original online LSPI"}
+
+Band = tuple[np.ndarray, np.ndarray, np.ndarray]
+
+
+def learning_curves_figure(times: np.ndarray, bands: Mapping[str, Band],
+                           reference: float | None = None,
+                           reference_label: str = "saturated LQR",
+                           confidence: float = 0.95,
+                           ylim: tuple[float, float] | None = None) -> Figure:
+    """Mean score vs simulated time with confidence bands (the paper's Fig. 1).
+
+    Parameters
+    ----------
+    times : ndarray, shape (S,)
+        Snapshot times (s).
+    bands : mapping
+        ``{algorithm: (mean, low, high)}``, each of shape (S,); see
+        :func:`lqrl.reproduction.stats.curve_band`.
+    reference : float, optional
+        Score of a reference controller, drawn as a horizontal line.
+    reference_label : str
+    confidence : float
+        Confidence level of the bands (for the legend).
+    ylim : (float, float), optional
+        Vertical range; default all curves and bands.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    t = np.asarray(times, dtype=float)
+    fig = Figure(figsize=(7.0, 4.2), layout="constrained")
+    ax = fig.add_subplot()
+    for name, (mean, low, high) in bands.items():
+        color = COLORS.get(name)
+        label = LABELS.get(name, name)
+        ax.fill_between(t, low, high, color=color, alpha=0.25, linewidth=0,
+                        label=f"{label}: {confidence:.0%} CI")
+        ax.plot(t, mean, color=color, linewidth=1.8, label=f"{label}: mean")
+    if reference is not None:
+        ax.axhline(reference, color="black", linestyle="--", linewidth=1.0,
+                   label=f"{reference_label} ({reference:.1f})")
+    ax.set_xlabel("simulated time t [s]")
+    ax.set_ylabel("score (mean discounted return) [-]")
+    ax.set_xlim(t[0], t[-1])
+    if ylim is not None:
+        ax.set_ylim(*ylim)
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="lower right", fontsize="small")
+    return fig
+
+
+def policy_map(policy: Callable[[np.ndarray], np.ndarray], low: Sequence[float],
+               high: Sequence[float], resolution: int = 201
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A two-state policy's (first) input on a regular grid over a box.
+
+    Parameters
+    ----------
+    policy : callable
+        Maps states (M, 2) to inputs (M, m).
+    low, high : sequence of 2 floats
+        The box.
+    resolution : int
+        Points per axis.
+
+    Returns
+    -------
+    x1 : ndarray, shape (resolution,)
+    x2 : ndarray, shape (resolution,)
+    u : ndarray, shape (resolution, resolution)
+        ``u[j, i]`` is the input at ``(x1[i], x2[j])``.
+    """
+    n = check_int("resolution", resolution, 2)
+    x1 = np.linspace(low[0], high[0], n)
+    x2 = np.linspace(low[1], high[1], n)
+    g1, g2 = np.meshgrid(x1, x2)
+    states = np.column_stack([g1.ravel(), g2.ravel()])
+    u = np.reshape(policy(states), (states.shape[0], -1))[:, 0]
+    return x1, x2, u.reshape(n, n)
+
+
+@dataclass(frozen=True)
+class PolicyPanel:
+    """The data of one column of :func:`policy_trajectories_figure`.
+
+    Attributes
+    ----------
+    title : str
+    x1, x2 : ndarray
+        Grid axes of the policy map.
+    u : ndarray, shape (len(x2), len(x1))
+        Policy output on the grid (see :func:`policy_map`).
+    trajectory : mapping
+        ``t`` (K+1,), ``x`` (K+1, 2), ``u`` (K, m), ``r`` (K,), as returned by
+        :func:`lqrl.evaluation.rollout`.
+    discrete : bool
+        True when the policy takes discrete actions (colour bar ticks at them).
+    actions : sequence of float, optional
+        The discrete actions, for the colour bar ticks.
+    color : str, optional
+        Line colour of the trajectory plots.
+    """
+
+    title: str
+    x1: np.ndarray
+    x2: np.ndarray
+    u: np.ndarray
+    trajectory: Mapping[str, np.ndarray]
+    discrete: bool = False
+    actions: Sequence[float] | None = None
+    color: str | None = None
+
+
+def policy_trajectories_figure(panels: Sequence[PolicyPanel], input_range: tuple[float, float],
+                               state_labels: tuple[str, str] = ("angle x1 [rad]",
+                                                                "velocity x2 [rad/s]"),
+                               input_label: str = "voltage u [V]") -> Figure:
+    """Policies as heat maps over the state space, and their controlled
+    trajectories (angle, velocity, input, reward vs time), one column per panel.
+
+    Parameters
+    ----------
+    panels : sequence of PolicyPanel
+    input_range : (float, float)
+        Colour range of the heat maps and vertical range of the input plots.
+    state_labels : (str, str)
+    input_label : str
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    ncol = len(panels)
+    fig = Figure(figsize=(5.2 * ncol, 11.0), layout="constrained")
+    axes = fig.subplots(5, ncol, squeeze=False,
+                        gridspec_kw={"height_ratios": [2.6, 1, 1, 1, 1]})
+    letters = "abcdefghijklmnopqrstuvwxyz"
+    lo, hi = input_range
+    for c, panel in enumerate(panels):
+        ax = axes[0, c]
+        mesh = ax.pcolormesh(panel.x1, panel.x2, panel.u, shading="nearest", cmap="RdBu_r",
+                             vmin=lo, vmax=hi, rasterized=True)
+        bar = fig.colorbar(mesh, ax=ax, label=input_label)
+        if panel.discrete and panel.actions is not None:
+            bar.set_ticks(list(panel.actions))
+        color = panel.color or "tab:blue"
+        tr = panel.trajectory
+        x = np.asarray(tr["x"])
+        ax.plot(x[:, 0], x[:, 1], color="black", linewidth=1.2)
+        ax.plot(x[0, 0], x[0, 1], "o", color="black", markersize=4)
+        ax.set_xlabel(state_labels[0])
+        ax.set_ylabel(state_labels[1])
+        ax.set_title(f"({letters[c]}) {panel.title}", fontsize="medium")
+        t = np.asarray(tr["t"])
+        u = np.reshape(np.asarray(tr["u"]), (len(t) - 1, -1))[:, 0]
+        rows = [(t, x[:, 0], state_labels[0], "plot"), (t, x[:, 1], state_labels[1], "plot"),
+                (t[:-1], u, input_label, "step"), (t[:-1], np.asarray(tr["r"]), "reward r [-]",
+                                                   "plot")]
+        for r, (tt, yy, label, kind) in enumerate(rows, start=1):
+            a = axes[r, c]
+            if kind == "step":
+                a.step(tt, yy, where="post", color=color)
+                a.set_ylim(lo - 0.1 * (hi - lo), hi + 0.1 * (hi - lo))
+            else:
+                a.plot(tt, yy, color=color)
+            a.set_ylabel(label)
+            a.grid(True, alpha=0.3)
+            a.set_xlim(t[0], t[-1])
+            if r == 1:
+                a.set_title(f"({letters[ncol + c]}) controlled trajectory, "
+                            f"x0 = [{x[0, 0]:.3g}, {x[0, 1]:.3g}]", fontsize="medium")
+            if r == len(rows):
+                a.set_xlabel("time t [s]")
+    return fig
+
+
+def save_figure(fig: Figure, stem: str | os.PathLike, formats: Sequence[str] = ("png", "pdf"),
+                dpi: int = 150) -> list[Path]:
+    """Write ``fig`` as ``stem.<format>`` for each format; returns the paths.
+
+    Files are written atomically (temporary file, then :func:`os.replace`) and
+    without timestamps, so the same figure gives the same bytes.
+    """
+    stem = Path(stem)
+    out = []
+    for fmt in formats:
+        path = stem.with_suffix(f".{fmt}")
+        tmp = path.with_name(f".{path.name}.tmp")
+        metadata = {"CreationDate": None} if fmt == "pdf" else None
+        fig.savefig(tmp, format=fmt, dpi=dpi, metadata=metadata)
+        os.replace(tmp, path)
+        out.append(path)
+    return out

@@ -1,0 +1,166 @@
+"""The final files of a reproduction, computed from its run records only.
+
+:func:`write_outputs` writes ``curves.csv``, ``summary.json``, ``fig1.png``/``.pdf``,
+``fig2.png``/``.pdf`` and ``report.md``. Because it reads nothing but the run
+records (and the fixed problem), the files are the same whether the runs were
+computed in one go, on any executor, or across interrupted and resumed
+invocations -- apart from the wall-clock fields listed in
+:data:`lqrl.reproduction.stats.WALL_CLOCK_KEYS`.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+import platform
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from lqrl.basis import RBFGrid, StateActionBasis
+from lqrl.dc_motor import dc_motor_problem
+from lqrl.evaluation import rollout, score
+from lqrl.experiments import package_versions
+from lqrl.lqr import discounted_lqr
+from lqrl.plotting import (
+    COLORS,
+    LABELS,
+    PolicyPanel,
+    learning_curves_figure,
+    policy_map,
+    policy_trajectories_figure,
+    save_figure,
+)
+from lqrl.policies import GreedyQPolicy, MonotoneRBFPolicy
+from lqrl.problem import Problem
+from lqrl.reproduction.config import FORMAT_VERSION, ReproduceConfig
+from lqrl.reproduction.report import render_report
+from lqrl.reproduction.stats import algorithm_summary, curve_band, curve_matrix
+from lqrl.reproduction.store import atomic_write_text
+
+__all__ = ["FIG2_DURATION", "FIG2_X0", "SEED_SCHEME", "final_policy", "machine_info",
+           "write_outputs"]
+
+#: Initial state of the controlled trajectories of Fig. 2 (angle -π rad, at rest).
+FIG2_X0: tuple[float, float] = (-float(np.pi), 0.0)
+#: Length of the controlled trajectories of Fig. 2 (s): one learning trial.
+FIG2_DURATION: float = 1.5
+#: Human-readable seed scheme, stored in ``summary.json``.
+SEED_SCHEME = ("numpy.random.SeedSequence(seed).spawn(2)[a].spawn(runs)[run], "
+               "a = 0 for monotone, 1 for online (spawn_key = (a, run))")
+
+
+def machine_info() -> dict[str, Any]:
+    """CPU model, core count and platform of this machine."""
+    cpu = ""
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as f:
+            for line in f:
+                if line.lower().startswith("model name"):
+                    cpu = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    return {"cpu": cpu or platform.processor() or platform.machine() or "unknown",
+            "cores": os.cpu_count(), "platform": platform.platform()}
+
+
+def final_policy(problem: Problem, config: ReproduceConfig,
+                 record: dict[str, Any]) -> MonotoneRBFPolicy | GreedyQPolicy:
+    """The final policy of a run record (the parameters of its last snapshot)."""
+    grid = RBFGrid(problem.state_low, problem.state_high, config.lspi.sizes)
+    params = np.asarray(record["final_params"], dtype=float)
+    if record["algorithm"] == "monotone":
+        return MonotoneRBFPolicy(grid, params, problem.input_low, problem.input_high,
+                                 problem.actions)
+    return GreedyQPolicy(StateActionBasis(grid, problem.actions), params)
+
+
+def _curves_csv(records: dict[str, list[dict[str, Any]]]) -> str:
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["algorithm", "run", "time_s", "score"])
+    for alg, recs in records.items():
+        for rec in recs:
+            for t, s in zip(rec["times"], rec["scores"]):
+                w.writerow([alg, rec["run"], f"{t:.10g}", repr(float(s))])
+    return buf.getvalue()
+
+
+def _fig2_panels(problem: Problem, config: ReproduceConfig,
+                 records: dict[str, list[dict[str, Any]]],
+                 representative: dict[str, int]) -> list[PolicyPanel]:
+    panels = []
+    for alg, recs in records.items():
+        run = representative[alg]
+        policy = final_policy(problem, config, recs[run])
+        x1, x2, u = policy_map(policy, problem.state_low, problem.state_high)
+        traj = rollout(problem, policy, np.array(FIG2_X0), FIG2_DURATION)
+        kind = "continuous saturated action" if alg == "monotone" else "greedy discrete action"
+        panels.append(PolicyPanel(title=f"{LABELS[alg]}\nrun {run}, {kind}", x1=x1, x2=x2, u=u,
+                                  trajectory=traj, discrete=alg != "monotone",
+                                  actions=problem.actions[:, 0].tolist(), color=COLORS[alg]))
+    return panels
+
+
+def write_outputs(out: str | os.PathLike, config: ReproduceConfig,
+                  records: dict[str, list[dict[str, Any]]], *, total_wall_time_s: float,
+                  execution: dict[str, Any]) -> dict[str, Any]:
+    """Write every final file of a reproduction into ``out``; returns the summary.
+
+    Parameters
+    ----------
+    out : path
+    config : ReproduceConfig
+    records : dict
+        ``{algorithm: [record of run 0, run 1, ...]}``
+        (:meth:`lqrl.reproduction.store.ResultsStore.load_runs`).
+    total_wall_time_s : float
+        Wall time of the command, stored in ``summary.json``.
+    execution : dict
+        How the runs were executed (executor, workers, runs computed/loaded).
+
+    Returns
+    -------
+    dict
+        The content of ``summary.json``.
+    """
+    out = Path(out)
+    problem = dc_motor_problem()
+    design = discounted_lqr(problem)
+    reference = score(problem, lambda x: design.policy(x, problem), tol=config.eval_tol)
+    algos = {alg: algorithm_summary(recs) for alg, recs in records.items()}
+    summary: dict[str, Any] = {
+        "format": FORMAT_VERSION,
+        "config": config.to_dict(),
+        "seed_scheme": SEED_SCHEME,
+        "reference": {"saturated_lqr_score": reference, "L": design.L.tolist(),
+                      "gamma": design.gamma},
+        "fig2": {"x0": list(FIG2_X0), "duration_s": FIG2_DURATION,
+                 "runs": {a: s["representative_run"] for a, s in algos.items()}},
+        "algorithms": algos,
+        "total_wall_time_s": float(total_wall_time_s),
+        "execution": dict(execution),
+        "machine": machine_info(),
+        "versions": package_versions(),
+    }
+    atomic_write_text(out / "curves.csv", _curves_csv(records))
+    atomic_write_text(out / "summary.json",
+                      json.dumps(summary, indent=2, allow_nan=False) + "\n")
+
+    times = None
+    bands = {}
+    for alg, recs in records.items():
+        times, scores = curve_matrix(recs)
+        bands[alg] = curve_band(scores)
+    fig1 = learning_curves_figure(times, bands, reference=reference)
+    save_figure(fig1, out / "fig1")
+    panels = _fig2_panels(problem, config, records, summary["fig2"]["runs"])
+    fig2 = policy_trajectories_figure(
+        panels, (float(problem.input_low[0]), float(problem.input_high[0])))
+    save_figure(fig2, out / "fig2")
+    atomic_write_text(out / "report.md", render_report(summary))
+    return summary

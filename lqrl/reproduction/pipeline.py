@@ -1,0 +1,156 @@
+"""``reproduce``: the paper's experiment end to end, resumable.
+
+Order of work: check the settings and the output directory (nothing is written
+yet), open the executor (a local process pool, or connect to a Dask
+scheduler), write ``config.json``, compute the runs not on disk yet -- each is
+persisted the moment it finishes -- and finally build every output file from
+the run files on disk (:func:`lqrl.reproduction.outputs.write_outputs`).
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+from collections.abc import Callable, Iterator
+from concurrent.futures import Executor
+from contextlib import contextmanager, nullcontext
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from tqdm import tqdm
+
+from lqrl._validation import fail
+from lqrl.errors import ResultsError
+from lqrl.reproduction.config import ReproduceConfig, run_seeds
+from lqrl.reproduction.outputs import write_outputs
+from lqrl.reproduction.runner import RunTask, execute, open_executor
+from lqrl.reproduction.store import ResultsStore
+
+__all__ = ["OUTPUT_FILES", "ReproductionResult", "reproduce"]
+
+#: The final files written into the output directory.
+OUTPUT_FILES: tuple[str, ...] = ("curves.csv", "summary.json", "fig1.png", "fig1.pdf",
+                                 "fig2.png", "fig2.pdf", "report.md")
+
+
+@dataclass
+class ReproductionResult:
+    """What :func:`reproduce` returns.
+
+    Attributes
+    ----------
+    out : Path
+        The output directory.
+    summary : dict
+        Content of ``summary.json``.
+    computed, loaded : int
+        Runs computed by this call, and runs found on disk (``resume``).
+    """
+
+    out: Path
+    summary: dict[str, Any]
+    computed: int
+    loaded: int
+
+    @property
+    def files(self) -> list[Path]:
+        """Paths of the final files."""
+        return [self.out / name for name in OUTPUT_FILES]
+
+
+@contextmanager
+def _given(executor: Executor) -> Iterator[tuple[Executor, dict[str, Any]]]:
+    yield executor, {"executor": type(executor).__name__, "workers": None}
+
+
+def reproduce(config: ReproduceConfig | None = None, out: str | os.PathLike = "results", *,
+              workers: int | None = None, scheduler: str | None = None,
+              scheduler_timeout: float = 5.0, executor: Executor | None = None,
+              resume: bool = False, progress: bool = True,
+              on_run: Callable[[dict[str, Any]], None] | None = None) -> ReproductionResult:
+    """Run both algorithms ``config.runs`` times and write the outputs into ``out``.
+
+    Parameters
+    ----------
+    config : ReproduceConfig, optional
+        Default the paper's settings (20 runs × 600 s, seed 0).
+    out : path
+        Output directory (created).
+    workers : int, optional
+        Local worker processes (default one per CPU core).
+    scheduler : str, optional
+        Address of a Dask scheduler, ``tcp://HOST:PORT``, to run on its cluster.
+    scheduler_timeout : float
+        Seconds to wait for the scheduler (5).
+    executor : concurrent.futures.Executor, optional
+        Use this executor instead (it is not shut down); excludes ``workers``
+        and ``scheduler``.
+    resume : bool
+        Keep the runs already in ``out`` (whose ``config.json`` must equal
+        ``config``) and compute only the missing ones. Without it, ``out`` must
+        not hold results yet.
+    progress : bool
+        Show a progress bar on a terminal (never when stderr is not one).
+    on_run : callable, optional
+        Called with each run record right after it has been written.
+
+    Returns
+    -------
+    ReproductionResult
+
+    Raises
+    ------
+    ResultsError
+        ``out`` holds results (without ``resume``) or results of another
+        configuration (with it; the message names the differing settings).
+    InvalidParameterError, DependencyError
+        Bad ``workers``, unreachable scheduler, missing Dask.
+    """
+    t0 = time.perf_counter()
+    config = config or ReproduceConfig()
+    if executor is not None and (workers is not None or scheduler is not None):
+        raise fail("executor", "no workers or scheduler alongside an executor",
+                   f"workers={workers}, scheduler={scheduler}")
+    store = ResultsStore(out)
+    store.check(config, resume)
+    done = store.completed(config) if resume else set()
+    seeds = run_seeds(config.seed, config.runs)
+    pending = [RunTask.make(config, alg, i, seeds[(alg, i)])
+               for alg in config.algorithms for i in range(config.runs)
+               if (alg, i) not in done]
+    if executor is not None:
+        opened = _given(executor)
+    elif pending:
+        opened = open_executor(workers, scheduler, scheduler_timeout=scheduler_timeout,
+                               plant=config.plant, max_tasks=len(pending))
+    else:
+        opened = nullcontext((None, {"executor": None, "workers": 0}))
+    version = config.to_dict()["lqrl_version"]
+    with opened as (ex, info):
+        store.write_config(config)
+        if pending:
+            total = 2 * config.runs
+            bar = tqdm(total=total, initial=total - len(pending), unit="run", desc="reproduce",
+                       disable=None if progress else True, file=sys.stderr, smoothing=0.1)
+
+            def finished(record: dict[str, Any]) -> None:
+                if record.get("lqrl_version") != version:
+                    raise ResultsError(f"worker: expected lqrl {version}, got a run computed "
+                                       f"by lqrl {record.get('lqrl_version')} (install the same "
+                                       "lqrl on every worker)")
+                store.write_run(record)
+                bar.update(1)
+                if on_run is not None:
+                    on_run(record)
+
+            try:
+                execute(ex, pending, finished)
+            finally:
+                bar.close()
+    records = store.load_runs(config)
+    execution = {**info, "runs_computed": len(pending), "runs_loaded": len(done)}
+    summary = write_outputs(out, config, records, total_wall_time_s=time.perf_counter() - t0,
+                            execution=execution)
+    return ReproductionResult(Path(out), summary, len(pending), len(done))

@@ -1,0 +1,264 @@
+"""Running the independent learning runs: the worker function and the executors.
+
+Every run goes through one :class:`concurrent.futures.Executor` interface:
+:func:`open_executor` yields either a local
+:class:`~concurrent.futures.ProcessPoolExecutor` or the executor of a
+:class:`dask.distributed.Client` connected to an existing cluster, and
+:func:`execute` is the single loop that submits runs and hands each finished
+one to a callback. :func:`run_one` is the module-level worker function; it takes
+and returns plain picklable values, so it runs unchanged in a local process or
+on a remote Dask worker.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
+from contextlib import contextmanager
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from lqrl._validation import check_int, check_positive, fail
+from lqrl.errors import DependencyError, InvalidParameterError
+from lqrl.reproduction.config import FORMAT_VERSION, ReproduceConfig
+
+__all__ = ["RunTask", "default_workers", "execute", "open_executor", "run_one"]
+
+#: Install command printed when Dask is missing.
+DASK_INSTALL = 'pip install "lqrl[dask]"'
+
+
+@dataclass(frozen=True)
+class RunTask:
+    """One run to compute: plain values only, so it pickles anywhere.
+
+    Attributes
+    ----------
+    settings : dict
+        :meth:`ReproduceConfig.to_dict` of the reproduction.
+    algorithm : str
+    run : int
+    entropy : int
+        Entropy of the root :class:`numpy.random.SeedSequence`.
+    spawn_key : tuple of int
+        Spawn key of the run's sequence, ``(algorithm index, run)``.
+    """
+
+    settings: dict[str, Any]
+    algorithm: str
+    run: int
+    entropy: int
+    spawn_key: tuple[int, ...]
+
+    @classmethod
+    def make(cls, config: ReproduceConfig, algorithm: str, run: int,
+             seed: np.random.SeedSequence) -> RunTask:
+        """The task of ``(algorithm, run)`` with its spawned seed sequence."""
+        return cls(config.to_dict(), algorithm, run, int(seed.entropy),
+                   tuple(int(k) for k in seed.spawn_key))
+
+
+def run_one(settings: dict[str, Any], algorithm: str, run: int, entropy: int,
+            spawn_key: Sequence[int]) -> dict[str, Any]:
+    """Learn and evaluate one run; the worker function of every executor.
+
+    The plant is built here from ``settings["plant"]`` and closed after the run.
+
+    Parameters
+    ----------
+    settings : dict
+        :meth:`ReproduceConfig.to_dict`.
+    algorithm : {"monotone", "online"}
+    run : int
+        Run index (recorded, and part of the seed through ``spawn_key``).
+    entropy, spawn_key
+        Reconstruct the run's :class:`numpy.random.SeedSequence`.
+
+    Returns
+    -------
+    dict
+        The run record: ``algorithm``, ``run``, ``seed`` (``entropy``,
+        ``spawn_key``), ``times`` and ``scores`` of the snapshots,
+        ``final_params`` (policy parameters of the last snapshot),
+        ``wall_time_s`` (learning), ``eval_time_s``, ``n_steps``,
+        ``n_improvements``, ``qp_solve_ms`` (every QP solve, monotone only),
+        ``qp_failures`` and the worker's ``lqrl_version``.
+    """
+    from lqrl import __version__
+    from lqrl.dc_motor import dc_motor_problem
+    from lqrl.experiments import run_experiment
+    from lqrl.plants.spec import make_plant
+
+    config = ReproduceConfig.from_dict(settings)
+    problem = dc_motor_problem()
+    seq = np.random.SeedSequence(entropy, spawn_key=tuple(spawn_key))
+    plant = make_plant(config.plant, problem)
+    try:
+        result = run_experiment(config.train_config(algorithm), problem, plant, seed=seq)
+    finally:
+        plant.close()
+    lr = result.learning
+    return {
+        "format": FORMAT_VERSION,
+        "lqrl_version": __version__,
+        "algorithm": algorithm,
+        "run": int(run),
+        "seed": {"entropy": int(entropy), "spawn_key": [int(k) for k in spawn_key]},
+        "times": [float(t) for t in result.times],
+        "scores": [float(s) for s in result.scores],
+        "final_params": np.asarray(lr.params[-1], dtype=float).tolist(),
+        "wall_time_s": float(lr.wall_time_s),
+        "eval_time_s": float(result.eval_time_s),
+        "n_steps": int(lr.n_steps),
+        "n_improvements": int(lr.n_improvements),
+        "qp_solve_ms": [float(t) for t in np.asarray(lr.qp_solve_ms, dtype=float)],
+        "qp_failures": int(lr.qp.get("failures", 0)) if lr.qp else 0,
+    }
+
+
+def default_workers() -> int:
+    """CPU cores available to this process (at least 1)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+#: Thread-count variables of the BLAS/OpenMP libraries numpy and CasADi may use.
+THREAD_VARIABLES: tuple[str, ...] = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS",
+                                     "MKL_NUM_THREADS", "VECLIB_MAXIMUM_THREADS")
+
+
+@contextmanager
+def _single_threaded_children() -> Iterator[None]:
+    """Let child processes started meanwhile use one BLAS/OpenMP thread each.
+
+    Each worker already has a core of its own; threaded BLAS on top of that
+    oversubscribes the cores, and OpenBLAS's spinning threads then slow a run
+    down several times on a loaded machine. Dask's nanny does the same for its
+    worker processes. Variables the user has set are left alone; the others
+    are removed again afterwards.
+    """
+    added = [name for name in THREAD_VARIABLES if name not in os.environ]
+    for name in added:
+        os.environ[name] = "1"
+    try:
+        yield
+    finally:
+        for name in added:
+            os.environ.pop(name, None)
+
+
+@contextmanager
+def _local_pool(workers: int, isolate: bool) -> Iterator[tuple[Executor, dict[str, Any]]]:
+    # "spawn" everywhere: the same behaviour on Linux, macOS and Windows, and no
+    # fork of a process that holds CasADi/BLAS threads. ``isolate`` gives every
+    # run a fresh process (FMU plants: fmpy has leaked across many instances).
+    with _single_threaded_children():
+        pool = ProcessPoolExecutor(max_workers=workers,
+                                   mp_context=multiprocessing.get_context("spawn"),
+                                   max_tasks_per_child=1 if isolate else None)
+        try:
+            yield pool, {"executor": "local process pool", "workers": workers}
+        finally:
+            pool.shutdown(wait=True, cancel_futures=True)
+
+
+@contextmanager
+def _dask(address: str, timeout: float) -> Iterator[tuple[Executor, dict[str, Any]]]:
+    try:
+        from distributed import Client
+    except ImportError as exc:
+        raise DependencyError(
+            f"scheduler: Dask is needed for --scheduler {address}; install it with "
+            f"{DASK_INSTALL}") from exc
+    try:
+        client = Client(address, timeout=timeout, set_as_default=False)
+    except (OSError, ValueError, TimeoutError) as exc:
+        msg = " ".join(str(exc).split())
+        raise InvalidParameterError(
+            f"scheduler: expected a reachable Dask scheduler, got {address!r} "
+            f"(no connection within {timeout:g} s: {msg})") from exc
+    try:
+        n = len(client.scheduler_info().get("workers", {}))
+        executor = client.get_executor(pure=False)
+        try:
+            yield executor, {"executor": "dask.distributed", "scheduler": address, "workers": n}
+        finally:
+            executor.shutdown(wait=False)
+    finally:
+        client.close()
+
+
+@contextmanager
+def open_executor(workers: int | None = None, scheduler: str | None = None, *,
+                  scheduler_timeout: float = 5.0, plant: str = "linear",
+                  max_tasks: int | None = None) -> Iterator[tuple[Executor, dict[str, Any]]]:
+    """The executor that computes the runs, and a description of it.
+
+    Parameters
+    ----------
+    workers : int, optional
+        Local worker processes; default one per CPU core (capped at
+        ``max_tasks``). Not allowed together with ``scheduler``.
+    scheduler : str, optional
+        Address of a running Dask scheduler (``tcp://HOST:PORT``); the runs go
+        to its cluster through :meth:`distributed.Client.get_executor`.
+    scheduler_timeout : float
+        Seconds to wait for the scheduler before giving up (5).
+    plant : str
+        Plant specification; FMU plants get one fresh process per run.
+    max_tasks : int, optional
+        Number of runs to compute (caps the local pool's size).
+
+    Yields
+    ------
+    executor : concurrent.futures.Executor
+    info : dict
+        ``executor`` (kind), ``workers`` and, for Dask, ``scheduler``.
+
+    Raises
+    ------
+    DependencyError
+        ``scheduler`` given but Dask is not installed.
+    InvalidParameterError
+        Bad ``workers``, or the scheduler does not answer within the timeout.
+    """
+    if scheduler is not None:
+        if workers is not None:
+            raise fail("workers", "no value with --scheduler (the cluster has its workers)",
+                       workers)
+        if not isinstance(scheduler, str) or not scheduler:
+            raise fail("scheduler", "an address such as tcp://HOST:PORT", scheduler)
+        timeout = check_positive("scheduler_timeout", scheduler_timeout)
+        with _dask(scheduler, timeout) as pair:
+            yield pair
+        return
+    n = default_workers() if workers is None else check_int("workers", workers, 1)
+    if max_tasks is not None:
+        n = max(1, min(n, max_tasks))
+    with _local_pool(n, plant.startswith("fmu:")) as pair:
+        yield pair
+
+
+def execute(executor: Executor, tasks: Sequence[RunTask],
+            on_result: Callable[[dict[str, Any]], None]) -> None:
+    """Compute ``tasks`` on ``executor``; call ``on_result(record)`` as each finishes.
+
+    ``on_result`` runs in the calling thread, in completion order. If it or a
+    run raises (or the user interrupts), the runs not yet started are cancelled
+    and the exception propagates; finished runs already handed over are kept.
+    """
+    futures = [executor.submit(run_one, t.settings, t.algorithm, t.run, t.entropy, t.spawn_key)
+               for t in tasks]
+    try:
+        for future in as_completed(futures):
+            on_result(future.result())
+    except BaseException:
+        for future in futures:
+            future.cancel()
+        raise
