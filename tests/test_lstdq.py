@@ -1,0 +1,100 @@
+"""LSTD-Q (eq. 5-6) and offline LSPI on logged transitions."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import lqrl
+from lqrl import LSTDQ, RBFGrid, StateActionBasis, offline_lspi
+
+
+def _transitions(problem: lqrl.Problem, n: int, seed: int) -> tuple[np.ndarray, ...]:
+    """Uniform random states and actions of the problem, one model step each."""
+    rng = np.random.default_rng(seed)
+    x = rng.uniform(problem.state_low, problem.state_high, (n, problem.nstates))
+    a = rng.integers(problem.n_actions, size=n)
+    u = problem.actions[a]
+    x_next = np.clip(x @ problem.A.T + u @ problem.B.T, problem.state_low, problem.state_high)
+    return x, a, u, problem.reward(x, u), x_next
+
+
+@pytest.mark.parametrize("sizes", [(4, 3), (9, 9)])
+def test_batched_add_equals_eq6_per_transition(problem: lqrl.Problem,
+                                               sizes: tuple[int, int]) -> None:
+    basis = StateActionBasis(RBFGrid(problem.state_low, problem.state_high, sizes),
+                             problem.actions)
+    x, a, _, r, x_next = _transitions(problem, 400, seed=11)
+    a_next = np.random.default_rng(12).integers(problem.n_actions, size=400)
+    gamma, reg = problem.gamma, 1e-3
+    acc = LSTDQ(basis, gamma, regularization=reg)
+    acc.add(basis.grid(x), a, r, basis.grid(x_next), a_next)
+    # Eq. (6), one transition at a time, with dense φ(x, u).
+    G = reg * np.eye(basis.size)
+    z = np.zeros(basis.size)
+    for k in range(400):
+        f = basis(x[k], int(a[k]))
+        f_next = basis(x_next[k], int(a_next[k]))
+        G += np.outer(f, f - gamma * f_next)
+        z += f * r[k]
+    np.testing.assert_allclose(acc.Gamma, G, rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(acc.z, z, rtol=1e-10, atol=1e-9)
+    assert acc.n_transitions == 400
+    np.testing.assert_allclose(G @ acc.solve(), z, rtol=1e-6, atol=1e-6 * np.abs(z).max())
+
+
+def test_batches_accumulate(problem: lqrl.Problem) -> None:
+    basis = StateActionBasis(RBFGrid(problem.state_low, problem.state_high, (5, 5)),
+                             problem.actions)
+    x, a, _, r, x_next = _transitions(problem, 300, seed=13)
+    a_next = (a + 1) % 3
+    phi, phi_next = basis.grid(x), basis.grid(x_next)
+    whole = LSTDQ(basis, 0.9)
+    whole.add(phi, a, r, phi_next, a_next)
+    parts = LSTDQ(basis, 0.9)
+    for sl in (slice(0, 1), slice(1, 120), slice(120, 300)):
+        parts.add(phi[sl], a[sl], r[sl], phi_next[sl], a_next[sl])
+    np.testing.assert_allclose(parts.Gamma, whole.Gamma, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(parts.z, whole.z, rtol=1e-12, atol=1e-9)
+    assert parts.n_transitions == 300
+
+
+def test_initial_gamma_is_regularised_identity(problem: lqrl.Problem) -> None:
+    basis = StateActionBasis(RBFGrid(problem.state_low, problem.state_high, (9, 9)),
+                             problem.actions)
+    acc = LSTDQ(basis, problem.gamma, 1e-3)
+    np.testing.assert_array_equal(acc.Gamma, 1e-3 * np.eye(243))
+    np.testing.assert_array_equal(acc.z, np.zeros(243))
+    # Singular Γ (no data, δ = 0) is solved in the least-squares sense, without error.
+    np.testing.assert_array_equal(LSTDQ(basis, problem.gamma).solve(), np.zeros(243))
+
+
+def test_offline_lspi_beats_zero_policy(problem: lqrl.Problem, zero_score: float,
+                                        lqr_score: float) -> None:
+    basis = StateActionBasis(RBFGrid(problem.state_low, problem.state_high, (9, 9)),
+                             problem.actions)
+    x, _, u, r, x_next = _transitions(problem, 4000, seed=14)
+    calls: list[int] = []
+    res = offline_lspi(basis, problem.gamma, x, u[:, 0], r, x_next,
+                       callback=lambda i, th: calls.append(i))
+    assert res.converged and 1 <= res.iterations <= 30
+    assert calls == list(range(1, res.iterations + 1))
+    assert res.theta.shape == (243,)
+    s = lqrl.score(problem, res.policy)
+    # More than half-way from the zero policy to the saturated LQR policy.
+    assert s > zero_score + 0.5 * (lqr_score - zero_score)
+    # And never better than optimal by more than the truncation tolerance (sanity).
+    assert s < lqr_score + 5.0
+
+
+def test_offline_lspi_refuses_inputs_outside_action_set(problem: lqrl.Problem) -> None:
+    basis = StateActionBasis(RBFGrid(problem.state_low, problem.state_high, (3, 3)),
+                             problem.actions)
+    x, _, u, r, x_next = _transitions(problem, 20, seed=15)
+    u = u.copy()
+    u[7] = 5.0
+    with pytest.raises(lqrl.InvalidParameterError, match=r"^u: expected .*got .*5\.0.* at row 7"):
+        offline_lspi(basis, problem.gamma, x, u, r, x_next)
+    u[7] = 10.0 + 1e-9  # close is not equal: nothing is quantized
+    with pytest.raises(lqrl.InvalidParameterError, match="u"):
+        offline_lspi(basis, problem.gamma, x, u, r, x_next)
