@@ -175,6 +175,8 @@ CASES: list[tuple[str, Callable[[], Any], str]] = [
      "duration"),
     ("rollout-x0", lambda: lqrl.rollout(P, lambda x: x[:, :1], [0.0], 1.0), "x0"),
     # Policies
+    ("greedy-theta-size", lambda: GreedyQPolicy(StateActionBasis(G, [[0.0], [1.0]]),
+                                                np.zeros(17)), "theta"),
     ("greedy-theta-rows", lambda: GreedyQPolicy(StateActionBasis(G, [[0.0], [1.0]]),
                                                 np.zeros((2, 8))), "theta"),
     ("monotone-params-shape", lambda: MonotoneRBFPolicy(G, np.zeros((1, 8)), [-1], [1]),
@@ -192,9 +194,6 @@ CASES: list[tuple[str, Callable[[], Any], str]] = [
 #: Bad input that lqrl does not yet turn into one of its errors (see the report of
 #: the test-suite change); each is a strict xfail so that a fix shows up as XPASS.
 KNOWN_BUGS: list[tuple[str, Callable[[], Any], str, str]] = [
-    ("greedy-theta-size", lambda: GreedyQPolicy(StateActionBasis(G, [[0.0], [1.0]]),
-                                                np.zeros(17)), "theta",
-     "GreedyQPolicy reshapes theta before checking it: numpy ValueError"),
     ("monotone-input-bounds-inverted",
      lambda: MonotoneRBFPolicy(G, np.zeros((1, 9)), [1.0], [-1.0]), "input",
      "MonotoneRBFPolicy accepts input_low > input_high"),
