@@ -23,14 +23,14 @@ from lqrl.cli import main
 from lqrl.experiments import TrainConfig, run_experiment
 from lqrl.fmu_build import build_fmu
 from lqrl.plants.fmu import FMUPlant
-from lqrl.plants.spec import make_plant, parse_fmu_spec
+from lqrl.plants.spec import make_plant, parse_fmu_spec, resolve_spec
 
 #: Documented bound (docs/fmu.md, models/README.md): with use_inductance the
 #: states stay within this fraction of the state box half-width of the
 #: two-state model's.
 INDUCTANCE_BOUND = 0.01
 #: Documented bound on the RSS growth of 1,000 reset cycles (bytes).
-RESET_RSS_BOUND = 2 * 2**20
+RESET_RSS_BOUND = 2**19
 #: Documented bound on the RSS growth of 100 open/close cycles (bytes).
 OPEN_CLOSE_RSS_BOUND = 8 * 2**20
 
@@ -331,6 +331,13 @@ def test_parse_fmu_spec() -> None:
     for bad in ("fmu:", "fmu:x.fmu?J", "fmu:x.fmu?J=1&J=2", "fmi:x.fmu"):
         with pytest.raises(lqrl.InvalidParameterError, match="plant"):
             parse_fmu_spec(bad)
+
+
+def test_resolve_spec_makes_the_path_absolute(tmp_path: Path,
+                                              monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    assert resolve_spec("linear") == "linear"
+    assert resolve_spec("fmu:m/x.fmu?J=2") == f"fmu:{tmp_path.resolve() / 'm' / 'x.fmu'}?J=2"
 
 
 def test_make_plant_passes_parameters(fmu_path: Path, problem: lqrl.Problem) -> None:

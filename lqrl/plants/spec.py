@@ -14,6 +14,7 @@ name is an FMU parameter and its value the parameter's start value, e.g.
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 from lqrl._validation import fail
@@ -21,7 +22,7 @@ from lqrl.errors import DependencyError
 from lqrl.plants.base import Plant
 from lqrl.problem import Problem
 
-__all__ = ["make_plant", "parse_fmu_spec"]
+__all__ = ["make_plant", "parse_fmu_spec", "resolve_spec"]
 
 #: Options of an ``fmu:`` specification that map variables, and their keywords.
 _MAPPING = {"inputs": "input_names", "states": "state_names", "hidden": "hidden_states"}
@@ -58,6 +59,19 @@ def parse_fmu_spec(spec: str) -> tuple[str, dict[str, Any]]:
     if parameters:
         options["parameters"] = parameters
     return path, options
+
+
+def resolve_spec(spec: str) -> str:
+    """``spec`` with the FMU path made absolute (relative to the current folder).
+
+    Use it before handing a specification to workers that may run in another
+    folder; ``"linear"`` and the options are returned unchanged.
+    """
+    if spec == "linear":
+        return spec
+    path, _ = parse_fmu_spec(spec)
+    query = spec[4 + len(path):]
+    return f"fmu:{Path(path).expanduser().resolve()}{query}"
 
 
 def make_plant(spec: str, problem: Problem) -> Plant:
