@@ -15,9 +15,16 @@ from lqrl.errors import InvalidParameterError
 
 
 def _short(value: Any) -> str:
-    text = np.array2string(np.asarray(value), threshold=12, precision=6) if isinstance(
-        value, (np.ndarray, list, tuple)
-    ) else repr(value)
+    """A one-line, bounded rendering of ``value`` for error messages."""
+    if isinstance(value, (np.ndarray, list, tuple)):
+        try:
+            text = np.array2string(np.asarray(value), threshold=12, precision=6,
+                                   max_line_width=10_000, separator=", ")
+        except (TypeError, ValueError):
+            text = repr(value)
+    else:
+        text = repr(value)
+    text = " ".join(text.split())
     return text if len(text) <= 200 else text[:197] + "..."
 
 
@@ -35,7 +42,8 @@ def as_matrix(name: str, value: Any, shape: tuple[int | None, ...]) -> np.ndarra
         arr = np.array(value, dtype=float)
     except (TypeError, ValueError) as exc:
         raise fail(name, "a numeric array", value) from exc
-    want = "(" + ", ".join("any" if s is None else str(s) for s in shape) + ")"
+    want = "(" + ", ".join("any" if s is None else str(s) for s in shape) + (
+        ",)" if len(shape) == 1 else ")")
     if arr.ndim != len(shape) or any(s is not None and s != a for s, a in zip(shape, arr.shape)):
         raise InvalidParameterError(f"{name}: expected shape {want}, got shape {arr.shape}")
     if not np.all(np.isfinite(arr)):
@@ -44,17 +52,25 @@ def as_matrix(name: str, value: Any, shape: tuple[int | None, ...]) -> np.ndarra
 
 
 def as_bounds(
-    name: str, low: Any, high: Any, size: int | None = None
+    name: str, low: Any, high: Any, size: int | None = None,
+    names: tuple[str, str] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Validate a box ``[low, high]``: finite vectors of equal size with ``low < high``."""
-    lo = as_matrix(f"{name} low", np.atleast_1d(np.asarray(low, dtype=float)), (size,))
-    hi = as_matrix(f"{name} high", np.atleast_1d(np.asarray(high, dtype=float)), (lo.size,))
+    """Validate a box ``[low, high]``: finite vectors of equal size with ``low < high``.
+
+    ``name`` is the box's label (e.g. ``"state bounds"``); the two vectors are
+    reported as ``names`` (default ``"state_low"``/``"state_high"`` from it).
+    """
+    if names is None:
+        base = name.removesuffix(" bounds").replace(" ", "_")
+        names = (f"{base}_low", f"{base}_high")
+    lo = as_matrix(names[0], np.atleast_1d(np.asarray(low, dtype=float)), (size,))
+    hi = as_matrix(names[1], np.atleast_1d(np.asarray(high, dtype=float)), (lo.size,))
     bad = np.flatnonzero(~(lo < hi))
     if bad.size:
         i = int(bad[0])
         raise InvalidParameterError(
-            f"{name}: expected low < high in every dimension, got low[{i}]={lo[i]:g} "
-            f">= high[{i}]={hi[i]:g}"
+            f"{name}: expected {names[0]} < {names[1]} in every dimension, got "
+            f"{names[0]}[{i}]={lo[i]:g} >= {names[1]}[{i}]={hi[i]:g}"
         )
     return lo, hi
 
@@ -77,6 +93,17 @@ def check_int(name: str, value: Any, minimum: int) -> int:
     if value < minimum:
         raise fail(name, f"an integer >= {minimum}", value)
     return int(value)
+
+
+def check_seed(name: str, seed: Any) -> np.random.Generator:
+    """A Generator from ``seed``: None, an int >= 0, a SeedSequence or a Generator."""
+    if isinstance(seed, np.random.Generator):
+        return seed
+    if seed is None or isinstance(seed, np.random.SeedSequence) or (
+        isinstance(seed, (int, np.integer)) and not isinstance(seed, bool) and seed >= 0
+    ):
+        return np.random.default_rng(seed)
+    raise fail(name, "None, an integer >= 0, a SeedSequence or a numpy Generator", seed)
 
 
 def check_positive(name: str, value: Any, *, allow_zero: bool = False) -> float:

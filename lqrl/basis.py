@@ -45,7 +45,7 @@ class RBFGrid:
         sizes: Sequence[int],
         widths: Sequence[float] | np.ndarray | None = None,
     ) -> None:
-        self.low, self.high = as_bounds("RBF grid bounds", low, high)
+        self.low, self.high = as_bounds("RBF grid bounds", low, high, names=("low", "high"))
         self.sizes = check_sizes("sizes", sizes, self.low.size)
         self.centers_1d = [np.linspace(lo, hi, n) for lo, hi, n in
                            zip(self.low, self.high, self.sizes)]
@@ -58,6 +58,13 @@ class RBFGrid:
                 raise fail("widths", "positive RBF widths", self.widths)
         for arr in (self.low, self.high, self.widths, *self.centers_1d):
             arr.setflags(write=False)
+        # flat layout of all 1-D centres, for the single-state fast path
+        self._dim_of = np.repeat(np.arange(self.ndim), self.sizes)
+        self._c_all = np.concatenate(self.centers_1d)
+        self._iw_all = np.repeat(1.0 / self.widths, self.sizes)
+        self._offsets = np.concatenate([[0], np.cumsum(self.sizes)])
+        self._slices = [slice(int(a), int(b)) for a, b in
+                        zip(self._offsets[:-1], self._offsets[1:])]
 
     @property
     def ndim(self) -> int:
@@ -82,6 +89,34 @@ class RBFGrid:
             g = np.exp(e.min(axis=1, keepdims=True) - e)  # shift: no underflow far away
             out.append(g / g.sum(axis=1, keepdims=True))
         return out
+
+    def contract(self, x: np.ndarray, tensor: np.ndarray) -> np.ndarray:
+        """``tensor`` contracted with the normalized RBF vector of one state.
+
+        Equal to ``tensor.reshape(P, N) @ self(x)`` but without forming the
+        ``N``-vector: each grid axis of ``tensor`` (shape ``(P, N_1, ..., N_D)``)
+        is contracted with its 1-D factor in turn. This is the per-step path of
+        the learners.
+
+        Parameters
+        ----------
+        x : ndarray, shape (D,)
+        tensor : ndarray, shape (P, N_1, ..., N_D)
+
+        Returns
+        -------
+        ndarray, shape (P,)
+        """
+        e = (x[self._dim_of] - self._c_all) * self._iw_all
+        g = np.exp(-(e * e))
+        sums = np.add.reduceat(g, self._offsets[:-1])
+        if not sums.min() > 0.0:  # far outside the grid: use the shifted, robust factors
+            f = self.factors(x[None, :])
+            g, sums = np.concatenate([fd[0] for fd in f]), np.ones(self.ndim)
+        out = tensor
+        for sl in reversed(self._slices):
+            out = out @ g[sl]
+        return out / sums.prod()
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
         """Normalized RBF values.

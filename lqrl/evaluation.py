@@ -15,6 +15,7 @@ from collections.abc import Callable
 import numpy as np
 
 from lqrl._validation import as_matrix, check_positive
+from lqrl.errors import InvalidParameterError
 from lqrl.online import LearningResult
 from lqrl.problem import Problem
 
@@ -67,7 +68,12 @@ def score(problem: Problem, policy: Callable[[np.ndarray], np.ndarray],
     m = problem.ninputs
 
     def act(x: np.ndarray) -> np.ndarray:
-        return problem.saturate_input(np.reshape(policy(x), (x.shape[0], m)))
+        u = np.asarray(policy(x), dtype=float)
+        if u.size != x.shape[0] * m:
+            raise InvalidParameterError(
+                f"policy: expected {m} input(s) per state, i.e. shape ({x.shape[0]}, {m}), "
+                f"got shape {u.shape}")
+        return problem.saturate_input(u.reshape(x.shape[0], m))
 
     return float(np.mean(_discounted_returns(problem, states, act, horizon(problem, tol))))
 

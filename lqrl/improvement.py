@@ -24,7 +24,7 @@ import scipy.sparse as sp
 
 from lqrl._validation import as_matrix, fail
 from lqrl.basis import RBFGrid
-from lqrl.errors import SolverError
+from lqrl.errors import InvalidParameterError, SolverError
 from lqrl.policies import _check_delta, monotonicity_constraints
 
 __all__ = ["DEFAULT_QP_SOLVER", "MonotonePolicyFit", "QPStats"]
@@ -156,6 +156,13 @@ class MonotonePolicyFit:
             Whether the solver reported success. Failures are counted in
             :attr:`stats` and never raise.
         """
+        n_s = self._phi.shape[0]
+        if np.shape(targets) != (n_s, self.ninputs):
+            raise InvalidParameterError(f"targets: expected shape ({n_s}, {self.ninputs}), got "
+                                        f"shape {np.shape(targets)}")
+        if np.shape(previous) != (self.ninputs, self.grid.size):
+            raise InvalidParameterError(f"previous: expected shape ({self.ninputs}, "
+                                        f"{self.grid.size}), got shape {np.shape(previous)}")
         g = -2.0 * (self._phi.T @ targets).T.reshape(-1)
         args = {"h": self._h, "g": g, "a": self._a, "lba": -np.inf, "uba": 0.0,
                 "x0": previous.reshape(-1)}

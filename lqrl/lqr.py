@@ -16,7 +16,7 @@ import control
 import numpy as np
 
 from lqrl._validation import check_gamma, check_positive
-from lqrl.errors import MonotonicityWarning
+from lqrl.errors import InvalidParameterError, MonotonicityWarning
 from lqrl.problem import Problem
 
 __all__ = ["DEFAULT_SIGN_RTOL", "LQRDesign", "discounted_lqr", "monotonicity_from_gain"]
@@ -106,7 +106,12 @@ def discounted_lqr(
     """
     g = problem.gamma if gamma is None else check_gamma(gamma)
     s = np.sqrt(g)
-    K, S, _ = control.dlqr(s * problem.A, s * problem.B, problem.Q, problem.R)
+    try:
+        K, S, _ = control.dlqr(s * problem.A, s * problem.B, problem.Q, problem.R)
+    except (np.linalg.LinAlgError, ValueError, control.ControlArgument) as exc:
+        raise InvalidParameterError(
+            f"system: expected (sqrt(gamma) A, sqrt(gamma) B) stabilisable with a stabilising "
+            f"Riccati solution, got none for gamma={g}: {str(exc).splitlines()[0]}") from exc
     K = np.asarray(K, dtype=float)
     L = -K
     eig = np.linalg.eigvals(problem.A - problem.B @ K)

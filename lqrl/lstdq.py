@@ -15,6 +15,7 @@ import numpy as np
 
 from lqrl._validation import as_matrix, check_gamma, check_int, check_positive, fail
 from lqrl.basis import StateActionBasis
+from lqrl.errors import InvalidParameterError
 from lqrl.policies import GreedyQPolicy
 
 __all__ = ["LSTDQ", "OfflineLSPIResult", "action_indices", "offline_lspi"]
@@ -25,9 +26,12 @@ def action_indices(u: np.ndarray, actions: np.ndarray) -> np.ndarray:
 
     Every row must equal one of the actions exactly; nothing is quantized.
     """
-    u2 = np.atleast_2d(np.asarray(u, dtype=float))
-    if u2.shape[0] == 1 and actions.shape[1] == 1 and u2.shape[1] > 1:
-        u2 = u2.T
+    u2 = np.asarray(u, dtype=float)
+    if u2.ndim == 1 and actions.shape[1] == 1:
+        u2 = u2[:, None]
+    if u2.ndim != 2 or u2.shape[1] != actions.shape[1]:
+        raise InvalidParameterError(
+            f"u: expected shape (M, {actions.shape[1]}), got shape {np.shape(u)}")
     match = np.all(u2[:, None, :] == actions[None, :, :], axis=2)
     bad = np.flatnonzero(~match.any(axis=1))
     if bad.size:
@@ -145,7 +149,10 @@ def offline_lspi(
     x = as_matrix("x", x, (None, d))
     x_next = as_matrix("x_next", x_next, (x.shape[0], d))
     r = as_matrix("r", np.ravel(r), (x.shape[0],))
-    a = action_indices(np.reshape(u, (x.shape[0], -1)), basis.actions)
+    a = action_indices(u, basis.actions)
+    if a.shape[0] != x.shape[0]:
+        raise InvalidParameterError(f"u: expected {x.shape[0]} rows (one per transition), "
+                                    f"got {a.shape[0]}")
     max_iterations = check_int("max_iterations", max_iterations, 1)
     tol = check_positive("tol", tol)
     theta = np.zeros(basis.size) if theta0 is None else as_matrix(

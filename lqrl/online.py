@@ -17,14 +17,16 @@ read when it is solved.
 
 from __future__ import annotations
 
+import bisect
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
-from lqrl._validation import check_int, check_positive, check_sizes, fail
+from lqrl._validation import check_int, check_positive, check_seed, check_sizes, fail
 from lqrl.basis import RBFGrid, StateActionBasis
 from lqrl.improvement import DEFAULT_QP_SOLVER, MonotonePolicyFit
 from lqrl.lqr import discounted_lqr
@@ -231,68 +233,86 @@ class _OnlineLearner:
         cfg, prob = self.config, self.problem
         duration = check_positive("duration", duration)
         dt = prob.dt
-        n_steps = int(round(duration / dt))
-        trial = int(round(cfg.trial_length / dt))
+        n_steps = round(duration / dt)
+        trial = round(cfg.trial_length / dt)
         if n_steps < trial:
             raise fail("duration", f"at least one trial ({cfg.trial_length} s)", duration)
-        snap_every = max(1, int(round(cfg.snapshot_interval / dt)))
-        rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
-        seed_value = None if isinstance(seed, np.random.Generator) else seed
+        snap_every = max(1, round(cfg.snapshot_interval / dt))
+        rng = check_seed("seed", seed)
+        seed_value = int(seed) if isinstance(seed, (int, np.integer)) else None
         plant = self.plant if self.plant is not None else prob.plant()
         own_plant = self.plant is None
         t0 = time.perf_counter()
+        try:
+            with threadpool_limits(limits=1, user_api="blas"):
+                times, snaps, n_improve = self._run(plant, rng, n_steps, trial, snap_every,
+                                                    callback)
+        finally:
+            if own_plant:
+                plant.close()
+        return LearningResult(
+            algorithm=self.algorithm, times=np.asarray(times), params=np.stack(snaps),
+            grid=self.grid, actions=np.asarray(prob.actions), input_low=prob.input_low,
+            input_high=prob.input_high, seed=seed_value,
+            wall_time_s=time.perf_counter() - t0, n_steps=n_steps, n_improvements=n_improve,
+            config=cfg, **self._extras(),
+        )
 
+    def _run(self, plant: Plant, rng: np.random.Generator, n_steps: int, trial: int,
+             snap_every: int, callback: Callable[[int, int], None] | None,
+             ) -> tuple[list[float], list[np.ndarray], int]:
+        """The loop of Algorithms 1/2; returns snapshot times, parameters, improvements.
+
+        Random draws, in this order: the learner's own (the improvement samples
+        of Algorithm 2), then per trial the initial state
+        (``rng.uniform(low, high)``), ``trial`` uniform numbers for the ε-tests
+        and ``trial`` exploratory action indices (``rng.integers``).
+        """
+        cfg, prob = self.config, self.problem
+        dt = prob.dt
         self._init_policy(rng)
         acc = LSTDQ(self.basis, prob.gamma, cfg.regularization)
-        eps, decay = exploration_schedule(cfg, dt)
+        eps0, decay = exploration_schedule(cfg, dt)
         actions, n_act, k_theta = prob.actions, prob.n_actions, cfg.k_theta
         slo, shi = prob.state_low, prob.state_high
-        Q, R = prob.Q, prob.R
-        xs, xn, aa, rr = [], [], [], []
+        xs: list[np.ndarray] = []
+        xn: list[np.ndarray] = []
+        aa: list[int] = []
         times, snaps = [0.0], [self._params()]
         n_improve = 0
-        try:
+        act = self._act
+        for start in range(0, n_steps, trial):
             x = plant.reset(rng.uniform(slo, shi))
-            for k in range(n_steps):
-                if k and k % trial == 0:
-                    x = plant.reset(rng.uniform(slo, shi))
-                if rng.random() < eps:                    # line 5: explore
-                    a = int(rng.integers(n_act))
-                else:                                     # line 5: exploit
-                    a = self._act(x)
-                eps *= decay
-                u = actions[a]
-                x_next = plant.step(u)                    # line 6
+            coins = rng.random(trial)
+            random_actions = rng.integers(n_act, size=trial).tolist()
+            explore = (coins < eps0 * decay ** np.arange(start, start + trial)).tolist()
+            for i in range(min(trial, n_steps - start)):
+                k = start + i
+                a = random_actions[i] if explore[i] else act(x)   # line 5
+                x_next = plant.step(actions[a])                    # line 6
                 xs.append(x)
                 xn.append(x_next)
                 aa.append(a)
-                rr.append(-(x @ Q @ x) - (u @ R @ u))
                 x = x_next
-                if k and k % k_theta == 0:                # line 9: k = (l + 1) K_theta
-                    self._accumulate(acc, xs, aa, rr, xn)  # lines 7-8 of the block
-                    xs, xn, aa, rr = [], [], [], []
-                    self._improve(acc.solve())            # lines 10-11
+                if k and k % k_theta == 0:                         # line 9: k = (l+1) K_theta
+                    self._accumulate(acc, xs, aa, xn)              # lines 7-8 of the block
+                    xs, xn, aa = [], [], []
+                    self._improve(acc.solve())                     # lines 10-11
                     n_improve += 1
                 if (k + 1) % snap_every == 0:
                     times.append((k + 1) * dt)
                     snaps.append(self._params())
                     if callback is not None:
                         callback(k + 1, n_steps)
-        finally:
-            if own_plant:
-                plant.close()
-        return LearningResult(
-            algorithm=self.algorithm, times=np.asarray(times), params=np.stack(snaps),
-            grid=self.grid, actions=np.asarray(actions), input_low=prob.input_low,
-            input_high=prob.input_high, seed=seed_value,
-            wall_time_s=time.perf_counter() - t0, n_steps=n_steps, n_improvements=n_improve,
-            config=cfg, **self._extras(),
-        )
+        return times, snaps, n_improve
 
-    def _accumulate(self, acc: LSTDQ, xs: list, aa: list, rr: list, xn: list) -> None:
-        phi = self.grid(np.asarray(xs))
+    def _accumulate(self, acc: LSTDQ, xs: list[np.ndarray], aa: list[int],
+                    xn: list[np.ndarray]) -> None:
+        """Lines 7-8 for a block of transitions made under the current policy."""
+        x, a = np.asarray(xs), np.asarray(aa)
+        r = self.problem.reward(x, self.problem.actions[a])
         phi_next = self.grid(np.asarray(xn))
-        acc.add(phi, np.asarray(aa), np.asarray(rr), phi_next, self._act_batch(phi_next))
+        acc.add(self.grid(x), a, r, phi_next, self._act_batch(phi_next))
 
 
 class OnlineLSPI(_OnlineLearner):
@@ -313,16 +333,17 @@ class OnlineLSPI(_OnlineLearner):
     algorithm = "online"
 
     def _init_policy(self, rng: np.random.Generator) -> None:
-        self._theta = np.zeros((self.basis.n_actions, self.grid.size))
+        self._improve(np.zeros(self.basis.size))
 
     def _act(self, x: np.ndarray) -> int:
-        return int(np.argmax(self._theta @ self.grid(x)))
+        return int(np.argmax(self.grid.contract(x, self._theta_grid)))
 
     def _act_batch(self, phi: np.ndarray) -> np.ndarray:
         return np.argmax(phi @ self._theta.T, axis=1)
 
     def _improve(self, theta: np.ndarray) -> None:
         self._theta = theta.reshape(self.basis.n_actions, self.grid.size)
+        self._theta_grid = self._theta.reshape(self.basis.n_actions, *self.grid.sizes)
 
     def _params(self) -> np.ndarray:
         return self._theta.copy()
@@ -373,14 +394,34 @@ class MonotoneOnlineLSPI(_OnlineLearner):
                               size=(self.config.n_samples, prob.nstates))
         self._fit = MonotonePolicyFit(self.grid, self.delta_mon, samples, self.config.qp_solver,
                                       self.solver_options)
-        self._vartheta = np.zeros((prob.ninputs, self.grid.size))
+        self._set_params(np.zeros((prob.ninputs, self.grid.size)))
+        acts = prob.actions
+        # one input with distinct levels: nearest level by bisection on the midpoints
+        self._levels = None
+        if prob.ninputs == 1:
+            order = np.argsort(acts[:, 0], kind="stable")
+            lv = acts[order, 0]
+            self._levels = ((lv[:-1] + lv[1:]) / 2).tolist(), order.tolist()
+            self._ulo, self._uhi = float(prob.input_low[0]), float(prob.input_high[0])
+
+    def _set_params(self, params: np.ndarray) -> None:
+        self._vartheta = params
+        self._vartheta_grid = params.reshape(params.shape[0], *self.grid.sizes)
 
     def _quantize(self, raw: np.ndarray) -> np.ndarray:
         u = np.clip(raw, self.problem.input_low, self.problem.input_high)
         return nearest_action(u, self.problem.actions)
 
     def _act(self, x: np.ndarray) -> int:
-        return int(self._quantize(self._vartheta @ self.grid(x))[0])
+        raw = self.grid.contract(x, self._vartheta_grid)
+        if self._levels is None:
+            return int(self._quantize(raw[None, :])[0])
+        mids, order = self._levels
+        u = min(max(float(raw[0]), self._ulo), self._uhi)
+        i = bisect.bisect_left(mids, u)
+        if i < len(mids) and u == mids[i]:   # exact tie: same rule as nearest_action
+            return int(self._quantize(np.array([[u]]))[0])
+        return order[i]
 
     def _act_batch(self, phi: np.ndarray) -> np.ndarray:
         return self._quantize(phi @ self._vartheta.T)
@@ -388,7 +429,7 @@ class MonotoneOnlineLSPI(_OnlineLearner):
     def _improve(self, theta: np.ndarray) -> None:
         q = self.basis.q_values(self._fit.phi, theta)
         targets = self.problem.actions[np.argmax(q, axis=1)]       # eq. (12) targets
-        self._vartheta, _ = self._fit.fit(targets, self._vartheta)
+        self._set_params(self._fit.fit(targets, self._vartheta)[0])
 
     def _params(self) -> np.ndarray:
         return self._vartheta.copy()

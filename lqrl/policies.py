@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import scipy.sparse as sp
 
-from lqrl._validation import as_matrix, fail
+from lqrl._validation import as_bounds, as_matrix, fail
 from lqrl.basis import RBFGrid, StateActionBasis
 from lqrl.errors import InvalidParameterError, ResultsError
 
@@ -108,7 +108,12 @@ class GreedyQPolicy:
 
     def __init__(self, basis: StateActionBasis, theta: np.ndarray) -> None:
         self.basis = basis
-        self.theta = as_matrix("theta", np.reshape(theta, (basis.n_actions, -1)),
+        arr = np.asarray(theta, dtype=float)
+        if arr.size != basis.size:
+            raise InvalidParameterError(
+                f"theta: expected {basis.size} parameters (shape ({basis.n_actions}, "
+                f"{basis.grid.size})), got shape {arr.shape}")
+        self.theta = as_matrix("theta", arr.reshape(basis.n_actions, basis.grid.size),
                                (basis.n_actions, basis.grid.size))
 
     def action_index(self, x: np.ndarray) -> np.ndarray:
@@ -143,8 +148,7 @@ class MonotoneRBFPolicy:
         self.grid = grid
         self.params = as_matrix("params", np.atleast_2d(params), (None, grid.size))
         m = self.params.shape[0]
-        self.input_low = as_matrix("input_low", np.atleast_1d(input_low), (m,))
-        self.input_high = as_matrix("input_high", np.atleast_1d(input_high), (m,))
+        self.input_low, self.input_high = as_bounds("input bounds", input_low, input_high, m)
         self.actions = None if actions is None else as_matrix(
             "actions", np.reshape(actions, (-1, m)), (None, m))
 

@@ -77,15 +77,20 @@ class LinearPlant:
 
     def step(self, u: np.ndarray) -> np.ndarray:
         """Apply ``u`` for one sampling period and return the saturated next state."""
-        u = np.asarray(u, dtype=float).reshape(-1)
+        u = np.asarray(u, dtype=float)
         if u.shape != self._ilo.shape:
-            raise InvalidParameterError(f"u: expected shape {self._ilo.shape}, got shape {u.shape}")
-        if not (np.all(u >= self._ilo) and np.all(u <= self._ihi)):
+            u = u.reshape(-1) if u.size == self._ilo.size else u
+            if u.shape != self._ilo.shape:
+                raise InvalidParameterError(
+                    f"u: expected shape {self._ilo.shape}, got shape {u.shape}")
+        if not ((u >= self._ilo).all() and (u <= self._ihi).all()):  # NaN fails too
             raise fail("u", f"an input inside [{self._ilo}, {self._ihi}]", u)
-        x = self._A @ self._x + self._B @ u
-        if not np.all(np.isfinite(x)):
+        x = self._A @ self._x
+        x += self._B @ u
+        if not np.isfinite(x).all():
             raise PlantError(f"LinearPlant.step: non-finite state {x} at step {self._k}")
-        np.clip(x, self._slo, self._shi, out=x)
+        np.maximum(x, self._slo, out=x)
+        np.minimum(x, self._shi, out=x)
         self._x = x
         self._k += 1
         return x.copy()

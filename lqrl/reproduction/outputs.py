@@ -25,15 +25,6 @@ from lqrl.dc_motor import dc_motor_problem
 from lqrl.evaluation import rollout, score
 from lqrl.experiments import package_versions
 from lqrl.lqr import discounted_lqr
-from lqrl.plotting import (
-    COLORS,
-    LABELS,
-    PolicyPanel,
-    learning_curves_figure,
-    policy_map,
-    policy_trajectories_figure,
-    save_figure,
-)
 from lqrl.policies import GreedyQPolicy, MonotoneRBFPolicy
 from lqrl.problem import Problem
 from lqrl.reproduction.config import FORMAT_VERSION, ReproduceConfig
@@ -92,7 +83,9 @@ def _curves_csv(records: dict[str, list[dict[str, Any]]]) -> str:
 
 def _fig2_panels(problem: Problem, config: ReproduceConfig,
                  records: dict[str, list[dict[str, Any]]],
-                 representative: dict[str, int]) -> list[PolicyPanel]:
+                 representative: dict[str, int]) -> list[Any]:
+    from lqrl.plotting import COLORS, LABELS, PolicyPanel, policy_map
+
     panels = []
     for alg, recs in records.items():
         run = representative[alg]
@@ -128,6 +121,10 @@ def write_outputs(out: str | os.PathLike, config: ReproduceConfig,
     dict
         The content of ``summary.json``.
     """
+    # matplotlib is imported only here: worker processes import this package for
+    # run_one and never draw.
+    from lqrl.plotting import learning_curves_figure, policy_trajectories_figure, save_figure
+
     out = Path(out)
     problem = dc_motor_problem()
     design = discounted_lqr(problem)

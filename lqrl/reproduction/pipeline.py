@@ -65,6 +65,14 @@ def _given(executor: Executor) -> Iterator[tuple[Executor, dict[str, Any]]]:
     yield executor, {"executor": type(executor).__name__, "workers": None}
 
 
+def _check_plant(spec: str) -> None:
+    """Build and close the plant once here, so a bad ``--plant`` fails before any run."""
+    from lqrl.dc_motor import dc_motor_problem
+    from lqrl.plants.spec import make_plant
+
+    make_plant(spec, dc_motor_problem()).close()
+
+
 def reproduce(config: ReproduceConfig | None = None, out: str | os.PathLike = "results", *,
               workers: int | None = None, scheduler: str | None = None,
               scheduler_timeout: float = 5.0, executor: Executor | None = None,
@@ -115,6 +123,7 @@ def reproduce(config: ReproduceConfig | None = None, out: str | os.PathLike = "r
                    f"workers={workers}, scheduler={scheduler}")
     store = ResultsStore(out)
     store.check(config, resume)
+    _check_plant(config.plant)
     done = store.completed(config) if resume else set()
     seeds = run_seeds(config.seed, config.runs)
     pending = [RunTask.make(config, alg, i, seeds[(alg, i)])
