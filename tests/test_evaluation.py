@@ -74,8 +74,9 @@ def test_score_equals_independent_rollout(problem: lqrl.Problem, design: LQRDesi
     s = score(problem, policy)
     # Same horizon: the same number, by a different loop.
     assert s == pytest.approx(independent_score(problem, policy, K), rel=1e-10)
-    # A much longer horizon: within the guaranteed truncation error of 0.1.
-    long = independent_score(problem, policy, 4 * K)
+    # Twice the horizon (the tail beyond is below γ^(2K)·max|ρ|/(1−γ) < 1e-3):
+    # within the guaranteed truncation error of 0.1.
+    long = independent_score(problem, policy, 2 * K)
     assert abs(s - long) <= 0.1
     if which == "quantized-lqr":
         assert s == pytest.approx(-229.5, abs=0.05)         # DESIGN.md
