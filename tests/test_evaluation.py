@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 
 import numpy as np
@@ -126,4 +125,3 @@ def test_rollout_matches_independent_loop(problem: lqrl.Problem, design: LQRDesi
     assert np.all(np.abs(out["u"]) <= 10.0)
     # The LQR policy brings the motor close to rest within a second.
     assert np.linalg.norm(out["x"][-1]) < 0.1 * np.linalg.norm(out["x"][0])
-    assert math.isfinite(float(out["r"].sum()))

@@ -11,7 +11,15 @@ import numpy as np
 import pytest
 
 import lqrl
-from lqrl import LinearPlant, LSPIConfig, MonotoneOnlineLSPI, OnlineLSPI, learning_curve
+from lqrl import (
+    LinearPlant,
+    LSPIConfig,
+    MonotoneOnlineLSPI,
+    OnlineLSPI,
+    RBFGrid,
+    StateActionBasis,
+    learning_curve,
+)
 from lqrl.online import LearningResult, exploration_schedule
 
 
@@ -22,6 +30,7 @@ class RecordingPlant:
         self._plant: LinearPlant = problem.plant()
         self.resets: list[np.ndarray] = []
         self.inputs: list[np.ndarray] = []
+        self.states: list[np.ndarray] = []
         self.closed = False
 
     @property
@@ -38,11 +47,15 @@ class RecordingPlant:
 
     def reset(self, x0: np.ndarray) -> np.ndarray:
         self.resets.append(np.array(x0, dtype=float))
-        return self._plant.reset(x0)
+        x = self._plant.reset(x0)
+        self.states.append(x.copy())
+        return x
 
     def step(self, u: np.ndarray) -> np.ndarray:
         self.inputs.append(np.array(u, dtype=float))
-        return self._plant.step(u)
+        x = self._plant.step(u)
+        self.states.append(x.copy())
+        return x
 
     def close(self) -> None:
         self.closed = True
@@ -54,7 +67,8 @@ def _final_score(problem: lqrl.Problem, run: LearningResult) -> float:
 
 # -- short runs beat the zero policy -------------------------------------------------------------
 
-def test_online_short_run_beats_zero_and_initial_policy(problem: lqrl.Problem, online_run,
+def test_online_short_run_beats_zero_and_initial_policy(problem: lqrl.Problem,
+                                                        online_run: LearningResult,
                                                         zero_score: float,
                                                         lqr_score: float) -> None:
     _, scores = learning_curve(problem, online_run)
@@ -66,8 +80,9 @@ def test_online_short_run_beats_zero_and_initial_policy(problem: lqrl.Problem, o
     assert scores[-1] < lqr_score + 2.0
 
 
-def test_monotone_short_run_beats_zero_and_online(problem: lqrl.Problem, monotone_run,
-                                                  online_run, zero_score: float,
+def test_monotone_short_run_beats_zero_and_online(problem: lqrl.Problem,
+                                                  monotone_run: LearningResult,
+                                                  online_run: LearningResult, zero_score: float,
                                                   lqr_score: float) -> None:
     _, scores = learning_curve(problem, monotone_run)
     assert scores[0] == pytest.approx(zero_score)          # initial policy u = 0
@@ -108,6 +123,37 @@ def test_without_exploration_the_initial_policy_acts(problem: lqrl.Problem, cls:
     np.testing.assert_array_equal(inputs[:101], first_input)
     assert result.n_improvements == (300 - 1) // 100
     assert not plant.closed  # a plant handed in is the caller's to close
+
+
+def test_algorithm1_first_improvements_equal_eq6_replayed(problem: lqrl.Problem) -> None:
+    """Replay lines 6-10 of Algorithm 1 on the recorded transitions, one at a time.
+
+    Transition ``k`` updates Γ and z with the greedy action of the policy in
+    force at ``k`` (θ_ℓ) at ``x_{k+1}``; θ_{ℓ+1} = Γ⁻¹ z at k = (ℓ + 1) K_θ.
+    Snapshots every sample expose θ after each step.
+    """
+    cfg = LSPIConfig(snapshot_interval=problem.dt)
+    plant = RecordingPlant(problem)
+    run = OnlineLSPI(problem, cfg, plant=plant).learn(1.5, seed=10)
+    assert len(plant.resets) == 1
+    xs, us = np.array(plant.states), np.array(plant.inputs)
+    basis = StateActionBasis(RBFGrid(problem.state_low, problem.state_high, (9, 9)),
+                             problem.actions)
+    a = np.array([int(np.flatnonzero(problem.actions[:, 0] == u[0])[0]) for u in us])
+    Gamma, z = 1e-3 * np.eye(243), np.zeros(243)
+    theta = np.zeros(243)
+    for k in range(300):
+        x, x_next = xs[k], xs[k + 1]
+        r = -(x @ problem.Q @ x) - (us[k] @ problem.R @ us[k])
+        a_next = int(np.argmax([basis(x_next, j) @ theta for j in range(3)]))
+        f = basis(x, int(a[k]))
+        Gamma += np.outer(f, f - problem.gamma * basis(x_next, a_next))
+        z += f * r
+        if k and k % 100 == 0:
+            theta = np.linalg.solve(Gamma, z)
+        np.testing.assert_allclose(run.params[k + 1].ravel(), theta, rtol=1e-6,
+                                   atol=1e-6 * max(1.0, float(np.abs(theta).max())))
+    assert run.n_improvements == 2 and np.any(theta != 0)
 
 
 # -- interaction loop ----------------------------------------------------------------------------

@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -217,7 +219,7 @@ def test_monotone_policy_saturates_and_quantizes(problem: lqrl.Problem) -> None:
 
 
 @pytest.mark.parametrize("kind", ["monotone-rbf", "greedy-q"])
-def test_save_load_round_trip(tmp_path, problem: lqrl.Problem, kind: str) -> None:
+def test_save_load_round_trip(tmp_path: Path, problem: lqrl.Problem, kind: str) -> None:
     grid = RBFGrid(problem.state_low, problem.state_high, (5, 4))
     rng = np.random.default_rng(7)
     if kind == "monotone-rbf":
@@ -242,7 +244,7 @@ def test_save_load_round_trip(tmp_path, problem: lqrl.Problem, kind: str) -> Non
     np.testing.assert_array_equal(loaded(x), pol(x))
 
 
-def test_load_policy_refuses_bad_files(tmp_path) -> None:
+def test_load_policy_refuses_bad_files(tmp_path: Path) -> None:
     with pytest.raises(lqrl.ResultsError, match="path"):
         load_policy(tmp_path / "missing.npz")
     np.savez(tmp_path / "partial.npz", kind=np.array("greedy-q"))
