@@ -189,22 +189,30 @@ class _OnlineLearner:
         self.grid = RBFGrid(problem.state_low, problem.state_high, self.config.sizes)
         self.basis = StateActionBasis(self.grid, problem.actions)
 
+    # -- the policy: one immutable parameter array, replaced as a whole ---------------
+    def _publish(self, params: np.ndarray) -> None:
+        """Make ``params`` the current policy (one assignment: safe across threads)."""
+        self._current = (params, params.reshape(params.shape[0], *self.grid.sizes))
+
+    def _params(self) -> np.ndarray:
+        """The current policy parameters (not to be modified)."""
+        return self._current[0]
+
     # -- hooks for the two algorithms ---------------------------------------------
     def _init_policy(self, rng: np.random.Generator) -> None:
+        """Set up the initial policy (and anything drawn from ``rng``)."""
         raise NotImplementedError
 
     def _act(self, x: np.ndarray) -> int:
-        """Greedy discrete action index at one state."""
+        """Greedy discrete action index of the current policy at one state."""
         raise NotImplementedError
 
-    def _act_batch(self, phi: np.ndarray) -> np.ndarray:
-        """Greedy discrete action indices at states with RBF values ``phi`` (M, N)."""
+    def _act_batch(self, phi: np.ndarray, params: np.ndarray) -> np.ndarray:
+        """Discrete action indices of the policy ``params`` at RBF values ``phi`` (M, N)."""
         raise NotImplementedError
 
-    def _improve(self, theta: np.ndarray) -> None:
-        raise NotImplementedError
-
-    def _params(self) -> np.ndarray:
+    def _improved(self, theta: np.ndarray, params: np.ndarray) -> np.ndarray:
+        """Parameters of the policy improved from ``Q̂ = φ^T θ`` (line 11)."""
         raise NotImplementedError
 
     def _extras(self) -> dict[str, Any]:
@@ -278,7 +286,7 @@ class _OnlineLearner:
         xs: list[np.ndarray] = []
         xn: list[np.ndarray] = []
         aa: list[int] = []
-        times, snaps = [0.0], [self._params()]
+        times, snaps = [0.0], [self._params().copy()]
         n_improve = 0
         act = self._act
         for start in range(0, n_steps, trial):
@@ -295,24 +303,25 @@ class _OnlineLearner:
                 aa.append(a)
                 x = x_next
                 if k and k % k_theta == 0:                         # line 9: k = (l+1) K_theta
-                    self._accumulate(acc, xs, aa, xn)              # lines 7-8 of the block
+                    params = self._params()
+                    self._accumulate(acc, xs, aa, xn, params)      # lines 7-8 of the block
                     xs, xn, aa = [], [], []
-                    self._improve(acc.solve())                     # lines 10-11
+                    self._publish(self._improved(acc.solve(), params))   # lines 10-11
                     n_improve += 1
                 if (k + 1) % snap_every == 0:
                     times.append((k + 1) * dt)
-                    snaps.append(self._params())
+                    snaps.append(self._params().copy())
                     if callback is not None:
                         callback(k + 1, n_steps)
         return times, snaps, n_improve
 
     def _accumulate(self, acc: LSTDQ, xs: list[np.ndarray], aa: list[int],
-                    xn: list[np.ndarray]) -> None:
-        """Lines 7-8 for a block of transitions made under the current policy."""
+                    xn: list[np.ndarray], params: np.ndarray) -> None:
+        """Lines 7-8 for a block of transitions made under the policy ``params``."""
         x, a = np.asarray(xs), np.asarray(aa)
         r = self.problem.reward(x, self.problem.actions[a])
         phi_next = self.grid(np.asarray(xn))
-        acc.add(self.grid(x), a, r, phi_next, self._act_batch(phi_next))
+        acc.add(self.grid(x), a, r, phi_next, self._act_batch(phi_next, params))
 
 
 class OnlineLSPI(_OnlineLearner):
@@ -333,20 +342,16 @@ class OnlineLSPI(_OnlineLearner):
     algorithm = "online"
 
     def _init_policy(self, rng: np.random.Generator) -> None:
-        self._improve(np.zeros(self.basis.size))
+        self._publish(np.zeros((self.basis.n_actions, self.grid.size)))
 
     def _act(self, x: np.ndarray) -> int:
-        return int(np.argmax(self.grid.contract(x, self._theta_grid)))
+        return int(np.argmax(self.grid.contract(x, self._current[1])))
 
-    def _act_batch(self, phi: np.ndarray) -> np.ndarray:
-        return np.argmax(phi @ self._theta.T, axis=1)
+    def _act_batch(self, phi: np.ndarray, params: np.ndarray) -> np.ndarray:
+        return np.argmax(phi @ params.T, axis=1)
 
-    def _improve(self, theta: np.ndarray) -> None:
-        self._theta = theta.reshape(self.basis.n_actions, self.grid.size)
-        self._theta_grid = self._theta.reshape(self.basis.n_actions, *self.grid.sizes)
-
-    def _params(self) -> np.ndarray:
-        return self._theta.copy()
+    def _improved(self, theta: np.ndarray, params: np.ndarray) -> np.ndarray:
+        return theta.reshape(self.basis.n_actions, self.grid.size)
 
 
 class MonotoneOnlineLSPI(_OnlineLearner):
@@ -394,7 +399,7 @@ class MonotoneOnlineLSPI(_OnlineLearner):
                               size=(self.config.n_samples, prob.nstates))
         self._fit = MonotonePolicyFit(self.grid, self.delta_mon, samples, self.config.qp_solver,
                                       self.solver_options)
-        self._set_params(np.zeros((prob.ninputs, self.grid.size)))
+        self._publish(np.zeros((prob.ninputs, self.grid.size)))
         acts = prob.actions
         # one input with distinct levels: nearest level by bisection on the midpoints
         self._levels = None
@@ -404,16 +409,12 @@ class MonotoneOnlineLSPI(_OnlineLearner):
             self._levels = ((lv[:-1] + lv[1:]) / 2).tolist(), order.tolist()
             self._ulo, self._uhi = float(prob.input_low[0]), float(prob.input_high[0])
 
-    def _set_params(self, params: np.ndarray) -> None:
-        self._vartheta = params
-        self._vartheta_grid = params.reshape(params.shape[0], *self.grid.sizes)
-
     def _quantize(self, raw: np.ndarray) -> np.ndarray:
         u = np.clip(raw, self.problem.input_low, self.problem.input_high)
         return nearest_action(u, self.problem.actions)
 
     def _act(self, x: np.ndarray) -> int:
-        raw = self.grid.contract(x, self._vartheta_grid)
+        raw = self.grid.contract(x, self._current[1])
         if self._levels is None:
             return int(self._quantize(raw[None, :])[0])
         mids, order = self._levels
@@ -423,16 +424,13 @@ class MonotoneOnlineLSPI(_OnlineLearner):
             return int(self._quantize(np.array([[u]]))[0])
         return order[i]
 
-    def _act_batch(self, phi: np.ndarray) -> np.ndarray:
-        return self._quantize(phi @ self._vartheta.T)
+    def _act_batch(self, phi: np.ndarray, params: np.ndarray) -> np.ndarray:
+        return self._quantize(phi @ params.T)
 
-    def _improve(self, theta: np.ndarray) -> None:
+    def _improved(self, theta: np.ndarray, params: np.ndarray) -> np.ndarray:
         q = self.basis.q_values(self._fit.phi, theta)
         targets = self.problem.actions[np.argmax(q, axis=1)]       # eq. (12) targets
-        self._set_params(self._fit.fit(targets, self._vartheta)[0])
-
-    def _params(self) -> np.ndarray:
-        return self._vartheta.copy()
+        return self._fit.fit(targets, params)[0]
 
     def _extras(self) -> dict[str, Any]:
         return {"qp": self._fit.stats.summary(), "delta_mon": self.delta_mon,
