@@ -171,6 +171,16 @@ def test_trials_start_from_uniform_random_states(problem: lqrl.Problem) -> None:
     # (probability of failure 2 · 2 · 2^-20 < 4e-6 for a uniform sampler).
     mid = (lo + hi) / 2
     assert np.all((resets < mid).any(axis=0)) and np.all((resets > mid).any(axis=0))
+    # Algorithm 2, lines 5 and 7: while learning, only the discrete actions are applied.
+    assert set(np.unique(np.array(plant.inputs))) <= {-10.0, 0.0, 10.0}
+
+
+def test_monotone_policy_is_continuous_in_evaluation(problem: lqrl.Problem,
+                                                     monotone_run: LearningResult) -> None:
+    x = np.random.default_rng(1).uniform(problem.state_low, problem.state_high, (500, 2))
+    u = monotone_run.policy(-1)(x)
+    assert np.all(np.abs(u) <= 10.0)
+    assert np.mean(~np.isin(u, [-10.0, 0.0, 10.0])) > 0.1   # not quantized
 
 
 def test_full_exploration_draws_actions_uniformly(problem: lqrl.Problem) -> None:
