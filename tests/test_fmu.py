@@ -8,6 +8,7 @@ python-control ZOH model) and, for the third-order model, from python-control's
 
 from __future__ import annotations
 
+import pickle
 import shutil
 import tempfile
 import zipfile
@@ -237,6 +238,13 @@ def test_folder_freed_after_error_and_by_close(fmu_path: Path, problem: lqrl.Pro
     with pytest.raises(lqrl.PlantError, match="closed"):
         plant.reset(np.zeros(2))
     assert list(tmp_path.iterdir()) == []
+
+
+def test_plant_is_not_picklable_and_says_what_to_do(fmu_path: Path,
+                                                    problem: lqrl.Problem) -> None:
+    with FMUPlant.for_problem(fmu_path, problem) as plant, pytest.raises(TypeError,
+                                                                         match="make_plant"):
+        pickle.dumps(plant)
 
 
 # -- errors -----------------------------------------------------------------------------

@@ -445,6 +445,11 @@ class FMUPlant:
         """Whether :meth:`close` has run."""
         return not self._finalizer.alive
 
+    def __getstate__(self) -> dict[str, Any]:
+        raise TypeError("an FMUPlant holds a loaded FMU instance and cannot be pickled; send "
+                        "the plant spec 'fmu:PATH' to the worker and build the plant there "
+                        "with lqrl.plants.spec.make_plant")
+
     def __repr__(self) -> str:
         inputs, states, hidden = self._names
         return (f"FMUPlant({str(self._model.path)!r}, dt={self._dt}, input_names={inputs}, "
