@@ -63,11 +63,6 @@ P = lqrl.dc_motor_problem()
 G = _grid()
 SAMPLES = np.random.default_rng(1).uniform(-1, 1, (20, 2))
 
-def _known_bug(reason: str) -> pytest.MarkDecorator:
-    """A library bug found by this suite: the test stays, strict, until it is fixed."""
-    return pytest.mark.xfail(strict=True, reason=f"library bug (reported): {reason}")
-
-
 _UNSTABILISABLE = dict(system=_sys(a=np.diag([2.0, 0.5]), b=np.array([[0.0], [1.0]])),
                        Q=np.eye(2), R=np.eye(1), gamma=0.9)
 
@@ -81,7 +76,7 @@ CASES: list[tuple[str, Callable[[], Any], str]] = [
      "state bounds"),
     ("state-bounds-equal", lambda: _problem(state_low=[0.0, 0.0], state_high=[0.0, 1.0]),
      "state bounds"),
-    ("state-bounds-size", lambda: _problem(state_low=[-1.0], state_high=[1.0]), "state bounds"),
+    ("state-bounds-size", lambda: _problem(state_low=[-1.0], state_high=[1.0]), "state_low"),
     ("input-bounds-inverted", lambda: _problem(input_low=[10.0], input_high=[-10.0]),
      "input bounds"),
     ("gamma-one", lambda: _problem(gamma=1.0), "gamma"),
@@ -183,6 +178,20 @@ CASES: list[tuple[str, Callable[[], Any], str]] = [
      "params"),
     ("monotone-input-bounds", lambda: MonotoneRBFPolicy(G, np.zeros((1, 9)), [-1, -1], [1]),
      "input_low"),
+    # Found by this suite and fixed in the library (commit 458aac3)
+    ("monotone-input-bounds-inverted",
+     lambda: MonotoneRBFPolicy(G, np.zeros((1, 9)), [1.0], [-1.0]), "input"),
+    ("offline-u-shape", lambda: _offline(u=np.ones((20, 2))), "u"),
+    ("fit-targets-shape",
+     lambda: MonotonePolicyFit(G, [[-1, -1]], SAMPLES).fit(np.zeros((5, 1)), np.zeros((1, 9))),
+     "targets"),
+    ("score-policy-output-shape",
+     lambda: lqrl.score(P, lambda x: np.zeros((x.shape[0], 3))), "policy"),
+    ("learn-seed-negative", lambda: OnlineLSPI(P).learn(2.0, seed=-1), "seed"),
+    ("learn-seed-text", lambda: OnlineLSPI(P).learn(2.0, seed="a"), "seed"),  # type: ignore
+    ("lqr-no-stabilising-solution", lambda: lqrl.discounted_lqr(Problem(
+        **_UNSTABILISABLE, state_low=[-1, -1], state_high=[1, 1], input_low=[-1],
+        input_high=[1], actions=[-1, 0, 1])), "system"),
     # Experiment configuration
     ("train-algorithm", lambda: TrainConfig(algorithm="sarsa"), "algorithm"),
     ("train-seed", lambda: TrainConfig(seed=-1), "seed"),
@@ -191,32 +200,7 @@ CASES: list[tuple[str, Callable[[], Any], str]] = [
 ]
 
 
-#: Bad input that lqrl does not yet turn into one of its errors (see the report of
-#: the test-suite change); each is a strict xfail so that a fix shows up as XPASS.
-KNOWN_BUGS: list[tuple[str, Callable[[], Any], str, str]] = [
-    ("monotone-input-bounds-inverted",
-     lambda: MonotoneRBFPolicy(G, np.zeros((1, 9)), [1.0], [-1.0]), "input",
-     "MonotoneRBFPolicy accepts input_low > input_high"),
-    ("offline-u-shape", lambda: _offline(u=np.ones((20, 2))), "u",
-     "offline_lspi accepts u of shape (M, 2) for a single-input basis (broadcast match)"),
-    ("fit-targets-shape",
-     lambda: MonotonePolicyFit(G, [[-1, -1]], SAMPLES).fit(np.zeros((5, 1)), np.zeros((1, 9))),
-     "targets", "MonotonePolicyFit.fit does not check targets: numpy matmul error"),
-    ("score-policy-output-shape",
-     lambda: lqrl.score(P, lambda x: np.zeros((x.shape[0], 3))), "policy",
-     "score reshapes the policy output unchecked: numpy ValueError"),
-    ("learn-seed-negative", lambda: OnlineLSPI(P).learn(2.0, seed=-1), "seed",
-     "learn passes the seed to numpy unchecked: numpy ValueError"),
-    ("learn-seed-text", lambda: OnlineLSPI(P).learn(2.0, seed="a"), "seed",  # type: ignore
-     "learn passes the seed to numpy unchecked: TypeError"),
-    ("lqr-no-stabilising-solution", lambda: lqrl.discounted_lqr(Problem(
-        **_UNSTABILISABLE, state_low=[-1, -1], state_high=[1, 1], input_low=[-1],
-        input_high=[1], actions=[-1, 0, 1])), "system",
-     "discounted_lqr lets numpy's LinAlgError out of control.dlqr"),
-]
-
-ALL_CASES = [pytest.param(c[1], c[2], id=c[0]) for c in CASES] + [
-    pytest.param(b[1], b[2], id=b[0], marks=_known_bug(b[3])) for b in KNOWN_BUGS]
+ALL_CASES = [pytest.param(c[1], c[2], id=c[0]) for c in CASES]
 
 
 @pytest.mark.parametrize(("make", "name"), ALL_CASES)
@@ -227,10 +211,10 @@ def test_bad_input_is_a_clear_lqrl_error(make: Callable[[], Any], name: str) -> 
     assert isinstance(exc, lqrl.InvalidParameterError)
     assert isinstance(exc, ValueError)  # callers catching the built-in keep working
     msg = str(exc)
-    assert msg.startswith(name) or f"{name}:" in msg or f" {name}" in msg, msg
-    assert "expected" in msg, msg
+    assert ": expected " in msg, msg
+    assert name in msg.split(": expected ", 1)[0], msg  # the parameter leads the message
     assert "got" in msg, msg
-    assert len(msg) < 400, msg
+    assert len(msg) < 400 and "\n" not in msg, msg
 
 
 def test_error_names_both_shapes() -> None:
@@ -247,15 +231,3 @@ def test_error_names_received_gamma() -> None:
 def test_error_names_offending_action() -> None:
     with pytest.raises(lqrl.InvalidParameterError, match=r"actions: .*12.* at index 2"):
         _problem(actions=[-10.0, 0.0, 12.0])
-
-
-@pytest.mark.parametrize("make", [
-    pytest.param(lambda: _problem(Q=[[1.0, 1.0], [0.0, 1.0]]), id="Q"),
-    pytest.param(lambda: _problem(actions=[-10.0, 0.0, 0.0]), id="actions"),
-    pytest.param(lambda: MonotoneOnlineLSPI(P, delta_mon=[[-1, -1], [1, 1]]), id="delta_mon"),
-])
-@_known_bug("messages print 2-D arrays over several lines (lqrl._validation._short)")
-def test_error_message_is_one_line(make: Callable[[], Any]) -> None:
-    with pytest.raises(lqrl.InvalidParameterError) as info:
-        make()
-    assert "\n" not in str(info.value)
