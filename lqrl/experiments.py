@@ -51,6 +51,12 @@ class TrainConfig:
         The learner's settings (the paper's by default).
     eval_tol : float
         Truncation tolerance of the score (0.1).
+    asynchronous : bool
+        Improve on a worker thread while the control loop acts (not
+        bit-for-bit reproducible; see :mod:`lqrl.asynchronous`).
+    pace : float or None
+        Pace the control loop at this multiple of real time (1.0 = one step
+        per sampling period of wall clock); implies ``asynchronous``.
     """
 
     algorithm: str = "monotone"
@@ -58,6 +64,8 @@ class TrainConfig:
     seed: int = 0
     lspi: LSPIConfig = field(default_factory=LSPIConfig)
     eval_tol: float = 0.1
+    asynchronous: bool = False
+    pace: float | None = None
 
     def __post_init__(self) -> None:
         if self.algorithm not in ALGORITHMS:
@@ -65,6 +73,8 @@ class TrainConfig:
         check_positive("duration", self.duration)
         check_int("seed", self.seed, 0)
         check_positive("eval_tol", self.eval_tol)
+        if self.pace is not None:
+            check_positive("pace", self.pace)
         if self.duration < self.lspi.trial_length:
             raise fail("duration", f"at least one trial ({self.lspi.trial_length} s)",
                        self.duration)
@@ -120,7 +130,8 @@ def run_experiment(config: TrainConfig, problem: Problem | None = None,
     problem = problem or dc_motor_problem()
     learner = make_learner(config.algorithm, problem, config.lspi, plant)
     source = config.seed if seed is None else np.random.default_rng(seed)
-    learning = learner.learn(config.duration, seed=source, callback=callback)
+    learning = learner.learn(config.duration, seed=source, callback=callback,
+                             asynchronous=config.asynchronous, pace=config.pace)
     t0 = time.perf_counter()
     times, scores = learning_curve(problem, learning, tol=config.eval_tol)
     return ExperimentResult(config, learning, times, scores, time.perf_counter() - t0)
@@ -175,6 +186,8 @@ def write_run(result: ExperimentResult, out: str | os.PathLike) -> Path:
         "final_score": float(result.scores[-1]),
         "versions": package_versions(),
     }
+    if lr.timing is not None:
+        info["timing"] = lr.timing.to_dict()
     if lr.algorithm == "monotone":
         info["qp"] = lr.qp
         info["delta_mon"] = np.asarray(lr.delta_mon).tolist()

@@ -27,6 +27,7 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from lqrl._validation import check_int, check_positive, check_seed, check_sizes, fail
+from lqrl.asynchronous import TimingReport, run_async
 from lqrl.basis import RBFGrid, StateActionBasis
 from lqrl.improvement import DEFAULT_QP_SOLVER, MonotonePolicyFit
 from lqrl.lqr import discounted_lqr
@@ -142,6 +143,8 @@ class LearningResult:
         Every QP solve time in ms, in order (monotone only; empty for ``online``).
     delta_mon : ndarray or None
         The monotonicity directions used (monotone only).
+    timing : TimingReport or None
+        Improvement lags and step latencies of an asynchronous / real-time run.
     config : LSPIConfig
     """
 
@@ -160,6 +163,7 @@ class LearningResult:
     qp: dict[str, Any] = field(default_factory=dict)
     qp_solve_ms: np.ndarray = field(default_factory=lambda: np.zeros(0))
     delta_mon: np.ndarray | None = None
+    timing: TimingReport | None = None
 
     def policy(self, index: int = -1) -> GreedyQPolicy | MonotoneRBFPolicy:
         """The policy of snapshot ``index`` (default the last)."""
@@ -190,9 +194,12 @@ class _OnlineLearner:
         self.basis = StateActionBasis(self.grid, problem.actions)
 
     # -- the policy: one immutable parameter array, replaced as a whole ---------------
-    def _publish(self, params: np.ndarray) -> None:
-        """Make ``params`` the current policy (one assignment: safe across threads)."""
-        self._current = (params, params.reshape(params.shape[0], *self.grid.sizes))
+    def _publish(self, params: np.ndarray, last_step: int = -1) -> None:
+        """Make ``params`` the current policy (one assignment: safe across threads).
+
+        ``last_step`` is the index of the last transition the policy was learned from.
+        """
+        self._current = (params, params.reshape(params.shape[0], *self.grid.sizes), last_step)
 
     def _params(self) -> np.ndarray:
         """The current policy parameters (not to be modified)."""
@@ -220,7 +227,8 @@ class _OnlineLearner:
 
     # -- the loop -----------------------------------------------------------------
     def learn(self, duration: float = 600.0, seed: int | np.random.Generator | None = 0,
-              callback: Callable[[int, int], None] | None = None) -> LearningResult:
+              callback: Callable[[int, int], None] | None = None, *,
+              asynchronous: bool = False, pace: float | None = None) -> LearningResult:
         """Run the learner for ``duration`` seconds of simulated time.
 
         Parameters
@@ -233,6 +241,15 @@ class _OnlineLearner:
         callback : callable, optional
             Called as ``callback(steps_done, n_steps)`` at every snapshot, e.g.
             to drive a progress bar.
+        asynchronous : bool
+            Improve the policy on a worker thread while the control loop keeps
+            acting with the last available policy (see :mod:`lqrl.asynchronous`);
+            not bit-for-bit reproducible, since it depends on thread timing.
+        pace : float, optional
+            Pace the loop at ``pace`` × real time (1.0: one step per sampling
+            period of wall-clock time, as on a real plant); implies
+            ``asynchronous``. The result's ``timing`` reports deadline misses
+            and step latencies.
 
         Returns
         -------
@@ -240,6 +257,8 @@ class _OnlineLearner:
         """
         cfg, prob = self.config, self.problem
         duration = check_positive("duration", duration)
+        if pace is not None:
+            pace = check_positive("pace", pace)
         dt = prob.dt
         n_steps = round(duration / dt)
         trial = round(cfg.trial_length / dt)
@@ -251,10 +270,15 @@ class _OnlineLearner:
         plant = self.plant if self.plant is not None else prob.plant()
         own_plant = self.plant is None
         t0 = time.perf_counter()
+        timing = None
         try:
             with threadpool_limits(limits=1, user_api="blas"):
-                times, snaps, n_improve = self._run(plant, rng, n_steps, trial, snap_every,
-                                                    callback)
+                if asynchronous or pace is not None:
+                    times, snaps, n_improve, timing = run_async(
+                        self, plant, rng, n_steps, trial, snap_every, callback, pace)
+                else:
+                    times, snaps, n_improve = self._run(plant, rng, n_steps, trial, snap_every,
+                                                        callback)
         finally:
             if own_plant:
                 plant.close()
@@ -263,7 +287,7 @@ class _OnlineLearner:
             grid=self.grid, actions=np.asarray(prob.actions), input_low=prob.input_low,
             input_high=prob.input_high, seed=seed_value,
             wall_time_s=time.perf_counter() - t0, n_steps=n_steps, n_improvements=n_improve,
-            config=cfg, **self._extras(),
+            config=cfg, timing=timing, **self._extras(),
         )
 
     def _run(self, plant: Plant, rng: np.random.Generator, n_steps: int, trial: int,

@@ -24,12 +24,21 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", default="results/train", help="output directory")
     p.add_argument("--plant", default="linear",
                    help="system to learn on: 'linear' (default) or 'fmu:PATH'")
+    p.add_argument("--async", dest="asynchronous", action="store_true",
+                   help="improve the policy on a worker thread while the control loop acts")
+    p.add_argument("--realtime", action="store_true",
+                   help="pace the loop at one step per sampling period of wall clock "
+                   "(implies --async); reports deadline misses and the worst step latency")
+    p.add_argument("--pace", type=float, default=None,
+                   help="like --realtime at PACE x real time (e.g. 10)")
     p.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
     """Execute ``lqrl train``."""
-    config = TrainConfig(algorithm=args.algorithm, duration=args.duration, seed=args.seed)
+    pace = 1.0 if args.realtime and args.pace is None else args.pace
+    config = TrainConfig(algorithm=args.algorithm, duration=args.duration, seed=args.seed,
+                         asynchronous=args.asynchronous, pace=pace)
     problem = dc_motor_problem()
     plant = make_plant(args.plant, problem)
     bar = tqdm(total=round(config.duration), unit="sim-s", desc=f"train {config.algorithm}",
@@ -51,5 +60,10 @@ def run(args: argparse.Namespace) -> int:
         msg += (f"; QP median {lr.qp['median_ms']:.2f} ms, p99 {lr.qp['p99_ms']:.2f} ms, "
                 f"max {lr.qp['max_ms']:.2f} ms, failures {lr.qp['failures']}")
     print(msg)
+    if lr.timing is not None:
+        t = lr.timing.to_dict()
+        print(f"asynchronous: {t['improvements_published']} improvements published, lag median "
+              f"{t['lag_steps_median']:g} steps (max {t['lag_steps_max']}); deadline misses "
+              f"{t['deadline_misses']}, worst step latency {t['worst_step_latency_ms']:.2f} ms")
     print(f"wrote {out}/curve.csv, policy.npz, run.json", file=sys.stderr)
     return 0

@@ -1,0 +1,242 @@
+"""Asynchronous policy improvement and paced real-time runs (the paper's Sec. IV-C).
+
+The paper notes that a constrained improvement takes far longer than a
+sampling period and proposes to improve the policy "asynchronously, on a
+different thread than the one responsible with controlling the system". Here the
+control loop only acts with the last published policy, applies the action and
+records the transition; every ``K_θ`` transitions it hands the block to an
+:class:`ImprovementWorker` thread, which accumulates ``Γ``/``z`` (lines 7-8,
+with the policy each transition was made under), solves for ``θ`` and runs the
+improvement, then publishes the new policy. The control loop never waits for
+it: blocks that arrive while the worker is busy are merged into its next
+improvement.
+
+Results of an asynchronous run depend on thread timing and are not bit-for-bit
+reproducible; a synchronous run is. ``pace=1.0`` paces the loop at one step per
+sampling period of wall-clock time, like a controller on a real plant; ``pace=10``
+runs ten times faster than real time with the same deadline logic.
+"""
+
+from __future__ import annotations
+
+import queue
+import sys
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from lqrl.errors import LqrlError
+from lqrl.lstdq import LSTDQ
+
+if TYPE_CHECKING:  # pragma: no cover
+    from lqrl.online import _OnlineLearner
+    from lqrl.plants.base import Plant
+
+__all__ = ["ImprovementWorker", "TimingReport", "run_async"]
+
+
+@dataclass
+class TimingReport:
+    """Timing of an asynchronous or real-time run.
+
+    Attributes
+    ----------
+    improvement_lag_steps : ndarray of int
+        For each published improvement, the steps between the last transition
+        it used and the step at which the control loop first acted with it.
+    deadline_misses : int
+        Steps whose work finished after the next sampling instant (paced runs only).
+    worst_step_latency_ms, p99_step_latency_ms : float
+        Time from a sampling instant to the end of that step's work (paced
+        runs only; NaN otherwise).
+    merged_blocks : int
+        Blocks that arrived while the worker was busy and were merged into a
+        later improvement.
+    """
+
+    improvement_lag_steps: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
+    deadline_misses: int = 0
+    worst_step_latency_ms: float = float("nan")
+    p99_step_latency_ms: float = float("nan")
+    merged_blocks: int = 0
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-JSON summary."""
+        lag = self.improvement_lag_steps
+        return {
+            "improvements_published": int(lag.size),
+            "lag_steps_median": float(np.median(lag)) if lag.size else float("nan"),
+            "lag_steps_max": int(lag.max()) if lag.size else 0,
+            "deadline_misses": self.deadline_misses,
+            "worst_step_latency_ms": self.worst_step_latency_ms,
+            "p99_step_latency_ms": self.p99_step_latency_ms,
+            "merged_blocks": self.merged_blocks,
+        }
+
+
+@dataclass(frozen=True)
+class _Block:
+    xs: list[np.ndarray]
+    aa: list[int]
+    xn: list[np.ndarray]
+    params: np.ndarray       # the policy the transitions were made under (line 7)
+    last_step: int
+    improve: bool            # a full K_theta block: improve after accumulating it
+
+
+class ImprovementWorker:
+    """A thread that owns ``Γ``/``z`` and turns blocks of transitions into policies.
+
+    Parameters
+    ----------
+    learner : _OnlineLearner
+        Supplies ``_accumulate``, ``_improved`` and ``_publish``.
+    acc : LSTDQ
+        The accumulator, used only by this thread once started.
+    """
+
+    def __init__(self, learner: _OnlineLearner, acc: LSTDQ) -> None:
+        self._learner = learner
+        self._acc = acc
+        self._queue: queue.SimpleQueue[_Block | None] = queue.SimpleQueue()
+        self._thread = threading.Thread(target=self._loop, name="lqrl-improvement", daemon=True)
+        self.error: BaseException | None = None
+        self.improvements = 0
+        self.merged_blocks = 0
+        self._thread.start()
+
+    def submit(self, block: _Block) -> None:
+        """Queue a block; never blocks. Re-raises a failure of the worker."""
+        self.check()
+        self._queue.put(block)
+
+    def check(self) -> None:
+        """Raise the worker's error, if it failed."""
+        if self.error is not None:
+            raise LqrlError(f"asynchronous improvement failed: {self.error!r}") from self.error
+
+    def _loop(self) -> None:
+        learner, acc = self._learner, self._acc
+        try:
+            while True:
+                item = self._queue.get()
+                if item is None:
+                    return
+                items, stop = [item], False
+                while True:                      # merge whatever else is waiting
+                    try:
+                        nxt = self._queue.get_nowait()
+                    except queue.Empty:
+                        break
+                    if nxt is None:
+                        stop = True
+                        break
+                    items.append(nxt)
+                for b in items:
+                    learner._accumulate(acc, b.xs, b.aa, b.xn, b.params)
+                if any(b.improve for b in items):
+                    self.merged_blocks += sum(b.improve for b in items) - 1
+                    new = learner._improved(acc.solve(), learner._params())
+                    learner._publish(new, items[-1].last_step)
+                    self.improvements += 1
+                if stop:
+                    return
+        except BaseException as exc:  # reported to the control loop, never lost
+            self.error = exc
+
+    def close(self, timeout: float = 30.0) -> None:
+        """Stop the thread after the queued work; raise if it failed or hangs."""
+        if self._thread.is_alive():
+            self._queue.put(None)
+            self._thread.join(timeout)
+            if self._thread.is_alive():
+                raise LqrlError(f"asynchronous improvement did not stop within {timeout} s")
+        self.check()
+
+
+def run_async(learner: _OnlineLearner, plant: Plant, rng: np.random.Generator, n_steps: int,
+              trial: int, snap_every: int, callback: Callable[[int, int], None] | None,
+              pace: float | None) -> tuple[list[float], list[np.ndarray], int, TimingReport]:
+    """The control loop of an asynchronous run, paced at ``pace`` × real time if given.
+
+    Draws its randomness exactly like the synchronous loop
+    (:meth:`lqrl.online._OnlineLearner._run`).
+    """
+    from lqrl.online import exploration_schedule  # here: avoids an import cycle
+
+    cfg, prob = learner.config, learner.problem
+    dt = prob.dt
+    learner._init_policy(rng)
+    acc = LSTDQ(learner.basis, prob.gamma, cfg.regularization)
+    eps0, decay = exploration_schedule(cfg, dt)
+    actions, n_act, k_theta = prob.actions, prob.n_actions, cfg.k_theta
+    slo, shi = prob.state_low, prob.state_high
+    times, snaps = [0.0], [learner._params().copy()]
+    lags: list[int] = []
+    latencies: list[float] = []
+    misses = 0
+    xs: list[np.ndarray] = []
+    xn: list[np.ndarray] = []
+    aa: list[int] = []
+    act = learner._act
+    current = learner._current
+    realtime = pace is not None
+    period = dt / pace if pace is not None else 0.0
+    old_switch = sys.getswitchinterval()
+    if realtime:
+        sys.setswitchinterval(min(old_switch, 2e-4))   # let the control thread in quickly
+    worker = ImprovementWorker(learner, acc)
+    t_start = time.perf_counter()
+    try:
+        for start in range(0, n_steps, trial):
+            x = plant.reset(rng.uniform(slo, shi))
+            coins = rng.random(trial)
+            random_actions = rng.integers(n_act, size=trial).tolist()
+            explore = (coins < eps0 * decay ** np.arange(start, start + trial)).tolist()
+            for i in range(min(trial, n_steps - start)):
+                k = start + i
+                if realtime:
+                    instant = t_start + k * period
+                    delay = instant - time.perf_counter()
+                    if delay > 0:
+                        time.sleep(delay)
+                if learner._current is not current:          # a new policy arrived
+                    if xs:                                   # close the old policy's segment
+                        worker.submit(_Block(xs, aa, xn, current[0], k - 1, False))
+                        xs, xn, aa = [], [], []
+                    current = learner._current
+                    lags.append(k - current[2])
+                a = random_actions[i] if explore[i] else act(x)
+                x_next = plant.step(actions[a])
+                xs.append(x)
+                xn.append(x_next)
+                aa.append(a)
+                x = x_next
+                if k and k % k_theta == 0:
+                    worker.submit(_Block(xs, aa, xn, current[0], k, True))
+                    xs, xn, aa = [], [], []
+                if realtime:
+                    done = time.perf_counter()
+                    latencies.append(done - instant)
+                    if done > instant + period:
+                        misses += 1
+                if (k + 1) % snap_every == 0:
+                    times.append((k + 1) * dt)
+                    snaps.append(learner._params().copy())
+                    if callback is not None:
+                        callback(k + 1, n_steps)
+    finally:
+        sys.setswitchinterval(old_switch)
+        worker.close()
+    lat = np.asarray(latencies) * 1e3
+    report = TimingReport(
+        improvement_lag_steps=np.asarray(lags, dtype=int), deadline_misses=misses,
+        worst_step_latency_ms=float(lat.max()) if lat.size else float("nan"),
+        p99_step_latency_ms=float(np.percentile(lat, 99)) if lat.size else float("nan"),
+        merged_blocks=worker.merged_blocks,
+    )
+    return times, snaps, worker.improvements, report

@@ -1,0 +1,100 @@
+"""Asynchronous policy improvement: it learns, and its worker thread always stops."""
+
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+import pytest
+
+import lqrl
+from lqrl.errors import LqrlError
+
+
+def _workers() -> list[threading.Thread]:
+    return [t for t in threading.enumerate() if t.name == "lqrl-improvement" and t.is_alive()]
+
+
+@pytest.fixture(scope="module")
+def problem() -> lqrl.Problem:
+    return lqrl.dc_motor_problem()
+
+
+def test_asynchronous_run_learns_like_the_synchronous_one(problem: lqrl.Problem) -> None:
+    # 100 s simulated at 20x real time: 0.25 ms per step leaves the worker ~25 ms per
+    # block of K_theta = 100 transitions, far more than one improvement needs. The
+    # monotone learner has converged by 100 s (the paper: ~50 s), so the scores of
+    # both modes must agree closely; the original online LSPI has not (its single-run
+    # score still moves by several % between snapshots) and is checked below.
+    sync = lqrl.MonotoneOnlineLSPI(problem).learn(100.0, seed=3)
+    asyn = lqrl.MonotoneOnlineLSPI(problem).learn(100.0, seed=3, pace=20.0)
+    s_sync = lqrl.learning_curve(problem, sync)[1][-1]
+    s_async = lqrl.learning_curve(problem, asyn)[1][-1]
+    assert abs(s_async - s_sync) <= 0.02 * abs(s_sync), (s_sync, s_async)
+    assert asyn.timing is not None and sync.timing is None
+    lag = asyn.timing.improvement_lag_steps
+    assert lag.size == asyn.n_improvements > 100          # most blocks gave a policy
+    assert lag.min() >= 0
+    assert np.isfinite(asyn.timing.worst_step_latency_ms)
+    assert not _workers()
+
+
+def test_asynchronous_online_lspi_learns(problem: lqrl.Problem) -> None:
+    res = lqrl.OnlineLSPI(problem).learn(60.0, seed=3, pace=20.0)
+    scores = lqrl.learning_curve(problem, res)[1]
+    zero = lqrl.score(problem, lambda x: np.zeros((len(x), 1)))
+    # from u = -10 everywhere (far worse than u = 0) to clearly better than u = 0
+    assert scores[0] < zero
+    assert scores[-1] > zero + 0.25 * abs(zero)
+    assert not _workers()
+
+
+def test_unpaced_asynchronous_run_keeps_the_sample_stream(problem: lqrl.Problem) -> None:
+    # the control loop never waits: it simulates every step, whatever the worker does
+    res = lqrl.OnlineLSPI(problem).learn(10.0, seed=1, asynchronous=True)
+    assert res.n_steps == 2000
+    assert res.times[-1] == pytest.approx(10.0)
+    assert 1 <= res.n_improvements <= 19
+    assert not _workers()
+
+
+class _Failing(lqrl.MonotoneOnlineLSPI):
+    def _improved(self, theta: np.ndarray, params: np.ndarray) -> np.ndarray:
+        raise RuntimeError("solver exploded")
+
+
+def test_worker_error_stops_the_run_and_the_thread(problem: lqrl.Problem) -> None:
+    with pytest.raises(LqrlError, match="solver exploded"):
+        _Failing(problem).learn(5.0, seed=0, asynchronous=True)
+    assert not _workers()
+
+
+def test_worker_thread_stops_when_the_control_loop_fails(problem: lqrl.Problem) -> None:
+    class BrokenPlant:
+        def __init__(self) -> None:
+            self._inner = problem.plant()
+            self._k = 0
+            self.dt = self._inner.dt
+            self.state_bounds = self._inner.state_bounds
+            self.input_bounds = self._inner.input_bounds
+
+        def reset(self, x0: np.ndarray) -> np.ndarray:
+            return self._inner.reset(x0)
+
+        def step(self, u: np.ndarray) -> np.ndarray:
+            self._k += 1
+            if self._k == 450:
+                raise lqrl.PlantError("plant lost at step 450")
+            return self._inner.step(u)
+
+        def close(self) -> None:
+            pass
+
+    with pytest.raises(lqrl.PlantError, match="step 450"):
+        lqrl.OnlineLSPI(problem, plant=BrokenPlant()).learn(5.0, seed=0, asynchronous=True)
+    assert not _workers()
+
+
+def test_bad_pace_is_refused(problem: lqrl.Problem) -> None:
+    with pytest.raises(lqrl.InvalidParameterError, match="pace"):
+        lqrl.OnlineLSPI(problem).learn(5.0, pace=0.0)
