@@ -72,20 +72,23 @@ def _to_dm(matrix: sp.spmatrix) -> casadi.DM:
 
 @dataclass
 class QPStats:
-    """Solve times (ms) of every improvement QP and the number that failed."""
+    """Solve times (ms) of every improvement QP, the number that failed, and the
+    number that succeeded only after a cold restart."""
 
     solve_ms: list[float] = field(default_factory=list)
     failures: int = 0
+    cold_restarts: int = 0
     messages: list[str] = field(default_factory=list)
 
     def summary(self) -> dict[str, float | int]:
-        """``median_ms``, ``p99_ms``, ``max_ms``, ``failures`` and ``count``."""
+        """``median_ms``, ``p99_ms``, ``max_ms``, ``failures``, ``cold_restarts``, ``count``."""
         t = np.asarray(self.solve_ms)
         if t.size == 0:
             return {"median_ms": float("nan"), "p99_ms": float("nan"), "max_ms": float("nan"),
-                    "failures": self.failures, "count": 0}
+                    "failures": self.failures, "cold_restarts": self.cold_restarts, "count": 0}
         return {"median_ms": float(np.median(t)), "p99_ms": float(np.percentile(t, 99)),
-                "max_ms": float(t.max()), "failures": self.failures, "count": int(t.size)}
+                "max_ms": float(t.max()), "failures": self.failures,
+                "cold_restarts": self.cold_restarts, "count": int(t.size)}
 
 
 class MonotonePolicyFit:
@@ -129,16 +132,43 @@ class MonotonePolicyFit:
             0, m * grid.size)
         opts = dict(_DEFAULT_OPTIONS.get(solver, {}) if solver_options is None else solver_options)
         opts.setdefault("error_on_fail", False)
+        self._options = opts
+        self.stats = QPStats()
+        self._build()
+
+    def _build(self) -> None:
+        """Create the conic (a fresh instance starts cold: no active set to hot-start from)."""
         try:
             with _quiet_stdout():
-                self._conic = casadi.conic("monotone_fit", solver,
+                self._conic = casadi.conic("monotone_fit", self.solver,
                                            {"h": self._h.sparsity(), "a": self._a.sparsity()},
-                                           opts)
+                                           self._options)
         except RuntimeError as exc:
             raise SolverError(
-                f"solver: could not build the CasADi conic {solver!r}: {exc}") from exc
+                f"solver: could not build the CasADi conic {self.solver!r}: {exc}") from exc
         self._first_call = True
-        self.stats = QPStats()
+        self._needs_rebuild = False
+
+    def _solve(self, g: np.ndarray, x0: np.ndarray) -> tuple[np.ndarray | None, str]:
+        """One conic call: the solution (None on failure) and the solver's status."""
+        args = {"h": self._h, "g": g, "a": self._a, "lba": -np.inf, "uba": 0.0, "x0": x0}
+        try:
+            if self._first_call:
+                with _quiet_stdout():   # qpOASES prints its banner on the first solve
+                    res = self._conic(**args)
+                self._first_call = False
+            else:
+                res = self._conic(**args)
+        except RuntimeError as exc:  # a solver that throws counts as a failure too
+            return None, str(exc).splitlines()[0] if str(exc) else "error"
+        stats = self._conic.stats()
+        message = str(stats.get("return_status", ""))
+        if not stats.get("success", False):
+            return None, message
+        x = np.asarray(res["x"], dtype=float)
+        if not np.all(np.isfinite(x)):
+            return None, "non-finite solution"
+        return x, message
 
     @property
     def phi(self) -> np.ndarray:
@@ -146,7 +176,13 @@ class MonotonePolicyFit:
         return self._phi
 
     def fit(self, targets: np.ndarray, previous: np.ndarray) -> tuple[np.ndarray, bool]:
-        """Solve eq. (12) for ``targets`` (N_s, ninputs), warm-started at ``previous``.
+        """Solve eq. (12) for ``targets`` (N_s, ninputs).
+
+        qpOASES hot-starts from the active set of the previous call on the same
+        instance; ``previous`` is passed as the initial guess ``x0`` (used by
+        plugins that read it, e.g. OSQP) and returned if the QP fails. A failed
+        solve is retried once on a fresh, cold instance, because qpOASES cannot
+        hot-start from a QP it did not solve; only a failed retry counts.
 
         Returns
         -------
@@ -163,27 +199,23 @@ class MonotonePolicyFit:
         if np.shape(previous) != (self.ninputs, self.grid.size):
             raise InvalidParameterError(f"previous: expected shape ({self.ninputs}, "
                                         f"{self.grid.size}), got shape {np.shape(previous)}")
+        if not (np.all(np.isfinite(targets)) and np.all(np.isfinite(previous))):
+            raise InvalidParameterError("targets/previous: expected finite values, got NaN or inf")
         g = -2.0 * (self._phi.T @ targets).T.reshape(-1)
-        args = {"h": self._h, "g": g, "a": self._a, "lba": -np.inf, "uba": 0.0,
-                "x0": previous.reshape(-1)}
+        x0 = np.asarray(previous, dtype=float).reshape(-1)
         t0 = time.perf_counter()
-        try:
-            if self._first_call:
-                with _quiet_stdout():
-                    res = self._conic(**args)
-                self._first_call = False
-            else:
-                res = self._conic(**args)
-            ok = bool(self._conic.stats().get("success", False))
-            message = str(self._conic.stats().get("return_status", ""))
-        except RuntimeError as exc:  # a solver that throws counts as a failure too
-            ok, message, res = False, str(exc).splitlines()[0] if str(exc) else "error", None
+        if self._needs_rebuild:
+            self._build()
+        x, message = self._solve(g, x0)
+        if x is None:                      # retry once from a cold start
+            self._build()
+            x, message = self._solve(g, x0)
+            if x is not None:
+                self.stats.cold_restarts += 1
         self.stats.solve_ms.append((time.perf_counter() - t0) * 1e3)
-        if ok and res is not None:
-            x = np.asarray(res["x"], dtype=float).reshape(self.ninputs, self.grid.size)
-            if np.all(np.isfinite(x)):
-                return x, True
-            message = "non-finite solution"
+        if x is not None:
+            return x.reshape(self.ninputs, self.grid.size), True
+        self._needs_rebuild = True
         self.stats.failures += 1
         if len(self.stats.messages) < 20:
             self.stats.messages.append(message)
