@@ -134,6 +134,8 @@ class RBFGrid:
         xs = np.atleast_2d(x)
         if xs.ndim != 2 or xs.shape[1] != self.ndim:
             raise fail("x", f"states of shape (M, {self.ndim})", f"shape {x.shape}")
+        if not np.isfinite(xs).all():
+            raise fail("x", "finite states", xs)
         f = self.factors(xs)
         phi = f[0]
         for g in f[1:]:

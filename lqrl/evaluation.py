@@ -14,7 +14,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from lqrl._validation import as_matrix, check_positive
+from lqrl._validation import as_matrix, check_positive, fail
 from lqrl.errors import InvalidParameterError
 from lqrl.online import LearningResult
 from lqrl.problem import Problem
@@ -30,6 +30,17 @@ def horizon(problem: Problem, tol: float = 0.1) -> int:
     if g == 0.0 or bound == 0.0:
         return 1
     return max(1, math.ceil(math.log(tol * (1.0 - g) / bound) / math.log(g)))
+
+
+def _initial_states(problem: Problem, x0: np.ndarray | None) -> np.ndarray:
+    """``x0`` validated (shape, finite, inside the state box), or the problem's grid."""
+    if x0 is None:
+        return problem.eval_states
+    states = as_matrix("x0", x0, (None, problem.nstates))
+    if np.any((states < problem.state_low) | (states > problem.state_high)):
+        raise fail("x0", f"initial states inside the state box [{problem.state_low}, "
+                   f"{problem.state_high}]", states)
+    return states
 
 
 def _discounted_returns(problem: Problem, x0: np.ndarray,
@@ -64,7 +75,7 @@ def score(problem: Problem, policy: Callable[[np.ndarray], np.ndarray],
     tol : float
         Truncation tolerance of the return (0.1).
     """
-    states = problem.eval_states if x0 is None else as_matrix("x0", x0, (None, problem.nstates))
+    states = _initial_states(problem, x0)
     m = problem.ninputs
 
     def act(x: np.ndarray) -> np.ndarray:
@@ -90,7 +101,7 @@ def learning_curve(problem: Problem, result: LearningResult, x0: np.ndarray | No
     -------
     times, scores : ndarray, shape (S,)
     """
-    states = problem.eval_states if x0 is None else as_matrix("x0", x0, (None, problem.nstates))
+    states = _initial_states(problem, x0)
     params = result.params                          # (S, P, N)
     grid = result.grid
     S = params.shape[0]

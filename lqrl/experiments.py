@@ -88,13 +88,19 @@ class TrainConfig:
 
 @dataclass
 class ExperimentResult:
-    """A learning run together with its evaluated learning curve."""
+    """A learning run together with its evaluated learning curve.
+
+    ``seed`` records the randomness actually used: ``config.seed``, or the
+    ``entropy`` and ``spawn_key`` of the SeedSequence given to
+    :func:`run_experiment`.
+    """
 
     config: TrainConfig
     learning: LearningResult
     times: np.ndarray
     scores: np.ndarray
     eval_time_s: float
+    seed: int | dict[str, Any] = 0
 
 
 def make_learner(algorithm: str, problem: Problem, lspi: LSPIConfig,
@@ -134,7 +140,11 @@ def run_experiment(config: TrainConfig, problem: Problem | None = None,
                              asynchronous=config.asynchronous, pace=config.pace)
     t0 = time.perf_counter()
     times, scores = learning_curve(problem, learning, tol=config.eval_tol)
-    return ExperimentResult(config, learning, times, scores, time.perf_counter() - t0)
+    if isinstance(seed, np.random.SeedSequence):
+        used: int | dict[str, Any] = {"entropy": seed.entropy, "spawn_key": list(seed.spawn_key)}
+    else:
+        used = config.seed if seed is None else int(seed)
+    return ExperimentResult(config, learning, times, scores, time.perf_counter() - t0, used)
 
 
 def package_versions() -> dict[str, str]:
@@ -178,7 +188,7 @@ def write_run(result: ExperimentResult, out: str | os.PathLike) -> Path:
     info: dict[str, Any] = {
         "config": result.config.to_dict(),
         "algorithm": lr.algorithm,
-        "seed": result.config.seed,
+        "seed": result.seed,
         "wall_time_s": lr.wall_time_s,
         "eval_time_s": result.eval_time_s,
         "n_steps": lr.n_steps,

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import control
 import numpy as np
 
-from lqrl._validation import check_gamma, check_positive
+from lqrl._validation import as_matrix, check_gamma, check_positive
 from lqrl.errors import InvalidParameterError, MonotonicityWarning
 from lqrl.problem import Problem
 
@@ -62,7 +62,8 @@ class LQRDesign:
         return problem.saturate_input(u) if problem is not None else u
 
 
-def monotonicity_from_gain(L: np.ndarray, rtol: float = DEFAULT_SIGN_RTOL) -> np.ndarray:
+def monotonicity_from_gain(L: np.ndarray, rtol: float = DEFAULT_SIGN_RTOL,
+                           *, stacklevel: int = 2) -> np.ndarray:
     """Monotonicity directions ``δ_mon`` from the signs of a gain ``L`` (ninputs, nstates).
 
     Entry ``(j, d)`` is ``sign(L[j, d])``, or 0 when ``|L[j, d]| <= rtol *
@@ -70,7 +71,7 @@ def monotonicity_from_gain(L: np.ndarray, rtol: float = DEFAULT_SIGN_RTOL) -> np
     ``j`` stays unconstrained along state ``d``, and a
     :class:`~lqrl.errors.MonotonicityWarning` says so.
     """
-    L = np.atleast_2d(np.asarray(L, dtype=float))
+    L = as_matrix("L", np.atleast_2d(np.asarray(L, dtype=float)), (None, None))
     rtol = check_positive("rtol", rtol, allow_zero=True)
     scale = np.max(np.abs(L), axis=1, keepdims=True)
     negligible = np.abs(L) <= rtol * scale
@@ -80,7 +81,7 @@ def monotonicity_from_gain(L: np.ndarray, rtol: float = DEFAULT_SIGN_RTOL) -> np
             f"LQR gain entry L[{j}, {d}] = {L[j, d]:.3g} is negligible (|L| <= {rtol:g} x "
             f"{scale[j, 0]:.3g}); no monotonicity is imposed on input {j} along state {d}",
             MonotonicityWarning,
-            stacklevel=2,
+            stacklevel=stacklevel,
         )
     return delta
 
@@ -120,6 +121,6 @@ def discounted_lqr(
         K=K,
         S=np.asarray(S, dtype=float),
         closed_loop_eigenvalues=eig,
-        delta_mon=monotonicity_from_gain(L, sign_rtol),
+        delta_mon=monotonicity_from_gain(L, sign_rtol, stacklevel=3),
         gamma=g,
     )

@@ -18,6 +18,7 @@ read when it is solved.
 from __future__ import annotations
 
 import bisect
+import numbers
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
@@ -85,10 +86,14 @@ class LSPIConfig:
         check_positive("regularization", self.regularization)
         for name in ("epsilon0", "epsilon_final"):
             v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and 0.0 <= v <= 1.0):
+            if isinstance(v, bool) or not isinstance(v, numbers.Real) or not 0.0 <= v <= 1.0:
                 raise fail(name, "a probability in [0, 1]", v)
+            object.__setattr__(self, name, float(v))
         if self.epsilon_final > 0 and self.epsilon0 == 0:
             raise fail("epsilon0", "a probability > 0 when epsilon_final > 0", self.epsilon0)
+        if self.epsilon_final == 0 and self.epsilon0 > 0:
+            raise fail("epsilon_final", "a probability > 0 (an exponential decay never reaches "
+                       "0; set epsilon0 = 0 for no exploration)", self.epsilon_final)
         check_positive("epsilon_final_time", self.epsilon_final_time)
         check_positive("trial_length", self.trial_length)
         check_positive("snapshot_interval", self.snapshot_interval)
@@ -262,9 +267,15 @@ class _OnlineLearner:
         dt = prob.dt
         n_steps = round(duration / dt)
         trial = round(cfg.trial_length / dt)
+        if trial < 1:
+            raise fail("config.trial_length", f"at least one sampling period ({dt} s)",
+                       cfg.trial_length)
+        if round(cfg.snapshot_interval / dt) < 1:
+            raise fail("config.snapshot_interval", f"at least one sampling period ({dt} s)",
+                       cfg.snapshot_interval)
         if n_steps < trial:
             raise fail("duration", f"at least one trial ({cfg.trial_length} s)", duration)
-        snap_every = max(1, round(cfg.snapshot_interval / dt))
+        snap_every = round(cfg.snapshot_interval / dt)
         rng = check_seed("seed", seed)
         seed_value = int(seed) if isinstance(seed, (int, np.integer)) else None
         plant = self.plant if self.plant is not None else prob.plant()
@@ -282,6 +293,9 @@ class _OnlineLearner:
         finally:
             if own_plant:
                 plant.close()
+        if n_steps % snap_every:             # the final policy is always a snapshot
+            times.append(n_steps * dt)
+            snaps.append(self._params().copy())
         return LearningResult(
             algorithm=self.algorithm, times=np.asarray(times), params=np.stack(snaps),
             grid=self.grid, actions=np.asarray(prob.actions), input_low=prob.input_low,

@@ -29,6 +29,8 @@ __all__ = [
 
 def _check_delta(delta: np.ndarray | list, ndim: int) -> np.ndarray:
     d = np.atleast_2d(np.asarray(delta))
+    if d.dtype == bool:
+        raise fail("delta", "integer entries in {-1, 0, +1}", d)
     if d.ndim != 2 or d.shape[1] != ndim:
         raise InvalidParameterError(
             f"delta: expected shape (ninputs, {ndim}) or ({ndim},), got shape {np.shape(delta)}")

@@ -197,6 +197,19 @@ CASES: list[tuple[str, Callable[[], Any], str]] = [
     ("train-seed", lambda: TrainConfig(seed=-1), "seed"),
     ("train-duration", lambda: TrainConfig(duration=1.0), "duration"),
     ("train-eval-tol", lambda: TrainConfig(eval_tol=0.0), "eval_tol"),
+    ("train-pace", lambda: TrainConfig(pace=-1.0), "pace"),
+    # found in review
+    ("config-epsilon-bool", lambda: LSPIConfig(epsilon0=True), "epsilon0"),
+    ("config-epsilon-final-zero", lambda: LSPIConfig(epsilon_final=0.0), "epsilon_final"),
+    ("learn-trial-too-short", lambda: OnlineLSPI(P, LSPIConfig(trial_length=1e-4)).learn(2.0),
+     "trial_length"),
+    ("learn-snapshot-too-short",
+     lambda: OnlineLSPI(P, LSPIConfig(snapshot_interval=1e-4)).learn(2.0), "snapshot_interval"),
+    ("delta-bool", lambda: lqrl.monotonicity_constraints((3, 3), [True, False]), "delta"),
+    ("score-x0-outside", lambda: lqrl.score(P, lambda x: np.zeros((len(x), 1)), x0=[[10.0, 0.0]]),
+     "x0"),
+    ("grid-nan-state", lambda: G(np.array([np.nan, 0.0])), "x"),
+    ("gain-3d", lambda: lqrl.monotonicity_from_gain(np.ones((1, 2, 2))), "L"),
 ]
 
 

@@ -266,3 +266,16 @@ def test_generator_seed_is_used(problem: lqrl.Problem) -> None:
     b = OnlineLSPI(problem).learn(3.0, seed=np.random.default_rng(9))
     np.testing.assert_array_equal(a.params, b.params)
     assert a.seed is None
+
+
+def test_final_policy_is_a_snapshot_whatever_the_duration(problem: lqrl.Problem) -> None:
+    # 7 s is not a multiple of the 5-s snapshot interval: the policy after the last
+    # improvements (k = 1100 ... 1300) must still be the last snapshot
+    res = OnlineLSPI(problem).learn(7.0, seed=0)
+    np.testing.assert_allclose(res.times, [0.0, 5.0, 7.0])
+    assert not np.array_equal(res.params[-1], res.params[-2])
+    assert res.n_improvements == (1400 - 1) // 100
+
+
+def test_numpy_probability_is_accepted() -> None:
+    assert LSPIConfig(epsilon0=np.float32(0.5)).epsilon0 == 0.5
