@@ -15,6 +15,7 @@ from __future__ import annotations
 import os
 import shutil
 import subprocess
+import sysconfig
 import tempfile
 from pathlib import Path
 
@@ -28,8 +29,15 @@ DEFAULT_FMU_NAME = "dc_motor.fmu"
 
 
 def default_source() -> Path:
-    """The DC motor FMU source folder, ``models/dc_motor`` of the lqrl checkout."""
-    return Path(__file__).resolve().parent.parent / "models" / "dc_motor"
+    """The DC motor FMU source folder.
+
+    ``models/dc_motor`` of the lqrl checkout when lqrl runs from one (editable
+    install), else the copy a wheel installs under ``<prefix>/share/lqrl/models``.
+    """
+    checkout = Path(__file__).resolve().parent.parent / "models" / "dc_motor"
+    if checkout.is_dir():
+        return checkout
+    return Path(sysconfig.get_path("data")) / "share" / "lqrl" / "models" / "dc_motor"
 
 
 def _check_source(source: Path) -> Path:

@@ -23,7 +23,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument("--out", default="results/train", help="output directory")
     p.add_argument("--plant", default="linear",
-                   help="system to learn on: 'linear' (default) or 'fmu:PATH'")
+                   help="system to learn on: 'linear' (default) or 'fmu:PATH[?name=value&...]' "
+                   "(see docs/fmu.md)")
     p.add_argument("--async", dest="asynchronous", action="store_true",
                    help="improve the policy on a worker thread while the control loop acts")
     p.add_argument("--realtime", action="store_true",
