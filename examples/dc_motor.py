@@ -9,9 +9,10 @@ LSPI with monotone policies (Algorithm 2) and with the original online LSPI
   time, with the scores of the saturated LQR policy and of u = 0 as references;
 - ``policies.png``: the learned policies over the state space, u(x1, x2) in V.
 
-The default ``--duration 600`` is the paper's experiment (a few minutes of
-computation: the original online LSPI needs more than 300 s of simulated time
-to converge). ``--duration 30`` finishes in well under a minute.
+The default ``--duration 600`` is the paper's experiment length: the original
+online LSPI needs a few hundred seconds of simulated time to settle, the
+monotone variant a few tens. It computes in well under a minute (about 15 s
+on a 2-core machine); ``--duration 30`` gives a first look in seconds.
 
 Usage::
 
