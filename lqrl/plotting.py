@@ -43,7 +43,8 @@ def learning_curves_figure(times: np.ndarray, bands: Mapping[str, Band],
                            reference: float | None = None,
                            reference_label: str = "saturated LQR",
                            confidence: float = 0.95,
-                           ylim: tuple[float, float] | None = None) -> Figure:
+                           ylim: tuple[float, float] | None = None,
+                           zoom: tuple[float, float] | None = None) -> Figure:
     """Mean score vs simulated time with confidence bands (the paper's Fig. 1).
 
     Parameters
@@ -59,31 +60,43 @@ def learning_curves_figure(times: np.ndarray, bands: Mapping[str, Band],
     confidence : float
         Confidence level of the bands (for the legend).
     ylim : (float, float), optional
-        Vertical range; default all curves and bands.
+        Vertical range of the main panel; default all curves and bands.
+    zoom : (float, float), optional
+        Vertical range of a second panel below the first, showing the same
+        curves close to convergence, where the bands of the full range are too
+        thin to see.
 
     Returns
     -------
     matplotlib.figure.Figure
     """
     t = np.asarray(times, dtype=float)
-    fig = Figure(figsize=(7.0, 4.2), layout="constrained")
-    ax = fig.add_subplot()
-    for name, (mean, low, high) in bands.items():
-        color = COLORS.get(name)
-        label = LABELS.get(name, name)
-        ax.fill_between(t, low, high, color=color, alpha=0.25, linewidth=0,
-                        label=f"{label}: {confidence:.0%} CI")
-        ax.plot(t, mean, color=color, linewidth=1.8, label=f"{label}: mean")
-    if reference is not None:
-        ax.axhline(reference, color="black", linestyle="--", linewidth=1.0,
-                   label=f"{reference_label} ({reference:.1f})")
-    ax.set_xlabel("simulated time t [s]")
-    ax.set_ylabel("score (mean discounted return) [-]")
-    ax.set_xlim(t[0], t[-1])
-    if ylim is not None:
-        ax.set_ylim(*ylim)
-    ax.grid(True, alpha=0.3)
-    ax.legend(loc="lower right", fontsize="small")
+    fig = Figure(figsize=(7.0, 4.2 if zoom is None else 7.0), layout="constrained")
+    axes = fig.subplots(1 if zoom is None else 2, 1, squeeze=False,
+                        gridspec_kw={"height_ratios": [1] if zoom is None else [1.2, 1]})[:, 0]
+    for i, ax in enumerate(axes):
+        for name, (mean, low, high) in bands.items():
+            color = COLORS.get(name)
+            label = LABELS.get(name, name)
+            ax.fill_between(t, low, high, color=color, alpha=0.25, linewidth=0,
+                            label=f"{label}: {confidence:.0%} CI")
+            ax.plot(t, mean, color=color, linewidth=1.8, label=f"{label}: mean")
+        if reference is not None:
+            ax.axhline(reference, color="black", linestyle="--", linewidth=1.0,
+                       label=f"{reference_label} ({reference:.1f})")
+        ax.set_xlabel("simulated time t [s]")
+        ax.set_ylabel("score (mean discounted return) [-]")
+        ax.set_xlim(t[0], t[-1])
+        ax.grid(True, alpha=0.3)
+        if i == 0:
+            if ylim is not None:
+                ax.set_ylim(*ylim)
+            ax.legend(loc="lower right", fontsize="small")
+        else:
+            ax.set_ylim(*zoom)
+    if zoom is not None:
+        axes[0].set_title("(a) full range", fontsize="medium")
+        axes[1].set_title("(b) close to convergence", fontsize="medium")
     return fig
 
 

@@ -45,7 +45,7 @@ SEED_SCHEME = ("numpy.random.SeedSequence(seed).spawn(2)[a].spawn(runs)[run], "
 
 
 def machine_info() -> dict[str, Any]:
-    """CPU model, core count and platform of this machine."""
+    """CPU model, core count, platform and load average of this machine."""
     cpu = ""
     try:
         with open("/proc/cpuinfo", encoding="utf-8") as f:
@@ -55,8 +55,13 @@ def machine_info() -> dict[str, Any]:
                     break
     except OSError:
         pass
-    return {"cpu": cpu or platform.processor() or platform.machine() or "unknown",
-            "cores": os.cpu_count(), "platform": platform.platform()}
+    info: dict[str, Any] = {"cpu": cpu or platform.processor() or platform.machine() or "unknown",
+                            "cores": os.cpu_count(), "platform": platform.platform()}
+    try:  # load over the last 1, 5, 15 min: above the core count, runs shared the CPU
+        info["load_average"] = [round(v, 2) for v in os.getloadavg()]
+    except (AttributeError, OSError):  # pragma: no cover - not POSIX
+        info["load_average"] = None
+    return info
 
 
 def final_policy(problem: Problem, config: ReproduceConfig,
@@ -153,7 +158,9 @@ def write_outputs(out: str | os.PathLike, config: ReproduceConfig,
     for alg, recs in records.items():
         times, scores = curve_matrix(recs)
         bands[alg] = curve_band(scores)
-    fig1 = learning_curves_figure(times, bands, reference=reference)
+    # the zoomed panel spans 25 % of the reference score below it and 5 % above
+    zoom = (reference - 0.25 * abs(reference), reference + 0.05 * abs(reference))
+    fig1 = learning_curves_figure(times, bands, reference=reference, zoom=zoom)
     save_figure(fig1, out / "fig1")
     panels = _fig2_panels(problem, config, records, summary["fig2"]["runs"])
     fig2 = policy_trajectories_figure(

@@ -15,14 +15,16 @@ import time
 from collections.abc import Callable, Iterator
 from concurrent.futures import Executor
 from contextlib import contextmanager, nullcontext
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 from tqdm import tqdm
 
 from lqrl._validation import fail
+from lqrl.dc_motor import dc_motor_problem
 from lqrl.errors import ResultsError
+from lqrl.plants.spec import make_plant, resolve_spec
 from lqrl.reproduction.config import ReproduceConfig, run_seeds
 from lqrl.reproduction.outputs import write_outputs
 from lqrl.reproduction.runner import RunTask, execute, open_executor
@@ -67,9 +69,6 @@ def _given(executor: Executor) -> Iterator[tuple[Executor, dict[str, Any]]]:
 
 def _check_plant(spec: str) -> None:
     """Build and close the plant once here, so a bad ``--plant`` fails before any run."""
-    from lqrl.dc_motor import dc_motor_problem
-    from lqrl.plants.spec import make_plant
-
     make_plant(spec, dc_motor_problem()).close()
 
 
@@ -118,6 +117,8 @@ def reproduce(config: ReproduceConfig | None = None, out: str | os.PathLike = "r
     """
     t0 = time.perf_counter()
     config = config or ReproduceConfig()
+    # an FMU path relative to this folder, made absolute for workers elsewhere
+    config = replace(config, plant=resolve_spec(config.plant))
     if executor is not None and (workers is not None or scheduler is not None):
         raise fail("executor", "no workers or scheduler alongside an executor",
                    f"workers={workers}, scheduler={scheduler}")

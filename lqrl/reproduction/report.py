@@ -102,17 +102,23 @@ def render_report(summary: dict[str, Any]) -> str:
     workers = f"{ex.get('workers')} worker(s), {ex.get('executor')}"
     if ex.get("scheduler"):
         workers += f" at {ex['scheduler']}"
+    load = mach.get("load_average")
+    load_text = "" if not load else (f"; load average at the end {load[0]:g} / {load[1]:g} / "
+                                     f"{load[2]:g} (1 / 5 / 15 min)")
     rows.append(("Machine", PAPER["machine"],
                  f"{mach['cpu']}, {mach['cores']} cores; Python {summary['versions']['python']}, "
                  f"numpy {summary['versions']['numpy']}, casadi {summary['versions']['casadi']}; "
-                 f"{workers}"))
+                 f"{workers}{load_text}"))
     rows.append(("Runs", PAPER["runs"],
                  f"{cfg['runs']} runs × {cfg['duration']:g} s per algorithm, seed {cfg['seed']}, "
                  f"plant {cfg['plant']}"))
-    lines = ["# Reproduction of Busoniu et al. (AQTR 2010), Section IV", "",
+    lines = ["## lqrl reproduce beside Busoniu et al. (AQTR 2010), Section IV", "",
              "| Quantity | Paper | This run |", "| --- | --- | --- |"]
     lines += [f"| {a} | {b} | {c} |" for a, b, c in rows]
-    lines += ["", f"Total wall time of the command: {summary['total_wall_time_s']:.1f} s "
+    lines += ["", "Execution times are measured inside each worker around learning only (the "
+              "scoring of the snapshots is not included), with up to "
+              f"{ex.get('workers')} runs in parallel.", "",
+              f"Total wall time of the command: {summary['total_wall_time_s']:.1f} s "
               f"({ex.get('runs_loaded', 0)} of {2 * cfg['runs']} runs loaded from disk).", "",
               "Checks of the paper's claims:", ""]
     for text, ok in claims(summary):
