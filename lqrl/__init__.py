@@ -29,9 +29,11 @@ from lqrl.policies import (
     constraint_count,
     load_policy,
     monotonicity_constraints,
+    region_mask,
     save_policy,
 )
 from lqrl.problem import Problem
+from lqrl.resources import RunSize
 
 __version__ = "0.1.0"
 
@@ -58,6 +60,7 @@ __all__ = [
     "Problem",
     "RBFGrid",
     "ResultsError",
+    "RunSize",
     "SolverError",
     "StateActionBasis",
     "__version__",
@@ -72,6 +75,7 @@ __all__ = [
     "monotonicity_constraints",
     "monotonicity_from_gain",
     "offline_lspi",
+    "region_mask",
     "rollout",
     "save_policy",
     "score",

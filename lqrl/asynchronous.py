@@ -33,7 +33,7 @@ from lqrl.errors import LqrlError
 from lqrl.lstdq import LSTDQ
 
 if TYPE_CHECKING:  # pragma: no cover
-    from lqrl.online import _OnlineLearner
+    from lqrl.online import RunRecord, _OnlineLearner
     from lqrl.plants.base import Plant
 
 __all__ = ["ImprovementWorker", "TimingReport", "run_async"]
@@ -116,6 +116,8 @@ class ImprovementWorker:
 
     def check(self) -> None:
         """Raise the worker's error, if it failed."""
+        if isinstance(self.error, LqrlError):
+            raise self.error
         if self.error is not None:
             raise LqrlError(f"asynchronous improvement failed: {self.error!r}") from self.error
 
@@ -137,7 +139,7 @@ class ImprovementWorker:
                         break
                     items.append(nxt)
                 for b in items:
-                    learner._accumulate(acc, b.xs, b.aa, b.xn, b.params)
+                    learner._accumulate(acc, b.xs, b.aa, b.xn, b.params, b.last_step)
                 if any(b.improve for b in items):
                     self.merged_blocks += sum(b.improve for b in items) - 1
                     new = learner._improved(acc.solve(), learner._params())
@@ -160,13 +162,16 @@ class ImprovementWorker:
 
 def run_async(learner: _OnlineLearner, plant: Plant, rng: np.random.Generator, n_steps: int,
               trial: int, snap_every: int, callback: Callable[[int, int], None] | None,
-              pace: float | None) -> tuple[list[float], list[np.ndarray], int, TimingReport]:
+              pace: float | None, record: RunRecord) -> TimingReport:
     """The control loop of an asynchronous run, paced at ``pace`` × real time if given.
 
     Draws its randomness exactly like the synchronous loop
     (:meth:`lqrl.online._OnlineLearner._run`).
     """
-    from lqrl.online import exploration_schedule  # here: avoids an import cycle
+    from lqrl.online import (  # here: avoids an import cycle
+        check_finite_transitions,
+        exploration_schedule,
+    )
 
     cfg, prob = learner.config, learner.problem
     dt = prob.dt
@@ -175,7 +180,7 @@ def run_async(learner: _OnlineLearner, plant: Plant, rng: np.random.Generator, n
     eps0, decay = exploration_schedule(cfg, dt)
     actions, n_act, k_theta = prob.actions, prob.n_actions, cfg.k_theta
     slo, shi = prob.state_low, prob.state_high
-    times, snaps = [0.0], [learner._params().copy()]
+    record.snapshot(0.0, learner._params())
     lags: list[int] = []
     latencies: list[float] = []
     misses = 0
@@ -219,16 +224,17 @@ def run_async(learner: _OnlineLearner, plant: Plant, rng: np.random.Generator, n
                 if k and k % k_theta == 0:
                     worker.submit(_Block(xs, aa, xn, current[0], k, True))
                     xs, xn, aa = [], [], []
+                record.steps_done = k + 1
                 if realtime:
                     done = time.perf_counter()
                     latencies.append(done - instant)
                     if done > instant + period:
                         misses += 1
                 if (k + 1) % snap_every == 0:
-                    times.append((k + 1) * dt)
-                    snaps.append(learner._params().copy())
+                    record.snapshot((k + 1) * dt, learner._params())
                     if callback is not None:
                         callback(k + 1, n_steps)
+        check_finite_transitions(xn, n_steps - 1)
     finally:
         sys.setswitchinterval(old_switch)
         worker.close()
@@ -239,4 +245,5 @@ def run_async(learner: _OnlineLearner, plant: Plant, rng: np.random.Generator, n
         p99_step_latency_ms=float(np.percentile(lat, 99)) if lat.size else float("nan"),
         merged_blocks=worker.merged_blocks,
     )
-    return times, snaps, worker.improvements, report
+    record.n_improvements = worker.improvements
+    return report

@@ -107,11 +107,15 @@ class MonotonePolicyFit:
         ``"proxqp"``, ``"qrqp"``).
     solver_options : dict, optional
         Options passed to :func:`casadi.conic`, replacing lqrl's defaults.
+    inside : ndarray of bool, shape ``grid.sizes``, optional
+        Impose monotonicity only between neighbours whose centres are both
+        inside (see :func:`lqrl.policies.monotonicity_constraints`).
     """
 
     def __init__(self, grid: RBFGrid, delta: np.ndarray, samples: np.ndarray,
                  solver: str = DEFAULT_QP_SOLVER,
-                 solver_options: dict[str, Any] | None = None) -> None:
+                 solver_options: dict[str, Any] | None = None,
+                 inside: np.ndarray | None = None) -> None:
         self.grid = grid
         self.delta = _check_delta(delta, grid.ndim)
         self.samples = as_matrix("samples", samples, (None, grid.ndim))
@@ -127,7 +131,7 @@ class MonotonePolicyFit:
         self._phi = grid(self.samples)                     # (N_s, N)
         gram = 2.0 * self._phi.T @ self._phi
         self._h = _to_dm(sp.kron(sp.identity(m), sp.csr_matrix(gram)))
-        self.constraints = monotonicity_constraints(grid.sizes, self.delta)
+        self.constraints = monotonicity_constraints(grid.sizes, self.delta, inside)
         self._a = _to_dm(self.constraints) if self.constraints.shape[0] else casadi.DM(
             0, m * grid.size)
         opts = dict(_DEFAULT_OPTIONS.get(solver, {}) if solver_options is None else solver_options)

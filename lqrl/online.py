@@ -30,12 +30,20 @@ from threadpoolctl import threadpool_limits
 from lqrl._validation import check_int, check_positive, check_seed, check_sizes, fail
 from lqrl.asynchronous import TimingReport, run_async
 from lqrl.basis import RBFGrid, StateActionBasis
+from lqrl.errors import PlantError
 from lqrl.improvement import DEFAULT_QP_SOLVER, MonotonePolicyFit
 from lqrl.lqr import discounted_lqr
 from lqrl.lstdq import LSTDQ
 from lqrl.plants.base import Plant
-from lqrl.policies import GreedyQPolicy, MonotoneRBFPolicy, _check_delta, nearest_action
+from lqrl.policies import (
+    GreedyQPolicy,
+    MonotoneRBFPolicy,
+    _check_delta,
+    nearest_action,
+    region_mask,
+)
 from lqrl.problem import Problem
+from lqrl.resources import RunSize, check_fits, estimate_run_size
 
 __all__ = ["LSPIConfig", "LearningResult", "MonotoneOnlineLSPI", "OnlineLSPI",
            "exploration_schedule"]
@@ -178,6 +186,39 @@ class LearningResult:
         return GreedyQPolicy(StateActionBasis(self.grid, self.actions), p)
 
 
+@dataclass
+class RunRecord:
+    """What a run has produced so far (kept when a plant fails mid-run)."""
+
+    times: list[float] = field(default_factory=list)
+    snaps: list[np.ndarray] = field(default_factory=list)
+    n_improvements: int = 0
+    steps_done: int = 0
+
+    def snapshot(self, t: float, params: np.ndarray) -> None:
+        """Record a copy of the policy parameters at simulated time ``t``."""
+        self.times.append(t)
+        self.snaps.append(params.copy())
+
+
+def check_finite_transitions(next_states: list[np.ndarray], last_step: int) -> None:
+    """Raise a :class:`~lqrl.errors.PlantError` for the first non-finite next state.
+
+    ``next_states`` are the states returned by the plant at the steps
+    ``last_step - len + 1 ... last_step``. Checked once per block, not per step.
+    """
+    if not next_states:
+        return
+    arr = np.asarray(next_states, dtype=float)
+    finite = np.isfinite(arr).all(axis=1)
+    if not finite.all():
+        i = int(np.argmin(finite))
+        k = last_step - len(next_states) + 1 + i
+        raise PlantError(f"plant returned the non-finite state {arr[i].tolist()} at step {k}; "
+                         "the run stops and keeps its data so far in the error's "
+                         "partial_result")
+
+
 class _OnlineLearner:
     """The interaction loop shared by Algorithms 1 and 2."""
 
@@ -197,6 +238,13 @@ class _OnlineLearner:
             raise fail("plant", f"a plant with dt = {problem.dt} (the problem's)", f"dt={plant.dt}")
         self.grid = RBFGrid(problem.state_low, problem.state_high, self.config.sizes)
         self.basis = StateActionBasis(self.grid, problem.actions)
+
+    def run_size(self, duration: float = 600.0) -> RunSize:
+        """Basis sizes and estimated memory of a run of ``duration`` seconds."""
+        cfg = self.config
+        snaps = int(duration / cfg.snapshot_interval) + 2
+        return estimate_run_size(cfg.sizes, self.problem.n_actions, self.problem.ninputs,
+                                 cfg.n_samples, snaps, self.algorithm == "monotone")
 
     # -- the policy: one immutable parameter array, replaced as a whole ---------------
     def _publish(self, params: np.ndarray, last_step: int = -1) -> None:
@@ -275,39 +323,47 @@ class _OnlineLearner:
                        cfg.snapshot_interval)
         if n_steps < trial:
             raise fail("duration", f"at least one trial ({cfg.trial_length} s)", duration)
+        check_fits(self.run_size(duration), cfg.sizes)
         snap_every = round(cfg.snapshot_interval / dt)
         rng = check_seed("seed", seed)
         seed_value = int(seed) if isinstance(seed, (int, np.integer)) else None
         plant = self.plant if self.plant is not None else prob.plant()
         own_plant = self.plant is None
         t0 = time.perf_counter()
+        record = RunRecord()
         timing = None
+
+        def result(steps: int) -> LearningResult:
+            return LearningResult(
+                algorithm=self.algorithm, times=np.asarray(record.times),
+                params=np.stack(record.snaps), grid=self.grid, actions=np.asarray(prob.actions),
+                input_low=prob.input_low, input_high=prob.input_high, seed=seed_value,
+                wall_time_s=time.perf_counter() - t0, n_steps=steps,
+                n_improvements=record.n_improvements, config=cfg, timing=timing,
+                **self._extras())
+
         try:
             with threadpool_limits(limits=1, user_api="blas"):
                 if asynchronous or pace is not None:
-                    times, snaps, n_improve, timing = run_async(
-                        self, plant, rng, n_steps, trial, snap_every, callback, pace)
+                    timing = run_async(self, plant, rng, n_steps, trial, snap_every, callback,
+                                       pace, record)
                 else:
-                    times, snaps, n_improve = self._run(plant, rng, n_steps, trial, snap_every,
-                                                        callback)
+                    self._run(plant, rng, n_steps, trial, snap_every, callback, record)
+        except PlantError as exc:            # keep what was learned until the failure
+            if record.snaps:
+                exc.partial_result = result(record.steps_done)
+            raise
         finally:
             if own_plant:
                 plant.close()
         if n_steps % snap_every:             # the final policy is always a snapshot
-            times.append(n_steps * dt)
-            snaps.append(self._params().copy())
-        return LearningResult(
-            algorithm=self.algorithm, times=np.asarray(times), params=np.stack(snaps),
-            grid=self.grid, actions=np.asarray(prob.actions), input_low=prob.input_low,
-            input_high=prob.input_high, seed=seed_value,
-            wall_time_s=time.perf_counter() - t0, n_steps=n_steps, n_improvements=n_improve,
-            config=cfg, timing=timing, **self._extras(),
-        )
+            record.snapshot(n_steps * dt, self._params())
+        return result(n_steps)
 
     def _run(self, plant: Plant, rng: np.random.Generator, n_steps: int, trial: int,
              snap_every: int, callback: Callable[[int, int], None] | None,
-             ) -> tuple[list[float], list[np.ndarray], int]:
-        """The loop of Algorithms 1/2; returns snapshot times, parameters, improvements.
+             record: RunRecord) -> None:
+        """The loop of Algorithms 1/2; snapshots and improvements go to ``record``.
 
         Random draws, in this order: the learner's own (the improvement samples
         of Algorithm 2), then per trial the initial state
@@ -324,8 +380,7 @@ class _OnlineLearner:
         xs: list[np.ndarray] = []
         xn: list[np.ndarray] = []
         aa: list[int] = []
-        times, snaps = [0.0], [self._params().copy()]
-        n_improve = 0
+        record.snapshot(0.0, self._params())
         act = self._act
         for start in range(0, n_steps, trial):
             x = plant.reset(rng.uniform(slo, shi))
@@ -342,20 +397,22 @@ class _OnlineLearner:
                 x = x_next
                 if k and k % k_theta == 0:                         # line 9: k = (l+1) K_theta
                     params = self._params()
-                    self._accumulate(acc, xs, aa, xn, params)      # lines 7-8 of the block
+                    self._accumulate(acc, xs, aa, xn, params, k)   # lines 7-8 of the block
                     xs, xn, aa = [], [], []
                     self._publish(self._improved(acc.solve(), params))   # lines 10-11
-                    n_improve += 1
+                    record.n_improvements += 1
+                record.steps_done = k + 1
                 if (k + 1) % snap_every == 0:
-                    times.append((k + 1) * dt)
-                    snaps.append(self._params().copy())
+                    record.snapshot((k + 1) * dt, self._params())
                     if callback is not None:
                         callback(k + 1, n_steps)
-        return times, snaps, n_improve
+        check_finite_transitions(xn, n_steps - 1)   # the tail after the last improvement
 
     def _accumulate(self, acc: LSTDQ, xs: list[np.ndarray], aa: list[int],
-                    xn: list[np.ndarray], params: np.ndarray) -> None:
-        """Lines 7-8 for a block of transitions made under the policy ``params``."""
+                    xn: list[np.ndarray], params: np.ndarray, last_step: int) -> None:
+        """Lines 7-8 for a block of transitions made under the policy ``params``;
+        ``last_step`` is the step index of the block's last transition."""
+        check_finite_transitions(xn, last_step)
         x, a = np.asarray(xs), np.asarray(aa)
         r = self.problem.reward(x, self.problem.actions[a])
         phi_next = self.grid(np.asarray(xn))
@@ -406,6 +463,16 @@ class MonotoneOnlineLSPI(_OnlineLearner):
     plant : Plant, optional
     solver_options : dict, optional
         Options of the CasADi conic (see :class:`~lqrl.improvement.MonotonePolicyFit`).
+    region : (array_like, array_like), optional
+        ``(low, high)`` of a sub-box of the state space: monotonicity is then
+        imposed only between RBF neighbours whose centres both lie inside it,
+        widened by ``region_margin`` grid steps (regional monotonicity, the
+        paper's conclusion). Default: everywhere.
+    region_margin : float
+        Grid steps by which the constrained set extends past ``region`` so that
+        the policy is monotone inside the region itself (see
+        :func:`lqrl.policies.region_mask`); 3 by default, 0 constrains only the
+        centres inside the region.
 
     Notes
     -----
@@ -419,7 +486,9 @@ class MonotoneOnlineLSPI(_OnlineLearner):
 
     def __init__(self, problem: Problem, config: LSPIConfig | None = None,
                  delta_mon: np.ndarray | None = None, plant: Plant | None = None,
-                 solver_options: dict[str, Any] | None = None) -> None:
+                 solver_options: dict[str, Any] | None = None,
+                 region: tuple[np.ndarray, np.ndarray] | None = None,
+                 region_margin: float = 3.0) -> None:
         super().__init__(problem, config, plant)
         if delta_mon is None:
             delta_mon = discounted_lqr(problem).delta_mon
@@ -430,13 +499,15 @@ class MonotoneOnlineLSPI(_OnlineLearner):
             raise fail("config.n_samples", f"at least {self.grid.size} (the number of RBFs)",
                        self.config.n_samples)
         self.solver_options = solver_options
+        self.inside = None if region is None else region_mask(self.grid, *region,
+                                                              margin=region_margin)
 
     def _init_policy(self, rng: np.random.Generator) -> None:
         prob = self.problem
         samples = rng.uniform(prob.state_low, prob.state_high,
                               size=(self.config.n_samples, prob.nstates))
         self._fit = MonotonePolicyFit(self.grid, self.delta_mon, samples, self.config.qp_solver,
-                                      self.solver_options)
+                                      self.solver_options, self.inside)
         self._publish(np.zeros((prob.ninputs, self.grid.size)))
         acts = prob.actions
         # one input with distinct levels: nearest level by bisection on the midpoints
