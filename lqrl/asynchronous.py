@@ -63,17 +63,33 @@ class TimingReport:
     worst_step_latency_ms: float = float("nan")
     p99_step_latency_ms: float = float("nan")
     merged_blocks: int = 0
+    paced: bool = False
+
+    def describe(self) -> str:
+        """One line for a terminal."""
+        d = self.to_dict()
+        text = f"{d['improvements_published']} improvements published"
+        if d["lag_steps_median"] is not None:
+            text += f", lag median {d['lag_steps_median']:g} steps (max {d['lag_steps_max']})"
+        if self.paced:
+            text += (f"; deadline misses {self.deadline_misses}, worst step latency "
+                     f"{self.worst_step_latency_ms:.2f} ms, p99 {self.p99_step_latency_ms:.2f} ms")
+        return text
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain-JSON summary."""
+        """Plain-JSON summary (None where a figure does not apply)."""
         lag = self.improvement_lag_steps
+
+        def num(v: float) -> float | None:   # strict JSON has no NaN
+            return None if np.isnan(v) else float(v)
+
         return {
             "improvements_published": int(lag.size),
-            "lag_steps_median": float(np.median(lag)) if lag.size else float("nan"),
-            "lag_steps_max": int(lag.max()) if lag.size else 0,
-            "deadline_misses": self.deadline_misses,
-            "worst_step_latency_ms": self.worst_step_latency_ms,
-            "p99_step_latency_ms": self.p99_step_latency_ms,
+            "lag_steps_median": float(np.median(lag)) if lag.size else None,
+            "lag_steps_max": int(lag.max()) if lag.size else None,
+            "deadline_misses": self.deadline_misses if self.paced else None,
+            "worst_step_latency_ms": num(self.worst_step_latency_ms),
+            "p99_step_latency_ms": num(self.p99_step_latency_ms),
             "merged_blocks": self.merged_blocks,
         }
 
@@ -243,7 +259,7 @@ def run_async(learner: _OnlineLearner, plant: Plant, rng: np.random.Generator, n
         improvement_lag_steps=np.asarray(lags, dtype=int), deadline_misses=misses,
         worst_step_latency_ms=float(lat.max()) if lat.size else float("nan"),
         p99_step_latency_ms=float(np.percentile(lat, 99)) if lat.size else float("nan"),
-        merged_blocks=worker.merged_blocks,
+        merged_blocks=worker.merged_blocks, paced=realtime,
     )
     record.n_improvements = worker.improvements
     return report

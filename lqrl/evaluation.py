@@ -38,8 +38,8 @@ def _initial_states(problem: Problem, x0: np.ndarray | None) -> np.ndarray:
         return problem.eval_states
     states = as_matrix("x0", x0, (None, problem.nstates))
     if np.any((states < problem.state_low) | (states > problem.state_high)):
-        raise fail("x0", f"initial states inside the state box [{problem.state_low}, "
-                   f"{problem.state_high}]", states)
+        raise fail("x0", f"initial states inside the state box [{problem.state_low.tolist()}, "
+                   f"{problem.state_high.tolist()}]", states)
     return states
 
 

@@ -83,8 +83,8 @@ class QPStats:
     def summary(self) -> dict[str, float | int]:
         """``median_ms``, ``p99_ms``, ``max_ms``, ``failures``, ``cold_restarts``, ``count``."""
         t = np.asarray(self.solve_ms)
-        if t.size == 0:
-            return {"median_ms": float("nan"), "p99_ms": float("nan"), "max_ms": float("nan"),
+        if t.size == 0:   # None, not NaN: the summary goes into strict JSON files
+            return {"median_ms": None, "p99_ms": None, "max_ms": None,
                     "failures": self.failures, "cold_restarts": self.cold_restarts, "count": 0}
         return {"median_ms": float(np.median(t)), "p99_ms": float(np.percentile(t, 99)),
                 "max_ms": float(t.max()), "failures": self.failures,

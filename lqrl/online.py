@@ -24,6 +24,7 @@ from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
+import casadi
 import numpy as np
 from threadpoolctl import threadpool_limits
 
@@ -492,12 +493,15 @@ class MonotoneOnlineLSPI(_OnlineLearner):
         super().__init__(problem, config, plant)
         if delta_mon is None:
             delta_mon = discounted_lqr(problem).delta_mon
-        self.delta_mon = _check_delta(delta_mon, problem.nstates)
+        self.delta_mon = _check_delta(delta_mon, problem.nstates, "delta_mon")
         if self.delta_mon.shape[0] != problem.ninputs:
             raise fail("delta_mon", f"{problem.ninputs} rows (one per input)", self.delta_mon)
         if self.config.n_samples < self.grid.size:
             raise fail("config.n_samples", f"at least {self.grid.size} (the number of RBFs)",
                        self.config.n_samples)
+        if not casadi.has_conic(self.config.qp_solver):
+            raise fail("config.qp_solver", "the name of an installed CasADi conic plugin "
+                       "(e.g. 'qpoases')", self.config.qp_solver)
         self.solver_options = solver_options
         self.inside = None if region is None else region_mask(self.grid, *region,
                                                               margin=region_margin)

@@ -28,15 +28,15 @@ __all__ = [
 ]
 
 
-def _check_delta(delta: np.ndarray | list, ndim: int) -> np.ndarray:
+def _check_delta(delta: np.ndarray | list, ndim: int, name: str = "delta") -> np.ndarray:
     d = np.atleast_2d(np.asarray(delta))
     if d.dtype == bool:
-        raise fail("delta", "integer entries in {-1, 0, +1}", d)
+        raise fail(name, "integer entries in {-1, 0, +1}", d)
     if d.ndim != 2 or d.shape[1] != ndim:
         raise InvalidParameterError(
-            f"delta: expected shape (ninputs, {ndim}) or ({ndim},), got shape {np.shape(delta)}")
+            f"{name}: expected shape (ninputs, {ndim}) or ({ndim},), got shape {np.shape(delta)}")
     if not np.all(np.isin(d, (-1, 0, 1))):
-        raise fail("delta", "entries in {-1, 0, +1}", d)
+        raise fail(name, "entries in {-1, 0, +1}", d)
     return d.astype(int)
 
 

@@ -97,7 +97,8 @@ class Problem:
         outside = np.flatnonzero(np.any((acts < ilo) | (acts > ihi), axis=1))
         if outside.size:
             raise InvalidParameterError(
-                f"actions: expected every action inside the input bounds [{ilo}, {ihi}], "
+                f"actions: expected every action inside the input bounds "
+                f"[{ilo.tolist()}, {ihi.tolist()}], "
                 f"got action {acts[outside[0]]} at index {int(outside[0])}"
             )
         if len(np.unique(acts, axis=0)) != len(acts):

@@ -70,7 +70,8 @@ class LinearPlant:
             raise InvalidParameterError(
                 f"x0: expected shape {self._slo.shape}, got shape {x.shape}")
         if not np.all(np.isfinite(x)) or np.any((x < self._slo) | (x > self._shi)):
-            raise fail("x0", f"a finite state inside [{self._slo}, {self._shi}]", x)
+            raise fail("x0", f"a finite state inside [{self._slo.tolist()}, "
+                       f"{self._shi.tolist()}]", x)
         self._x = x.copy()
         self._k = 0
         return self._x.copy()
@@ -84,7 +85,7 @@ class LinearPlant:
                 raise InvalidParameterError(
                     f"u: expected shape {self._ilo.shape}, got shape {u.shape}")
         if not ((u >= self._ilo).all() and (u <= self._ihi).all()):  # NaN fails too
-            raise fail("u", f"an input inside [{self._ilo}, {self._ihi}]", u)
+            raise fail("u", f"an input inside [{self._ilo.tolist()}, {self._ihi.tolist()}]", u)
         x = self._A @ self._x
         x += self._B @ u
         if not np.isfinite(x).all():
