@@ -191,8 +191,7 @@ def run_async(learner: _OnlineLearner, plant: Plant, rng: np.random.Generator, n
 
     cfg, prob = learner.config, learner.problem
     dt = prob.dt
-    learner._init_policy(rng)
-    acc = LSTDQ(learner.basis, prob.gamma, cfg.regularization)
+    acc = learner._start(rng)
     eps0, decay = exploration_schedule(cfg, dt)
     actions, n_act, k_theta = prob.actions, prob.n_actions, cfg.k_theta
     slo, shi = prob.state_low, prob.state_high

@@ -11,15 +11,18 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from lqrl._validation import as_matrix, check_positive, fail
 from lqrl.errors import InvalidParameterError
-from lqrl.online import LearningResult
 from lqrl.problem import Problem
 
-__all__ = ["horizon", "learning_curve", "rollout", "score"]
+if TYPE_CHECKING:  # pragma: no cover
+    from lqrl.online import LearningResult
+
+__all__ = ["discounted_returns", "horizon", "learning_curve", "rollout", "score"]
 
 
 def horizon(problem: Problem, tol: float = 0.1) -> int:
@@ -43,7 +46,7 @@ def _initial_states(problem: Problem, x0: np.ndarray | None) -> np.ndarray:
     return states
 
 
-def _discounted_returns(problem: Problem, x0: np.ndarray,
+def discounted_returns(problem: Problem, x0: np.ndarray,
                         act: Callable[[np.ndarray], np.ndarray], steps: int) -> np.ndarray:
     """Returns of states ``x0`` (..., n) under the batched policy ``act`` (..., n) -> (..., m)."""
     A, B = problem.A, problem.B
@@ -86,7 +89,7 @@ def score(problem: Problem, policy: Callable[[np.ndarray], np.ndarray],
                 f"got shape {u.shape}")
         return problem.saturate_input(u.reshape(x.shape[0], m))
 
-    return float(np.mean(_discounted_returns(problem, states, act, horizon(problem, tol))))
+    return float(np.mean(discounted_returns(problem, states, act, horizon(problem, tol))))
 
 
 def learning_curve(problem: Problem, result: LearningResult, x0: np.ndarray | None = None,
@@ -117,7 +120,7 @@ def learning_curve(problem: Problem, result: LearningResult, x0: np.ndarray | No
             phi = grid(x.reshape(-1, x.shape[-1])).reshape(S, -1, grid.size)
             q = np.einsum("smn,san->sma", phi, params)
             return actions[np.argmax(q, axis=2)]
-    returns = _discounted_returns(problem, x_init, act, horizon(problem, tol))
+    returns = discounted_returns(problem, x_init, act, horizon(problem, tol))
     return result.times.copy(), returns.mean(axis=1)
 
 

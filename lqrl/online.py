@@ -31,9 +31,10 @@ from threadpoolctl import threadpool_limits
 from lqrl._validation import check_int, check_positive, check_seed, check_sizes, fail
 from lqrl.asynchronous import TimingReport, run_async
 from lqrl.basis import RBFGrid, StateActionBasis
-from lqrl.errors import PlantError
+from lqrl.errors import PlantError, SolverError
 from lqrl.improvement import DEFAULT_QP_SOLVER, MonotonePolicyFit
 from lqrl.lqr import discounted_lqr
+from lqrl.lqr_init import lqr_policy_targets, lqr_q_parameters
 from lqrl.lstdq import LSTDQ
 from lqrl.plants.base import Plant
 from lqrl.policies import (
@@ -76,6 +77,12 @@ class LSPIConfig:
         State samples for the monotone policy improvement (N_s = 1000).
     qp_solver : str
         CasADi conic plugin for the monotone improvement (qpOASES).
+    init : {"zero", "lqr"}
+        Initial policy: the paper's (ϑ = 0, θ = 0), or seeded from the saturated
+        discounted LQR policy, on the policy and the Q-function side (see
+        :mod:`lqrl.lqr_init`).
+    init_weight : float
+        Weight ``λ`` of the LQR Q-function prior in LSTD-Q (``init="lqr"`` only).
     """
 
     sizes: tuple[int, ...] = (9, 9)
@@ -88,6 +95,8 @@ class LSPIConfig:
     snapshot_interval: float = 5.0
     n_samples: int = 1000
     qp_solver: str = DEFAULT_QP_SOLVER
+    init: str = "zero"
+    init_weight: float = 1.0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "sizes", check_sizes("sizes", self.sizes))
@@ -109,6 +118,9 @@ class LSPIConfig:
         check_int("n_samples", self.n_samples, 1)
         if not isinstance(self.qp_solver, str):
             raise fail("qp_solver", "a CasADi conic plugin name", self.qp_solver)
+        if self.init not in ("zero", "lqr"):
+            raise fail("init", "'zero' or 'lqr'", self.init)
+        check_positive("init_weight", self.init_weight)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain-JSON form."""
@@ -276,6 +288,29 @@ class _OnlineLearner:
         """Parameters of the policy improved from ``Q̂ = φ^T θ`` (line 11)."""
         raise NotImplementedError
 
+    def _lqr_samples(self, rng: np.random.Generator) -> np.ndarray:
+        """States at which the LQR seed is fitted (``init="lqr"``)."""
+        prob = self.problem
+        return rng.uniform(prob.state_low, prob.state_high,
+                           size=(self.config.n_samples, prob.nstates))
+
+    def _seed_policy(self, theta0: np.ndarray, samples: np.ndarray) -> None:
+        """Publish the LQR-seeded initial policy (``init="lqr"``)."""
+        raise NotImplementedError
+
+    def _start(self, rng: np.random.Generator) -> LSTDQ:
+        """Initial policy (lines 1) and accumulator (line 2), with the LQR seed if asked."""
+        cfg, prob = self.config, self.problem
+        self._init_policy(rng)
+        acc = LSTDQ(self.basis, prob.gamma, cfg.regularization)
+        if cfg.init == "lqr":
+            samples = self._lqr_samples(rng)
+            theta0 = lqr_q_parameters(prob, discounted_lqr(prob), self.grid, samples)
+            acc.Gamma += cfg.init_weight * np.eye(self.basis.size)
+            acc.z += cfg.init_weight * theta0.reshape(-1)
+            self._seed_policy(theta0, samples)
+        return acc
+
     def _extras(self) -> dict[str, Any]:
         return {}
 
@@ -373,8 +408,7 @@ class _OnlineLearner:
         """
         cfg, prob = self.config, self.problem
         dt = prob.dt
-        self._init_policy(rng)
-        acc = LSTDQ(self.basis, prob.gamma, cfg.regularization)
+        acc = self._start(rng)
         eps0, decay = exploration_schedule(cfg, dt)
         actions, n_act, k_theta = prob.actions, prob.n_actions, cfg.k_theta
         slo, shi = prob.state_low, prob.state_high
@@ -448,6 +482,9 @@ class OnlineLSPI(_OnlineLearner):
 
     def _improved(self, theta: np.ndarray, params: np.ndarray) -> np.ndarray:
         return theta.reshape(self.basis.n_actions, self.grid.size)
+
+    def _seed_policy(self, theta0: np.ndarray, samples: np.ndarray) -> None:
+        self._publish(np.array(theta0, dtype=float))
 
 
 class MonotoneOnlineLSPI(_OnlineLearner):
@@ -539,6 +576,17 @@ class MonotoneOnlineLSPI(_OnlineLearner):
 
     def _act_batch(self, phi: np.ndarray, params: np.ndarray) -> np.ndarray:
         return self._quantize(phi @ params.T)
+
+    def _lqr_samples(self, rng: np.random.Generator) -> np.ndarray:
+        return self._fit.samples            # the improvement samples of eq. (12)
+
+    def _seed_policy(self, theta0: np.ndarray, samples: np.ndarray) -> None:
+        targets = lqr_policy_targets(self.problem, discounted_lqr(self.problem), samples)
+        params, ok = self._fit.fit(targets, self._params())
+        if not ok:
+            why = self._fit.stats.messages[-1] if self._fit.stats.messages else "unknown"
+            raise SolverError(f"init: the monotone fit of the LQR policy failed ({why})")
+        self._publish(params)
 
     def _improved(self, theta: np.ndarray, params: np.ndarray) -> np.ndarray:
         q = self.basis.q_values(self._fit.phi, theta)
