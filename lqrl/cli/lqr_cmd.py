@@ -1,4 +1,5 @@
-"""``lqrl lqr``: the DC motor model, its discounted LQR gain and δ_mon."""
+"""``lqrl lqr``: a benchmark problem's model (the DC motor by default), its discounted LQR
+gain and δ_mon."""
 
 from __future__ import annotations
 
@@ -7,15 +8,18 @@ import json
 
 import numpy as np
 
-from lqrl.dc_motor import dc_motor_problem
 from lqrl.lqr import discounted_lqr
+from lqrl.problems import DEFAULT_PROBLEM, get_entry, problem_names
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     """Register the subcommand."""
     p = sub.add_parser("lqr", help="print A, B, dt, gamma, the discounted LQR gain L and delta_mon",
-                       description="Discounted LQR of the DC motor (python-control dlqr on "
-                       "sqrt(gamma) A, sqrt(gamma) B), in the paper's convention u = L^T x.")
+                       description="Discounted LQR of a benchmark problem, the DC motor by "
+                       "default (python-control dlqr on sqrt(gamma) A, sqrt(gamma) B), in the "
+                       "paper's convention u = L^T x.")
+    p.add_argument("--problem", choices=problem_names(), default=DEFAULT_PROBLEM,
+                   help=f"benchmark problem (default {DEFAULT_PROBLEM}; see docs/problems.md)")
     p.add_argument("--gamma", type=float, default=None,
                    help="discount factor in [0, 1) (default: the problem's, 0.95)")
     p.add_argument("--json", action="store_true",
@@ -25,7 +29,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Execute ``lqrl lqr``."""
-    problem = dc_motor_problem()
+    entry = get_entry(args.problem)
+    problem = entry.problem()
     design = discounted_lqr(problem, args.gamma)
     data = {
         "A": problem.A.tolist(),
@@ -39,7 +44,7 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps(data))
         return 0
     with np.printoptions(precision=6, suppress=True):
-        print(f"DC motor, dt = {problem.dt} s, gamma = {design.gamma}")
+        print(f"{entry.title}, dt = {problem.dt} s, gamma = {design.gamma}")
         print(f"A =\n{problem.A}")
         print(f"B =\n{problem.B}")
         print(f"L (u = L^T x, one row per input) = {design.L}")

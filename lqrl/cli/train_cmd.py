@@ -1,4 +1,5 @@
-"""``lqrl train``: one learning experiment with the paper's settings."""
+"""``lqrl train``: one learning experiment with the paper's settings (and a benchmark
+problem's recommended RBF grid)."""
 
 from __future__ import annotations
 
@@ -7,16 +8,20 @@ import sys
 
 from tqdm import tqdm
 
-from lqrl.dc_motor import dc_motor_problem
 from lqrl.experiments import ALGORITHMS, TrainConfig, run_experiment, write_run
 from lqrl.plants.spec import make_plant
+from lqrl.problems import DEFAULT_PROBLEM, get_entry, problem_names
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     """Register the subcommand."""
     p = sub.add_parser("train", help="one learning run: writes curve.csv, policy.npz, run.json",
-                       description="Learn on the DC motor with online LSPI (online) or online "
-                       "LSPI with monotone policies (monotone), then score every 5-s snapshot.")
+                       description="Learn on a benchmark problem (the DC motor by default) with "
+                       "online LSPI (online) or online LSPI with monotone policies (monotone), "
+                       "then score every 5-s snapshot.")
+    p.add_argument("--problem", choices=problem_names(), default=DEFAULT_PROBLEM,
+                   help=f"benchmark problem (default {DEFAULT_PROBLEM}); its recommended RBF "
+                   "grid is used (see docs/problems.md)")
     p.add_argument("--algorithm", choices=ALGORITHMS, default="monotone")
     p.add_argument("--duration", type=float, default=600.0,
                    help="simulated learning time in seconds (default 600)")
@@ -38,9 +43,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     """Execute ``lqrl train``."""
     pace = 1.0 if args.realtime and args.pace is None else args.pace
+    entry = get_entry(args.problem)
     config = TrainConfig(algorithm=args.algorithm, duration=args.duration, seed=args.seed,
-                         asynchronous=args.asynchronous, pace=pace)
-    problem = dc_motor_problem()
+                         lspi=entry.recommended_config(), asynchronous=args.asynchronous,
+                         pace=pace)
+    problem = entry.problem()
     plant = make_plant(args.plant, problem)
     bar = tqdm(total=round(config.duration), unit="sim-s", desc=f"train {config.algorithm}",
                disable=None, leave=False)
@@ -62,9 +69,6 @@ def run(args: argparse.Namespace) -> int:
                 f"max {lr.qp['max_ms']:.2f} ms, failures {lr.qp['failures']}")
     print(msg)
     if lr.timing is not None:
-        t = lr.timing.to_dict()
-        print(f"asynchronous: {t['improvements_published']} improvements published, lag median "
-              f"{t['lag_steps_median']:g} steps (max {t['lag_steps_max']}); deadline misses "
-              f"{t['deadline_misses']}, worst step latency {t['worst_step_latency_ms']:.2f} ms")
+        print(f"asynchronous: {lr.timing.describe()}")
     print(f"wrote {out}/curve.csv, policy.npz, run.json", file=sys.stderr)
     return 0

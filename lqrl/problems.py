@@ -1,0 +1,108 @@
+"""The registry of benchmark problems, by name.
+
+``lqrl train --problem NAME`` and ``lqrl lqr --problem NAME`` look problems up
+here. Each :class:`ProblemEntry` builds its :class:`~lqrl.problem.Problem` and
+carries the learner settings recommended for it (:meth:`ProblemEntry.recommended_config`):
+the RBF grid sizes above all, chosen so that a run fits a 2-core machine.
+
+============  ======  ======  ==========  =======================================
+name          states  inputs  RBF grid    model
+============  ======  ======  ==========  =======================================
+dc_motor      2       1       9 × 9       the paper's DC motor (:mod:`lqrl.dc_motor`)
+two_inertia   3       1       5 × 5 × 5   motor, flexible shaft, load (:mod:`lqrl.two_inertia`)
+============  ======  ======  ==========  =======================================
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from types import MappingProxyType
+from typing import Any
+
+from lqrl._validation import fail
+from lqrl.dc_motor import dc_motor_problem
+from lqrl.online import LSPIConfig
+from lqrl.problem import Problem
+from lqrl.two_inertia import two_inertia_problem
+
+__all__ = ["DEFAULT_PROBLEM", "PROBLEMS", "ProblemEntry", "get_entry", "get_problem",
+           "problem_names"]
+
+#: The problem used when none is named: the paper's.
+DEFAULT_PROBLEM: str = "dc_motor"
+
+
+@dataclass(frozen=True)
+class ProblemEntry:
+    """A named benchmark problem and the settings recommended for learning on it.
+
+    Attributes
+    ----------
+    name : str
+        Registry key (also ``Problem.name``).
+    title : str
+        A short human-readable label for reports.
+    build : callable
+        ``build()`` returns a new :class:`~lqrl.problem.Problem`.
+    sizes : tuple of int
+        Recommended RBF grid sizes, one per state.
+    """
+
+    name: str
+    title: str
+    build: Callable[[], Problem]
+    sizes: tuple[int, ...]
+
+    def problem(self) -> Problem:
+        """A new instance of the problem."""
+        return self.build()
+
+    def recommended_config(self, **overrides: Any) -> LSPIConfig:
+        """The paper's :class:`~lqrl.online.LSPIConfig` with this problem's grid sizes.
+
+        Parameters
+        ----------
+        **overrides
+            Any other :class:`~lqrl.online.LSPIConfig` field, e.g. ``n_samples=500``.
+
+        Returns
+        -------
+        LSPIConfig
+        """
+        known = {f.name for f in dataclasses.fields(LSPIConfig)}
+        unknown = sorted(set(overrides) - known)
+        if unknown:
+            raise fail("overrides", f"LSPIConfig fields ({sorted(known)})", unknown)
+        return LSPIConfig(**{"sizes": self.sizes, **overrides})
+
+
+PROBLEMS: Mapping[str, ProblemEntry] = MappingProxyType({
+    "dc_motor": ProblemEntry("dc_motor", "DC motor", dc_motor_problem, (9, 9)),
+    "two_inertia": ProblemEntry("two_inertia", "Two-inertia drive", two_inertia_problem,
+                                (5, 5, 5)),
+})
+
+
+def problem_names() -> tuple[str, ...]:
+    """The registered problem names, in registry order."""
+    return tuple(PROBLEMS)
+
+
+def get_entry(name: str) -> ProblemEntry:
+    """The registry entry called ``name``.
+
+    Raises
+    ------
+    InvalidParameterError
+        If no problem has that name; the message lists the registered names.
+    """
+    if not isinstance(name, str) or name not in PROBLEMS:
+        raise fail("problem", f"one of {list(PROBLEMS)}", name)
+    return PROBLEMS[name]
+
+
+def get_problem(name: str = DEFAULT_PROBLEM) -> Problem:
+    """A new instance of the problem called ``name`` (see :data:`PROBLEMS`)."""
+    return get_entry(name).problem()
