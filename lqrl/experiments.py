@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from lqrl._validation import check_int, check_positive, fail
+from lqrl.checkpoint import LearnerState, save_state
 from lqrl.dc_motor import dc_motor_problem
 from lqrl.evaluation import learning_curve
 from lqrl.online import LearningResult, LSPIConfig, MonotoneOnlineLSPI, OnlineLSPI
@@ -85,6 +86,18 @@ class TrainConfig:
         d["lspi"] = self.lspi.to_dict()
         return d
 
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> TrainConfig:
+        """Inverse of :meth:`to_dict` (validated like the constructor)."""
+        d = dict(data)
+        lspi = dict(d.pop("lspi", {}))
+        if "sizes" in lspi:
+            lspi["sizes"] = tuple(lspi["sizes"])
+        try:
+            return cls(lspi=LSPIConfig(**lspi), **d)
+        except TypeError as exc:
+            raise fail("config", "the keys of TrainConfig.to_dict()", sorted(data)) from exc
+
 
 @dataclass
 class ExperimentResult:
@@ -116,7 +129,11 @@ def make_learner(algorithm: str, problem: Problem, lspi: LSPIConfig,
 def run_experiment(config: TrainConfig, problem: Problem | None = None,
                    plant: Plant | None = None,
                    seed: int | np.random.SeedSequence | None = None,
-                   callback: Callable[[int, int], None] | None = None) -> ExperimentResult:
+                   callback: Callable[[int, int], None] | None = None,
+                   checkpoint: str | os.PathLike | None = None,
+                   checkpoint_every: float | None = None,
+                   resume: LearnerState | None = None,
+                   meta: dict[str, Any] | None = None) -> ExperimentResult:
     """Learn with ``config`` and score every snapshot.
 
     Parameters
@@ -132,12 +149,31 @@ def run_experiment(config: TrainConfig, problem: Problem | None = None,
     callback : callable, optional
         Progress callback ``callback(steps_done, n_steps)``, see
         :meth:`lqrl.online.OnlineLSPI.learn`.
+    checkpoint : path, optional
+        Write the run's state to this file (atomically) every
+        ``checkpoint_every`` simulated seconds.
+    checkpoint_every : float, optional
+    resume : LearnerState, optional
+        Continue from a checkpoint (see :mod:`lqrl.checkpoint`).
+    meta : dict, optional
+        Stored in each checkpoint next to the configuration (e.g. the problem
+        name and plant spec a command line needs to resume).
     """
     problem = problem or dc_motor_problem()
     learner = make_learner(config.algorithm, problem, config.lspi, plant)
     source = config.seed if seed is None else np.random.default_rng(seed)
+    writer = None
+    if checkpoint is not None:
+        info = {"config": config.to_dict(), **(meta or {})}
+
+        def writer(state: LearnerState) -> None:
+            state.meta = info
+            save_state(state, checkpoint)
+
     learning = learner.learn(config.duration, seed=source, callback=callback,
-                             asynchronous=config.asynchronous, pace=config.pace)
+                             asynchronous=config.asynchronous, pace=config.pace,
+                             checkpoint=writer, checkpoint_every=checkpoint_every,
+                             resume=resume)
     t0 = time.perf_counter()
     times, scores = learning_curve(problem, learning, tol=config.eval_tol)
     if isinstance(seed, np.random.SeedSequence):

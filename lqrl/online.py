@@ -31,6 +31,7 @@ from threadpoolctl import threadpool_limits
 from lqrl._validation import check_int, check_positive, check_seed, check_sizes, fail
 from lqrl.asynchronous import TimingReport, run_async
 from lqrl.basis import RBFGrid, StateActionBasis
+from lqrl.checkpoint import LearnerState
 from lqrl.errors import PlantError, SolverError
 from lqrl.improvement import DEFAULT_QP_SOLVER, MonotonePolicyFit
 from lqrl.lqr import discounted_lqr
@@ -317,7 +318,10 @@ class _OnlineLearner:
     # -- the loop -----------------------------------------------------------------
     def learn(self, duration: float = 600.0, seed: int | np.random.Generator | None = 0,
               callback: Callable[[int, int], None] | None = None, *,
-              asynchronous: bool = False, pace: float | None = None) -> LearningResult:
+              asynchronous: bool = False, pace: float | None = None,
+              checkpoint: Callable[[LearnerState], None] | None = None,
+              checkpoint_every: float | None = None,
+              resume: LearnerState | None = None) -> LearningResult:
         """Run the learner for ``duration`` seconds of simulated time.
 
         Parameters
@@ -339,6 +343,16 @@ class _OnlineLearner:
             period of wall-clock time, as on a real plant); implies
             ``asynchronous``. The result's ``timing`` reports deadline misses
             and step latencies.
+        checkpoint : callable, optional
+            Called with the run's :class:`~lqrl.checkpoint.LearnerState` at the
+            first trial start after every ``checkpoint_every`` seconds of
+            simulated time (e.g. ``lambda s: save_state(s, path)``).
+        checkpoint_every : float, optional
+            Simulated seconds between checkpoints.
+        resume : LearnerState, optional
+            Continue the run saved in this state (same problem, configuration
+            and ``duration``; ``seed`` is then ignored, the state holds the
+            generator). The result equals that of the uninterrupted run.
 
         Returns
         -------
@@ -363,6 +377,20 @@ class _OnlineLearner:
         snap_every = round(cfg.snapshot_interval / dt)
         rng = check_seed("seed", seed)
         seed_value = int(seed) if isinstance(seed, (int, np.integer)) else None
+        every = None
+        if checkpoint is not None or checkpoint_every is not None or resume is not None:
+            if asynchronous or pace is not None:
+                raise fail("asynchronous", "a synchronous run for checkpoints and resume "
+                           "(an asynchronous run depends on thread timing)", True)
+        if checkpoint is not None:
+            every = round(check_positive("checkpoint_every", checkpoint_every or 0.0) / dt)
+        if resume is not None:
+            if resume.algorithm != self.algorithm:
+                raise fail("resume", f"a checkpoint of the {self.algorithm!r} algorithm",
+                           resume.algorithm)
+            if not 0 < resume.next_step < n_steps or resume.next_step % trial:
+                raise fail("resume", f"a checkpoint at a trial start before step {n_steps}",
+                           f"next_step={resume.next_step}")
         plant = self.plant if self.plant is not None else prob.plant()
         own_plant = self.plant is None
         t0 = time.perf_counter()
@@ -384,7 +412,8 @@ class _OnlineLearner:
                     timing = run_async(self, plant, rng, n_steps, trial, snap_every, callback,
                                        pace, record)
                 else:
-                    self._run(plant, rng, n_steps, trial, snap_every, callback, record)
+                    self._run(plant, rng, n_steps, trial, snap_every, callback, record,
+                              checkpoint, every, resume)
         except PlantError as exc:            # keep what was learned until the failure
             if record.snaps:
                 exc.partial_result = result(record.steps_done)
@@ -398,7 +427,8 @@ class _OnlineLearner:
 
     def _run(self, plant: Plant, rng: np.random.Generator, n_steps: int, trial: int,
              snap_every: int, callback: Callable[[int, int], None] | None,
-             record: RunRecord) -> None:
+             record: RunRecord, checkpoint: Callable[[LearnerState], None] | None = None,
+             every: int | None = None, resume: LearnerState | None = None) -> None:
         """The loop of Algorithms 1/2; snapshots and improvements go to ``record``.
 
         Random draws, in this order: the learner's own (the improvement samples
@@ -408,16 +438,24 @@ class _OnlineLearner:
         """
         cfg, prob = self.config, self.problem
         dt = prob.dt
-        acc = self._start(rng)
         eps0, decay = exploration_schedule(cfg, dt)
         actions, n_act, k_theta = prob.actions, prob.n_actions, cfg.k_theta
         slo, shi = prob.state_low, prob.state_high
         xs: list[np.ndarray] = []
         xn: list[np.ndarray] = []
         aa: list[int] = []
-        record.snapshot(0.0, self._params())
+        if resume is None:
+            acc = self._start(rng)
+            record.snapshot(0.0, self._params())
+            first = 0
+        else:
+            acc, xs, aa, xn = self._restore(resume, rng, record)
+            first = resume.next_step
         act = self._act
-        for start in range(0, n_steps, trial):
+        for start in range(first, n_steps, trial):
+            if checkpoint is not None and every and start > first and (
+                    start // every > (start - trial) // every):
+                checkpoint(self._capture(rng, acc, xs, aa, xn, start, record))
             x = plant.reset(rng.uniform(slo, shi))
             coins = rng.random(trial)
             random_actions = rng.integers(n_act, size=trial).tolist()
@@ -442,6 +480,48 @@ class _OnlineLearner:
                     if callback is not None:
                         callback(k + 1, n_steps)
         check_finite_transitions(xn, n_steps - 1)   # the tail after the last improvement
+
+    # -- checkpoints -----------------------------------------------------------------
+    def _capture(self, rng: np.random.Generator, acc: LSTDQ, xs: list[np.ndarray],
+                 aa: list[int], xn: list[np.ndarray], start: int,
+                 record: RunRecord) -> LearnerState:
+        """The full state at the start of the trial beginning at step ``start``."""
+        n = self.problem.nstates
+        return LearnerState(
+            algorithm=self.algorithm, next_step=start, rng_state=rng.bit_generator.state,
+            gamma_matrix=acc.Gamma.copy(), z=acc.z.copy(), n_transitions=acc.n_transitions,
+            params=self._params().copy(), params_last_step=self._current[2],
+            pending_x=np.asarray(xs, dtype=float).reshape(-1, n),
+            pending_a=np.asarray(aa, dtype=int), pending_x_next=np.asarray(
+                xn, dtype=float).reshape(-1, n),
+            times=list(record.times), snaps=np.stack(record.snaps),
+            n_improvements=record.n_improvements, steps_done=record.steps_done,
+            extras=self._capture_extras())
+
+    def _restore(self, state: LearnerState, rng: np.random.Generator, record: RunRecord,
+                 ) -> tuple[LSTDQ, list[np.ndarray], list[int], list[np.ndarray]]:
+        """Undo :meth:`_capture`: the accumulator, the pending block, the record."""
+        rng.bit_generator.state = state.rng_state
+        acc = LSTDQ(self.basis, self.problem.gamma, self.config.regularization)
+        if state.gamma_matrix.shape != acc.Gamma.shape:
+            raise fail("resume", f"a checkpoint with {acc.Gamma.shape[0]} basis functions",
+                       f"{state.gamma_matrix.shape[0]}")
+        acc.Gamma[...] = state.gamma_matrix
+        acc.z[...] = state.z
+        acc.n_transitions = state.n_transitions
+        self._restore_extras(state.extras)
+        self._publish(np.array(state.params, dtype=float), state.params_last_step)
+        record.times[:] = state.times
+        record.snaps[:] = list(state.snaps)
+        record.n_improvements, record.steps_done = state.n_improvements, state.steps_done
+        return (acc, list(state.pending_x), [int(a) for a in state.pending_a],
+                list(state.pending_x_next))
+
+    def _capture_extras(self) -> dict[str, Any]:
+        return {}
+
+    def _restore_extras(self, extras: dict[str, Any]) -> None:
+        pass
 
     def _accumulate(self, acc: LSTDQ, xs: list[np.ndarray], aa: list[int],
                     xn: list[np.ndarray], params: np.ndarray, last_step: int) -> None:
@@ -550,6 +630,10 @@ class MonotoneOnlineLSPI(_OnlineLearner):
         self._fit = MonotonePolicyFit(self.grid, self.delta_mon, samples, self.config.qp_solver,
                                       self.solver_options, self.inside)
         self._publish(np.zeros((prob.ninputs, self.grid.size)))
+        self._init_levels()
+
+    def _init_levels(self) -> None:
+        prob = self.problem
         acts = prob.actions
         # one input with distinct levels: nearest level by bisection on the midpoints
         self._levels = None
@@ -591,7 +675,32 @@ class MonotoneOnlineLSPI(_OnlineLearner):
     def _improved(self, theta: np.ndarray, params: np.ndarray) -> np.ndarray:
         q = self.basis.q_values(self._fit.phi, theta)
         targets = self.problem.actions[np.argmax(q, axis=1)]       # eq. (12) targets
+        self._last_fit = (targets, params)
         return self._fit.fit(targets, params)[0]
+
+    def _capture_extras(self) -> dict[str, Any]:
+        st = self._fit.stats
+        out: dict[str, Any] = {
+            "samples": self._fit.samples, "qp_solve_ms": np.asarray(st.solve_ms),
+            "qp_failures": st.failures, "qp_cold_restarts": st.cold_restarts,
+            "qp_messages": list(st.messages)}
+        last = getattr(self, "_last_fit", None)
+        if last is not None:
+            out["last_targets"], out["last_previous"] = last
+        return out
+
+    def _restore_extras(self, extras: dict[str, Any]) -> None:
+        self._fit = MonotonePolicyFit(self.grid, self.delta_mon, extras["samples"],
+                                      self.config.qp_solver, self.solver_options, self.inside)
+        self._init_levels()
+        if "last_targets" in extras:     # the same active set as before the interruption
+            self._fit.fit(extras["last_targets"], extras["last_previous"])
+            self._last_fit = (extras["last_targets"], extras["last_previous"])
+        st = self._fit.stats
+        st.solve_ms = [float(t) for t in extras["qp_solve_ms"]]
+        st.failures = int(extras["qp_failures"])
+        st.cold_restarts = int(extras["qp_cold_restarts"])
+        st.messages = list(extras["qp_messages"])
 
     def _extras(self) -> dict[str, Any]:
         return {"qp": self._fit.stats.summary(), "delta_mon": self.delta_mon,
