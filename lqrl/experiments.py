@@ -22,7 +22,6 @@ import numpy as np
 
 from lqrl._validation import check_int, check_positive, fail
 from lqrl.checkpoint import LearnerState, save_state
-from lqrl.dc_motor import dc_motor_problem
 from lqrl.evaluation import learning_curve
 from lqrl.online import LearningResult, LSPIConfig, MonotoneOnlineLSPI, OnlineLSPI
 from lqrl.plants.base import Plant
@@ -58,6 +57,12 @@ class TrainConfig:
     pace : float or None
         Pace the control loop at this multiple of real time (1.0 = one step
         per sampling period of wall clock); implies ``asynchronous``.
+    problem : str
+        Name of the benchmark problem (:mod:`lqrl.problems`), used when no
+        :class:`~lqrl.problem.Problem` is passed to :func:`run_experiment`.
+    plant : str
+        The plant spec it was learned on (``linear`` or ``fmu:PATH``), recorded
+        for reports and resume.
     """
 
     algorithm: str = "monotone"
@@ -67,6 +72,8 @@ class TrainConfig:
     eval_tol: float = 0.1
     asynchronous: bool = False
     pace: float | None = None
+    problem: str = "dc_motor"
+    plant: str = "linear"
 
     def __post_init__(self) -> None:
         if self.algorithm not in ALGORITHMS:
@@ -76,6 +83,10 @@ class TrainConfig:
         check_positive("eval_tol", self.eval_tol)
         if self.pace is not None:
             check_positive("pace", self.pace)
+        if not isinstance(self.problem, str) or not self.problem:
+            raise fail("problem", "the name of a benchmark problem", self.problem)
+        if not isinstance(self.plant, str) or not self.plant:
+            raise fail("plant", "a plant spec ('linear' or 'fmu:PATH')", self.plant)
         if self.duration < self.lspi.trial_length:
             raise fail("duration", f"at least one trial ({self.lspi.trial_length} s)",
                        self.duration)
@@ -140,7 +151,7 @@ def run_experiment(config: TrainConfig, problem: Problem | None = None,
     ----------
     config : TrainConfig
     problem : Problem, optional
-        Default the paper's DC motor.
+        Default the registered problem named ``config.problem``.
     plant : Plant, optional
         The system to learn on (default a linear plant of ``problem``).
     seed : int or SeedSequence, optional
@@ -159,7 +170,10 @@ def run_experiment(config: TrainConfig, problem: Problem | None = None,
         Stored in each checkpoint next to the configuration (e.g. the problem
         name and plant spec a command line needs to resume).
     """
-    problem = problem or dc_motor_problem()
+    if problem is None:
+        from lqrl.problems import get_problem  # here: the registry imports the learners
+
+        problem = get_problem(config.problem)
     learner = make_learner(config.algorithm, problem, config.lspi, plant)
     source = config.seed if seed is None else np.random.default_rng(seed)
     writer = None

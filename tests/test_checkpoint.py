@@ -2,12 +2,18 @@
 
 from __future__ import annotations
 
+import os
+import signal
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 import lqrl
+import lqrl.cli
 from lqrl.checkpoint import LearnerState, load_state, save_state
 
 
@@ -61,3 +67,27 @@ def test_a_file_that_is_not_a_checkpoint_is_refused(tmp_path: Path) -> None:
         load_state(tmp_path / "x.npz")
     with pytest.raises(lqrl.ResultsError, match="checkpoint"):
         load_state(tmp_path / "missing.npz")
+
+
+def test_a_killed_train_command_resumes_to_the_same_curve(tmp_path: Path) -> None:
+    args = ["train", "--algorithm", "online", "--duration", "600", "--seed", "5"]
+    killed = tmp_path / "killed"
+    proc = subprocess.Popen([sys.executable, "-m", "lqrl", *args, "--checkpoint-every", "5",
+                             "--out", str(killed)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    checkpoint = killed / "checkpoint.npz"
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and proc.poll() is None:
+        if checkpoint.exists() and load_state(checkpoint).next_step >= 1200:
+            break
+        time.sleep(0.01)
+    assert proc.poll() is None, "the run ended before it could be killed"
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert not (killed / "curve.csv").exists()
+    assert lqrl.cli.main(["train", "--resume", str(killed)]) == 0
+    whole = tmp_path / "whole"
+    assert lqrl.cli.main([*args, "--out", str(whole)]) == 0
+    assert (killed / "curve.csv").read_text() == (whole / "curve.csv").read_text()
+    with np.load(killed / "policy.npz") as a, np.load(whole / "policy.npz") as b:
+        np.testing.assert_array_equal(a["params"], b["params"])

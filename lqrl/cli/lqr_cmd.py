@@ -47,7 +47,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"{entry.title}, dt = {problem.dt} s, gamma = {design.gamma}")
         print(f"A =\n{problem.A}")
         print(f"B =\n{problem.B}")
-        print(f"L (u = L^T x, one row per input) = {design.L}")
-        print(f"closed-loop eigenvalues of A + B L^T = {design.closed_loop_eigenvalues}")
+        print(f"L (one row per input: u = L @ x; for one input the paper's u = L^T x) = "
+              f"{design.L}")
+        print(f"closed-loop eigenvalues of A - B K = A + B L = {design.closed_loop_eigenvalues}")
         print(f"delta_mon = {design.delta_mon}")
     return 0

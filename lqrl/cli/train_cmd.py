@@ -5,12 +5,17 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 from tqdm import tqdm
 
-from lqrl.experiments import ALGORITHMS, TrainConfig, run_experiment, write_run
+from lqrl._validation import fail
+from lqrl.checkpoint import load_state
+from lqrl.experiments import ALGORITHMS, TrainConfig, make_learner, run_experiment, write_run
 from lqrl.plants.spec import make_plant
 from lqrl.problems import DEFAULT_PROBLEM, get_entry, problem_names
+
+CHECKPOINT = "checkpoint.npz"
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -37,18 +42,39 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    "(implies --async); reports deadline misses and the worst step latency")
     p.add_argument("--pace", type=float, default=None,
                    help="like --realtime at PACE x real time (e.g. 10)")
+    p.add_argument("--init", choices=("zero", "lqr"), default="zero",
+                   help="initial policy: the paper's (zero, default) or seeded from the "
+                   "saturated discounted LQR policy (lqr)")
+    p.add_argument("--checkpoint-every", type=float, default=None, metavar="S",
+                   help=f"write the run's state to OUT/{CHECKPOINT} every S simulated seconds")
+    p.add_argument("--resume", default=None, metavar="DIR",
+                   help=f"continue the run checkpointed in DIR/{CHECKPOINT} with its settings "
+                   "(other options are ignored) and write the results into DIR")
     p.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
     """Execute ``lqrl train``."""
-    pace = 1.0 if args.realtime and args.pace is None else args.pace
-    entry = get_entry(args.problem)
-    config = TrainConfig(algorithm=args.algorithm, duration=args.duration, seed=args.seed,
-                         lspi=entry.recommended_config(), asynchronous=args.asynchronous,
-                         pace=pace)
-    problem = entry.problem()
-    plant = make_plant(args.plant, problem)
+    resume = None
+    if args.resume is not None:
+        resume = load_state(Path(args.resume) / CHECKPOINT)
+        config = TrainConfig.from_dict(resume.meta["config"])
+        out, every = Path(args.resume), resume.meta.get("checkpoint_every")
+    else:
+        pace = 1.0 if args.realtime and args.pace is None else args.pace
+        lspi = get_entry(args.problem).recommended_config(init=args.init)
+        config = TrainConfig(algorithm=args.algorithm, duration=args.duration, seed=args.seed,
+                             lspi=lspi, asynchronous=args.asynchronous, pace=pace,
+                             problem=args.problem, plant=args.plant)
+        out, every = Path(args.out), args.checkpoint_every
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise fail("out", "a writable directory", f"{str(out)!r}: {exc}") from exc
+    problem = get_entry(config.problem).problem()
+    size = make_learner(config.algorithm, problem, config.lspi).run_size(config.duration)
+    print(f"{config.problem}, {config.algorithm}: {size.describe()}", file=sys.stderr)
+    plant = make_plant(config.plant, problem)
     bar = tqdm(total=round(config.duration), unit="sim-s", desc=f"train {config.algorithm}",
                disable=None, leave=False)
 
@@ -56,11 +82,14 @@ def run(args: argparse.Namespace) -> int:
         bar.update(round(done * problem.dt) - bar.n)
 
     try:
-        result = run_experiment(config, problem, plant, callback=progress)
+        result = run_experiment(
+            config, problem, plant, callback=progress,
+            checkpoint=out / CHECKPOINT if every is not None else None,
+            checkpoint_every=every, resume=resume, meta={"checkpoint_every": every})
     finally:
         bar.close()
         plant.close()
-    out = write_run(result, args.out)
+    out = write_run(result, out)
     lr = result.learning
     msg = (f"{config.algorithm}: final score {result.scores[-1]:.2f} after {config.duration:g} s "
            f"simulated, wall {lr.wall_time_s:.1f} s, {lr.n_improvements} improvements")
