@@ -67,14 +67,15 @@ def run(args: argparse.Namespace) -> int:
                              lspi=lspi, asynchronous=args.asynchronous, pace=pace,
                              problem=args.problem, plant=args.plant)
         out, every = Path(args.out), args.checkpoint_every
+    problem = get_entry(config.problem).problem()
+    size = make_learner(config.algorithm, problem, config.lspi).run_size(config.duration)
+    plant = make_plant(config.plant, problem)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
+        plant.close()
         raise fail("out", "a writable directory", f"{str(out)!r}: {exc}") from exc
-    problem = get_entry(config.problem).problem()
-    size = make_learner(config.algorithm, problem, config.lspi).run_size(config.duration)
     print(f"{config.problem}, {config.algorithm}: {size.describe()}", file=sys.stderr)
-    plant = make_plant(config.plant, problem)
     bar = tqdm(total=round(config.duration), unit="sim-s", desc=f"train {config.algorithm}",
                disable=None, leave=False)
 
