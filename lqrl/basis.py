@@ -90,33 +90,47 @@ class RBFGrid:
             out.append(g / g.sum(axis=1, keepdims=True))
         return out
 
-    def contract(self, x: np.ndarray, tensor: np.ndarray) -> np.ndarray:
-        """``tensor`` contracted with the normalized RBF vector of one state.
+    def augment(self, params: np.ndarray) -> np.ndarray:
+        """``params`` (P, N) as the grid tensor (P + 1, N_1, ..., N_D) that
+        :meth:`contract` takes: a last slice of ones yields the normalizer."""
+        out = np.ones((params.shape[0] + 1, self.size))
+        out[:-1] = params
+        return out.reshape(params.shape[0] + 1, *self.sizes)
 
-        Equal to ``tensor.reshape(P, N) @ self(x)`` but without forming the
-        ``N``-vector: each grid axis of ``tensor`` (shape ``(P, N_1, ..., N_D)``)
-        is contracted with its 1-D factor in turn. This is the per-step path of
-        the learners.
+    def contract(self, x: np.ndarray, tensor: np.ndarray) -> np.ndarray:
+        """Parameters contracted with the normalized RBF vector of one state.
+
+        Equal to ``params @ self(x)`` for ``tensor = self.augment(params)``, but
+        without forming the ``N``-vector: each grid axis is contracted with its
+        unnormalized 1-D factor in turn, and the last (all-ones) slice gives the
+        normalizer ``Σ_i φ_i(x)`` in the same products. This is the per-step
+        path of the learners.
 
         Parameters
         ----------
         x : ndarray, shape (D,)
-        tensor : ndarray, shape (P, N_1, ..., N_D)
+        tensor : ndarray, shape (P + 1, N_1, ..., N_D)
+            From :meth:`augment`.
 
         Returns
         -------
         ndarray, shape (P,)
         """
-        e = (x[self._dim_of] - self._c_all) * self._iw_all
-        g = np.exp(-(e * e))
-        sums = np.add.reduceat(g, self._offsets[:-1])
-        if not sums.min() > 0.0:  # far outside the grid: use the shifted, robust factors
-            f = self.factors(x[None, :])
-            g, sums = np.concatenate([fd[0] for fd in f]), np.ones(self.ndim)
+        e = x[self._dim_of] - self._c_all
+        e *= self._iw_all
+        e *= e
+        np.negative(e, out=e)
+        g = np.exp(e, out=e)
         out = tensor
         for sl in reversed(self._slices):
             out = out @ g[sl]
-        return out / sums.prod()
+        if not out[-1] > 0.0:  # far outside the grid: the shifted, robust factors
+            f = self.factors(x[None, :])
+            g = np.concatenate([fd[0] for fd in f])
+            out = tensor
+            for sl in reversed(self._slices):
+                out = out @ g[sl]
+        return out[:-1] / out[-1]
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
         """Normalized RBF values.

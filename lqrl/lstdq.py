@@ -82,7 +82,8 @@ class LSTDQ:
             p = phi[rows]
             w = np.zeros((rows.size, na, nb))
             w[:, act] = p
-            np.subtract.at(w, (np.arange(rows.size), a_next[rows]), self.gamma * phi_next[rows])
+            # one (row, next action) pair per row: plain fancy indexing, no ufunc.at
+            w[np.arange(rows.size), a_next[rows]] -= self.gamma * phi_next[rows]
             G[act] += p.T @ w.reshape(rows.size, -1)
             z[act] += p.T @ r[rows]
         self.n_transitions += len(a)

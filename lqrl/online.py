@@ -266,7 +266,7 @@ class _OnlineLearner:
 
         ``last_step`` is the index of the last transition the policy was learned from.
         """
-        self._current = (params, params.reshape(params.shape[0], *self.grid.sizes), last_step)
+        self._current = (params, self.grid.augment(params), last_step)
 
     def _params(self) -> np.ndarray:
         """The current policy parameters (not to be modified)."""

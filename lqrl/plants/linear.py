@@ -47,6 +47,13 @@ class LinearPlant:
         self._ilo, self._ihi = as_bounds("input bounds", input_low, input_high, m)
         self._x = np.zeros(n)
         self._k = 0
+        # |A x + B u| is bounded on the boxes; only if that bound could overflow does
+        # a step need to check its result for inf/NaN
+        xmax = np.maximum(np.abs(self._slo), np.abs(self._shi))
+        umax = np.maximum(np.abs(self._ilo), np.abs(self._ihi))
+        with np.errstate(over="ignore"):
+            bound = np.abs(self._A) @ xmax + np.abs(self._B) @ umax
+        self._may_overflow = not bool(np.all(bound < 1e300))
 
     @property
     def dt(self) -> float:
@@ -84,11 +91,11 @@ class LinearPlant:
             if u.shape != self._ilo.shape:
                 raise InvalidParameterError(
                     f"u: expected shape {self._ilo.shape}, got shape {u.shape}")
-        if not ((u >= self._ilo).all() and (u <= self._ihi).all()):  # NaN fails too
+        if not np.logical_and(u >= self._ilo, u <= self._ihi).all():  # NaN fails too
             raise fail("u", f"an input inside [{self._ilo.tolist()}, {self._ihi.tolist()}]", u)
         x = self._A @ self._x
         x += self._B @ u
-        if not np.isfinite(x).all():
+        if self._may_overflow and not np.isfinite(x).all():
             raise PlantError(f"LinearPlant.step: non-finite state {x} at step {self._k}")
         np.maximum(x, self._slo, out=x)
         np.minimum(x, self._shi, out=x)
