@@ -33,7 +33,9 @@ from lqrl.policies import (
     save_policy,
 )
 from lqrl.problem import Problem
+from lqrl.problems import get_problem, problem_names
 from lqrl.resources import RunSize
+from lqrl.two_inertia import TwoInertiaParameters, two_inertia_problem
 
 __version__ = "0.1.0"
 
@@ -63,20 +65,24 @@ __all__ = [
     "RunSize",
     "SolverError",
     "StateActionBasis",
+    "TwoInertiaParameters",
     "__version__",
     "check_plant",
     "constraint_count",
     "dc_motor_problem",
     "dc_motor_system",
     "discounted_lqr",
+    "get_problem",
     "horizon",
     "learning_curve",
     "load_policy",
     "monotonicity_constraints",
     "monotonicity_from_gain",
     "offline_lspi",
+    "problem_names",
     "region_mask",
     "rollout",
     "save_policy",
     "score",
+    "two_inertia_problem",
 ]
