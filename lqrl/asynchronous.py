@@ -187,14 +187,14 @@ def run_async(learner: _OnlineLearner, plant: Plant, rng: np.random.Generator, n
     from lqrl.online import (  # here: avoids an import cycle
         check_finite_transitions,
         exploration_schedule,
+        trial_draws,
     )
 
     cfg, prob = learner.config, learner.problem
     dt = prob.dt
     acc = learner._start(rng)
     eps0, decay = exploration_schedule(cfg, dt)
-    actions, n_act, k_theta = prob.actions, prob.n_actions, cfg.k_theta
-    slo, shi = prob.state_low, prob.state_high
+    actions, k_theta = prob.actions, cfg.k_theta
     record.snapshot(0.0, learner._params())
     lags: list[int] = []
     latencies: list[float] = []
@@ -213,10 +213,7 @@ def run_async(learner: _OnlineLearner, plant: Plant, rng: np.random.Generator, n
     t_start = time.perf_counter()
     try:
         for start in range(0, n_steps, trial):
-            x = plant.reset(rng.uniform(slo, shi))
-            coins = rng.random(trial)
-            random_actions = rng.integers(n_act, size=trial).tolist()
-            explore = (coins < eps0 * decay ** np.arange(start, start + trial)).tolist()
+            x, random_actions, explore = trial_draws(rng, plant, prob, start, trial, eps0, decay)
             for i in range(min(trial, n_steps - start)):
                 k = start + i
                 if realtime:

@@ -215,6 +215,25 @@ class RunRecord:
         self.snaps.append(params.copy())
 
 
+def trial_draws(rng: np.random.Generator, plant: Plant, problem: Problem, start: int,
+                trial: int, eps0: float, decay: float) -> tuple[np.ndarray, list[int], list[bool]]:
+    """Start the trial beginning at step ``start``: reset the plant and draw its randomness.
+
+    The draws, in this order, are the convention that makes a seed reproduce a
+    run: the initial state ``rng.uniform(low, high)``, ``trial`` uniform numbers
+    for the ε-tests (``ε_k = ε_0 ρ^k``), ``trial`` exploratory action indices.
+
+    Returns
+    -------
+    x0, random_actions, explore
+    """
+    x = plant.reset(rng.uniform(problem.state_low, problem.state_high))
+    coins = rng.random(trial)
+    random_actions = rng.integers(problem.n_actions, size=trial).tolist()
+    explore = (coins < eps0 * decay ** np.arange(start, start + trial)).tolist()
+    return x, random_actions, explore
+
+
 def check_finite_transitions(next_states: list[np.ndarray], last_step: int) -> None:
     """Raise a :class:`~lqrl.errors.PlantError` for the first non-finite next state.
 
@@ -439,8 +458,7 @@ class _OnlineLearner:
         cfg, prob = self.config, self.problem
         dt = prob.dt
         eps0, decay = exploration_schedule(cfg, dt)
-        actions, n_act, k_theta = prob.actions, prob.n_actions, cfg.k_theta
-        slo, shi = prob.state_low, prob.state_high
+        actions, k_theta = prob.actions, cfg.k_theta
         xs: list[np.ndarray] = []
         xn: list[np.ndarray] = []
         aa: list[int] = []
@@ -456,10 +474,8 @@ class _OnlineLearner:
             if checkpoint is not None and every and start > first and (
                     start // every > (start - trial) // every):
                 checkpoint(self._capture(rng, acc, xs, aa, xn, start, record))
-            x = plant.reset(rng.uniform(slo, shi))
-            coins = rng.random(trial)
-            random_actions = rng.integers(n_act, size=trial).tolist()
-            explore = (coins < eps0 * decay ** np.arange(start, start + trial)).tolist()
+            x, random_actions, explore = trial_draws(rng, plant, prob, start, trial, eps0,
+                                                     decay)       # line 3, per trial
             for i in range(min(trial, n_steps - start)):
                 k = start + i
                 a = random_actions[i] if explore[i] else act(x)   # line 5
