@@ -166,7 +166,9 @@ def test_passes_plant_conformance_check(fmu_path: Path, problem: lqrl.Problem,
                                         inductance: bool) -> None:
     with FMUPlant.for_problem(fmu_path, problem,
                               parameters={"use_inductance": inductance}) as plant:
-        lqrl.check_plant(plant)
+        lqrl.check_plant(plant)                  # raises AssertionError on a broken rule
+        assert not plant.closed                  # the checks leave the plant usable
+    assert plant.closed                          # and the with block frees it
 
 
 def test_learning_on_fmu_scores_like_linear_plant(fmu_path: Path,

@@ -12,9 +12,10 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from lqrl._validation import as_bounds, check_positive, fail
 from lqrl.errors import InvalidParameterError, PlantError
 
-__all__ = ["Plant", "check_plant"]
+__all__ = ["BoxedPlant", "Plant", "check_plant"]
 
 
 @runtime_checkable
@@ -41,6 +42,61 @@ class Plant(Protocol):
     def step(self, u: np.ndarray) -> np.ndarray: ...
 
     def close(self) -> None: ...
+
+
+class BoxedPlant:
+    """What lqrl's plants share: the sampling period, the state and input boxes,
+    the check of an initial state, and the context-manager protocol.
+
+    Parameters
+    ----------
+    dt : float
+        Sampling period (s).
+    state_low, state_high, input_low, input_high : array_like
+        The boxes; ``nstates``/``ninputs`` fix their sizes when given.
+    """
+
+    def __init__(self, dt: float, state_low: np.ndarray, state_high: np.ndarray,
+                 input_low: np.ndarray, input_high: np.ndarray, nstates: int | None = None,
+                 ninputs: int | None = None) -> None:
+        self._dt = check_positive("dt", dt)
+        self._slo, self._shi = as_bounds("state bounds", state_low, state_high, nstates)
+        self._ilo, self._ihi = as_bounds("input bounds", input_low, input_high, ninputs)
+
+    @property
+    def dt(self) -> float:
+        """Sampling period (s)."""
+        return self._dt
+
+    @property
+    def state_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(low, high)`` of the state box."""
+        return self._slo.copy(), self._shi.copy()
+
+    @property
+    def input_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(low, high)`` of the input box."""
+        return self._ilo.copy(), self._ihi.copy()
+
+    def _checked_x0(self, x0: np.ndarray) -> np.ndarray:
+        """``x0`` as a float array, refused unless finite, of the right shape, in the box."""
+        x = np.asarray(x0, dtype=float)
+        if x.shape != self._slo.shape:
+            raise InvalidParameterError(
+                f"x0: expected shape {self._slo.shape}, got shape {x.shape}")
+        if not np.all(np.isfinite(x)) or np.any((x < self._slo) | (x > self._shi)):
+            raise fail("x0", f"a finite state inside [{self._slo.tolist()}, "
+                       f"{self._shi.tolist()}]", x)
+        return x
+
+    def close(self) -> None:
+        """Free resources (nothing here)."""
+
+    def __enter__(self) -> BoxedPlant:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
 
 
 def check_plant(plant: Plant, rng: np.random.Generator | int | None = 0, steps: int = 50) -> None:

@@ -47,8 +47,9 @@ from fmpy.fmi2 import (
 )
 from fmpy.model_description import ModelDescription, ModelVariable
 
-from lqrl._validation import as_bounds, check_positive, fail
+from lqrl._validation import fail
 from lqrl.errors import InvalidParameterError, PlantError
+from lqrl.plants.base import BoxedPlant
 from lqrl.problem import Problem
 
 __all__ = ["DC_MOTOR_HIDDEN", "DC_MOTOR_INPUTS", "DC_MOTOR_STATES", "FMUPlant"]
@@ -202,7 +203,7 @@ def _buffer(ctype: type, values: Sequence[float | int]) -> Array[Any]:
     return (ctype * max(len(values), 1))(*values)
 
 
-class FMUPlant:
+class FMUPlant(BoxedPlant):
     """A plant whose step is one ``fmi2DoStep`` of an FMI 2.0 co-simulation FMU.
 
     Parameters
@@ -266,9 +267,7 @@ class FMUPlant:
         parameters: Mapping[str, Any] | None = None,
         instance_name: str = "lqrl",
     ) -> None:
-        self._dt = check_positive("dt", dt)
-        self._slo, self._shi = as_bounds("state bounds", state_low, state_high)
-        self._ilo, self._ihi = as_bounds("input bounds", input_low, input_high)
+        super().__init__(dt, state_low, state_high, input_low, input_high)
         self._slo_list, self._shi_list = self._slo.tolist(), self._shi.tolist()
         self._ilo_list, self._ihi_list = self._ilo.tolist(), self._ihi.tolist()
         n, m = self._slo.size, self._ilo.size
@@ -342,29 +341,9 @@ class FMUPlant:
                    problem.input_high, **options)
 
     # -- the Plant contract ----------------------------------------------------------
-    @property
-    def dt(self) -> float:
-        """Sampling period (s)."""
-        return self._dt
-
-    @property
-    def state_bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        """``(low, high)`` of the state box."""
-        return self._slo.copy(), self._shi.copy()
-
-    @property
-    def input_bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        """``(low, high)`` of the input box."""
-        return self._ilo.copy(), self._ihi.copy()
-
     def reset(self, x0: np.ndarray) -> np.ndarray:
         """Re-initialise the FMU at state ``x0`` (inside the state box), time 0."""
-        x = np.asarray(x0, dtype=float)
-        if x.shape != self._slo.shape:
-            raise InvalidParameterError(
-                f"x0: expected shape {self._slo.shape}, got shape {x.shape}")
-        if not np.all(np.isfinite(x)) or np.any((x < self._slo) | (x > self._shi)):
-            raise fail("x0", f"a finite state inside [{self._slo}, {self._shi}]", x)
+        x = self._checked_x0(x0)
         self._check_open()
         self._initialise(x, 0.0, carry=False)
         self._t, self._k = 0.0, 0
@@ -385,7 +364,7 @@ class FMUPlant:
         # plain-float loops: for a handful of values they are several times faster than numpy
         for value, low, high in zip(self._u_buf, self._ilo_list, self._ihi_list):
             if not low <= value <= high:
-                raise fail("u", f"an input inside [{self._ilo}, {self._ihi}]", u)
+                raise fail("u", f"an input inside [{self._ilo_list}, {self._ihi_list}]", u)
         self._check_open()
         c, t = self._c, self._t
         try:
@@ -412,12 +391,6 @@ class FMUPlant:
     def close(self) -> None:
         """Free the FMU instance and delete its extracted folder (idempotent)."""
         self._finalizer()
-
-    def __enter__(self) -> FMUPlant:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
     # -- extras ------------------------------------------------------------------
     @property

@@ -5,13 +5,14 @@ from __future__ import annotations
 import control
 import numpy as np
 
-from lqrl._validation import as_bounds, fail
+from lqrl._validation import fail
 from lqrl.errors import InvalidParameterError, PlantError
+from lqrl.plants.base import BoxedPlant
 
 __all__ = ["LinearPlant"]
 
 
-class LinearPlant:
+class LinearPlant(BoxedPlant):
     """``x' = sat(A x + B u)`` for a discrete :class:`control.StateSpace`.
 
     Parameters
@@ -41,10 +42,8 @@ class LinearPlant:
                        getattr(system, "dt", type(system).__name__))
         self._A = np.asarray(system.A, dtype=float)
         self._B = np.asarray(system.B, dtype=float)
-        self._dt = float(system.dt)
         n, m = self._B.shape
-        self._slo, self._shi = as_bounds("state bounds", state_low, state_high, n)
-        self._ilo, self._ihi = as_bounds("input bounds", input_low, input_high, m)
+        super().__init__(float(system.dt), state_low, state_high, input_low, input_high, n, m)
         self._x = np.zeros(n)
         self._k = 0
         # |A x + B u| is bounded on the boxes; only if that bound could overflow does
@@ -55,31 +54,9 @@ class LinearPlant:
             bound = np.abs(self._A) @ xmax + np.abs(self._B) @ umax
         self._may_overflow = not bool(np.all(bound < 1e300))
 
-    @property
-    def dt(self) -> float:
-        """Sampling period (s)."""
-        return self._dt
-
-    @property
-    def state_bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        """``(low, high)`` of the state box."""
-        return self._slo.copy(), self._shi.copy()
-
-    @property
-    def input_bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        """``(low, high)`` of the input box."""
-        return self._ilo.copy(), self._ihi.copy()
-
     def reset(self, x0: np.ndarray) -> np.ndarray:
         """Set the state to ``x0`` (must lie inside the state box) and return it."""
-        x = np.asarray(x0, dtype=float)
-        if x.shape != self._slo.shape:
-            raise InvalidParameterError(
-                f"x0: expected shape {self._slo.shape}, got shape {x.shape}")
-        if not np.all(np.isfinite(x)) or np.any((x < self._slo) | (x > self._shi)):
-            raise fail("x0", f"a finite state inside [{self._slo.tolist()}, "
-                       f"{self._shi.tolist()}]", x)
-        self._x = x.copy()
+        self._x = self._checked_x0(x0).copy()
         self._k = 0
         return self._x.copy()
 
@@ -102,12 +79,3 @@ class LinearPlant:
         self._x = x
         self._k += 1
         return x.copy()
-
-    def close(self) -> None:
-        """Nothing to free; present for the :class:`~lqrl.plants.Plant` contract."""
-
-    def __enter__(self) -> LinearPlant:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
