@@ -5,7 +5,9 @@ knowledge about monotonic policies whose directions come from the signs of a
 discounted LQR gain (Busoniu, De Schutter, Babuska, Ernst, AQTR 2010).
 """
 
+from lqrl.algorithms import MonotoneOnlineLSPI, OnlineLSPI
 from lqrl.basis import RBFGrid, StateActionBasis
+from lqrl.config import LSPIConfig
 from lqrl.dc_motor import PAPER_X0, DCMotorParameters, dc_motor_problem, dc_motor_system
 from lqrl.errors import (
     DependencyError,
@@ -21,7 +23,6 @@ from lqrl.evaluation import horizon, learning_curve, rollout, score
 from lqrl.improvement import MonotonePolicyFit
 from lqrl.lqr import LQRDesign, discounted_lqr, monotonicity_from_gain
 from lqrl.lstdq import LSTDQ, offline_lspi
-from lqrl.online import LearningResult, LSPIConfig, MonotoneOnlineLSPI, OnlineLSPI
 from lqrl.plants import LinearPlant, Plant, check_plant
 from lqrl.policies import (
     GreedyQPolicy,
@@ -35,6 +36,7 @@ from lqrl.policies import (
 from lqrl.problem import Problem
 from lqrl.problems import get_problem, problem_names
 from lqrl.resources import RunSize
+from lqrl.results import LearningResult
 from lqrl.two_inertia import TwoInertiaParameters, two_inertia_problem
 
 __version__ = "0.1.0"

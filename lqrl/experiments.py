@@ -21,12 +21,14 @@ from typing import Any
 import numpy as np
 
 from lqrl._validation import check_int, check_positive, fail
+from lqrl.algorithms import MonotoneOnlineLSPI, OnlineLSPI
 from lqrl.checkpoint import LearnerState, save_state
+from lqrl.config import LSPIConfig
 from lqrl.evaluation import learning_curve
-from lqrl.online import LearningResult, LSPIConfig, MonotoneOnlineLSPI, OnlineLSPI
 from lqrl.plants.base import Plant
 from lqrl.policies import save_policy
 from lqrl.problem import Problem
+from lqrl.results import LearningResult
 
 __all__ = ["ALGORITHMS", "ExperimentResult", "TrainConfig", "make_learner", "package_versions",
            "run_experiment", "write_run"]

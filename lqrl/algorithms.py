@@ -1,0 +1,196 @@
+"""The paper's two learners: online LSPI (Algorithm 1) and online LSPI with
+monotone policies (Algorithm 2), on the loop of :mod:`lqrl.online`."""
+
+from __future__ import annotations
+
+import bisect
+from typing import Any
+
+import casadi
+import numpy as np
+
+from lqrl._validation import fail
+from lqrl.config import LSPIConfig
+from lqrl.errors import SolverError
+from lqrl.improvement import MonotonePolicyFit
+from lqrl.lqr import discounted_lqr
+from lqrl.lqr_init import lqr_policy_targets
+from lqrl.online import _OnlineLearner
+from lqrl.plants.base import Plant
+from lqrl.policies import _check_delta, nearest_action, region_mask
+from lqrl.problem import Problem
+
+__all__ = ["MonotoneOnlineLSPI", "OnlineLSPI"]
+
+
+class OnlineLSPI(_OnlineLearner):
+    """Online LSPI with ε-greedy exploration (the paper's Algorithm 1).
+
+    The policy is greedy in ``Q̂(x, a) = φ^T(x, a) θ`` with ties going to the
+    first action, so with ``θ = 0`` it applies the first action everywhere.
+
+    Parameters
+    ----------
+    problem : Problem
+    config : LSPIConfig, optional
+    plant : Plant, optional
+        The system to learn on; default a :class:`~lqrl.plants.LinearPlant`
+        of ``problem``.
+    """
+
+    algorithm = "online"
+
+    def _init_policy(self, rng: np.random.Generator) -> None:
+        self._publish(np.zeros((self.basis.n_actions, self.grid.size)))
+
+    def _act(self, x: np.ndarray) -> int:
+        return int(np.argmax(self.grid.contract(x, self._current[1])))
+
+    def _act_batch(self, phi: np.ndarray, params: np.ndarray) -> np.ndarray:
+        return np.argmax(phi @ params.T, axis=1)
+
+    def _improved(self, theta: np.ndarray, params: np.ndarray) -> np.ndarray:
+        return theta.reshape(self.basis.n_actions, self.grid.size)
+
+    def _seed_policy(self, theta0: np.ndarray, samples: np.ndarray) -> None:
+        self._publish(np.array(theta0, dtype=float))
+
+
+class MonotoneOnlineLSPI(_OnlineLearner):
+    """Online LSPI with monotone RBF policies (the paper's Algorithm 2).
+
+    Parameters
+    ----------
+    problem : Problem
+    config : LSPIConfig, optional
+    delta_mon : array_like, shape (ninputs, nstates), optional
+        Monotonicity directions per input, entries in {-1, 0, +1}. Default:
+        the signs of the problem's discounted LQR gain
+        (:func:`lqrl.lqr.discounted_lqr`).
+    plant : Plant, optional
+    solver_options : dict, optional
+        Options of the CasADi conic (see :class:`~lqrl.improvement.MonotonePolicyFit`).
+    region : (array_like, array_like), optional
+        ``(low, high)`` of a sub-box of the state space: monotonicity is then
+        imposed only between RBF neighbours whose centres both lie inside it,
+        widened by ``region_margin`` grid steps (regional monotonicity, the
+        paper's conclusion). Default: everywhere.
+    region_margin : float
+        Grid steps by which the constrained set extends past ``region`` so that
+        the policy is monotone inside the region itself (see
+        :func:`lqrl.policies.region_mask`); 3 by default, 0 constrains only the
+        centres inside the region.
+
+    Notes
+    -----
+    While learning, the saturated policy action is quantized to the nearest
+    discrete action (Algorithm 2, lines 5 and 7); exploratory actions are
+    drawn uniformly from the discrete actions, since the Q-function only
+    knows those. Evaluation uses the continuous saturated action.
+    """
+
+    algorithm = "monotone"
+
+    def __init__(self, problem: Problem, config: LSPIConfig | None = None,
+                 delta_mon: np.ndarray | None = None, plant: Plant | None = None,
+                 solver_options: dict[str, Any] | None = None,
+                 region: tuple[np.ndarray, np.ndarray] | None = None,
+                 region_margin: float = 3.0) -> None:
+        super().__init__(problem, config, plant)
+        if delta_mon is None:
+            delta_mon = discounted_lqr(problem).delta_mon
+        self.delta_mon = _check_delta(delta_mon, problem.nstates, "delta_mon")
+        if self.delta_mon.shape[0] != problem.ninputs:
+            raise fail("delta_mon", f"{problem.ninputs} rows (one per input)", self.delta_mon)
+        if self.config.n_samples < self.grid.size:
+            raise fail("config.n_samples", f"at least {self.grid.size} (the number of RBFs)",
+                       self.config.n_samples)
+        if not casadi.has_conic(self.config.qp_solver):
+            raise fail("config.qp_solver", "the name of an installed CasADi conic plugin "
+                       "(e.g. 'qpoases')", self.config.qp_solver)
+        self.solver_options = solver_options
+        self.inside = None if region is None else region_mask(self.grid, *region,
+                                                              margin=region_margin)
+
+    def _init_policy(self, rng: np.random.Generator) -> None:
+        prob = self.problem
+        samples = rng.uniform(prob.state_low, prob.state_high,
+                              size=(self.config.n_samples, prob.nstates))
+        self._fit = MonotonePolicyFit(self.grid, self.delta_mon, samples, self.config.qp_solver,
+                                      self.solver_options, self.inside)
+        self._publish(np.zeros((prob.ninputs, self.grid.size)))
+        self._init_levels()
+
+    def _init_levels(self) -> None:
+        prob = self.problem
+        acts = prob.actions
+        # one input with distinct levels: nearest level by bisection on the midpoints
+        self._levels = None
+        if prob.ninputs == 1:
+            order = np.argsort(acts[:, 0], kind="stable")
+            lv = acts[order, 0]
+            self._levels = ((lv[:-1] + lv[1:]) / 2).tolist(), order.tolist()
+            self._ulo, self._uhi = float(prob.input_low[0]), float(prob.input_high[0])
+
+    def _quantize(self, raw: np.ndarray) -> np.ndarray:
+        u = np.clip(raw, self.problem.input_low, self.problem.input_high)
+        return nearest_action(u, self.problem.actions)
+
+    def _act(self, x: np.ndarray) -> int:
+        raw = self.grid.contract(x, self._current[1])
+        if self._levels is None:
+            return int(self._quantize(raw[None, :])[0])
+        mids, order = self._levels
+        u = min(max(float(raw[0]), self._ulo), self._uhi)
+        i = bisect.bisect_left(mids, u)
+        if i < len(mids) and u == mids[i]:   # exact tie: same rule as nearest_action
+            return int(self._quantize(np.array([[u]]))[0])
+        return order[i]
+
+    def _act_batch(self, phi: np.ndarray, params: np.ndarray) -> np.ndarray:
+        return self._quantize(phi @ params.T)
+
+    def _lqr_samples(self, rng: np.random.Generator) -> np.ndarray:
+        return self._fit.samples            # the improvement samples of eq. (12)
+
+    def _seed_policy(self, theta0: np.ndarray, samples: np.ndarray) -> None:
+        targets = lqr_policy_targets(self.problem, discounted_lqr(self.problem), samples)
+        params, ok = self._fit.fit(targets, self._params())
+        if not ok:
+            why = self._fit.stats.messages[-1] if self._fit.stats.messages else "unknown"
+            raise SolverError(f"init: the monotone fit of the LQR policy failed ({why})")
+        self._publish(params)
+
+    def _improved(self, theta: np.ndarray, params: np.ndarray) -> np.ndarray:
+        q = self.basis.q_values(self._fit.phi, theta)
+        targets = self.problem.actions[np.argmax(q, axis=1)]       # eq. (12) targets
+        self._last_fit = (targets, params)
+        return self._fit.fit(targets, params)[0]
+
+    def _capture_extras(self) -> dict[str, Any]:
+        st = self._fit.stats
+        out: dict[str, Any] = {
+            "samples": self._fit.samples, "qp_solve_ms": np.asarray(st.solve_ms),
+            "qp_failures": st.failures, "qp_cold_restarts": st.cold_restarts,
+            "qp_messages": list(st.messages)}
+        last = getattr(self, "_last_fit", None)
+        if last is not None:
+            out["last_targets"], out["last_previous"] = last
+        return out
+
+    def _restore_extras(self, extras: dict[str, Any]) -> None:
+        self._fit = MonotonePolicyFit(self.grid, self.delta_mon, extras["samples"],
+                                      self.config.qp_solver, self.solver_options, self.inside)
+        self._init_levels()
+        if "last_targets" in extras:     # the same active set as before the interruption
+            self._fit.fit(extras["last_targets"], extras["last_previous"])
+            self._last_fit = (extras["last_targets"], extras["last_previous"])
+        st = self._fit.stats
+        st.solve_ms = [float(t) for t in extras["qp_solve_ms"]]
+        st.failures = int(extras["qp_failures"])
+        st.cold_restarts = int(extras["qp_cold_restarts"])
+        st.messages = list(extras["qp_messages"])
+
+    def _extras(self) -> dict[str, Any]:
+        return {"qp": self._fit.stats.summary(), "delta_mon": self.delta_mon,
+                "qp_solve_ms": np.asarray(self._fit.stats.solve_ms)}

@@ -1,0 +1,100 @@
+"""Settings of an online LSPI run (the paper's Sec. IV-B by default) and the
+exploration schedule."""
+
+from __future__ import annotations
+
+import numbers
+from dataclasses import asdict, dataclass
+from typing import Any
+
+from lqrl._validation import check_int, check_positive, check_sizes, fail
+from lqrl.improvement import DEFAULT_QP_SOLVER
+
+__all__ = ["LSPIConfig", "exploration_schedule"]
+
+
+@dataclass(frozen=True)
+class LSPIConfig:
+    """Settings of an online LSPI run; the defaults are the paper's (Sec. IV-B).
+
+    Attributes
+    ----------
+    sizes : tuple of int
+        RBF grid sizes per state dimension (9×9).
+    k_theta : int
+        Transitions between two policy improvements (K_θ = 100).
+    regularization : float
+        ``Γ`` starts as this multiple of the identity (δ = 0.001).
+    epsilon0 : float
+        Initial exploration probability (1).
+    epsilon_final : float
+        Exploration probability reached at ``epsilon_final_time`` (0.1).
+    epsilon_final_time : float
+        Simulated time (s) at which ``epsilon_final`` is reached (200 s).
+    trial_length : float
+        Length of a learning trial (1.5 s); each starts from a uniformly random state.
+    snapshot_interval : float
+        Simulated time (s) between two policy snapshots (5 s).
+    n_samples : int
+        State samples for the monotone policy improvement (N_s = 1000).
+    qp_solver : str
+        CasADi conic plugin for the monotone improvement (qpOASES).
+    init : {"zero", "lqr"}
+        Initial policy: the paper's (ϑ = 0, θ = 0), or seeded from the saturated
+        discounted LQR policy, on the policy and the Q-function side (see
+        :mod:`lqrl.lqr_init`).
+    init_weight : float
+        Weight ``λ`` of the LQR Q-function prior in LSTD-Q (``init="lqr"`` only).
+    """
+
+    sizes: tuple[int, ...] = (9, 9)
+    k_theta: int = 100
+    regularization: float = 1e-3
+    epsilon0: float = 1.0
+    epsilon_final: float = 0.1
+    epsilon_final_time: float = 200.0
+    trial_length: float = 1.5
+    snapshot_interval: float = 5.0
+    n_samples: int = 1000
+    qp_solver: str = DEFAULT_QP_SOLVER
+    init: str = "zero"
+    init_weight: float = 1.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "sizes", check_sizes("sizes", self.sizes))
+        check_int("k_theta", self.k_theta, 1)
+        check_positive("regularization", self.regularization)
+        for name in ("epsilon0", "epsilon_final"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, numbers.Real) or not 0.0 <= v <= 1.0:
+                raise fail(name, "a probability in [0, 1]", v)
+            object.__setattr__(self, name, float(v))
+        if self.epsilon_final > 0 and self.epsilon0 == 0:
+            raise fail("epsilon0", "a probability > 0 when epsilon_final > 0", self.epsilon0)
+        if self.epsilon_final == 0 and self.epsilon0 > 0:
+            raise fail("epsilon_final", "a probability > 0 (an exponential decay never reaches "
+                       "0; set epsilon0 = 0 for no exploration)", self.epsilon_final)
+        check_positive("epsilon_final_time", self.epsilon_final_time)
+        check_positive("trial_length", self.trial_length)
+        check_positive("snapshot_interval", self.snapshot_interval)
+        check_int("n_samples", self.n_samples, 1)
+        if not isinstance(self.qp_solver, str):
+            raise fail("qp_solver", "a CasADi conic plugin name", self.qp_solver)
+        if self.init not in ("zero", "lqr"):
+            raise fail("init", "'zero' or 'lqr'", self.init)
+        check_positive("init_weight", self.init_weight)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-JSON form."""
+        d = asdict(self)
+        d["sizes"] = list(self.sizes)
+        return d
+
+
+def exploration_schedule(config: LSPIConfig, dt: float) -> tuple[float, float]:
+    """``(ε_0, ρ)`` with ``ε_k = ε_0 ρ^k``, so that ``ε`` reaches ``epsilon_final``
+    at ``epsilon_final_time`` (an exponential decay per sample)."""
+    if config.epsilon_final == 0 or config.epsilon0 == 0:
+        return config.epsilon0, 0.0
+    steps = config.epsilon_final_time / dt
+    return config.epsilon0, (config.epsilon_final / config.epsilon0) ** (1.0 / steps)
