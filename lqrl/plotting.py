@@ -14,6 +14,7 @@ import os
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from matplotlib.figure import Figure
@@ -30,11 +31,13 @@ __all__ = [
     "save_figure",
 ]
 
-#: Colours of the algorithms in every figure.
-COLORS: dict[str, str] = {"monotone": "tab:blue", "online": "tab:orange"}
-#: Legend labels of the algorithms.
+#: Colours of the learner variants in every figure.
+COLORS: dict[str, str] = {"monotone": "tab:blue", "online": "tab:orange",
+                          "monotone-lqr-init": "tab:green"}
+#: Legend labels of the learner variants.
 LABELS: dict[str, str] = {"monotone": "online LSPI with monotone policies",
-                          "online": "original online LSPI"}
+                          "online": "original online LSPI",
+                          "monotone-lqr-init": "monotone, LQR-seeded"}
 
 Band = tuple[np.ndarray, np.ndarray, np.ndarray]
 
@@ -52,8 +55,11 @@ def learning_curves_figure(times: np.ndarray, bands: Mapping[str, Band],
     times : ndarray, shape (S,)
         Snapshot times (s).
     bands : mapping
-        ``{algorithm: (mean, low, high)}``, each of shape (S,); see
-        :func:`lqrl.reproduction.stats.curve_band`.
+        ``{variant: (mean, low, high)}``, each of shape (S,) (see
+        :func:`lqrl.reproduction.stats.curve_band`), drawn in this order with
+        the colours and labels of :data:`COLORS` and :data:`LABELS` (other
+        names get the next default colour and their name); one legend entry
+        per curve shows its mean line over its band.
     reference : float, optional
         Score of a reference controller, drawn as a horizontal line.
     reference_label : str
@@ -75,15 +81,18 @@ def learning_curves_figure(times: np.ndarray, bands: Mapping[str, Band],
     axes = fig.subplots(1 if zoom is None else 2, 1, squeeze=False,
                         gridspec_kw={"height_ratios": [1] if zoom is None else [1.2, 1]})[:, 0]
     for i, ax in enumerate(axes):
-        for name, (mean, low, high) in bands.items():
-            color = COLORS.get(name)
-            label = LABELS.get(name, name)
-            ax.fill_between(t, low, high, color=color, alpha=0.25, linewidth=0,
-                            label=f"{label}: {confidence:.0%} CI")
-            ax.plot(t, mean, color=color, linewidth=1.8, label=f"{label}: mean")
+        # one legend entry per curve: its band and mean line drawn over each other
+        handles: list[Any] = []
+        labels: list[str] = []
+        for k, (name, (mean, low, high)) in enumerate(bands.items()):
+            color = COLORS.get(name, f"C{k}")
+            band = ax.fill_between(t, low, high, color=color, alpha=0.25, linewidth=0)
+            (line,) = ax.plot(t, mean, color=color, linewidth=1.8)
+            handles.append((band, line))
+            labels.append(f"{LABELS.get(name, name)}: mean, {confidence:.0%} CI")
         if reference is not None:
-            ax.axhline(reference, color="black", linestyle="--", linewidth=1.0,
-                       label=f"{reference_label} ({reference:.1f})")
+            handles.append(ax.axhline(reference, color="black", linestyle="--", linewidth=1.0))
+            labels.append(f"{reference_label} ({reference:.1f})")
         ax.set_xlabel("simulated time t [s]")
         ax.set_ylabel("score (mean discounted return) [-]")
         ax.set_xlim(t[0], t[-1])
@@ -91,7 +100,7 @@ def learning_curves_figure(times: np.ndarray, bands: Mapping[str, Band],
         if i == 0:
             if ylim is not None:
                 ax.set_ylim(*ylim)
-            ax.legend(loc="lower right", fontsize="small")
+            ax.legend(handles, labels, loc="lower right", fontsize="small")
         else:
             ax.set_ylim(*zoom)
     if zoom is not None:

@@ -36,10 +36,16 @@ def test_figures_render_and_save_deterministically(tmp_path: Path,
     t = np.arange(0.0, 30.1, 5.0)
     runs = -230.0 - 300.0 * np.exp(-t / 8.0) + rng.normal(0.0, 5.0, (4, t.size))
     fig1 = learning_curves_figure(t, {"monotone": curve_band(runs),
-                                      "online": curve_band(runs - 20.0)}, reference=-226.8)
+                                      "online": curve_band(runs - 20.0),
+                                      "monotone-lqr-init": curve_band(runs + 5.0)},
+                                  reference=-226.8)
     ax = fig1.axes[0]
     assert "[s]" in ax.get_xlabel() and ax.get_ylabel()
-    assert any("LQR" in text.get_text() for text in ax.get_legend().get_texts())
+    legend = [text.get_text() for text in ax.get_legend().get_texts()]
+    # one entry per curve (mean over band), then the reference
+    assert len(legend) == 4 and "LQR" in legend[-1]
+    assert legend[2].startswith("monotone, LQR-seeded") and "CI" in legend[2]
+    assert len(ax.collections) == 3                    # a band per curve
 
     def policy(x: np.ndarray) -> np.ndarray:
         return design.policy(x, problem)

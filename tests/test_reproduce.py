@@ -1,7 +1,9 @@
 """``lqrl reproduce``: determinism across executors and worker counts, resume,
-summary numbers against the curves, figures, report, and bad input.
+summary numbers against the curves, figures, report, the learner variants, and
+bad input.
 
-Every reproduction here is small (3 runs × 20 s per algorithm, seed 0).
+Every reproduction here is small (3 runs × 20 s per algorithm, seed 0; the
+three-variant one 2 runs × 20 s).
 """
 
 from __future__ import annotations
@@ -21,7 +23,11 @@ import pytest
 from scipy import stats
 
 from lqrl.cli import main
+from lqrl.errors import InvalidParameterError
+from lqrl.online import LSPIConfig
 from lqrl.reproduction import OUTPUT_FILES, ReproduceConfig, comparable, reproduce, run_seeds
+from lqrl.reproduction.config import VARIANTS
+from lqrl.reproduction.report import claims
 from lqrl.reproduction.stats import representative_run
 
 RUNS, DURATION = 3, 20.0
@@ -29,6 +35,10 @@ SMALL = ["--runs", str(RUNS), "--duration", str(DURATION)]
 FIGURES = ("fig1.png", "fig1.pdf", "fig2.png", "fig2.pdf")
 #: Fields of a run record that are wall-clock measurements.
 RUN_CLOCK_FIELDS = ("wall_time_s", "eval_time_s", "qp_solve_ms")
+#: The three-variant reproduction: runs per variant, and --variants as typed (not
+#: in canonical order, on purpose).
+VARIANT_RUNS = 2
+ALL_VARIANTS = "monotone-lqr-init,online,monotone"
 
 
 def _cli(out: Path, *extra: str) -> int:
@@ -41,6 +51,14 @@ def _summary(out: Path) -> dict:
 
 def _run_files(out: Path) -> list[Path]:
     return sorted((out / "runs").glob("*.json"))
+
+
+def _run_record(path: Path) -> dict:
+    """A run file without its wall-clock fields."""
+    record = json.loads(path.read_text())
+    for key in RUN_CLOCK_FIELDS:
+        record.pop(key)
+    return record
 
 
 def _assert_same_results(a: Path, b: Path) -> None:
@@ -63,6 +81,15 @@ def pool_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """The reference small reproduction on the local pool with 2 workers."""
     out = tmp_path_factory.mktemp("repro") / "pool"
     assert _cli(out, "--workers", "2") == 0
+    return out
+
+
+@pytest.fixture(scope="module")
+def variants_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A small reproduction of all three variants on the local pool."""
+    out = tmp_path_factory.mktemp("repro") / "variants"
+    assert main(["reproduce", "--runs", str(VARIANT_RUNS), "--duration", str(DURATION),
+                 "--variants", ALL_VARIANTS, "--workers", "2", "--out", str(out)]) == 0
     return out
 
 
@@ -125,7 +152,13 @@ def test_summary_agrees_with_curves(pool_dir: Path) -> None:
             entry = e[f"time_to_within_{pct}pct_s"]
             assert entry["mean_curve"] == within_from(times, matrix.mean(axis=0), pct)
             check_ci(entry["per_run"], np.array([within_from(times, c, pct) for c in matrix]))
-        assert e["score_at_100s"] is None                      # the runs end at 20 s
+        assert e["score_at_100s"] is None and e["score_at_50s"] is None   # they end at 20 s
+        for t, i in ((0, 0), (10, times.index(10.0))):
+            check_ci({k: e[f"score_at_{t}s"][k] for k in ("mean", "ci95_low", "ci95_high")},
+                     matrix[:, i])
+        mean_curve = matrix.mean(axis=0)
+        assert e["mean_curve_min"]["score"] == pytest.approx(mean_curve.min(), rel=1e-12)
+        assert e["mean_curve_min"]["time_s"] == times[int(np.argmin(mean_curve))]
         final = matrix[:, -1]
         assert final[e["representative_run"]] == sorted(final)[(RUNS - 1) // 2]
         records = [json.loads((pool_dir / "runs" / f"{alg}-{i:03d}.json").read_text())
@@ -168,6 +201,85 @@ def test_report_sets_the_run_beside_the_paper(pool_dir: Path) -> None:
     assert report.count("\n| ") >= 12                       # header + rows of the table
 
 
+# -- the learner variants ------------------------------------------------------------------
+def test_three_variants_reach_every_output(variants_dir: Path) -> None:
+    names = list(VARIANTS)                                   # canonical order, not as typed
+    assert json.loads((variants_dir / "config.json").read_text())["variants"] == names
+    assert [p.name for p in _run_files(variants_dir)] == sorted(
+        f"{v}-{i:03d}.json" for v in names for i in range(VARIANT_RUNS))
+    rows = list(csv.DictReader((variants_dir / "curves.csv").open()))
+    assert list(dict.fromkeys(r["algorithm"] for r in rows)) == names
+    s = _summary(variants_dir)
+    assert list(s["algorithms"]) == names
+    assert "qp" in s["algorithms"]["monotone-lqr-init"] and "qp" in s["algorithms"]["monotone"]
+    assert "qp" not in s["algorithms"]["online"]
+    assert s["algorithms"]["monotone-lqr-init"]["qp"]["count"] > 0
+    assert list(s["fig2"]["runs"]) == ["monotone", "online"]        # Fig. 2 stays the paper's
+    assert "spawn(3)" in s["seed_scheme"] and "k = 2 for monotone-lqr-init" in s["seed_scheme"]
+    lqr = s["algorithms"]["monotone-lqr-init"]
+    scores = np.array([[float(r["score"]) for r in rows if r["algorithm"] == "monotone-lqr-init"
+                        and int(r["run"]) == i] for i in range(VARIANT_RUNS)])
+    assert lqr["final_score"]["mean"] == pytest.approx(scores[:, -1].mean(), rel=1e-12)
+    # the LQR seed starts at the saturated LQR score and stays near it
+    ref = s["reference"]["saturated_lqr_score"]
+    assert abs(lqr["score_at_0s"]["mean"] - ref) <= 0.01 * abs(ref)
+    assert lqr["mean_curve_min"]["score"] >= ref - 0.02 * abs(ref)
+    assert s["algorithms"]["monotone"]["score_at_0s"]["mean"] < ref - 0.5 * abs(ref)
+    report = (variants_dir / "report.md").read_text()
+    assert "| | monotone | original | monotone, LQR-seeded |" in report
+    assert "Mean score at 10 s" in report and f"{lqr['score_at_10s']['mean']:.2f}" in report
+    assert "Time per constrained policy improvement (QP solve, eq. 12), monotone, LQR-seeded" \
+        in report
+    assert "- monotone, LQR-seeded starts near the saturated-LQR score" in report
+    assert report.rstrip().count("\n- ") == 5                     # 4 paper claims + the seed's
+    assert [ok for text, ok in claims(s) if "LQR-seeded" in text] == [True]
+    assert f"0 of {3 * VARIANT_RUNS} runs loaded" in report
+    for name in FIGURES:
+        assert (variants_dir / name).stat().st_size > 10_000, name
+
+
+def test_monotone_and_online_runs_do_not_depend_on_the_third_variant(
+        pool_dir: Path, variants_dir: Path) -> None:
+    # run i of a variant does not depend on --runs either, so 2-run files match 3-run ones
+    for variant in ("monotone", "online"):
+        for i in range(VARIANT_RUNS):
+            name = f"{variant}-{i:03d}.json"
+            assert _run_record(variants_dir / "runs" / name) == \
+                _run_record(pool_dir / "runs" / name), name
+    lqr = _run_record(variants_dir / "runs" / "monotone-lqr-init-000.json")
+    assert lqr["seed"]["spawn_key"] == [2, 0]
+    assert lqr["scores"] != _run_record(pool_dir / "runs" / "monotone-000.json")["scores"]
+
+
+def test_variants_are_validated_and_put_in_canonical_order() -> None:
+    assert ReproduceConfig().variants == ("monotone", "online")
+    assert ReproduceConfig(variants="online, monotone").variants == ("monotone", "online")
+    assert ReproduceConfig(variants=["monotone-lqr-init"]).variants == ("monotone-lqr-init",)
+    with pytest.raises(InvalidParameterError, match="monotone, online, monotone-lqr-init"):
+        ReproduceConfig(variants="monotone,plain")
+    with pytest.raises(InvalidParameterError, match=r"lspi\.init"):
+        ReproduceConfig(lspi=LSPIConfig(init="lqr"))
+    lqr = ReproduceConfig(variants=VARIANTS).train_config("monotone-lqr-init")
+    assert (lqr.algorithm, lqr.lspi.init) == ("monotone", "lqr")
+    assert ReproduceConfig().train_config("monotone").lspi.init == "zero"
+    # a config.json from before the variants existed stored them as "algorithms"
+    old = ReproduceConfig().to_dict()
+    old["algorithms"] = old.pop("variants")
+    assert ReproduceConfig().differences(old) == []
+    assert ReproduceConfig.from_dict(old) == ReproduceConfig()
+
+
+def test_the_lqr_claim_fails_on_a_start_or_a_dip_away_from_lqr() -> None:
+    def summary(start: float, low: float) -> dict:
+        entry = {"score_at_0s": {"mean": start}, "mean_curve_min": {"score": low, "time_s": 5.0}}
+        return {"algorithms": {"monotone-lqr-init": entry},
+                "reference": {"saturated_lqr_score": -200.0}}
+
+    assert claims(summary(-201.9, -203.9))[0][1] is True       # within 1 % and 2 %
+    assert claims(summary(-202.1, -202.1))[0][1] is False      # starts 1.05 % below
+    assert claims(summary(-200.0, -204.1))[0][1] is False      # dips 2.05 % below
+
+
 # -- determinism --------------------------------------------------------------------------
 def test_seed_scheme_is_the_spawn_tree() -> None:
     seeds = run_seeds(7, RUNS)
@@ -183,6 +295,21 @@ def test_seed_scheme_is_the_spawn_tree() -> None:
                           seeds[("online", 1)].generate_state(4))
     assert not np.array_equal(seeds[("online", 1)].generate_state(4),
                               seeds[("monotone", 1)].generate_state(4))
+    # child k of the root has spawn key (k,) however many children are spawned, so the
+    # third variant's child left the first two as they were with spawn(2)
+    for n in (2, 3, 5):
+        kids = np.random.SeedSequence(7).spawn(n)
+        assert [c.spawn_key for c in kids] == [(k,) for k in range(n)]
+        assert np.array_equal(kids[1].generate_state(4), tree[1].generate_state(4))
+    every = run_seeds(7, RUNS, VARIANTS)
+    assert [every[(v, 1)].spawn_key for v in VARIANTS] == [(0, 1), (1, 1), (2, 1)]
+    only = run_seeds(7, RUNS, "monotone-lqr-init")
+    assert sorted(only) == [("monotone-lqr-init", i) for i in range(RUNS)]
+    built = np.random.SeedSequence(7, spawn_key=(2, 2))          # from the spawn key alone
+    assert np.array_equal(only[("monotone-lqr-init", 2)].generate_state(4),
+                          built.generate_state(4))
+    for key, value in seeds.items():            # the default pair is unchanged by the third
+        assert np.array_equal(every[key].generate_state(4), value.generate_state(4))
 
 
 def test_dask_cluster_gives_the_same_files(pool_dir: Path, dask_scheduler: str,
@@ -252,6 +379,9 @@ def _one_line_error(capsys: pytest.CaptureFixture[str], code: int, *words: str) 
     (["--workers", "0"], ["workers", "0"]),
     (["--seed", "-1"], ["seed"]),
     (["--plant", "simulink"], ["plant", "simulink"]),
+    (["--variants", "monotone,lqr"], ["variants", "'lqr'", "monotone, online, monotone-lqr-init"]),
+    (["--variants", ""], ["variants", "monotone-lqr-init"]),
+    (["--variants", "online,online"], ["variants", "at most once"]),
 ])
 def test_bad_settings_give_one_line_errors(args: list[str], words: list[str], tmp_path: Path,
                                            capsys: pytest.CaptureFixture[str]) -> None:
@@ -295,6 +425,10 @@ def test_missing_dask_names_the_install_command(tmp_path: Path, monkeypatch: pyt
     (["--runs", "4"], ["runs"]),
     (["--duration", "25"], ["duration", "here 25.0, on disk 20.0"]),
     (["--plant", "fmu:other.fmu"], ["plant"]),
+    (["--variants", "monotone,online,monotone-lqr-init"],
+     ["variants: here ['monotone', 'online', 'monotone-lqr-init'], on disk ['monotone', 'online']",
+      "cannot change on resume", "--out"]),
+    (["--variants", "online"], ["variants: here ['online']", "cannot change on resume"]),
 ])
 def test_resume_refuses_another_configuration(args: list[str], names: list[str],
                                               pool_dir: Path, tmp_path: Path,

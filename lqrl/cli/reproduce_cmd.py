@@ -1,4 +1,5 @@
-"""``lqrl reproduce``: the paper's Section IV end to end (20 runs × 2 algorithms)."""
+"""``lqrl reproduce``: the paper's Section IV end to end (20 runs × 2 algorithms, or the
+learner variants chosen with ``--variants``)."""
 
 from __future__ import annotations
 
@@ -6,6 +7,7 @@ import argparse
 import sys
 
 from lqrl.reproduction import ReproduceConfig, reproduce
+from lqrl.reproduction.config import DEFAULT_VARIANTS, VARIANTS
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -13,12 +15,19 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "reproduce", help="the paper's experiment: both algorithms, many runs, figures, report",
         description="Run online LSPI with monotone policies and the original online LSPI "
+        "(or the --variants chosen) "
         "--runs times each (independent seeds from numpy SeedSequence(seed)), on a local "
         "process pool or a Dask cluster, and write curves.csv, summary.json, fig1, fig2 and "
         "report.md into --out. Every finished run is saved at once in OUT/runs/, so "
         "--resume continues an interrupted reproduction.")
     p.add_argument("--runs", type=int, default=20,
-                   help="independent runs per algorithm (default 20)")
+                   help="independent runs per variant (default 20)")
+    p.add_argument("--variants", default=",".join(DEFAULT_VARIANTS), metavar="LIST",
+                   help="comma-separated learner variants to run, from "
+                   f"{', '.join(VARIANTS)}; always run and reported in that order "
+                   "(monotone: Algorithm 2, online: Algorithm 1, monotone-lqr-init: "
+                   "Algorithm 2 seeded with the saturated LQR policy; default "
+                   f"{','.join(DEFAULT_VARIANTS)})")
     p.add_argument("--duration", type=float, default=600.0,
                    help="simulated learning time per run in seconds (default 600)")
     p.add_argument("--seed", type=int, default=0, help="root seed (default 0)")
@@ -40,7 +49,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     """Execute ``lqrl reproduce``."""
     config = ReproduceConfig(runs=args.runs, duration=args.duration, seed=args.seed,
-                             plant=args.plant)
+                             plant=args.plant, variants=args.variants)
     result = reproduce(config, args.out, workers=args.workers, scheduler=args.scheduler,
                        scheduler_timeout=args.scheduler_timeout, resume=args.resume)
     s = result.summary

@@ -27,21 +27,22 @@ from lqrl.experiments import package_versions
 from lqrl.lqr import discounted_lqr
 from lqrl.policies import GreedyQPolicy, MonotoneRBFPolicy
 from lqrl.problem import Problem
-from lqrl.reproduction.config import FORMAT_VERSION, ReproduceConfig
+from lqrl.reproduction.config import FORMAT_VERSION, VARIANTS, ReproduceConfig, variant_algorithm
 from lqrl.reproduction.report import render_report
 from lqrl.reproduction.stats import algorithm_summary, curve_band, curve_matrix
 from lqrl.reproduction.store import atomic_write_text
 
-__all__ = ["FIG2_DURATION", "FIG2_X0", "SEED_SCHEME", "final_policy", "machine_info",
-           "write_outputs"]
+__all__ = ["FIG2_DURATION", "FIG2_X0", "SEED_SCHEME", "fig2_variants", "final_policy",
+           "machine_info", "write_outputs"]
 
 #: Initial state of the controlled trajectories of Fig. 2 (angle -π rad, at rest).
 FIG2_X0: tuple[float, float] = (-float(np.pi), 0.0)
 #: Length of the controlled trajectories of Fig. 2 (s): one learning trial.
 FIG2_DURATION: float = 1.5
 #: Human-readable seed scheme, stored in ``summary.json``.
-SEED_SCHEME = ("numpy.random.SeedSequence(seed).spawn(2)[a].spawn(runs)[run], "
-               "a = 0 for monotone, 1 for online (spawn_key = (a, run))")
+SEED_SCHEME = (f"numpy.random.SeedSequence(seed).spawn({len(VARIANTS)})[k].spawn(runs)[run], "
+               + ", ".join(f"k = {k} for {v}" for k, v in enumerate(VARIANTS))
+               + " (spawn_key = (k, run), whatever the other variants run)")
 
 
 def machine_info() -> dict[str, Any]:
@@ -69,7 +70,7 @@ def final_policy(problem: Problem, config: ReproduceConfig,
     """The final policy of a run record (the parameters of its last snapshot)."""
     grid = RBFGrid(problem.state_low, problem.state_high, config.lspi.sizes)
     params = np.asarray(record["final_params"], dtype=float)
-    if record["algorithm"] == "monotone":
+    if variant_algorithm(record["algorithm"]) == "monotone":
         return MonotoneRBFPolicy(grid, params, problem.input_low, problem.input_high,
                                  problem.actions)
     return GreedyQPolicy(StateActionBasis(grid, problem.actions), params)
@@ -86,20 +87,34 @@ def _curves_csv(records: dict[str, list[dict[str, Any]]]) -> str:
     return buf.getvalue()
 
 
+def fig2_variants(variants: list[str] | tuple[str, ...]) -> list[str]:
+    """The variants shown in Fig. 2, like the paper's: a monotone policy beside the
+    original's greedy one.
+
+    ``monotone`` and ``online`` when they were run; ``monotone-lqr-init`` takes
+    the monotone column only when ``monotone`` was not run (its final policy
+    is much like the monotone one, and a third column would add little).
+    """
+    shown = [v for v in ("monotone", "online") if v in variants]
+    if "monotone" not in variants and "monotone-lqr-init" in variants:
+        shown.insert(0, "monotone-lqr-init")
+    return shown
+
+
 def _fig2_panels(problem: Problem, config: ReproduceConfig,
                  records: dict[str, list[dict[str, Any]]],
                  representative: dict[str, int]) -> list[Any]:
     from lqrl.plotting import COLORS, LABELS, PolicyPanel, policy_map
 
     panels = []
-    for alg, recs in records.items():
-        run = representative[alg]
-        policy = final_policy(problem, config, recs[run])
+    for alg, run in representative.items():
+        policy = final_policy(problem, config, records[alg][run])
         x1, x2, u = policy_map(policy, problem.state_low, problem.state_high)
         traj = rollout(problem, policy, np.array(FIG2_X0), FIG2_DURATION)
-        kind = "continuous saturated action" if alg == "monotone" else "greedy discrete action"
+        monotone = variant_algorithm(alg) == "monotone"
+        kind = "continuous saturated action" if monotone else "greedy discrete action"
         panels.append(PolicyPanel(title=f"{LABELS[alg]}\nrun {run}, {kind}", x1=x1, x2=x2, u=u,
-                                  trajectory=traj, discrete=alg != "monotone",
+                                  trajectory=traj, discrete=not monotone,
                                   actions=problem.actions[:, 0].tolist(), color=COLORS[alg]))
     return panels
 
@@ -114,7 +129,7 @@ def write_outputs(out: str | os.PathLike, config: ReproduceConfig,
     out : path
     config : ReproduceConfig
     records : dict
-        ``{algorithm: [record of run 0, run 1, ...]}``
+        ``{variant: [record of run 0, run 1, ...]}``, variants in canonical order
         (:meth:`lqrl.reproduction.store.ResultsStore.load_runs`).
     total_wall_time_s : float
         Wall time of the command, stored in ``summary.json``.
@@ -142,7 +157,7 @@ def write_outputs(out: str | os.PathLike, config: ReproduceConfig,
         "reference": {"saturated_lqr_score": reference, "L": design.L.tolist(),
                       "gamma": design.gamma},
         "fig2": {"x0": list(FIG2_X0), "duration_s": FIG2_DURATION,
-                 "runs": {a: s["representative_run"] for a, s in algos.items()}},
+                 "runs": {a: algos[a]["representative_run"] for a in fig2_variants(list(algos))}},
         "algorithms": algos,
         "total_wall_time_s": float(total_wall_time_s),
         "execution": dict(execution),

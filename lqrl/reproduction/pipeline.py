@@ -77,12 +77,13 @@ def reproduce(config: ReproduceConfig | None = None, out: str | os.PathLike = "r
               scheduler_timeout: float = 5.0, executor: Executor | None = None,
               resume: bool = False, progress: bool = True,
               on_run: Callable[[dict[str, Any]], None] | None = None) -> ReproductionResult:
-    """Run both algorithms ``config.runs`` times and write the outputs into ``out``.
+    """Run every variant of ``config`` ``config.runs`` times and write the outputs into ``out``.
 
     Parameters
     ----------
     config : ReproduceConfig, optional
-        Default the paper's settings (20 runs × 600 s, seed 0).
+        Default the paper's settings (``monotone`` and ``online``, 20 runs ×
+        600 s, seed 0).
     out : path
         Output directory (created).
     workers : int, optional
@@ -96,7 +97,7 @@ def reproduce(config: ReproduceConfig | None = None, out: str | os.PathLike = "r
         and ``scheduler``.
     resume : bool
         Keep the runs already in ``out`` (whose ``config.json`` must equal
-        ``config``) and compute only the missing ones. Without it, ``out`` must
+        ``config``, variants included) and compute only the missing ones. Without it, ``out`` must
         not hold results yet.
     progress : bool
         Show a progress bar on a terminal (never when stderr is not one).
@@ -111,7 +112,8 @@ def reproduce(config: ReproduceConfig | None = None, out: str | os.PathLike = "r
     ------
     ResultsError
         ``out`` holds results (without ``resume``) or results of another
-        configuration (with it; the message names the differing settings).
+        configuration (with it; the message names the differing settings,
+        e.g. other variants).
     InvalidParameterError, DependencyError
         Bad ``workers``, unreachable scheduler, missing Dask.
     """
@@ -126,9 +128,9 @@ def reproduce(config: ReproduceConfig | None = None, out: str | os.PathLike = "r
     store.check(config, resume)
     _check_plant(config.plant)
     done = store.completed(config) if resume else set()
-    seeds = run_seeds(config.seed, config.runs)
+    seeds = run_seeds(config.seed, config.runs, config.variants)
     pending = [RunTask.make(config, alg, i, seeds[(alg, i)])
-               for alg in config.algorithms for i in range(config.runs)
+               for alg in config.variants for i in range(config.runs)
                if (alg, i) not in done]
     if executor is not None:
         opened = _given(executor)
@@ -141,7 +143,7 @@ def reproduce(config: ReproduceConfig | None = None, out: str | os.PathLike = "r
     with opened as (ex, info):
         store.write_config(config)
         if pending:
-            total = 2 * config.runs
+            total = config.total_runs
             bar = tqdm(total=total, initial=total - len(pending), unit="run", desc="reproduce",
                        disable=None if progress else True, file=sys.stderr, smoothing=0.1)
 

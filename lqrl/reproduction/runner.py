@@ -41,11 +41,12 @@ class RunTask:
     settings : dict
         :meth:`ReproduceConfig.to_dict` of the reproduction.
     algorithm : str
+        The learner variant (:data:`~lqrl.reproduction.config.VARIANTS`).
     run : int
     entropy : int
         Entropy of the root :class:`numpy.random.SeedSequence`.
     spawn_key : tuple of int
-        Spawn key of the run's sequence, ``(algorithm index, run)``.
+        Spawn key of the run's sequence, ``(variant index, run)``.
     """
 
     settings: dict[str, Any]
@@ -57,7 +58,7 @@ class RunTask:
     @classmethod
     def make(cls, config: ReproduceConfig, algorithm: str, run: int,
              seed: np.random.SeedSequence) -> RunTask:
-        """The task of ``(algorithm, run)`` with its spawned seed sequence."""
+        """The task of ``(algorithm, run)`` (``algorithm`` a variant) with its seed."""
         return cls(config.to_dict(), algorithm, run, int(seed.entropy),
                    tuple(int(k) for k in seed.spawn_key))
 
@@ -72,7 +73,9 @@ def run_one(settings: dict[str, Any], algorithm: str, run: int, entropy: int,
     ----------
     settings : dict
         :meth:`ReproduceConfig.to_dict`.
-    algorithm : {"monotone", "online"}
+    algorithm : {"monotone", "online", "monotone-lqr-init"}
+        The learner variant; the run learns with
+        :meth:`ReproduceConfig.train_config` of it.
     run : int
         Run index (recorded, and part of the seed through ``spawn_key``).
     entropy, spawn_key
@@ -81,11 +84,11 @@ def run_one(settings: dict[str, Any], algorithm: str, run: int, entropy: int,
     Returns
     -------
     dict
-        The run record: ``algorithm``, ``run``, ``seed`` (``entropy``,
+        The run record: ``algorithm`` (the variant), ``run``, ``seed`` (``entropy``,
         ``spawn_key``), ``times`` and ``scores`` of the snapshots,
         ``final_params`` (policy parameters of the last snapshot),
         ``wall_time_s`` (learning), ``eval_time_s``, ``n_steps``,
-        ``n_improvements``, ``qp_solve_ms`` (every QP solve, monotone only),
+        ``n_improvements``, ``qp_solve_ms`` (every QP solve, monotone variants only),
         ``qp_failures`` and the worker's ``lqrl_version``.
     """
     from lqrl import __version__

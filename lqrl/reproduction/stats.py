@@ -15,8 +15,10 @@ import numpy as np
 from scipy import stats
 
 from lqrl._validation import check_positive
+from lqrl.reproduction.config import variant_algorithm
 
 __all__ = [
+    "SCORE_TIMES",
     "WALL_CLOCK_KEYS",
     "algorithm_summary",
     "comparable",
@@ -30,13 +32,18 @@ __all__ = [
 
 #: Keys of ``summary.json`` that hold wall-clock times or describe the machine
 #: and executor: they differ between otherwise identical reproductions.
-#: Per algorithm: ``wall_time_s`` and the QP times in ``qp``; at the top level
+#: Per variant: ``wall_time_s`` and the QP times in ``qp``; at the top level
 #: ``total_wall_time_s``, ``execution``, ``machine``, ``versions``.
 WALL_CLOCK_KEYS: dict[str, tuple[str, ...]] = {
     "top": ("total_wall_time_s", "execution", "machine", "versions"),
     "algorithm": ("wall_time_s",),
     "qp": ("median_ms", "p99_ms", "max_ms"),
 }
+
+#: Simulated times (s) of the ``score_at_<t>s`` entries of a variant's summary:
+#: the start, early learning, the paper's convergence time, and the paper's
+#: comparison of the CI widths.
+SCORE_TIMES: tuple[int, ...] = (0, 10, 50, 100)
 
 
 def mean_ci(values: Sequence[float] | np.ndarray, confidence: float = 0.95) -> dict[str, Any]:
@@ -116,27 +123,26 @@ def representative_run(final_scores: Sequence[float]) -> int:
     return order[(f.size - 1) // 2]
 
 
-def algorithm_summary(records: Sequence[dict[str, Any]], at_time: float = 100.0
-                      ) -> dict[str, Any]:
-    """One algorithm's entry of ``summary.json``.
+def algorithm_summary(records: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """One variant's entry of ``summary.json``.
 
     Parameters
     ----------
     records : sequence of dict
-        The algorithm's run records, in run order.
-    at_time : float
-        Time (s) of the ``score_at_100s`` entry (the paper compares the CI
-        widths there).
+        The variant's run records, in run order.
 
     Returns
     -------
     dict
         ``runs``; ``final_score``, ``wall_time_s`` (``mean``, ``ci95_low``,
-        ``ci95_high``); ``time_to_within_1pct_s`` and ``time_to_within_5pct_s``
-        (``mean_curve``: of the mean curve; ``per_run``: mean and CI over the
-        runs' own times); ``score_at_100s`` (``time_s``, mean and CI, or
-        ``None``); ``representative_run``; ``n_improvements`` (mean per run);
-        for the monotone algorithm ``qp`` (``median_ms``, ``p99_ms``,
+        ``ci95_high``); ``score_at_<t>s`` for ``t`` in :data:`SCORE_TIMES`
+        (``time_s``, mean and CI at the nearest snapshot, or ``None`` when the
+        runs are shorter); ``mean_curve_min`` (``time_s`` and ``score`` of the
+        lowest point of the mean curve); ``time_to_within_1pct_s`` and
+        ``time_to_within_5pct_s`` (``mean_curve``: of the mean curve;
+        ``per_run``: mean and CI over the runs' own times);
+        ``representative_run``; ``n_improvements`` (mean per run); for the
+        variants of the monotone algorithm ``qp`` (``median_ms``, ``p99_ms``,
         ``max_ms``, ``failures``, ``count`` over every QP solve of every run).
     """
     times, scores = curve_matrix(records)
@@ -144,8 +150,11 @@ def algorithm_summary(records: Sequence[dict[str, Any]], at_time: float = 100.0
     out: dict[str, Any] = {
         "runs": len(records),
         "final_score": mean_ci(scores[:, -1]),
-        "score_at_100s": score_at(times, scores, at_time),
     }
+    for t in SCORE_TIMES:
+        out[f"score_at_{t}s"] = score_at(times, scores, float(t))
+    low = int(np.argmin(mean_curve))
+    out["mean_curve_min"] = {"time_s": float(times[low]), "score": float(mean_curve[low])}
     for pct in (1, 5):
         per_run = [time_to_within(times, s, pct) for s in scores]
         out[f"time_to_within_{pct}pct_s"] = {
@@ -156,7 +165,7 @@ def algorithm_summary(records: Sequence[dict[str, Any]], at_time: float = 100.0
     out["n_improvements"] = float(np.mean([r["n_improvements"] for r in records]))
     out["wall_time_s"] = mean_ci([r["wall_time_s"] for r in records])
     solve = np.concatenate([np.asarray(r["qp_solve_ms"], dtype=float) for r in records])
-    if records[0]["algorithm"] == "monotone":
+    if variant_algorithm(records[0]["algorithm"]) == "monotone":
         fails = int(sum(r["qp_failures"] for r in records))
         if solve.size:
             out["qp"] = {"median_ms": float(np.median(solve)),

@@ -3,7 +3,8 @@
 Layout of ``DIR``::
 
     config.json                  the settings that define the results
-    runs/<algorithm>-<run>.json  one record per finished run (run as 3 digits)
+    runs/<variant>-<run>.json    one record per finished run (run as 3 digits),
+                                 e.g. runs/monotone-lqr-init-007.json
     curves.csv, summary.json, fig1.*, fig2.*, report.md   (see lqrl.reproduction.outputs)
 
 Every file is written atomically (a temporary file in the same directory, then
@@ -75,7 +76,10 @@ class ResultsStore:
         """Refuse a directory that cannot hold this reproduction.
 
         Without ``resume`` the directory must not hold results yet; with it,
-        its ``config.json`` (if any) must equal ``config``.
+        its ``config.json`` (if any) must equal ``config`` -- the variants
+        included: resuming with variants added or removed is refused (the
+        safe choice: the finished files would otherwise describe a set of
+        runs other than the one asked for); use another directory instead.
 
         Raises
         ------
@@ -101,8 +105,13 @@ class ResultsStore:
         stored = self._read_json(self.config_path)
         diff = config.differences(stored)
         if diff:
+            hint = ""
+            if any(d.startswith("variants:") for d in diff):
+                hint = ("; the variants cannot change on resume (none is added to or removed "
+                        "from a results directory): pass the same --variants, or choose "
+                        "another --out for these")
             raise ResultsError(f"resume: {str(self.root)!r} holds results of another "
-                               f"configuration; differing settings: {'; '.join(diff)}")
+                               f"configuration; differing settings: {'; '.join(diff)}{hint}")
 
     def write_config(self, config: ReproduceConfig) -> None:
         """Create the directory and write ``config.json``."""
@@ -117,8 +126,8 @@ class ResultsStore:
         return path
 
     def completed(self, config: ReproduceConfig) -> set[tuple[str, int]]:
-        """``(algorithm, run)`` pairs of this config already on disk."""
-        wanted = {(a, i) for a in config.algorithms for i in range(config.runs)}
+        """``(variant, run)`` pairs of this config already on disk."""
+        wanted = {(a, i) for a in config.variants for i in range(config.runs)}
         return {key for key in wanted if self.run_path(*key).is_file()}
 
     def load_run(self, config: ReproduceConfig, algorithm: str, run: int) -> dict[str, Any]:
@@ -148,9 +157,9 @@ class ResultsStore:
         return rec
 
     def load_runs(self, config: ReproduceConfig) -> dict[str, list[dict[str, Any]]]:
-        """Every run record of ``config``, per algorithm, in run order."""
+        """Every run record of ``config``, per variant (canonical order), in run order."""
         return {a: [self.load_run(config, a, i) for i in range(config.runs)]
-                for a in config.algorithms}
+                for a in config.variants}
 
     @staticmethod
     def _read_json(path: Path) -> Any:
