@@ -112,8 +112,8 @@ def load_state(path: str | os.PathLike) -> LearnerState:
             data = {k: f[k] for k in f.files}
         header = json.loads(str(data.pop("header")))
     except (OSError, ValueError, KeyError) as exc:
-        raise ResultsError(f"checkpoint: expected an lqrl checkpoint, got {str(path)!r}: "
-                           f"{exc}") from exc
+        raise ResultsError(f"checkpoint: expected an lqrl checkpoint, got {str(path)!r}, which "
+                           "is not a readable checkpoint .npz file") from exc
     if header.get("format") != _FORMAT:
         raise ResultsError(f"checkpoint: expected format {_FORMAT!r}, got "
                            f"{header.get('format')!r} in {str(path)!r}")

@@ -87,6 +87,8 @@ def score(problem: Problem, policy: Callable[[np.ndarray], np.ndarray],
             raise InvalidParameterError(
                 f"policy: expected {m} input(s) per state, i.e. shape ({x.shape[0]}, {m}), "
                 f"got shape {u.shape}")
+        if not np.all(np.isfinite(u)):
+            raise fail("policy", "finite inputs", u[~np.isfinite(u)][:3])
         return problem.saturate_input(u.reshape(x.shape[0], m))
 
     return float(np.mean(discounted_returns(problem, states, act, horizon(problem, tol))))

@@ -78,6 +78,8 @@ class TrainConfig:
     plant: str = "linear"
 
     def __post_init__(self) -> None:
+        if not isinstance(self.lspi, LSPIConfig):
+            raise fail("lspi", "an LSPIConfig", type(self.lspi).__name__)
         if self.algorithm not in ALGORITHMS:
             raise fail("algorithm", f"one of {list(ALGORITHMS)}", self.algorithm)
         check_positive("duration", self.duration)

@@ -11,6 +11,7 @@ previous active set.
 from __future__ import annotations
 
 import contextlib
+import io
 import os
 import sys
 import time
@@ -48,8 +49,9 @@ def _quiet_stdout() -> Iterator[None]:
     """Silence C-level stdout (qpOASES prints a licence banner once per instance)."""
     try:
         fd = sys.stdout.fileno()
-    except (AttributeError, OSError, ValueError):
-        yield
+    except (AttributeError, OSError, ValueError):   # e.g. Jupyter: Python-level redirect
+        with contextlib.redirect_stdout(io.StringIO()):
+            yield
         return
     sys.stdout.flush()
     saved = os.dup(fd)

@@ -204,38 +204,11 @@ class _OnlineLearner:
         LearningResult
         """
         cfg, prob = self.config, self.problem
-        duration = check_positive("duration", duration)
-        if pace is not None:
-            pace = check_positive("pace", pace)
-        dt = prob.dt
-        n_steps = round(duration / dt)
-        trial = round(cfg.trial_length / dt)
-        if trial < 1:
-            raise fail("config.trial_length", f"at least one sampling period ({dt} s)",
-                       cfg.trial_length)
-        if round(cfg.snapshot_interval / dt) < 1:
-            raise fail("config.snapshot_interval", f"at least one sampling period ({dt} s)",
-                       cfg.snapshot_interval)
-        if n_steps < trial:
-            raise fail("duration", f"at least one trial ({cfg.trial_length} s)", duration)
-        check_fits(self.run_size(duration), cfg.sizes)
-        snap_every = round(cfg.snapshot_interval / dt)
+        n_steps, trial, snap_every, every = self.validate_run(
+            duration, asynchronous=asynchronous, pace=pace, checkpoint=checkpoint,
+            checkpoint_every=checkpoint_every, resume=resume, callback=callback)
         rng = check_seed("seed", seed)
         seed_value = int(seed) if isinstance(seed, (int, np.integer)) else None
-        every = None
-        if checkpoint is not None or checkpoint_every is not None or resume is not None:
-            if asynchronous or pace is not None:
-                raise fail("asynchronous", "a synchronous run for checkpoints and resume "
-                           "(an asynchronous run depends on thread timing)", True)
-        if checkpoint is not None:
-            every = round(check_positive("checkpoint_every", checkpoint_every or 0.0) / dt)
-        if resume is not None:
-            if resume.algorithm != self.algorithm:
-                raise fail("resume", f"a checkpoint of the {self.algorithm!r} algorithm",
-                           resume.algorithm)
-            if not 0 < resume.next_step < n_steps or resume.next_step % trial:
-                raise fail("resume", f"a checkpoint at a trial start before step {n_steps}",
-                           f"next_step={resume.next_step}")
         plant = self.plant if self.plant is not None else prob.plant()
         own_plant = self.plant is None
         t0 = time.perf_counter()
@@ -267,8 +240,69 @@ class _OnlineLearner:
             if own_plant:
                 plant.close()
         if n_steps % snap_every:             # the final policy is always a snapshot
-            record.snapshot(n_steps * dt, self._params())
+            record.snapshot(n_steps * prob.dt, self._params())
         return result(n_steps)
+
+    def validate_run(self, duration: float, *, asynchronous: bool = False,
+                     pace: float | None = None, checkpoint: Callable | None = None,
+                     checkpoint_every: float | None = None, resume: LearnerState | None = None,
+                     callback: Callable | None = None) -> tuple[int, int, int, int | None]:
+        """Check the arguments of :meth:`learn` without running anything.
+
+        Lets a caller refuse a bad run before it writes anything; :meth:`learn`
+        calls it first.
+
+        Returns
+        -------
+        n_steps, trial, snap_every, checkpoint_steps
+            Steps of the run, of a trial, between snapshots and between
+            checkpoints (None without checkpoints).
+        """
+        cfg, dt = self.config, self.problem.dt
+        duration = check_positive("duration", duration)
+        if pace is not None:
+            check_positive("pace", pace)
+        if callback is not None and not callable(callback):
+            raise fail("callback", "a callable callback(steps_done, n_steps)", callback)
+        n_steps = round(duration / dt)
+        trial = round(cfg.trial_length / dt)
+        if trial < 1:
+            raise fail("config.trial_length", f"at least one sampling period ({dt} s)",
+                       cfg.trial_length)
+        snap_every = round(cfg.snapshot_interval / dt)
+        if snap_every < 1:
+            raise fail("config.snapshot_interval", f"at least one sampling period ({dt} s)",
+                       cfg.snapshot_interval)
+        if n_steps < trial:
+            raise fail("duration", f"at least one trial ({cfg.trial_length} s)", duration)
+        check_fits(self.run_size(duration), cfg.sizes, duration=duration)
+        every = None
+        if checkpoint is not None or checkpoint_every is not None or resume is not None:
+            if asynchronous or pace is not None:
+                raise fail("asynchronous", "a synchronous run for checkpoints and resume "
+                           "(an asynchronous run depends on thread timing)", True)
+        if checkpoint is not None and not callable(checkpoint):
+            raise fail("checkpoint", "a callable taking a LearnerState", checkpoint)
+        if checkpoint is not None or checkpoint_every is not None:
+            if checkpoint_every is None:
+                raise fail("checkpoint_every", "simulated seconds between checkpoints", None)
+            if checkpoint is None:
+                raise fail("checkpoint", "a callable taking a LearnerState", None)
+            every = round(check_positive("checkpoint_every", checkpoint_every) / dt)
+            if every < 1:
+                raise fail("checkpoint_every", f"at least one sampling period ({dt} s)",
+                           checkpoint_every)
+        if resume is not None:
+            if not isinstance(resume, LearnerState):
+                raise fail("resume", "a LearnerState (lqrl.checkpoint.load_state)",
+                           type(resume).__name__)
+            if resume.algorithm != self.algorithm:
+                raise fail("resume", f"a checkpoint of the {self.algorithm!r} algorithm",
+                           resume.algorithm)
+            if not 0 < resume.next_step < n_steps or resume.next_step % trial:
+                raise fail("resume", f"a checkpoint at a trial start before step {n_steps}",
+                           f"next_step={resume.next_step}")
+        return n_steps, trial, snap_every, every
 
     def _run(self, plant: Plant, rng: np.random.Generator, n_steps: int, trial: int,
              snap_every: int, callback: Callable[[int, int], None] | None,

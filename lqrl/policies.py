@@ -266,8 +266,9 @@ def load_policy(path: str | os.PathLike) -> Policy:
     try:
         with np.load(p, allow_pickle=False) as f:
             data = {k: f[k] for k in f.files}
-    except (OSError, ValueError) as exc:
-        raise ResultsError(f"path: expected a policy.npz archive, got {str(p)!r}: {exc}") from exc
+    except (OSError, ValueError) as exc:   # numpy's text for a non-zip file speaks of pickles
+        raise ResultsError(f"path: expected a policy.npz archive, got {str(p)!r}, which is not "
+                           "a readable .npz file") from exc
     need = {"kind", "low", "high", "sizes", "widths", "params", "actions", "input_low",
             "input_high"}
     if missing := sorted(need - data.keys()):

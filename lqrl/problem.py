@@ -79,6 +79,8 @@ class Problem:
         if not sys.isdtime(strict=True) or sys.dt is True:
             raise fail("system", "a discrete-time StateSpace with a numeric dt > 0", f"dt={sys.dt}")
         n, m = sys.nstates, sys.ninputs
+        if not (np.all(np.isfinite(sys.A)) and np.all(np.isfinite(sys.B))):
+            raise fail("system", "finite A and B matrices", "a model with inf or NaN entries")
         setter = object.__setattr__
         setter(self, "Q", as_matrix("Q", self.Q, (n, n)))
         setter(self, "R", as_matrix("R", np.atleast_2d(self.R), (m, m)))

@@ -40,6 +40,7 @@ class RunSize:
     n_q_basis: int
     n_policy_params: int
     bytes: int
+    snapshot_bytes: int = 0
 
     def describe(self) -> str:
         """One line for a log or a terminal."""
@@ -54,14 +55,15 @@ def estimate_run_size(sizes: tuple[int, ...], n_actions: int, ninputs: int, n_sa
     N = int(np.prod(sizes, dtype=np.int64))
     n = n_actions * N
     total = 2 * n * n * _F8                   # Γ and the LU copy made by the solve
-    total += n_snapshots * (ninputs if monotone else n_actions) * N * _F8
+    snapshots = n_snapshots * (ninputs if monotone else n_actions) * N * _F8
+    total += snapshots
     p = 0
     if monotone:
         p = ninputs * N
         total += n_samples * N * _F8 * 2      # Φ at the samples and a temporary
         total += p * p * _F8 * 2              # the QP Hessian (numpy and CasADi copies)
         total += 2 * sum((s - 1) * N // s for s in sizes) * ninputs * 3 * _F8  # constraints
-    return RunSize(N, n, p, int(total))
+    return RunSize(N, n, p, int(total), int(snapshots))
 
 
 def available_memory() -> int | None:
@@ -79,10 +81,19 @@ def available_memory() -> int | None:
         return None
 
 
-def check_fits(size: RunSize, sizes: tuple[int, ...], limit: int | None = None) -> None:
-    """Refuse a run whose estimate exceeds ``limit`` (default: the memory available)."""
+def check_fits(size: RunSize, sizes: tuple[int, ...], limit: int | None = None,
+               duration: float | None = None) -> None:
+    """Refuse a run whose estimate exceeds ``limit`` (default: the memory available).
+
+    The message blames ``duration`` when the snapshots dominate, the grid otherwise.
+    """
     limit = available_memory() if limit is None else limit
     if limit is not None and size.bytes > limit:
+        if duration is not None and size.snapshot_bytes > size.bytes / 2:
+            raise InvalidParameterError(
+                f"duration: expected a run whose policy snapshots fit in memory (estimate "
+                f"{size.bytes / 2**30:.2f} GiB > {limit / 2**30:.2f} GiB available), got "
+                f"{duration:g} s")
         raise InvalidParameterError(
             f"config.sizes: expected a grid whose run fits in memory (estimate "
             f"{size.bytes / 2**30:.2f} GiB for {size.n_q_basis} basis functions > "

@@ -210,6 +210,20 @@ CASES: list[tuple[str, Callable[[], Any], str]] = [
      "x0"),
     ("grid-nan-state", lambda: G(np.array([np.nan, 0.0])), "x"),
     ("gain-3d", lambda: lqrl.monotonicity_from_gain(np.ones((1, 2, 2))), "L"),
+    # found while documenting the errors
+    ("checkpoint-every-tiny", lambda: OnlineLSPI(P).learn(
+        2.0, checkpoint=lambda s: None, checkpoint_every=0.001), "checkpoint_every"),
+    ("checkpoint-every-missing", lambda: OnlineLSPI(P).learn(2.0, checkpoint=lambda s: None),
+     "checkpoint_every"),
+    ("duration-too-long-for-memory", lambda: OnlineLSPI(P).learn(1e13), "duration"),
+    ("resume-type", lambda: OnlineLSPI(P).learn(2.0, resume="dir"), "resume"),  # type: ignore
+    ("callback-not-callable", lambda: OnlineLSPI(P).learn(2.0, callback=3), "callback"),  # type: ignore
+    ("train-lspi-type", lambda: TrainConfig(lspi=3), "lspi"),  # type: ignore[arg-type]
+    ("system-nan", lambda: _problem(system=control.ss([[np.nan, 0.0], [0.0, 1.0]],
+                                                      [[0.0], [1.0]], np.eye(2),
+                                                      np.zeros((2, 1)), 0.005)), "system"),
+    ("score-nan-policy", lambda: lqrl.score(P, lambda x: np.full((len(x), 1), np.nan)),
+     "policy"),
 ]
 
 

@@ -68,7 +68,11 @@ def run(args: argparse.Namespace) -> int:
                              problem=args.problem, plant=args.plant)
         out, every = Path(args.out), args.checkpoint_every
     problem = get_entry(config.problem).problem()
-    size = make_learner(config.algorithm, problem, config.lspi).run_size(config.duration)
+    learner = make_learner(config.algorithm, problem, config.lspi)
+    learner.validate_run(config.duration, asynchronous=config.asynchronous, pace=config.pace,
+                         checkpoint=(lambda state: None) if every is not None else None,
+                         checkpoint_every=every, resume=resume)
+    size = learner.run_size(config.duration)
     plant = make_plant(config.plant, problem)
     try:
         out.mkdir(parents=True, exist_ok=True)
