@@ -4,7 +4,7 @@ exploration schedule."""
 from __future__ import annotations
 
 import numbers
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields
 from typing import Any
 
 from lqrl._validation import check_int, check_positive, check_sizes, fail
@@ -89,6 +89,17 @@ class LSPIConfig:
         d = asdict(self)
         d["sizes"] = list(self.sizes)
         return d
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> LSPIConfig:
+        """Inverse of :meth:`to_dict`, validated like the constructor."""
+        d = dict(data)
+        if "sizes" in d:
+            d["sizes"] = tuple(d["sizes"])
+        unknown = sorted(set(d) - {f.name for f in fields(cls)})
+        if unknown:
+            raise fail("lspi", "the keys of LSPIConfig.to_dict()", unknown)
+        return cls(**d)
 
 
 def exploration_schedule(config: LSPIConfig, dt: float) -> tuple[float, float]:

@@ -105,11 +105,9 @@ class TrainConfig:
     def from_dict(cls, data: dict[str, Any]) -> TrainConfig:
         """Inverse of :meth:`to_dict` (validated like the constructor)."""
         d = dict(data)
-        lspi = dict(d.pop("lspi", {}))
-        if "sizes" in lspi:
-            lspi["sizes"] = tuple(lspi["sizes"])
+        lspi = LSPIConfig.from_dict(d.pop("lspi", {}))
         try:
-            return cls(lspi=LSPIConfig(**lspi), **d)
+            return cls(lspi=lspi, **d)
         except TypeError as exc:
             raise fail("config", "the keys of TrainConfig.to_dict()", sorted(data)) from exc
 

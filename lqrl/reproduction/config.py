@@ -200,12 +200,10 @@ class ReproduceConfig:
     def from_dict(cls, data: dict[str, Any]) -> ReproduceConfig:
         """Inverse of :meth:`to_dict` (the bookkeeping keys are ignored)."""
         data = _upgrade(data)
-        lspi = dict(data.get("lspi", {}))
-        if "sizes" in lspi:
-            lspi["sizes"] = tuple(lspi["sizes"])
+        lspi = LSPIConfig.from_dict(data.get("lspi", {}))
         names = {f.name for f in fields(cls)} - {"lspi"}
         kwargs = {k: v for k, v in data.items() if k in names}
-        return cls(lspi=LSPIConfig(**lspi), **kwargs)
+        return cls(lspi=lspi, **kwargs)
 
     def differences(self, stored: dict[str, Any]) -> list[str]:
         """Settings where ``stored`` (a ``config.json``) differs from this config.
