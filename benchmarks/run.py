@@ -398,19 +398,27 @@ def plugins_row(plan: Plan, workdir: Path, record: Path) -> dict[str, Any]:
     return row
 
 
-def reproduce_available() -> tuple[bool, str]:
-    """Whether ``lqrl reproduce`` exists and takes the flags this benchmark passes."""
+def reproduce_available() -> tuple[bool, str, list[str]]:
+    """Whether ``lqrl reproduce`` exists and takes the flags this benchmark passes.
+
+    Returns
+    -------
+    ok, reason, extra : bool, str, list of str
+        ``extra`` pins the two algorithms of the paper (``--variants
+        monotone,online``) where the command offers other variants.
+    """
     try:
         proc = subprocess.run([sys.executable, "-m", "lqrl", "reproduce", "--help"],
                               capture_output=True, text=True, timeout=120, check=False, cwd=REPO)
     except (OSError, subprocess.TimeoutExpired) as exc:
-        return False, f"could not run `lqrl reproduce --help`: {exc}"
+        return False, f"could not run `lqrl reproduce --help`: {exc}", []
     if proc.returncode != 0:
-        return False, "`lqrl reproduce` does not exist yet (issue 3)"
+        return False, "`lqrl reproduce` does not exist yet (issue 3)", []
     missing = [f for f in ("--runs", "--duration", "--workers", "--out") if f not in proc.stdout]
     if missing:
-        return False, f"`lqrl reproduce` lacks the option(s) {missing}"
-    return True, ""
+        return False, f"`lqrl reproduce` lacks the option(s) {missing}", []
+    extra = ["--variants", "monotone,online"] if "--variants" in proc.stdout else []
+    return True, "", extra
 
 
 def reproduce_row(plan: Plan, workdir: Path, per_sim_s: float | None) -> dict[str, Any]:
@@ -418,7 +426,7 @@ def reproduce_row(plan: Plan, workdir: Path, per_sim_s: float | None) -> dict[st
     fig = FIGURES["reproduce"]
     row: dict[str, Any] = {**{k: fig[k] for k in ("figure", "paper", "target", "unit")},
                            "estimate": plan.quick}
-    ok, reason = reproduce_available()
+    ok, reason, extra = reproduce_available()
     if not ok:
         log(f"[reproduce] not measured: {reason}")
         row.update({"available": False, "reason": reason, "met": False,
@@ -429,7 +437,8 @@ def reproduce_row(plan: Plan, workdir: Path, per_sim_s: float | None) -> dict[st
     for i in range(plan.reproduce_repeats):
         out = Path(tempfile.mkdtemp(prefix="reproduce-", dir=workdir))
         cmd = [sys.executable, "-m", "lqrl", "reproduce", "--runs", str(plan.reproduce_runs),
-               "--duration", f"{plan.reproduce_duration:g}", "--workers", "2", "--out", str(out)]
+               "--duration", f"{plan.reproduce_duration:g}", "--workers", "2", *extra,
+               "--out", str(out)]
         cmd_shown = " ".join(["lqrl", *cmd[3:-1], "DIR"])
         before = os.times()
         t0 = time.perf_counter()
@@ -492,23 +501,25 @@ def fmt(s: dict[str, float], unit: str, digits: int = 3) -> str:
 
 def table(results: dict[str, Any]) -> str:
     """The figure table as GitHub markdown."""
-    rows = [("paper figure", "paper", "target", "measured median [min, max]", "met?")]
+    rows = [("paper figure", "paper (MATLAB)", "numpy loop (issue 5)", "target",
+             "measured median [min, max]", "met?")]
     for key in ("monotone_600s", "online_600s"):
         if key in results:
             r, fig = results[key], FIGURES[key]
-            rows.append((fig["label"], fig["paper_text"], f"≤ {fig['target']:g} s",
-                         fmt(r["measured"], "s"), r["verdict"]))
+            rows.append((fig["label"], fig["paper_text"], fig["baseline_text"],
+                         f"≤ {fig['target']:g} s", fmt(r["measured"], "s"), r["verdict"]))
     if "qp_in_run" in results:
         r, fig = results["qp_in_run"], FIGURES["qp_in_run"]
-        rows.append((f"{fig['label']}, median", fig["paper_text"], "≤ 0.5 ms",
+        rows.append((f"{fig['label']}, median", fig["paper_text"], "≈ 1.5 ms", "≤ 0.5 ms",
                      fmt(r["median"], "ms"), r["verdict"]["median"]))
-        rows.append((f"{fig['label']}, p99", "—", "≤ 5 ms", fmt(r["p99"], "ms"),
+        rows.append((f"{fig['label']}, p99", "—", "—", "≤ 5 ms", fmt(r["p99"], "ms"),
                      r["verdict"]["p99"]))
-        rows.append((f"{fig['label']}, max", "—", "—", fmt(r["max"], "ms"), "—"))
+        rows.append((f"{fig['label']}, max", "—", "≈ 27 ms", "—", fmt(r["max"], "ms"), "—"))
     if "reproduce" in results:
         r, fig = results["reproduce"], FIGURES["reproduce"]
         got = fmt(r["measured"], "s") if r.get("available") else r["reason"]
-        rows.append((fig["label"], fig["paper_text"], "≤ 60 s", got, r["verdict"]))
+        rows.append((fig["label"], fig["paper_text"], fig["baseline_text"], "≤ 60 s", got,
+                     r["verdict"]))
     return _markdown(rows)
 
 
