@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from lqrl._validation import read_npz
 from lqrl.errors import ResultsError
 
 __all__ = ["LearnerState", "load_state", "save_state"]
@@ -105,13 +106,10 @@ def save_state(state: LearnerState, path: str | os.PathLike) -> Path:
 def load_state(path: str | os.PathLike) -> LearnerState:
     """Read a checkpoint written by :func:`save_state`."""
     path = Path(path)
-    if not path.is_file():
-        raise ResultsError(f"checkpoint: expected an existing checkpoint file, got {str(path)!r}")
+    data = read_npz(path, "checkpoint", "checkpoint")
     try:
-        with np.load(path, allow_pickle=False) as f:
-            data = {k: f[k] for k in f.files}
         header = json.loads(str(data.pop("header")))
-    except (OSError, ValueError, KeyError) as exc:
+    except (ValueError, KeyError) as exc:
         raise ResultsError(f"checkpoint: expected an lqrl checkpoint, got {str(path)!r}, which "
                            "is not a readable checkpoint .npz file") from exc
     if header.get("format") != _FORMAT:

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import scipy.sparse as sp
 
-from lqrl._validation import as_bounds, as_matrix, fail
+from lqrl._validation import as_bounds, as_matrix, fail, read_npz
 from lqrl.basis import RBFGrid, StateActionBasis
 from lqrl.errors import InvalidParameterError, ResultsError
 
@@ -261,14 +261,7 @@ def load_policy(path: str | os.PathLike) -> Policy:
     Returns a callable policy: ``policy(x)`` gives the action for a state ``x``.
     """
     p = Path(path)
-    if not p.is_file():
-        raise ResultsError(f"path: expected an existing policy.npz file, got {str(p)!r}")
-    try:
-        with np.load(p, allow_pickle=False) as f:
-            data = {k: f[k] for k in f.files}
-    except (OSError, ValueError) as exc:   # numpy's text for a non-zip file speaks of pickles
-        raise ResultsError(f"path: expected a policy.npz archive, got {str(p)!r}, which is not "
-                           "a readable .npz file") from exc
+    data = read_npz(p, "path", "policy.npz")
     need = {"kind", "low", "high", "sizes", "widths", "params", "actions", "input_low",
             "input_high"}
     if missing := sorted(need - data.keys()):
