@@ -46,6 +46,7 @@ class LinearPlant(BoxedPlant):
         super().__init__(float(system.dt), state_low, state_high, input_low, input_high, n, m)
         self._x = np.zeros(n)
         self._k = 0
+        self._ilo_l, self._ihi_l = self._ilo.tolist(), self._ihi.tolist()
         # |A x + B u| is bounded on the boxes; only if that bound could overflow does
         # a step need to check its result for inf/NaN
         xmax = np.maximum(np.abs(self._slo), np.abs(self._shi))
@@ -68,7 +69,8 @@ class LinearPlant(BoxedPlant):
             if u.shape != self._ilo.shape:
                 raise InvalidParameterError(
                     f"u: expected shape {self._ilo.shape}, got shape {u.shape}")
-        if not np.logical_and(u >= self._ilo, u <= self._ihi).all():  # NaN fails too
+        # Python floats: cheaper than three ufuncs for a few inputs; NaN fails too
+        if not all(lo <= v <= hi for v, lo, hi in zip(u.tolist(), self._ilo_l, self._ihi_l)):
             raise fail("u", f"an input inside [{self._ilo.tolist()}, {self._ihi.tolist()}]", u)
         x = self._A @ self._x
         x += self._B @ u
