@@ -13,8 +13,7 @@ from lqrl._validation import fail
 from lqrl.config import LSPIConfig
 from lqrl.errors import SolverError
 from lqrl.improvement import MonotonePolicyFit
-from lqrl.lqr import discounted_lqr
-from lqrl.lqr_init import lqr_policy_targets
+from lqrl.lqr import LQRDesign, discounted_lqr
 from lqrl.online import _OnlineLearner
 from lqrl.plants.base import Plant
 from lqrl.policies import _check_delta, nearest_action, region_mask
@@ -52,7 +51,7 @@ class OnlineLSPI(_OnlineLearner):
     def _improved(self, theta: np.ndarray, params: np.ndarray) -> np.ndarray:
         return theta.reshape(self.basis.n_actions, self.grid.size)
 
-    def _seed_policy(self, theta0: np.ndarray, samples: np.ndarray) -> None:
+    def _seed_policy(self, theta0: np.ndarray, samples: np.ndarray, design: LQRDesign) -> None:
         self._publish(np.array(theta0, dtype=float))
 
 
@@ -153,9 +152,8 @@ class MonotoneOnlineLSPI(_OnlineLearner):
     def _lqr_samples(self, rng: np.random.Generator) -> np.ndarray:
         return self._fit.samples            # the improvement samples of eq. (12)
 
-    def _seed_policy(self, theta0: np.ndarray, samples: np.ndarray) -> None:
-        targets = lqr_policy_targets(self.problem, discounted_lqr(self.problem), samples)
-        params, ok = self._fit.fit(targets, self._params())
+    def _seed_policy(self, theta0: np.ndarray, samples: np.ndarray, design: LQRDesign) -> None:
+        params, ok = self._fit.fit(design.policy(samples, self.problem), self._params())
         if not ok:
             why = self._fit.stats.messages[-1] if self._fit.stats.messages else "unknown"
             raise SolverError(f"init: the monotone fit of the LQR policy failed ({why})")

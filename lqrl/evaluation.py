@@ -37,13 +37,7 @@ def horizon(problem: Problem, tol: float = 0.1) -> int:
 
 def _initial_states(problem: Problem, x0: np.ndarray | None) -> np.ndarray:
     """``x0`` validated (shape, finite, inside the state box), or the problem's grid."""
-    if x0 is None:
-        return problem.eval_states
-    states = as_matrix("x0", x0, (None, problem.nstates))
-    if np.any((states < problem.state_low) | (states > problem.state_high)):
-        raise fail("x0", f"initial states inside the state box [{problem.state_low.tolist()}, "
-                   f"{problem.state_high.tolist()}]", states)
-    return states
+    return problem.eval_states if x0 is None else problem.check_states("x0", x0)
 
 
 def discounted_returns(problem: Problem, x0: np.ndarray,

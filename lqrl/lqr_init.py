@@ -30,12 +30,7 @@ from lqrl.evaluation import discounted_returns, horizon
 from lqrl.lqr import LQRDesign
 from lqrl.problem import Problem
 
-__all__ = ["lqr_policy_targets", "lqr_q_parameters"]
-
-
-def lqr_policy_targets(problem: Problem, design: LQRDesign, samples: np.ndarray) -> np.ndarray:
-    """The saturated LQR action at each sample, shape (N_s, ninputs)."""
-    return design.policy(samples, problem)
+__all__ = ["lqr_q_parameters"]
 
 
 def lqr_q_parameters(problem: Problem, design: LQRDesign, grid: RBFGrid, samples: np.ndarray,

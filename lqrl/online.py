@@ -29,7 +29,7 @@ from lqrl.basis import RBFGrid, StateActionBasis
 from lqrl.checkpoint import LearnerState
 from lqrl.config import LSPIConfig, exploration_schedule
 from lqrl.errors import PlantError
-from lqrl.lqr import discounted_lqr
+from lqrl.lqr import LQRDesign, discounted_lqr
 from lqrl.lqr_init import lqr_q_parameters
 from lqrl.lstdq import LSTDQ
 from lqrl.plants.base import Plant
@@ -140,7 +140,7 @@ class _OnlineLearner:
         return rng.uniform(prob.state_low, prob.state_high,
                            size=(self.config.n_samples, prob.nstates))
 
-    def _seed_policy(self, theta0: np.ndarray, samples: np.ndarray) -> None:
+    def _seed_policy(self, theta0: np.ndarray, samples: np.ndarray, design: LQRDesign) -> None:
         """Publish the LQR-seeded initial policy (``init="lqr"``)."""
         raise NotImplementedError
 
@@ -151,10 +151,11 @@ class _OnlineLearner:
         acc = LSTDQ(self.basis, prob.gamma, cfg.regularization)
         if cfg.init == "lqr":
             samples = self._lqr_samples(rng)
-            theta0 = lqr_q_parameters(prob, discounted_lqr(prob), self.grid, samples)
+            design = discounted_lqr(prob)
+            theta0 = lqr_q_parameters(prob, design, self.grid, samples)
             acc.Gamma += cfg.init_weight * np.eye(self.basis.size)
             acc.z += cfg.init_weight * theta0.reshape(-1)
-            self._seed_policy(theta0, samples)
+            self._seed_policy(theta0, samples, design)
         return acc
 
     def _extras(self) -> dict[str, Any]:

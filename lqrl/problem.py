@@ -110,9 +110,7 @@ class Problem:
         if self.eval_states is None:
             ev = grid_states([np.linspace(lo, hi, 5) for lo, hi in zip(slo, shi)])
         else:
-            ev = as_matrix("eval_states", self.eval_states, (None, n))
-            if np.any((ev < slo) | (ev > shi)):
-                raise fail("eval_states", "states inside the state bounds", ev)
+            ev = self.check_states("eval_states", self.eval_states)
         ev.setflags(write=False)
         setter(self, "eval_states", ev)
 
@@ -138,6 +136,15 @@ class Problem:
         if arr.shape[0] < 2 or not np.all(np.isfinite(arr)):
             raise fail("actions", "at least 2 finite discrete actions", arr)
         return arr
+
+    def check_states(self, name: str, states: Any) -> np.ndarray:
+        """``states`` as a finite (M, nstates) array inside the state box, or an error
+        naming ``name``."""
+        x = as_matrix(name, states, (None, self.nstates))
+        if np.any((x < self.state_low) | (x > self.state_high)):
+            raise fail(name, f"states inside the state box [{self.state_low.tolist()}, "
+                       f"{self.state_high.tolist()}]", x)
+        return x
 
     # -- derived sizes -------------------------------------------------------------
     @property
