@@ -126,8 +126,16 @@ class ImprovementWorker:
         self._thread.start()
 
     def submit(self, block: _Block) -> None:
-        """Queue a block; never blocks. Re-raises a failure of the worker."""
+        """Queue a block; never blocks. Re-raises a failure of the worker.
+
+        A non-finite plant state in the block stops the run here, in the control
+        loop, at the block that holds it (as in a synchronous run), not later
+        when the worker gets to it.
+        """
+        from lqrl.online import check_finite_transitions  # here: avoids an import cycle
+
         self.check()
+        check_finite_transitions(block.xn, block.last_step)
         self._queue.put(block)
 
     def check(self) -> None:
