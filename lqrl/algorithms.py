@@ -115,10 +115,14 @@ class MonotoneOnlineLSPI(_OnlineLearner):
         prob = self.problem
         samples = rng.uniform(prob.state_low, prob.state_high,
                               size=(self.config.n_samples, prob.nstates))
-        self._fit = MonotonePolicyFit(self.grid, self.delta_mon, samples, self.config.qp_solver,
-                                      self.solver_options, self.inside)
+        self._fit = self._make_fit(samples)
         self._publish(np.zeros((prob.ninputs, self.grid.size)))
         self._init_levels()
+
+    def _make_fit(self, samples: np.ndarray) -> MonotonePolicyFit:
+        cfg = self.config
+        return MonotonePolicyFit(self.grid, self.delta_mon, samples, cfg.qp_solver,
+                                 self.solver_options, self.inside, cfg.qp_reuse_active_set)
 
     def _init_levels(self) -> None:
         prob = self.problem
@@ -170,15 +174,14 @@ class MonotoneOnlineLSPI(_OnlineLearner):
         out: dict[str, Any] = {
             "samples": self._fit.samples, "qp_solve_ms": np.asarray(st.solve_ms),
             "qp_failures": st.failures, "qp_cold_restarts": st.cold_restarts,
-            "qp_messages": list(st.messages)}
+            "qp_reused": st.reused, "qp_messages": list(st.messages)}
         last = getattr(self, "_last_fit", None)
         if last is not None:
             out["last_targets"], out["last_previous"] = last
         return out
 
     def _restore_extras(self, extras: dict[str, Any]) -> None:
-        self._fit = MonotonePolicyFit(self.grid, self.delta_mon, extras["samples"],
-                                      self.config.qp_solver, self.solver_options, self.inside)
+        self._fit = self._make_fit(extras["samples"])
         self._init_levels()
         if "last_targets" in extras:     # the same active set as before the interruption
             self._fit.fit(extras["last_targets"], extras["last_previous"])
@@ -187,6 +190,7 @@ class MonotoneOnlineLSPI(_OnlineLearner):
         st.solve_ms = [float(t) for t in extras["qp_solve_ms"]]
         st.failures = int(extras["qp_failures"])
         st.cold_restarts = int(extras["qp_cold_restarts"])
+        st.reused = int(extras.get("qp_reused", 0))
         st.messages = list(extras["qp_messages"])
 
     def _extras(self) -> dict[str, Any]:

@@ -39,6 +39,11 @@ class LSPIConfig:
         State samples for the monotone policy improvement (N_s = 1000).
     qp_solver : str
         CasADi conic plugin for the monotone improvement (qpOASES).
+    qp_reuse_active_set : bool
+        Re-solve each monotone improvement on the previous active set first,
+        keeping that solution only if it passes the QP's optimality conditions,
+        and call ``qp_solver`` only when the active set changed (True; see
+        :mod:`lqrl.active_set`).
     init : {"zero", "lqr"}
         Initial policy: the paper's (ϑ = 0, θ = 0), or seeded from the saturated
         discounted LQR policy, on the policy and the Q-function side (see
@@ -57,6 +62,7 @@ class LSPIConfig:
     snapshot_interval: float = 5.0
     n_samples: int = 1000
     qp_solver: str = DEFAULT_QP_SOLVER
+    qp_reuse_active_set: bool = True
     init: str = "zero"
     init_weight: float = 1.0
 
@@ -80,6 +86,8 @@ class LSPIConfig:
         check_int("n_samples", self.n_samples, 1)
         if not isinstance(self.qp_solver, str):
             raise fail("qp_solver", "a CasADi conic plugin name", self.qp_solver)
+        if not isinstance(self.qp_reuse_active_set, bool):
+            raise fail("qp_reuse_active_set", "True or False", self.qp_reuse_active_set)
         if self.init not in ("zero", "lqr"):
             raise fail("init", "'zero' or 'lqr'", self.init)
         check_positive("init_weight", self.init_weight)

@@ -5,7 +5,10 @@ once. The Hessian ``2 Φ^T Φ`` and the constraint matrix ``C`` depend only on t
 state samples and ``δ_mon``, so they are built once; each improvement changes
 only the linear term. The CasADi ``conic`` object is created once per fit object
 and called again for each improvement, which lets qpOASES hot-start from the
-previous active set.
+previous active set. Before calling it, the QP is re-solved on the previous
+solution's active set and that candidate kept if it passes the optimality
+conditions (:mod:`lqrl.active_set`); the solver is called only when the active
+set changed.
 """
 
 from __future__ import annotations
@@ -24,6 +27,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from lqrl._validation import as_matrix, fail
+from lqrl.active_set import ActiveSetShortcut
 from lqrl.basis import RBFGrid
 from lqrl.errors import InvalidParameterError, SolverError
 from lqrl.policies import _check_delta, monotonicity_constraints
@@ -34,7 +38,9 @@ __all__ = ["DEFAULT_QP_SOLVER", "MonotonePolicyFit", "QPStats"]
 DEFAULT_QP_SOLVER = "qpoases"
 
 _DEFAULT_OPTIONS: dict[str, dict[str, Any]] = {
-    "qpoases": {"printLevel": "none"},
+    # no iterative refinement: 3.9 instead of 5.9 ms p99 over a run's QPs, solutions
+    # within 1e-10 of the refined ones (benchmarks/results.json, docs/performance.md)
+    "qpoases": {"printLevel": "none", "numRefinementSteps": 0},
     "osqp": {"osqp": {"verbose": False, "eps_abs": 1e-9, "eps_rel": 1e-9, "max_iter": 20000}},
     "proxqp": {"proxqp": {"eps_abs": 1e-9}},
     "qrqp": {"print_iter": False, "print_header": False, "print_info": False},
@@ -74,23 +80,26 @@ def _to_dm(matrix: sp.spmatrix) -> casadi.DM:
 
 @dataclass
 class QPStats:
-    """Solve times (ms) of every improvement QP, the number that failed, and the
-    number that succeeded only after a cold restart."""
+    """Solve times (ms) of every improvement QP, the number that failed, the
+    number that succeeded only after a cold restart, and the number solved on
+    the previous active set without calling the solver (``reused``)."""
 
     solve_ms: list[float] = field(default_factory=list)
     failures: int = 0
     cold_restarts: int = 0
     messages: list[str] = field(default_factory=list)
+    reused: int = 0
 
     def summary(self) -> dict[str, float | int]:
-        """``median_ms``, ``p99_ms``, ``max_ms``, ``failures``, ``cold_restarts``, ``count``."""
+        """``median_ms``, ``p99_ms``, ``max_ms``, ``failures``, ``cold_restarts``,
+        ``reused``, ``count``."""
         t = np.asarray(self.solve_ms)
+        counts = {"failures": self.failures, "cold_restarts": self.cold_restarts,
+                  "reused": self.reused, "count": int(t.size)}
         if t.size == 0:   # None, not NaN: the summary goes into strict JSON files
-            return {"median_ms": None, "p99_ms": None, "max_ms": None,
-                    "failures": self.failures, "cold_restarts": self.cold_restarts, "count": 0}
+            return {"median_ms": None, "p99_ms": None, "max_ms": None, **counts}
         return {"median_ms": float(np.median(t)), "p99_ms": float(np.percentile(t, 99)),
-                "max_ms": float(t.max()), "failures": self.failures,
-                "cold_restarts": self.cold_restarts, "count": int(t.size)}
+                "max_ms": float(t.max()), **counts}
 
 
 class MonotonePolicyFit:
@@ -112,12 +121,18 @@ class MonotonePolicyFit:
     inside : ndarray of bool, shape ``grid.sizes``, optional
         Impose monotonicity only between neighbours whose centres are both
         inside (see :func:`lqrl.policies.monotonicity_constraints`).
+    reuse_active_set : bool
+        Re-solve each QP on the previous solution's active set first and call
+        the solver only if that candidate is not optimal (see
+        :mod:`lqrl.active_set`); False calls the solver every time.
     """
 
     def __init__(self, grid: RBFGrid, delta: np.ndarray, samples: np.ndarray,
                  solver: str = DEFAULT_QP_SOLVER,
                  solver_options: dict[str, Any] | None = None,
-                 inside: np.ndarray | None = None) -> None:
+                 inside: np.ndarray | None = None, reuse_active_set: bool = True) -> None:
+        if not isinstance(reuse_active_set, (bool, np.bool_)):
+            raise fail("reuse_active_set", "True or False", reuse_active_set)
         self.grid = grid
         self.delta = _check_delta(delta, grid.ndim)
         self.samples = as_matrix("samples", samples, (None, grid.ndim))
@@ -132,8 +147,11 @@ class MonotonePolicyFit:
         self.ninputs = m
         self._phi = grid(self.samples)                     # (N_s, N)
         gram = 2.0 * self._phi.T @ self._phi
-        self._h = _to_dm(sp.kron(sp.identity(m), sp.csr_matrix(gram)))
+        hessian = sp.kron(sp.identity(m), sp.csr_matrix(gram))
+        self._h = _to_dm(hessian)
         self.constraints = monotonicity_constraints(grid.sizes, self.delta, inside)
+        self._shortcut = ActiveSetShortcut(hessian.toarray(), self.constraints) if (
+            reuse_active_set) else None
         self._a = _to_dm(self.constraints) if self.constraints.shape[0] else casadi.DM(
             0, m * grid.size)
         opts = dict(_DEFAULT_OPTIONS.get(solver, {}) if solver_options is None else solver_options)
@@ -156,7 +174,9 @@ class MonotonePolicyFit:
         self._needs_rebuild = False
 
     def _solve(self, g: np.ndarray, x0: np.ndarray) -> tuple[np.ndarray | None, str]:
-        """One conic call: the solution (None on failure) and the solver's status."""
+        """One conic call: the solution (None on failure) and the solver's status.
+
+        A solution's active set is remembered for the next call's shortcut."""
         args = {"h": self._h, "g": g, "a": self._a, "lba": -np.inf, "uba": 0.0, "x0": x0}
         try:
             if self._first_call:
@@ -174,7 +194,9 @@ class MonotonePolicyFit:
         x = np.asarray(res["x"], dtype=float)
         if not np.all(np.isfinite(x)):
             return None, "non-finite solution"
-        return x, message
+        if self._shortcut is not None:
+            self._shortcut.remember(np.asarray(res["lam_a"], dtype=float))
+        return x.reshape(-1), message
 
     @property
     def phi(self) -> np.ndarray:
@@ -184,6 +206,9 @@ class MonotonePolicyFit:
     def fit(self, targets: np.ndarray, previous: np.ndarray) -> tuple[np.ndarray, bool]:
         """Solve eq. (12) for ``targets`` (N_s, ninputs).
 
+        The QP is first re-solved on the active set of the previous solution
+        and that candidate returned if it is optimal (unless the fit was made
+        with ``reuse_active_set=False``). Otherwise the solver is called:
         qpOASES hot-starts from the active set of the previous call on the same
         instance; ``previous`` is passed as the initial guess ``x0`` (used by
         plugins that read it, e.g. OSQP) and returned if the QP fails. A failed
@@ -210,6 +235,12 @@ class MonotonePolicyFit:
         g = -2.0 * (self._phi.T @ targets).T.reshape(-1)
         x0 = np.asarray(previous, dtype=float).reshape(-1)
         t0 = time.perf_counter()
+        if self._shortcut is not None:
+            x = self._shortcut.solve(g)
+            if x is not None:
+                self.stats.reused += 1
+                self.stats.solve_ms.append((time.perf_counter() - t0) * 1e3)
+                return x.reshape(self.ninputs, self.grid.size), True
         if self._needs_rebuild:
             self._build()
         x, message = self._solve(g, x0)
@@ -222,6 +253,8 @@ class MonotonePolicyFit:
         if x is not None:
             return x.reshape(self.ninputs, self.grid.size), True
         self._needs_rebuild = True
+        if self._shortcut is not None:
+            self._shortcut.forget()
         self.stats.failures += 1
         if len(self.stats.messages) < 20:
             self.stats.messages.append(message)

@@ -1,0 +1,113 @@
+"""Re-solving a QP on the previous active set, verified by its optimality conditions.
+
+Consecutive policy improvements (eq. 12) differ only in the linear term ``g``
+of ``min ½ ϑᵀHϑ + gᵀϑ s.t. Cϑ <= 0``, and most of them (85 % in a 600-s DC
+motor run) end with the same active set as the one before. On a known active
+set ``W`` the QP is a linear system: with ``u = H⁻¹g``,
+
+``λ_W = -(C_W H⁻¹ C_Wᵀ)⁻¹ C_W u``,   ``ϑ = -u - H⁻¹C_Wᵀ λ_W``.
+
+For a strictly convex QP the point is *the* optimum exactly when it is primal
+feasible (``Cϑ <= 0``, ``C_W ϑ = 0``) and dual feasible (``λ_W >= 0``): the
+KKT conditions are necessary and sufficient. :class:`ActiveSetShortcut`
+computes this candidate from factorizations cached for ``W`` and accepts it
+only when those conditions hold to a tolerance relative to the data;
+otherwise the caller solves the QP with the solver, which also gives the next
+active set. Nothing in the result depends on the shortcut beyond
+floating-point rounding (measured: at most 1.1e-10 from qpOASES' own
+solutions over the 1,199 QPs of a run).
+
+Written by hand: CasADi's qpOASES interface re-factorizes on every call (it
+passes ``H`` and ``C`` to ``SQProblem::hotstart`` each time, ≈1 ms for this
+QP even with zero active-set changes) and no CasADi plugin exposes a solve on
+a fixed working set.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.linalg as sl
+import scipy.sparse as sp
+
+__all__ = ["ActiveSetShortcut"]
+
+
+class ActiveSetShortcut:
+    """Solve ``min ½ϑᵀHϑ + gᵀϑ s.t. Cϑ <= 0`` on a remembered active set.
+
+    Parameters
+    ----------
+    hessian : ndarray, shape (n, n)
+        Positive definite ``H``.
+    constraints : scipy.sparse matrix, shape (nc, n)
+        ``C``.
+    rtol : float
+        Relative tolerance of the feasibility and multiplier-sign checks.
+    """
+
+    def __init__(self, hessian: np.ndarray, constraints: sp.spmatrix,
+                 rtol: float = 1e-9) -> None:
+        self._hc = sl.cho_factor(np.asarray(hessian, dtype=float))
+        self._c = sp.csr_matrix(constraints)
+        self.rtol = float(rtol)
+        self._active: np.ndarray | None = None
+        self._factors: tuple[sp.csr_matrix, np.ndarray, tuple] | None = None
+
+    @property
+    def active(self) -> np.ndarray | None:
+        """Indices of the remembered active constraints (None before the first)."""
+        return self._active
+
+    def remember(self, multipliers: np.ndarray) -> None:
+        """Remember the active set of a solution: the rows with ``λ_i > 0``.
+
+        Rows active with a zero multiplier are left out; they stay feasible
+        and the candidate keeps them at zero. If ``C_W H⁻¹ C_Wᵀ`` is singular
+        or nearly so (linearly dependent active rows), nothing is remembered
+        and the next call goes to the solver.
+        """
+        active = np.flatnonzero(np.asarray(multipliers, dtype=float).reshape(-1) > 0)
+        if self._active is not None and np.array_equal(active, self._active):
+            return
+        self._active, self._factors = active, None
+        if active.size == 0:
+            self._factors = (self._c[active], np.zeros((self._c.shape[1], 0)), ())
+            return
+        c_w = self._c[active]
+        hinv_ct = sl.cho_solve(self._hc, c_w.T.toarray())
+        try:
+            schur = sl.cho_factor(np.asarray(c_w @ hinv_ct))
+        except np.linalg.LinAlgError:
+            return
+        pivots = np.abs(np.diag(schur[0]))
+        if pivots.min() <= 1e-7 * pivots.max():    # condition number above ~1e14
+            return
+        self._factors = (c_w, hinv_ct, schur)
+
+    def forget(self) -> None:
+        """Drop the remembered active set (e.g. after a failed solve)."""
+        self._active, self._factors = None, None
+
+    def solve(self, g: np.ndarray) -> np.ndarray | None:
+        """The optimum for the linear term ``g`` if it has the remembered active set.
+
+        Returns None when there is no remembered set or the candidate fails a
+        check (then the active set changed, and the QP needs the solver).
+        """
+        if self._factors is None:
+            return None
+        c_w, hinv_ct, schur = self._factors
+        u = sl.cho_solve(self._hc, g, check_finite=False)
+        if schur:
+            lam = -sl.cho_solve(schur, c_w @ u, check_finite=False)
+            x = -u - hinv_ct @ lam
+        else:
+            lam, x = np.zeros(0), -u
+        scale = self.rtol * max(1.0, float(np.abs(x).max()))
+        cx = self._c @ x
+        if not np.all(np.isfinite(x)) or cx.max(initial=0.0) > scale:
+            return None
+        if lam.size and (lam.min() < -self.rtol * max(1.0, float(np.abs(g).max()))
+                         or (c_w @ x).min() < -scale):
+            return None
+        return x
