@@ -48,6 +48,11 @@ class OnlineLSPI(_OnlineLearner):
     def _act_batch(self, phi: np.ndarray, params: np.ndarray) -> np.ndarray:
         return np.argmax(phi @ params.T, axis=1)
 
+    def _kernel_kind(self) -> int:
+        from lqrl.kernels import GREEDY
+
+        return GREEDY
+
     def _improved(self, theta: np.ndarray, params: np.ndarray) -> np.ndarray:
         return theta.reshape(self.basis.n_actions, self.grid.size)
 
@@ -152,6 +157,11 @@ class MonotoneOnlineLSPI(_OnlineLearner):
 
     def _act_batch(self, phi: np.ndarray, params: np.ndarray) -> np.ndarray:
         return self._quantize(phi @ params.T)
+
+    def _kernel_kind(self) -> int:
+        from lqrl.kernels import MONOTONE
+
+        return MONOTONE
 
     def _lqr_samples(self, rng: np.random.Generator) -> np.ndarray:
         return self._fit.samples            # the improvement samples of eq. (12)

@@ -221,7 +221,8 @@ def run_async(learner: _OnlineLearner, plant: Plant, rng: np.random.Generator, n
     t_start = time.perf_counter()
     try:
         for start in range(0, n_steps, trial):
-            x, random_actions, explore = trial_draws(rng, plant, prob, start, trial, eps0, decay)
+            x, draws, coins = trial_draws(rng, plant, prob, start, trial, eps0, decay)
+            random_actions, explore = draws.tolist(), coins.tolist()
             for i in range(min(trial, n_steps - start)):
                 k = start + i
                 if realtime:

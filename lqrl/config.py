@@ -44,6 +44,11 @@ class LSPIConfig:
         keeping that solution only if it passes the QP's optimality conditions,
         and call ``qp_solver`` only when the active set changed (True; see
         :mod:`lqrl.active_set`).
+    compiled : bool
+        Run the steps between two events (improvements, snapshots, trial
+        starts) in compiled code (:mod:`lqrl.kernels`, numba) when the plant is
+        a :class:`~lqrl.plants.LinearPlant`; False runs them in Python. The
+        results agree to floating-point rounding.
     init : {"zero", "lqr"}
         Initial policy: the paper's (ϑ = 0, θ = 0), or seeded from the saturated
         discounted LQR policy, on the policy and the Q-function side (see
@@ -63,6 +68,7 @@ class LSPIConfig:
     n_samples: int = 1000
     qp_solver: str = DEFAULT_QP_SOLVER
     qp_reuse_active_set: bool = True
+    compiled: bool = True
     init: str = "zero"
     init_weight: float = 1.0
 
@@ -86,8 +92,9 @@ class LSPIConfig:
         check_int("n_samples", self.n_samples, 1)
         if not isinstance(self.qp_solver, str):
             raise fail("qp_solver", "a CasADi conic plugin name", self.qp_solver)
-        if not isinstance(self.qp_reuse_active_set, bool):
-            raise fail("qp_reuse_active_set", "True or False", self.qp_reuse_active_set)
+        for name in ("qp_reuse_active_set", "compiled"):
+            if not isinstance(getattr(self, name), bool):
+                raise fail(name, "True or False", getattr(self, name))
         if self.init not in ("zero", "lqr"):
             raise fail("init", "'zero' or 'lqr'", self.init)
         check_positive("init_weight", self.init_weight)

@@ -33,6 +33,7 @@ from lqrl.lqr import LQRDesign, discounted_lqr
 from lqrl.lqr_init import lqr_q_parameters
 from lqrl.lstdq import LSTDQ
 from lqrl.plants.base import Plant
+from lqrl.plants.linear import LinearPlant
 from lqrl.problem import Problem
 from lqrl.resources import RunSize, check_fits, estimate_run_size
 from lqrl.results import LearningResult, RunRecord
@@ -42,7 +43,8 @@ __all__ = ["LSPIConfig", "LearningResult", "RunRecord", "check_finite_transition
 
 
 def trial_draws(rng: np.random.Generator, plant: Plant, problem: Problem, start: int,
-                trial: int, eps0: float, decay: float) -> tuple[np.ndarray, list[int], list[bool]]:
+                trial: int, eps0: float, decay: float) -> tuple[np.ndarray, np.ndarray,
+                                                                 np.ndarray]:
     """Start the trial beginning at step ``start``: reset the plant and draw its randomness.
 
     The draws, in this order, are the convention that makes a seed reproduce a
@@ -51,13 +53,23 @@ def trial_draws(rng: np.random.Generator, plant: Plant, problem: Problem, start:
 
     Returns
     -------
-    x0, random_actions, explore
+    x0 : ndarray
+    random_actions : ndarray of int64
+    explore : ndarray of bool
     """
     x = plant.reset(rng.uniform(problem.state_low, problem.state_high))
     coins = rng.random(trial)
-    random_actions = rng.integers(problem.n_actions, size=trial).tolist()
-    explore = (coins < eps0 * decay ** np.arange(start, start + trial)).tolist()
+    random_actions = rng.integers(problem.n_actions, size=trial)
+    explore = coins < eps0 * decay ** np.arange(start, start + trial)
     return x, random_actions, explore
+
+
+def _joined(xs: list[np.ndarray], aa: list[np.ndarray], xn: list[np.ndarray],
+            n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Chunks of transitions as three arrays ``(x, a, x')``."""
+    if not aa:
+        return np.empty((0, n)), np.empty(0, dtype=np.int64), np.empty((0, n))
+    return np.concatenate(xs), np.concatenate(aa), np.concatenate(xn)
 
 
 def check_finite_transitions(next_states: list[np.ndarray], last_step: int) -> None:
@@ -66,7 +78,7 @@ def check_finite_transitions(next_states: list[np.ndarray], last_step: int) -> N
     ``next_states`` are the states returned by the plant at the steps
     ``last_step - len + 1 ... last_step``. Checked once per block, not per step.
     """
-    if not next_states:
+    if len(next_states) == 0:
         return
     arr = np.asarray(next_states, dtype=float)
     finite = np.isfinite(arr).all(axis=1)
@@ -319,10 +331,12 @@ class _OnlineLearner:
         cfg, prob = self.config, self.problem
         dt = prob.dt
         eps0, decay = exploration_schedule(cfg, dt)
-        actions, k_theta = prob.actions, cfg.k_theta
+        k_theta = cfg.k_theta
+        steps = self._stepper(plant)
+        # the transitions since the last improvement, as chunks of (x, a, x')
         xs: list[np.ndarray] = []
+        aa: list[np.ndarray] = []
         xn: list[np.ndarray] = []
-        aa: list[int] = []
         if resume is None:
             acc = self._start(rng)
             record.snapshot(0.0, self._params())
@@ -330,53 +344,111 @@ class _OnlineLearner:
         else:
             acc, xs, aa, xn = self._restore(resume, rng, record)
             first = resume.next_step
-        act = self._act
         for start in range(first, n_steps, trial):
             if checkpoint is not None and every and start > first and (
                     start // every > (start - trial) // every):
                 checkpoint(self._capture(rng, acc, xs, aa, xn, start, record))
             x, random_actions, explore = trial_draws(rng, plant, prob, start, trial, eps0,
                                                      decay)       # line 3, per trial
-            for i in range(min(trial, n_steps - start)):
-                k = start + i
-                a = random_actions[i] if explore[i] else act(x)   # line 5
-                x_next = plant.step(actions[a])                    # line 6
-                xs.append(x)
-                xn.append(x_next)
-                aa.append(a)
-                x = x_next
-                if k and k % k_theta == 0:                         # line 9: k = (l+1) K_theta
+            end = min(start + trial, n_steps)
+            k = start
+            while k < end:
+                # act until the next improvement (k = (l+1) K_theta, line 9) or snapshot
+                improve_at = max(-(-k // k_theta), 1) * k_theta
+                stop = min(end, improve_at + 1, (k // snap_every + 1) * snap_every)
+                i, j = k - start, stop - start
+                x, chunk = steps(x, explore[i:j], random_actions[i:j])   # lines 5-6
+                xs.append(chunk[0])
+                aa.append(chunk[1])
+                xn.append(chunk[2])
+                k = stop
+                if k - 1 == improve_at:
                     params = self._params()
-                    self._accumulate(acc, xs, aa, xn, params, k)   # lines 7-8 of the block
-                    xs, xn, aa = [], [], []
+                    self._accumulate(acc, *_joined(xs, aa, xn, prob.nstates), params,
+                                     k - 1)                        # lines 7-8 of the block
+                    xs, aa, xn = [], [], []
                     self._publish(self._improved(acc.solve(), params))   # lines 10-11
                     record.n_improvements += 1
-                record.steps_done = k + 1
-                if (k + 1) % snap_every == 0:
-                    record.snapshot((k + 1) * dt, self._params())
+                record.steps_done = k
+                if k % snap_every == 0:
+                    record.snapshot(k * dt, self._params())
                     if callback is not None:
-                        callback(k + 1, n_steps)
-        check_finite_transitions(xn, n_steps - 1)   # the tail after the last improvement
+                        callback(k, n_steps)
+        check_finite_transitions(_joined(xs, aa, xn, prob.nstates)[2],
+                                 n_steps - 1)   # the tail after the last improvement
+
+    def _stepper(self, plant: Plant) -> Callable[..., tuple[np.ndarray, tuple]]:
+        """The function that makes the steps of a segment (lines 5-6).
+
+        ``steps(x, explore, random_actions)`` acts from ``x`` for
+        ``len(explore)`` steps with the current policy and returns the last
+        next state and the segment's ``(x, a, x')`` arrays. Compiled
+        (:mod:`lqrl.kernels`) for a :class:`~lqrl.plants.LinearPlant` whose
+        boxes rule out overflow, unless ``config.compiled`` is False; the
+        same steps in Python for any other plant.
+        """
+        prob = self.problem
+        actions, n = prob.actions, prob.nstates
+        linear = plant._kernel_arrays(actions) if (
+            self.config.compiled and isinstance(plant, LinearPlant)) else None
+        kind = self._kernel_kind() if linear is not None else None
+        if kind is not None:
+            from lqrl import kernels  # numba is imported only when it is used
+
+            grid = self.grid
+            lo, hi = prob.input_low, prob.input_high
+            acts = np.ascontiguousarray(actions, dtype=float)
+
+            def compiled(x: np.ndarray, explore: np.ndarray,
+                         random_actions: np.ndarray) -> tuple[np.ndarray, tuple]:
+                count = len(explore)
+                xs, aa, xn = np.empty((count, n)), np.empty(count, dtype=np.int64), np.empty(
+                    (count, n))
+                kernels.run_segment(x, *linear, acts, explore, random_actions, grid._c_all,
+                                    grid._iw_all, grid._offsets, kind, self._current[0], lo,
+                                    hi, xs, aa, xn)
+                plant._advance(xn[-1], count)
+                return xn[-1].copy(), (xs, aa, xn)
+
+            return compiled
+        act, step = self._act, plant.step
+
+        def python(x: np.ndarray, explore: np.ndarray,
+                   random_actions: np.ndarray) -> tuple[np.ndarray, tuple]:
+            xs, aa, xn = [], [], []
+            for e, r in zip(explore.tolist(), random_actions.tolist()):
+                a = r if e else act(x)
+                x_next = step(actions[a])
+                xs.append(x)
+                aa.append(a)
+                xn.append(x_next)
+                x = x_next
+            return x, (np.array(xs).reshape(-1, n), np.array(aa, dtype=np.int64),
+                       np.array(xn).reshape(-1, n))
+
+        return python
+
+    def _kernel_kind(self) -> int | None:
+        """The compiled policy of :mod:`lqrl.kernels` for this learner (None: none)."""
+        return None
 
     # -- checkpoints -----------------------------------------------------------------
     def _capture(self, rng: np.random.Generator, acc: LSTDQ, xs: list[np.ndarray],
-                 aa: list[int], xn: list[np.ndarray], start: int,
+                 aa: list[np.ndarray], xn: list[np.ndarray], start: int,
                  record: RunRecord) -> LearnerState:
         """The full state at the start of the trial beginning at step ``start``."""
-        n = self.problem.nstates
+        xs_, aa_, xn_ = _joined(xs, aa, xn, self.problem.nstates)
         return LearnerState(
             algorithm=self.algorithm, next_step=start, rng_state=rng.bit_generator.state,
             gamma_matrix=acc.Gamma.copy(), z=acc.z.copy(), n_transitions=acc.n_transitions,
             params=self._params().copy(), params_last_step=self._current[2],
-            pending_x=np.asarray(xs, dtype=float).reshape(-1, n),
-            pending_a=np.asarray(aa, dtype=int), pending_x_next=np.asarray(
-                xn, dtype=float).reshape(-1, n),
+            pending_x=xs_, pending_a=aa_.astype(int), pending_x_next=xn_,
             times=list(record.times), snaps=np.stack(record.snaps),
             n_improvements=record.n_improvements, steps_done=record.steps_done,
             extras=self._capture_extras())
 
     def _restore(self, state: LearnerState, rng: np.random.Generator, record: RunRecord,
-                 ) -> tuple[LSTDQ, list[np.ndarray], list[int], list[np.ndarray]]:
+                 ) -> tuple[LSTDQ, list[np.ndarray], list[np.ndarray], list[np.ndarray]]:
         """Undo :meth:`_capture`: the accumulator, the pending block, the record."""
         rng.bit_generator.state = state.rng_state
         acc = LSTDQ(self.basis, self.problem.gamma, self.config.regularization)
@@ -391,8 +463,12 @@ class _OnlineLearner:
         record.times[:] = state.times
         record.snaps[:] = list(state.snaps)
         record.n_improvements, record.steps_done = state.n_improvements, state.steps_done
-        return (acc, list(state.pending_x), [int(a) for a in state.pending_a],
-                list(state.pending_x_next))
+        n = self.problem.nstates
+        if not len(state.pending_a):
+            return acc, [], [], []
+        return (acc, [np.asarray(state.pending_x, dtype=float).reshape(-1, n)],
+                [np.asarray(state.pending_a, dtype=np.int64).reshape(-1)],
+                [np.asarray(state.pending_x_next, dtype=float).reshape(-1, n)])
 
     def _capture_extras(self) -> dict[str, Any]:
         return {}
@@ -400,15 +476,18 @@ class _OnlineLearner:
     def _restore_extras(self, extras: dict[str, Any]) -> None:
         pass
 
-    def _accumulate(self, acc: LSTDQ, xs: list[np.ndarray], aa: list[int],
-                    xn: list[np.ndarray], params: np.ndarray, last_step: int) -> None:
-        """Lines 7-8 for a block of transitions made under the policy ``params``;
-        ``last_step`` is the step index of the block's last transition."""
+    def _accumulate(self, acc: LSTDQ, xs: np.ndarray | list[np.ndarray],
+                    aa: np.ndarray | list[int], xn: np.ndarray | list[np.ndarray],
+                    params: np.ndarray, last_step: int) -> None:
+        """Lines 7-8 for a block of transitions ``(x, a, x')`` (arrays, or lists of
+        rows) made under the policy ``params``; ``last_step`` is the step index
+        of the block's last transition."""
         check_finite_transitions(xn, last_step)
-        x, a = np.asarray(xs), np.asarray(aa)
+        x, a, x_next = np.asarray(xs), np.asarray(aa), np.asarray(xn)
         r = self.problem.reward(x, self.problem.actions[a])
-        phi_next = self.grid(np.asarray(xn))
-        acc.add(self.grid(x), a, r, phi_next, self._act_batch(phi_next, params))
+        phi = self.grid(np.concatenate([x, x_next]))     # one evaluation for both
+        phi_x, phi_next = phi[:len(x)], phi[len(x):]
+        acc.add(phi_x, a, r, phi_next, self._act_batch(phi_next, params))
 
 
 def __getattr__(name: str) -> Any:

@@ -31,7 +31,8 @@ def _reference(problem: lqrl.Problem, config: lqrl.LSPIConfig, algorithm: str,
     if algorithm == "monotone":
         samples = rng.uniform(problem.state_low, problem.state_high,
                               size=(config.n_samples, problem.nstates))
-        fit = MonotonePolicyFit(grid, lqrl.discounted_lqr(problem).delta_mon, samples)
+        fit = MonotonePolicyFit(grid, lqrl.discounted_lqr(problem).delta_mon, samples,
+                                reuse_active_set=False)   # the solver on every QP
         vartheta = np.zeros((1, grid.size))
 
         def h(x: np.ndarray) -> int:               # saturate, then nearest discrete action
@@ -83,10 +84,12 @@ def _reference(problem: lqrl.Problem, config: lqrl.LSPIConfig, algorithm: str,
     return snaps
 
 
+@pytest.mark.parametrize("compiled", [True, False])
 @pytest.mark.parametrize("algorithm", ["online", "monotone"])
-def test_optimised_learner_equals_literal_algorithm(algorithm: str) -> None:
+def test_optimised_learner_equals_literal_algorithm(algorithm: str, compiled: bool) -> None:
     problem = lqrl.dc_motor_problem()
-    config = lqrl.LSPIConfig(sizes=(5, 5), snapshot_interval=0.5, n_samples=200)
+    config = lqrl.LSPIConfig(sizes=(5, 5), snapshot_interval=0.5, n_samples=200,
+                             compiled=compiled)
     duration = 3.0                       # 600 steps, 5 improvements, two trials
     learner = (lqrl.MonotoneOnlineLSPI if algorithm == "monotone" else lqrl.OnlineLSPI)(
         problem, config)

@@ -55,6 +55,23 @@ class LinearPlant(BoxedPlant):
             bound = np.abs(self._A) @ xmax + np.abs(self._B) @ umax
         self._may_overflow = not bool(np.all(bound < 1e300))
 
+    def _kernel_arrays(self, actions: np.ndarray) -> tuple[np.ndarray, ...] | None:
+        """``(A, B, state_low, state_high)`` for the compiled loop of
+        :mod:`lqrl.kernels`, which steps this plant with ``actions`` without
+        calling :meth:`step`; None where :meth:`step` has checks the loop does
+        not repeat (an action outside the input box, a possible overflow)."""
+        acts = np.asarray(actions, dtype=float)
+        if self._may_overflow or acts.ndim != 2 or acts.shape[1] != self._ilo.size or not (
+                np.all(acts >= self._ilo) and np.all(acts <= self._ihi)):
+            return None
+        return (np.ascontiguousarray(self._A), np.ascontiguousarray(self._B), self._slo,
+                self._shi)
+
+    def _advance(self, x: np.ndarray, steps: int) -> None:
+        """Take the state ``x`` reached by ``steps`` steps made outside :meth:`step`."""
+        self._x = np.array(x, dtype=float)
+        self._k += int(steps)
+
     def reset(self, x0: np.ndarray) -> np.ndarray:
         """Set the state to ``x0`` (must lie inside the state box) and return it."""
         self._x = self._checked_x0(x0).copy()

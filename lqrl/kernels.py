@@ -1,0 +1,138 @@
+"""The per-step control loop compiled with numba, for a linear plant.
+
+Between two events of a run (an improvement, a snapshot, a trial start) the
+learner only acts: evaluate the policy at the state, apply the action to the
+plant, store the transition. In Python that costs ≈ 12 µs per step (the
+interpreter, not the arithmetic: a 2-state plant step and 81 RBFs), 1.4 s of
+a 120,000-step run, which alone is more than the issue-5 target for a whole
+run. :func:`run_segment` does those steps in compiled code, for a
+:class:`~lqrl.plants.LinearPlant` and the two policies of the paper:
+
+* ``GREEDY``: ``argmax_a φᵀ(x) θ_a``, ties to the first action (Algorithm 1);
+* ``MONOTONE``: ``φᵀ(x) ϑ_j`` per input, saturated to the input box, then the
+  nearest discrete action, ties to the first (Algorithm 2, lines 5 and 7).
+
+The RBF vector is formed as :meth:`lqrl.basis.RBFGrid.__call__` does (per
+dimension shifted, normalized Gaussians, then their Kronecker product in C
+order), so actions agree with the numpy path up to floating-point rounding.
+Everything random is drawn by the caller, in the documented order; the
+kernel only reads it. Other plants (FMUs) and the asynchronous loop run the
+same steps in Python.
+
+Compiled once per machine and cached next to this module (numba's
+``cache=True``; the first run pays ≈ 2 s of compilation).
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+__all__ = ["GREEDY", "MONOTONE", "rbf_vector", "run_segment"]
+
+GREEDY = 0
+MONOTONE = 1
+
+
+@numba.njit(cache=True, nogil=True)
+def rbf_vector(x: np.ndarray, centers: np.ndarray, inv_widths: np.ndarray,
+               offsets: np.ndarray, out: np.ndarray) -> None:  # pragma: no cover - compiled
+    """Normalized RBF values of one state into ``out`` (N,).
+
+    ``centers``/``inv_widths`` hold all 1-D centres and inverse widths, the
+    centres of dimension ``d`` at ``offsets[d]:offsets[d + 1]``.
+    """
+    out[0] = 1.0
+    length = 1
+    for d in range(offsets.size - 1):
+        lo, hi = offsets[d], offsets[d + 1]
+        nd = hi - lo
+        emin = np.inf
+        for i in range(lo, hi):
+            e = (x[d] - centers[i]) * inv_widths[i]
+            e = e * e
+            if e < emin:
+                emin = e
+        g = np.empty(nd)
+        total = 0.0
+        for i in range(nd):
+            e = (x[d] - centers[lo + i]) * inv_widths[lo + i]
+            g[i] = np.exp(emin - e * e)
+            total += g[i]
+        for i in range(nd):
+            g[i] /= total
+        for i in range(length - 1, -1, -1):     # in place, backwards: Kronecker product
+            v = out[i]
+            for j in range(nd):
+                out[i * nd + j] = v * g[j]
+        length *= nd
+
+
+@numba.njit(cache=True, nogil=True)
+def _policy_action(phi: np.ndarray, kind: int, params: np.ndarray, actions: np.ndarray,
+                   u_low: np.ndarray, u_high: np.ndarray,
+                   u: np.ndarray) -> int:  # pragma: no cover - compiled
+    """Discrete action index of the policy at RBF values ``phi``."""
+    if kind == GREEDY:
+        best, arg = -np.inf, 0
+        for a in range(params.shape[0]):
+            q = 0.0
+            for i in range(phi.size):
+                q += params[a, i] * phi[i]
+            if q > best:
+                best, arg = q, a
+        return arg
+    for j in range(params.shape[0]):
+        v = 0.0
+        for i in range(phi.size):
+            v += params[j, i] * phi[i]
+        u[j] = min(max(v, u_low[j]), u_high[j])
+    best, arg = np.inf, 0
+    for a in range(actions.shape[0]):
+        dist = 0.0
+        for j in range(actions.shape[1]):
+            diff = u[j] - actions[a, j]
+            dist += diff * diff
+        if dist < best:
+            best, arg = dist, a
+    return arg
+
+
+@numba.njit(cache=True, nogil=True)
+def run_segment(x0: np.ndarray, A: np.ndarray, B: np.ndarray, x_low: np.ndarray,
+                x_high: np.ndarray, actions: np.ndarray, explore: np.ndarray,
+                random_actions: np.ndarray, centers: np.ndarray, inv_widths: np.ndarray,
+                offsets: np.ndarray, kind: int, params: np.ndarray, u_low: np.ndarray,
+                u_high: np.ndarray, xs: np.ndarray, aa: np.ndarray,
+                xn: np.ndarray) -> None:  # pragma: no cover - compiled
+    """``len(aa)`` steps of ``x' = sat(A x + B u_a)`` from ``x0`` under the policy.
+
+    Step ``i`` takes ``random_actions[i]`` if ``explore[i]``, else the policy's
+    action; it writes the state, the action index and the next state to
+    ``xs[i]``, ``aa[i]`` and ``xn[i]``.
+    """
+    n, m = B.shape
+    size = 1
+    for d in range(offsets.size - 1):
+        size *= offsets[d + 1] - offsets[d]
+    phi = np.empty(size)
+    u = np.empty(m)
+    x = x0.copy()
+    for k in range(aa.size):
+        if explore[k]:
+            a = random_actions[k]
+        else:
+            rbf_vector(x, centers, inv_widths, offsets, phi)
+            a = _policy_action(phi, kind, params, actions, u_low, u_high, u)
+        for d in range(n):
+            xs[k, d] = x[d]
+        for d in range(n):
+            v = 0.0
+            for e in range(n):
+                v += A[d, e] * x[e]
+            for j in range(m):
+                v += B[d, j] * actions[a, j]
+            xn[k, d] = min(max(v, x_low[d]), x_high[d])
+        for d in range(n):
+            x[d] = xn[k, d]
+        aa[k] = a
