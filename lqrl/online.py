@@ -33,10 +33,10 @@ from lqrl.lqr import LQRDesign, discounted_lqr
 from lqrl.lqr_init import lqr_q_parameters
 from lqrl.lstdq import LSTDQ
 from lqrl.plants.base import Plant
-from lqrl.plants.linear import LinearPlant
 from lqrl.problem import Problem
 from lqrl.resources import RunSize, check_fits, estimate_run_size
 from lqrl.results import LearningResult, RunRecord
+from lqrl.stepping import make_stepper
 
 __all__ = ["LSPIConfig", "LearningResult", "RunRecord", "check_finite_transitions",
            "exploration_schedule", "trial_draws"]
@@ -332,7 +332,7 @@ class _OnlineLearner:
         dt = prob.dt
         eps0, decay = exploration_schedule(cfg, dt)
         k_theta = cfg.k_theta
-        steps = self._stepper(plant)
+        steps = make_stepper(self, plant)
         # the transitions since the last improvement, as chunks of (x, a, x')
         xs: list[np.ndarray] = []
         aa: list[np.ndarray] = []
@@ -376,57 +376,6 @@ class _OnlineLearner:
                         callback(k, n_steps)
         check_finite_transitions(_joined(xs, aa, xn, prob.nstates)[2],
                                  n_steps - 1)   # the tail after the last improvement
-
-    def _stepper(self, plant: Plant) -> Callable[..., tuple[np.ndarray, tuple]]:
-        """The function that makes the steps of a segment (lines 5-6).
-
-        ``steps(x, explore, random_actions)`` acts from ``x`` for
-        ``len(explore)`` steps with the current policy and returns the last
-        next state and the segment's ``(x, a, x')`` arrays. Compiled
-        (:mod:`lqrl.kernels`) for a :class:`~lqrl.plants.LinearPlant` whose
-        boxes rule out overflow, unless ``config.compiled`` is False; the
-        same steps in Python for any other plant.
-        """
-        prob = self.problem
-        actions, n = prob.actions, prob.nstates
-        linear = plant._kernel_arrays(actions) if (
-            self.config.compiled and isinstance(plant, LinearPlant)) else None
-        kind = self._kernel_kind() if linear is not None else None
-        if kind is not None:
-            from lqrl import kernels  # numba is imported only when it is used
-
-            grid = self.grid
-            lo, hi = prob.input_low, prob.input_high
-            acts = np.ascontiguousarray(actions, dtype=float)
-
-            def compiled(x: np.ndarray, explore: np.ndarray,
-                         random_actions: np.ndarray) -> tuple[np.ndarray, tuple]:
-                count = len(explore)
-                xs, aa, xn = np.empty((count, n)), np.empty(count, dtype=np.int64), np.empty(
-                    (count, n))
-                kernels.run_segment(x, *linear, acts, explore, random_actions, grid._c_all,
-                                    grid._iw_all, grid._offsets, kind, self._current[0], lo,
-                                    hi, xs, aa, xn)
-                plant._advance(xn[-1], count)
-                return xn[-1].copy(), (xs, aa, xn)
-
-            return compiled
-        act, step = self._act, plant.step
-
-        def python(x: np.ndarray, explore: np.ndarray,
-                   random_actions: np.ndarray) -> tuple[np.ndarray, tuple]:
-            xs, aa, xn = [], [], []
-            for e, r in zip(explore.tolist(), random_actions.tolist()):
-                a = r if e else act(x)
-                x_next = step(actions[a])
-                xs.append(x)
-                aa.append(a)
-                xn.append(x_next)
-                x = x_next
-            return x, (np.array(xs).reshape(-1, n), np.array(aa, dtype=np.int64),
-                       np.array(xn).reshape(-1, n))
-
-        return python
 
     def _kernel_kind(self) -> int | None:
         """The compiled policy of :mod:`lqrl.kernels` for this learner (None: none)."""
