@@ -10,7 +10,7 @@ set ``W`` the QP is a linear system: with ``u = H⁻¹g``,
 For a strictly convex QP the point is *the* optimum exactly when it is primal
 feasible (``Cϑ <= 0``, ``C_W ϑ = 0``) and dual feasible (``λ_W >= 0``): the
 KKT conditions are necessary and sufficient. :class:`ActiveSetShortcut`
-computes this candidate from factorizations cached for ``W`` and accepts it
+computes this candidate from matrices formed once per ``W`` and accepts it
 only when those conditions hold to a tolerance relative to the data;
 otherwise the caller solves the QP with the solver, which also gives the next
 active set. Nothing in the result depends on the shortcut beyond
@@ -47,11 +47,12 @@ class ActiveSetShortcut:
 
     def __init__(self, hessian: np.ndarray, constraints: sp.spmatrix,
                  rtol: float = 1e-9) -> None:
-        self._hc = sl.cho_factor(np.asarray(hessian, dtype=float))
+        hc = sl.cho_factor(np.asarray(hessian, dtype=float))
+        self._hinv = sl.cho_solve(hc, np.eye(hc[0].shape[0]))
         self._c = sp.csr_matrix(constraints)
         self.rtol = float(rtol)
         self._active: np.ndarray | None = None
-        self._factors: tuple[sp.csr_matrix, np.ndarray, tuple] | None = None
+        self._factors: tuple[sp.csr_matrix, np.ndarray, np.ndarray] | None = None
 
     @property
     def active(self) -> np.ndarray | None:
@@ -62,19 +63,23 @@ class ActiveSetShortcut:
         """Remember the active set of a solution: the rows with ``λ_i > 0``.
 
         Rows active with a zero multiplier are left out; they stay feasible
-        and the candidate keeps them at zero. If ``C_W H⁻¹ C_Wᵀ`` is singular
-        or nearly so (linearly dependent active rows), nothing is remembered
-        and the next call goes to the solver.
+        and the candidate keeps them at zero. For the set ``W`` the candidate
+        is linear in ``g``: ``ϑ = -P_W g`` and ``λ_W = M_W g``, with
+        ``M_W = -S⁻¹ C_W H⁻¹``, ``P_W = H⁻¹ + H⁻¹C_Wᵀ M_W`` and
+        ``S = C_W H⁻¹ C_Wᵀ``; both matrices are formed here, once per set, so
+        that a call costs two matrix-vector products. If ``S`` is singular or
+        nearly so (linearly dependent active rows), nothing is remembered and
+        the next call goes to the solver.
         """
         active = np.flatnonzero(np.asarray(multipliers, dtype=float).reshape(-1) > 0)
         if self._active is not None and np.array_equal(active, self._active):
             return
         self._active, self._factors = active, None
-        if active.size == 0:
-            self._factors = (self._c[active], np.zeros((self._c.shape[1], 0)), ())
-            return
         c_w = self._c[active]
-        hinv_ct = sl.cho_solve(self._hc, c_w.T.toarray())
+        if active.size == 0:
+            self._factors = (c_w, self._hinv, np.zeros((0, self._hinv.shape[0])))
+            return
+        hinv_ct = self._hinv @ c_w.T.toarray()
         try:
             schur = sl.cho_factor(np.asarray(c_w @ hinv_ct))
         except np.linalg.LinAlgError:
@@ -82,7 +87,8 @@ class ActiveSetShortcut:
         pivots = np.abs(np.diag(schur[0]))
         if pivots.min() <= 1e-7 * pivots.max():    # condition number above ~1e14
             return
-        self._factors = (c_w, hinv_ct, schur)
+        m_w = -sl.cho_solve(schur, hinv_ct.T)
+        self._factors = (c_w, self._hinv + hinv_ct @ m_w, m_w)
 
     def forget(self) -> None:
         """Drop the remembered active set (e.g. after a failed solve)."""
@@ -96,13 +102,9 @@ class ActiveSetShortcut:
         """
         if self._factors is None:
             return None
-        c_w, hinv_ct, schur = self._factors
-        u = sl.cho_solve(self._hc, g, check_finite=False)
-        if schur:
-            lam = -sl.cho_solve(schur, c_w @ u, check_finite=False)
-            x = -u - hinv_ct @ lam
-        else:
-            lam, x = np.zeros(0), -u
+        c_w, p_w, m_w = self._factors
+        x = -(p_w @ g)
+        lam = m_w @ g
         scale = self.rtol * max(1.0, float(np.abs(x).max()))
         cx = self._c @ x
         if not np.all(np.isfinite(x)) or cx.max(initial=0.0) > scale:
