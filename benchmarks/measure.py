@@ -37,21 +37,26 @@ SINGLE_THREAD_ENV: dict[str, str] = {
 }
 
 
-#: Replay entries beyond the plain plugin names (which use lqrl's default options):
-#: label -> (plugin, CasADi options).
-VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
-    "qpoases:sparse": ("qpoases", {"printLevel": "none", "sparse": True}),
+#: Replay entries beyond the plain plugin names (which use lqrl's default options and
+#: call the solver for every QP): label -> (plugin, CasADi options or None for lqrl's
+#: defaults, whether the fit re-solves on the previous active set first).
+VARIANTS: dict[str, tuple[str, dict[str, Any] | None, bool]] = {
+    "qpoases+reuse": ("qpoases", None, True),          # lqrl's default configuration
+    "qpoases:refined": ("qpoases", {"printLevel": "none"}, False),   # qpOASES' defaults
+    "qpoases:sparse": ("qpoases", {"printLevel": "none", "sparse": True,
+                                   "numRefinementSteps": 0}, False),
     "osqp:eps1e-6": ("osqp", {"osqp": {"verbose": False, "eps_abs": 1e-6, "eps_rel": 1e-6,
-                                       "max_iter": 20000}}),
+                                       "max_iter": 20000}}, False),
 }
 
 
-def resolve(label: str) -> tuple[str, dict[str, Any] | None]:
-    """``(plugin, options)`` of a replay entry: a plugin name or a :data:`VARIANTS` label."""
+def resolve(label: str) -> tuple[str, dict[str, Any] | None, bool]:
+    """``(plugin, options, reuse_active_set)`` of a replay entry: a plugin name (the
+    solver alone, lqrl's options) or a :data:`VARIANTS` label."""
     if label in VARIANTS:
-        plugin, options = VARIANTS[label]
-        return plugin, dict(options)
-    return label, None
+        plugin, options, reuse = VARIANTS[label]
+        return plugin, (None if options is None else dict(options)), reuse
+    return label, None, False
 
 
 def pin_threads() -> bool:
@@ -142,8 +147,10 @@ def learn(spec: dict[str, Any]) -> dict[str, Any]:
     ----------
     spec : dict
         ``algorithm`` ("monotone" or "online"), ``duration`` (s), ``seed``,
-        ``record`` (path of a ``.npz`` to record the QPs into, or None) and
-        ``evaluate`` (also time :func:`lqrl.evaluation.learning_curve`).
+        ``record`` (path of a ``.npz`` to record the QPs into, or None),
+        ``evaluate`` (also time :func:`lqrl.evaluation.learning_curve`) and
+        ``warmup`` (default True: run one 1.5-s trial in the same process first
+        and report its wall time as ``warmup_wall_s``).
 
     Returns
     -------
@@ -153,11 +160,18 @@ def learn(spec: dict[str, Any]) -> dict[str, Any]:
         summary and every QP solve time (monotone), the evaluation time and
         final score, and the recording's description if one was made.
     """
-    recorder = _QPRecorder() if spec.get("record") else None
     from lqrl import MonotoneOnlineLSPI, OnlineLSPI, dc_motor_problem, learning_curve
 
     problem = dc_motor_problem()
     cls = {"monotone": MonotoneOnlineLSPI, "online": OnlineLSPI}[spec["algorithm"]]
+    warmup = None
+    if spec.get("warmup", True):
+        # one trial first, in this process: loads numba's cached compiled loop (or
+        # compiles it), the per-process cost that a 20-run reproduce pays once per worker
+        t0 = time.perf_counter()
+        cls(problem).learn(1.5, seed=int(spec["seed"]) + 1000)
+        warmup = time.perf_counter() - t0
+    recorder = _QPRecorder() if spec.get("record") else None   # the timed run's QPs only
     learner = cls(problem)
     c0, t0 = time.process_time(), time.perf_counter()
     result = learner.learn(float(spec["duration"]), seed=int(spec["seed"]))
@@ -165,6 +179,7 @@ def learn(spec: dict[str, Any]) -> dict[str, Any]:
     out: dict[str, Any] = {
         "algorithm": result.algorithm, "duration_s": float(spec["duration"]),
         "seed": int(spec["seed"]), "wall_time_s": float(result.wall_time_s),
+        "warmup_wall_s": warmup,
         "outer_wall_s": outer, "cpu_s": cpu, "n_steps": int(result.n_steps),
         "n_improvements": int(result.n_improvements),
         "qp": {k: (float(v) if isinstance(v, float) else v) for k, v in result.qp.items()},
@@ -223,8 +238,9 @@ def _summary(values: list[float]) -> dict[str, float]:
 
 def _replay_one(plugin: str, rec: Any, grid: Any, reference: dict[str, Any] | None,
                 time_limit_s: float, options: dict[str, Any] | None = None,
-                ) -> tuple[dict[str, Any], dict[str, Any]]:
-    """Solve the recorded QPs with ``plugin`` (``options``: None for lqrl's defaults).
+                reuse: bool = False) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Solve the recorded QPs with ``plugin`` (``options``: None for lqrl's defaults;
+    ``reuse``: re-solve on the previous active set first, as lqrl's runs do).
 
     Returns
     -------
@@ -235,7 +251,8 @@ def _replay_one(plugin: str, rec: Any, grid: Any, reference: dict[str, Any] | No
     from lqrl import MonotonePolicyFit
 
     t0 = time.perf_counter()
-    fit = MonotonePolicyFit(grid, rec["delta"], rec["samples"], plugin, options)
+    fit = MonotonePolicyFit(grid, rec["delta"], rec["samples"], plugin, options,
+                            reuse_active_set=reuse)
     build_ms = (time.perf_counter() - t0) * 1e3
     phi = grid(rec["samples"])
     constraints = fit.constraints
@@ -246,6 +263,7 @@ def _replay_one(plugin: str, rec: Any, grid: Any, reference: dict[str, Any] | No
     solver_ms: list[float] = []
     prepost_ms: list[float] = []
     iters: list[float] = []
+    solver_flags: list[bool] = []
     objectives, params_all, oks = [], [], []
     violation = 0.0
     messages: list[str] = []
@@ -253,14 +271,18 @@ def _replay_one(plugin: str, rec: Any, grid: Any, reference: dict[str, Any] | No
     for i in range(n):
         if time.perf_counter() - started > time_limit_s:
             break
+        reused_before = fit.stats.reused
         t = time.perf_counter()
         params, ok = fit.fit(targets[i], previous[i])
         call_ms.append((time.perf_counter() - t) * 1e3)
+        solver_flags.append(fit.stats.reused == reused_before)
         solve_ms = getattr(getattr(fit, "stats", None), "solve_ms", None)
         if solve_ms:
             lib_ms.append(float(solve_ms[-1]))
         conic = _find_conic(fit)      # looked up each time: a fit may rebuild its conic
-        stats = conic.stats() if conic is not None else {}
+        # a QP solved on the previous active set did not call the conic: no solver stats
+        stats = conic.stats() if conic is not None and fit.stats.reused == reused_before \
+            else {}
         if stats.get("n_call_solver", 0) and "t_wall_solver" in stats:
             solver_ms.append(float(stats["t_wall_solver"]) * 1e3)
             prepost_ms.append((float(stats.get("t_wall_preprocessing", 0.0))
@@ -284,10 +306,14 @@ def _replay_one(plugin: str, rec: Any, grid: Any, reference: dict[str, Any] | No
         "iterations": _summary(iters),
         "failure_messages": messages,
         "cold_restarts": int(getattr(getattr(fit, "stats", None), "cold_restarts", 0)),
+        "reuse_active_set": reuse, "reused": int(fit.stats.reused),
     }
+    if reuse:
+        report["solver_calls_ms"] = _summary([c for c, it in zip(call_ms, solver_flags)
+                                              if it])
     if lib_ms:
         report["lib_solve_ms"] = _summary(lib_ms)
-    if iters and len(iters) == len(call_ms):
+    if iters and len(iters) == len(call_ms) and not reuse:
         zero = [c for c, it in zip(call_ms, iters) if it == 0]
         report["zero_iteration_calls"] = {"count": len(zero), "call_ms": _summary(zero)}
     if solver_ms:
@@ -317,7 +343,7 @@ def _replay_one(plugin: str, rec: Any, grid: Any, reference: dict[str, Any] | No
                 "max_abs_param_diff": float(np.max(np.abs(par - par_ref))),
             }
     # faithfulness of the replay: the same plugin as in the run gives the run's solutions
-    if plugin == str(rec["solver"]) and options is None:
+    if plugin == str(rec["solver"]) and options is None and reuse:
         m = min(done, rec["params"].shape[0])
         report["max_abs_param_diff_vs_run"] = float(
             np.max(np.abs(np.stack(params_all[:m]) - rec["params"][:m]))) if m else float("nan")
@@ -357,13 +383,13 @@ def replay(spec: dict[str, Any], result_path: str) -> dict[str, Any]:
     for label in spec["plugins"]:
         out["in_progress"] = label
         _write_json(result_path, out)
-        plugin, options = resolve(label)
+        plugin, options, reuse = resolve(label)
         if not casadi.has_conic(plugin):
             out["plugins"][label] = {"error": "plugin not available in this CasADi build"}
             continue
         try:
             report, sol = _replay_one(plugin, rec, grid, reference, spec["time_limit_s"],
-                                      options)
+                                      options, reuse)
         except Exception as exc:  # a plugin that cannot build or solve is a result too
             lines = [ln.strip() for ln in str(exc).splitlines() if ln.strip()]
             out["plugins"][label] = {"error": f"{type(exc).__name__}: " + " | ".join(lines)}

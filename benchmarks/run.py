@@ -279,10 +279,13 @@ def learning_row(key: str, algorithm: str, plan: Plan, workdir: Path,
         **{k: fig[k] for k in ("figure", "paper", "target", "unit")},
         "how": (f"LearningResult.wall_time_s of {algorithm} learn({plan.duration:g} s), seeds "
                 f"0..{plan.repeats - 1}, each in a fresh child process with "
-                "OMP/OPENBLAS/MKL/BLIS threads = 1"
+                "OMP/OPENBLAS/MKL/BLIS threads = 1, after a 1.5-s warm-up run in that "
+                "process (its wall time, mostly loading the compiled loop, is cold_start_s)"
                 + (f"; scaled ×{plan.scale:g} to 600 s" if plan.quick else "")),
         "estimate": plan.quick, "duration_s": plan.duration, "scale": plan.scale,
         "repeats": plan.repeats, "samples": measured, "measured": spread(measured),
+        "cold_start_s": spread([r["warmup_wall_s"] for r in runs
+                                if r.get("warmup_wall_s") is not None]),
         "cpu_over_wall": spread([r["cpu_s"] / r["outer_wall_s"] for r in runs]),
         "cpu_time_s": spread([r["cpu_s"] * plan.scale for r in runs]),
         "eval_time_s": spread([r["eval_time_s"] * plan.scale for r in runs
@@ -311,7 +314,9 @@ def qp_row(mono: dict[str, Any], plan: Plan) -> dict[str, Any]:
     row: dict[str, Any] = {
         **{k: fig[k] for k in ("figure", "paper", "target", "unit")},
         "how": (f"LearningResult.qp_solve_ms of the {len(per_run)} monotone run(s) of "
-                f"{plan.duration:g} s above: median, p99 and max per run; spread over runs"
+                f"{plan.duration:g} s above: median, p99 and max per run; spread over runs; "
+                "every fit() call counts, whether it was solved on the previous active set "
+                "(share: reused_active_set) or by the solver"
                 + ("; not scaled (early QPs of short runs)" if plan.quick else "")),
         "estimate": plan.quick, "solver": (mono["runs"][0].get("qp_solver")
                                            if mono["runs"] else None),
@@ -320,6 +325,8 @@ def qp_row(mono: dict[str, Any], plan: Plan) -> dict[str, Any]:
                    "p99": percentile(pooled, 99), "max": max(pooled, default=float("nan")),
                    "count": len(pooled)},
         "failures": sum(failures), "qp_share_of_run_time": spread(share),
+        "reused_active_set": spread([r["qp"].get("reused", 0) / max(r["qp"].get("count", 1), 1)
+                                     for r in mono["runs"]]),
     }
     ok_m, txt_m = verdict(row["median"]["median"], fig["target"]["median"], "ms", plan.quick,
                           "short runs")
@@ -525,8 +532,8 @@ def table(results: dict[str, Any]) -> str:
 
 def plugin_table(row: dict[str, Any]) -> str:
     """Per-plugin replay figures as GitHub markdown."""
-    head = ("plugin", "median ms", "p99 ms", "max ms", "solver median ms", "failures",
-            "max |Δobj| rel.", "max |Δϑ|", "max violation")
+    head = ("plugin", "median ms", "p99 ms", "max ms", "solver median ms", "QPs to solver",
+            "failures", "max |Δobj| rel.", "max |Δϑ|", "max violation")
     rows = [head]
     for name, r in row["plugins"].items():
         if "call_ms" not in r:
@@ -538,6 +545,7 @@ def plugin_table(row: dict[str, Any]) -> str:
         rows.append((f"{name}{partial}", f"{c['median']:.3f}", f"{c['p99']:.3f}",
                      f"{c['max']:.2f}",
                      f"{r['solver_wall_ms']['median']:.3f}" if "solver_wall_ms" in r else "—",
+                     f"{r['n_qps'] - r.get('reused', 0)} of {r['n_qps']}",
                      str(r["failures"]),
                      f"{v['max_rel_objective_diff']:.1e}" if v else ref,
                      f"{v['max_abs_param_diff']:.1e}" if v else ref,
