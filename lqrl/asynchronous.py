@@ -31,6 +31,7 @@ import numpy as np
 
 from lqrl.errors import LqrlError
 from lqrl.lstdq import LSTDQ
+from lqrl.stepping import Segment
 
 if TYPE_CHECKING:  # pragma: no cover
     from lqrl.online import RunRecord, _OnlineLearner
@@ -163,7 +164,11 @@ class ImprovementWorker:
                         break
                     items.append(nxt)
                 for b in items:
-                    learner._accumulate(acc, b.xs, b.aa, b.xn, b.params, b.last_step)
+                    n = learner.problem.nstates
+                    block = Segment(np.asarray(b.xs, dtype=float).reshape(-1, n),
+                                    np.asarray(b.aa, dtype=np.int64),
+                                    np.asarray(b.xn, dtype=float).reshape(-1, n))
+                    learner._accumulate(acc, block, b.params, b.last_step)
                 if any(b.improve for b in items):
                     self.merged_blocks += sum(b.improve for b in items) - 1
                     new = learner._improved(acc.solve(), learner._params())

@@ -15,6 +15,8 @@ run. :func:`run_segment` does those steps in compiled code, for a
 The RBF vector is formed as :meth:`lqrl.basis.RBFGrid.__call__` does (per
 dimension shifted, normalized Gaussians, then their Kronecker product in C
 order), so actions agree with the numpy path up to floating-point rounding.
+The loop also returns what LSTD-Q needs of each transition (``φ(x)``,
+``φ(x')`` and the policy's action at ``x'``), which it computes anyway to act.
 Everything random is drawn by the caller, in the documented order; the
 kernel only reads it. Other plants (FMUs) and the asynchronous loop run the
 same steps in Python.
@@ -28,7 +30,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-__all__ = ["GREEDY", "MONOTONE", "rbf_vector", "run_segment"]
+__all__ = ["GREEDY", "MONOTONE", "features", "rbf_vector", "run_segment"]
 
 GREEDY = 0
 MONOTONE = 1
@@ -103,27 +105,28 @@ def run_segment(x0: np.ndarray, A: np.ndarray, B: np.ndarray, x_low: np.ndarray,
                 x_high: np.ndarray, actions: np.ndarray, explore: np.ndarray,
                 random_actions: np.ndarray, centers: np.ndarray, inv_widths: np.ndarray,
                 offsets: np.ndarray, kind: int, params: np.ndarray, u_low: np.ndarray,
-                u_high: np.ndarray, xs: np.ndarray, aa: np.ndarray,
-                xn: np.ndarray) -> None:  # pragma: no cover - compiled
+                u_high: np.ndarray, xs: np.ndarray, aa: np.ndarray, xn: np.ndarray,
+                phi: np.ndarray, phi_next: np.ndarray,
+                a_next: np.ndarray) -> None:  # pragma: no cover - compiled
     """``len(aa)`` steps of ``x' = sat(A x + B u_a)`` from ``x0`` under the policy.
 
-    Step ``i`` takes ``random_actions[i]`` if ``explore[i]``, else the policy's
+    Step ``k`` takes ``random_actions[k]`` if ``explore[k]``, else the policy's
     action; it writes the state, the action index and the next state to
-    ``xs[i]``, ``aa[i]`` and ``xn[i]``.
+    ``xs[k]``, ``aa[k]`` and ``xn[k]``, and what LSTD-Q needs of the
+    transition to ``phi[k]`` (``φ(x)``), ``phi_next[k]`` (``φ(x')``) and
+    ``a_next[k]`` (the policy's action at ``x'``).
     """
     n, m = B.shape
-    size = 1
-    for d in range(offsets.size - 1):
-        size *= offsets[d + 1] - offsets[d]
-    phi = np.empty(size)
     u = np.empty(m)
     x = x0.copy()
+    rbf_vector(x, centers, inv_widths, offsets, phi[0])
     for k in range(aa.size):
         if explore[k]:
             a = random_actions[k]
+        elif k > 0:
+            a = a_next[k - 1]          # the policy at this state: computed one step ago
         else:
-            rbf_vector(x, centers, inv_widths, offsets, phi)
-            a = _policy_action(phi, kind, params, actions, u_low, u_high, u)
+            a = _policy_action(phi[0], kind, params, actions, u_low, u_high, u)
         for d in range(n):
             xs[k, d] = x[d]
         for d in range(n):
@@ -136,3 +139,21 @@ def run_segment(x0: np.ndarray, A: np.ndarray, B: np.ndarray, x_low: np.ndarray,
         for d in range(n):
             x[d] = xn[k, d]
         aa[k] = a
+        rbf_vector(x, centers, inv_widths, offsets, phi_next[k])
+        a_next[k] = _policy_action(phi_next[k], kind, params, actions, u_low, u_high, u)
+        if k + 1 < aa.size:
+            phi[k + 1, :] = phi_next[k, :]
+
+
+@numba.njit(cache=True, nogil=True)
+def features(xs: np.ndarray, xn: np.ndarray, centers: np.ndarray, inv_widths: np.ndarray,
+             offsets: np.ndarray, kind: int, params: np.ndarray, actions: np.ndarray,
+             u_low: np.ndarray, u_high: np.ndarray, phi: np.ndarray, phi_next: np.ndarray,
+             a_next: np.ndarray) -> None:  # pragma: no cover - compiled
+    """``phi``, ``phi_next`` and ``a_next`` of logged transitions, as
+    :func:`run_segment` computes them (the same functions: the same bits)."""
+    u = np.empty(u_low.size)
+    for k in range(xs.shape[0]):
+        rbf_vector(xs[k], centers, inv_widths, offsets, phi[k])
+        rbf_vector(xn[k], centers, inv_widths, offsets, phi_next[k])
+        a_next[k] = _policy_action(phi_next[k], kind, params, actions, u_low, u_high, u)

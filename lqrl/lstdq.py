@@ -61,6 +61,7 @@ class LSTDQ:
         self.Gamma = reg * np.eye(n)
         self.z = np.zeros(n)
         self.n_transitions = 0
+        self._lu = np.empty((n, n), order="F")    # LAPACK's work copy of Γ
 
     def add(self, phi: np.ndarray, a: np.ndarray, r: np.ndarray, phi_next: np.ndarray,
             a_next: np.ndarray) -> None:
@@ -76,26 +77,37 @@ class LSTDQ:
             Rewards.
         """
         na, nb = self.basis.n_actions, self.basis.grid.size
+        m = len(a)
         G = self.Gamma.reshape(na, nb, na * nb)
         z = self.z.reshape(na, nb)
-        for act in np.unique(a):
-            rows = np.flatnonzero(a == act)
-            p = phi[rows]
-            w = np.zeros((rows.size, na, nb))
-            w[:, act] = p
-            # one (row, next action) pair per row: plain fancy indexing, no ufunc.at
-            w[np.arange(rows.size), a_next[rows]] -= self.gamma * phi_next[rows]
-            G[act] += p.T @ w.reshape(rows.size, -1)
-            z[act] += p.T @ r[rows]
+        # rows grouped by action (stable: the order within an action is kept); each row
+        # of w is φ(x) in its action's block minus γ φ(x') in the next action's block
+        order = np.argsort(a, kind="stable")
+        counts = np.bincount(a, minlength=na)
+        p_all = phi[order]
+        w = np.zeros((m, na, nb))
+        w[np.arange(m), a[order]] = p_all
+        w[np.arange(m), a_next[order]] -= self.gamma * phi_next[order]
+        w = w.reshape(m, -1)
+        r_all = r[order]
+        start = 0
+        for act in np.flatnonzero(counts):
+            rows = slice(start, start + counts[act])
+            p = p_all[rows]
+            G[act] += p.T @ w[rows]
+            z[act] += p.T @ r_all[rows]
+            start += counts[act]
         self.n_transitions += len(a)
 
     def solve(self) -> np.ndarray:
         """``θ`` solving ``Γ θ = z`` (least squares if ``Γ`` is singular)."""
-        # LAPACK's LU on the transposed (Fortran-ordered) view, then Γ θ = z by
-        # trans=1: no C-to-Fortran copy or wrapper overhead (0.46 vs 0.56 ms at n = 243)
-        lu, piv, info = lapack.dgetrf(self.Gamma.T)
+        # LAPACK's LU of Γ in a Fortran-ordered buffer kept for it (0.48 vs 0.59 ms for
+        # numpy.linalg.solve at n = 243). Γ itself is factored, not Γᵀ, so the rows
+        # δ·e_i of actions never taken give θ_i = 0 exactly, as numpy.linalg.solve did
+        self._lu[...] = self.Gamma
+        lu, piv, info = lapack.dgetrf(self._lu, overwrite_a=1)
         if info == 0:
-            theta, info = lapack.dgetrs(lu, piv, self.z, trans=1)
+            theta, info = lapack.dgetrs(lu, piv, self.z)
             if info == 0 and np.all(np.isfinite(theta)):
                 return theta
         return np.linalg.lstsq(self.Gamma, self.z, rcond=None)[0]

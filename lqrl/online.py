@@ -36,7 +36,7 @@ from lqrl.plants.base import Plant
 from lqrl.problem import Problem
 from lqrl.resources import RunSize, check_fits, estimate_run_size
 from lqrl.results import LearningResult, RunRecord
-from lqrl.stepping import make_stepper
+from lqrl.stepping import CompiledSteps, PythonSteps, Segment, make_stepper
 
 __all__ = ["LSPIConfig", "LearningResult", "RunRecord", "check_finite_transitions",
            "exploration_schedule", "trial_draws"]
@@ -64,12 +64,16 @@ def trial_draws(rng: np.random.Generator, plant: Plant, problem: Problem, start:
     return x, random_actions, explore
 
 
-def _joined(xs: list[np.ndarray], aa: list[np.ndarray], xn: list[np.ndarray],
-            n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Chunks of transitions as three arrays ``(x, a, x')``."""
-    if not aa:
-        return np.empty((0, n)), np.empty(0, dtype=np.int64), np.empty((0, n))
-    return np.concatenate(xs), np.concatenate(aa), np.concatenate(xn)
+def _block(segments: list[Segment], n: int) -> Segment:
+    """Consecutive segments as one; features only if every segment has them."""
+    if not segments:
+        return Segment(np.empty((0, n)), np.empty(0, dtype=np.int64), np.empty((0, n)))
+    if len(segments) == 1:
+        return segments[0]
+    feats = None
+    if all(seg.features is not None for seg in segments):
+        feats = tuple(np.concatenate([seg.features[i] for seg in segments]) for i in range(3))
+    return Segment(*(np.concatenate([seg[i] for seg in segments]) for i in range(3)), feats)
 
 
 def check_finite_transitions(next_states: list[np.ndarray], last_step: int) -> None:
@@ -333,21 +337,19 @@ class _OnlineLearner:
         eps0, decay = exploration_schedule(cfg, dt)
         k_theta = cfg.k_theta
         steps = make_stepper(self, plant)
-        # the transitions since the last improvement, as chunks of (x, a, x')
-        xs: list[np.ndarray] = []
-        aa: list[np.ndarray] = []
-        xn: list[np.ndarray] = []
+        n = prob.nstates
+        pending: list[Segment] = []          # the transitions since the last improvement
         if resume is None:
             acc = self._start(rng)
             record.snapshot(0.0, self._params())
             first = 0
         else:
-            acc, xs, aa, xn = self._restore(resume, rng, record)
+            acc, pending = self._restore(resume, rng, record, steps)
             first = resume.next_step
         for start in range(first, n_steps, trial):
             if checkpoint is not None and every and start > first and (
                     start // every > (start - trial) // every):
-                checkpoint(self._capture(rng, acc, xs, aa, xn, start, record))
+                checkpoint(self._capture(rng, acc, _block(pending, n), start, record))
             x, random_actions, explore = trial_draws(rng, plant, prob, start, trial, eps0,
                                                      decay)       # line 3, per trial
             end = min(start + trial, n_steps)
@@ -357,16 +359,18 @@ class _OnlineLearner:
                 improve_at = max(-(-k // k_theta), 1) * k_theta
                 stop = min(end, improve_at + 1, (k // snap_every + 1) * snap_every)
                 i, j = k - start, stop - start
-                x, chunk = steps(x, explore[i:j], random_actions[i:j])   # lines 5-6
-                xs.append(chunk[0])
-                aa.append(chunk[1])
-                xn.append(chunk[2])
+                try:
+                    x, segment = steps(x, explore[i:j], random_actions[i:j])   # lines 5-6
+                except PlantError as exc:
+                    record.steps_done = k + getattr(exc, "steps_in_segment", 0)
+                    raise
+                pending.append(segment)
                 k = stop
                 if k - 1 == improve_at:
+                    record.steps_done = k - 1     # as counted if lines 7-8 find a bad state
                     params = self._params()
-                    self._accumulate(acc, *_joined(xs, aa, xn, prob.nstates), params,
-                                     k - 1)                        # lines 7-8 of the block
-                    xs, aa, xn = [], [], []
+                    self._accumulate(acc, _block(pending, n), params, k - 1)   # lines 7-8
+                    pending = []
                     self._publish(self._improved(acc.solve(), params))   # lines 10-11
                     record.n_improvements += 1
                 record.steps_done = k
@@ -374,31 +378,29 @@ class _OnlineLearner:
                     record.snapshot(k * dt, self._params())
                     if callback is not None:
                         callback(k, n_steps)
-        check_finite_transitions(_joined(xs, aa, xn, prob.nstates)[2],
+        check_finite_transitions(_block(pending, n).x_next,
                                  n_steps - 1)   # the tail after the last improvement
 
-    def _kernel_kind(self) -> int | None:
-        """The compiled policy of :mod:`lqrl.kernels` for this learner (None: none)."""
-        return None
-
     # -- checkpoints -----------------------------------------------------------------
-    def _capture(self, rng: np.random.Generator, acc: LSTDQ, xs: list[np.ndarray],
-                 aa: list[np.ndarray], xn: list[np.ndarray], start: int,
+    def _capture(self, rng: np.random.Generator, acc: LSTDQ, pending: Segment, start: int,
                  record: RunRecord) -> LearnerState:
         """The full state at the start of the trial beginning at step ``start``."""
-        xs_, aa_, xn_ = _joined(xs, aa, xn, self.problem.nstates)
         return LearnerState(
             algorithm=self.algorithm, next_step=start, rng_state=rng.bit_generator.state,
             gamma_matrix=acc.Gamma.copy(), z=acc.z.copy(), n_transitions=acc.n_transitions,
             params=self._params().copy(), params_last_step=self._current[2],
-            pending_x=xs_, pending_a=aa_.astype(int), pending_x_next=xn_,
-            times=list(record.times), snaps=np.stack(record.snaps),
-            n_improvements=record.n_improvements, steps_done=record.steps_done,
-            extras=self._capture_extras())
+            pending_x=pending.x, pending_a=pending.a.astype(int),
+            pending_x_next=pending.x_next, times=list(record.times),
+            snaps=np.stack(record.snaps), n_improvements=record.n_improvements,
+            steps_done=record.steps_done, extras=self._capture_extras())
 
     def _restore(self, state: LearnerState, rng: np.random.Generator, record: RunRecord,
-                 ) -> tuple[LSTDQ, list[np.ndarray], list[np.ndarray], list[np.ndarray]]:
-        """Undo :meth:`_capture`: the accumulator, the pending block, the record."""
+                 steps: PythonSteps | CompiledSteps) -> tuple[LSTDQ, list[Segment]]:
+        """Undo :meth:`_capture`: the accumulator, the pending block, the record.
+
+        The pending block's LSTD-Q features are recomputed by ``steps`` as its
+        loop computed them, so the resumed run adds the same numbers to ``Γ``.
+        """
         rng.bit_generator.state = state.rng_state
         acc = LSTDQ(self.basis, self.problem.gamma, self.config.regularization)
         if state.gamma_matrix.shape != acc.Gamma.shape:
@@ -412,12 +414,13 @@ class _OnlineLearner:
         record.times[:] = state.times
         record.snaps[:] = list(state.snaps)
         record.n_improvements, record.steps_done = state.n_improvements, state.steps_done
-        n = self.problem.nstates
         if not len(state.pending_a):
-            return acc, [], [], []
-        return (acc, [np.asarray(state.pending_x, dtype=float).reshape(-1, n)],
-                [np.asarray(state.pending_a, dtype=np.int64).reshape(-1)],
-                [np.asarray(state.pending_x_next, dtype=float).reshape(-1, n)])
+            return acc, []
+        n = self.problem.nstates
+        x = np.asarray(state.pending_x, dtype=float).reshape(-1, n)
+        x_next = np.asarray(state.pending_x_next, dtype=float).reshape(-1, n)
+        a = np.asarray(state.pending_a, dtype=np.int64).reshape(-1)
+        return acc, [Segment(x, a, x_next, steps.features(x, x_next, self._params()))]
 
     def _capture_extras(self) -> dict[str, Any]:
         return {}
@@ -425,18 +428,19 @@ class _OnlineLearner:
     def _restore_extras(self, extras: dict[str, Any]) -> None:
         pass
 
-    def _accumulate(self, acc: LSTDQ, xs: np.ndarray | list[np.ndarray],
-                    aa: np.ndarray | list[int], xn: np.ndarray | list[np.ndarray],
-                    params: np.ndarray, last_step: int) -> None:
-        """Lines 7-8 for a block of transitions ``(x, a, x')`` (arrays, or lists of
-        rows) made under the policy ``params``; ``last_step`` is the step index
-        of the block's last transition."""
-        check_finite_transitions(xn, last_step)
-        x, a, x_next = np.asarray(xs), np.asarray(aa), np.asarray(xn)
-        r = self.problem.reward(x, self.problem.actions[a])
-        phi = self.grid(np.concatenate([x, x_next]))     # one evaluation for both
-        phi_x, phi_next = phi[:len(x)], phi[len(x):]
-        acc.add(phi_x, a, r, phi_next, self._act_batch(phi_next, params))
+    def _accumulate(self, acc: LSTDQ, block: Segment, params: np.ndarray,
+                    last_step: int) -> None:
+        """Lines 7-8 for a block of transitions made under the policy ``params``;
+        ``last_step`` is the step index of the block's last transition."""
+        check_finite_transitions(block.x_next, last_step)
+        r = self.problem.reward(block.x, self.problem.actions[block.a])
+        if block.features is not None:                 # from the compiled loop
+            phi_x, phi_next, a_next = block.features
+        else:
+            phi = self.grid(np.concatenate([block.x, block.x_next]))   # one evaluation
+            phi_x, phi_next = phi[:len(block.x)], phi[len(block.x):]
+            a_next = self._act_batch(phi_next, params)
+        acc.add(phi_x, block.a, r, phi_next, a_next)
 
 
 def __getattr__(name: str) -> Any:

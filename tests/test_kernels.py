@@ -33,7 +33,10 @@ def test_compiled_and_python_loops_give_the_same_run(problem: lqrl.Problem,
             for c in (True, False)]
     assert runs[0].n_improvements == runs[1].n_improvements == 59
     assert not np.allclose(runs[0].params[-1], 0.0)
-    np.testing.assert_allclose(runs[0].params, runs[1].params, rtol=1e-9, atol=1e-9)
+    # φ from compiled and from numpy exp differ in the last bits; measured 1.2e-8 absolute
+    # on online parameters of size ~1e3 in a 600-s run (and 0.0 for monotone ones)
+    scale = float(np.abs(runs[1].params).max())
+    np.testing.assert_allclose(runs[0].params, runs[1].params, rtol=1e-9, atol=1e-11 * scale)
 
 
 def test_compiled_loop_leaves_the_plant_where_the_steps_took_it(problem: lqrl.Problem) -> None:

@@ -98,3 +98,22 @@ def test_offline_lspi_refuses_inputs_outside_action_set(problem: lqrl.Problem) -
     u[7] = 10.0 + 1e-9  # close is not equal: nothing is quantized
     with pytest.raises(lqrl.InvalidParameterError, match="u"):
         offline_lspi(basis, problem.gamma, x, u, r, x_next)
+
+
+def test_actions_never_taken_get_exactly_zero_parameters() -> None:
+    """Rows δ·e_i of an action without transitions: θ_i = 0 exactly, so greedy ties among
+    untried actions still go to the first one (not to rounding noise)."""
+    problem = lqrl.dc_motor_problem()
+    grid = lqrl.RBFGrid(problem.state_low, problem.state_high, (9, 9))
+    basis = lqrl.StateActionBasis(grid, problem.actions)
+    acc = LSTDQ(basis, problem.gamma, 1e-3)
+    rng = np.random.default_rng(0)
+    x = rng.uniform(problem.state_low, problem.state_high, (50, 2))
+    xn = rng.uniform(problem.state_low, problem.state_high, (50, 2))
+    a = rng.integers(2, size=50)                      # actions 0 and 1 only
+    a_next = rng.integers(3, size=50)                 # the policy may pick action 2
+    acc.add(grid(x), a, rng.uniform(-5, 0, 50), grid(xn), a_next)
+    theta = acc.solve().reshape(3, grid.size)
+    assert np.all(theta[2] == 0.0)
+    assert np.all(theta[:2] != 0.0)
+    np.testing.assert_allclose(acc.Gamma @ theta.ravel(), acc.z, atol=1e-9)
