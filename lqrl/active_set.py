@@ -49,10 +49,12 @@ class ActiveSetShortcut:
                  rtol: float = 1e-9) -> None:
         hc = sl.cho_factor(np.asarray(hessian, dtype=float))
         self._hinv = sl.cho_solve(hc, np.eye(hc[0].shape[0]))
-        self._c = sp.csr_matrix(constraints)
+        # dense: row selection and products on an (nc, n) array are cheaper than
+        # scipy.sparse's at the sizes of a policy fit (144 x 81 for the DC motor)
+        self._c = sp.csr_matrix(constraints).toarray()
         self.rtol = float(rtol)
         self._active: np.ndarray | None = None
-        self._factors: tuple[sp.csr_matrix, np.ndarray, np.ndarray] | None = None
+        self._factors: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
     @property
     def active(self) -> np.ndarray | None:
@@ -79,15 +81,15 @@ class ActiveSetShortcut:
         if active.size == 0:
             self._factors = (c_w, self._hinv, np.zeros((0, self._hinv.shape[0])))
             return
-        hinv_ct = self._hinv @ c_w.T.toarray()
+        hinv_ct = self._hinv @ c_w.T
         try:
-            schur = sl.cho_factor(np.asarray(c_w @ hinv_ct))
+            schur = sl.cho_factor(c_w @ hinv_ct, check_finite=False)
         except np.linalg.LinAlgError:
             return
         pivots = np.abs(np.diag(schur[0]))
         if pivots.min() <= 1e-7 * pivots.max():    # condition number above ~1e14
             return
-        m_w = -sl.cho_solve(schur, hinv_ct.T)
+        m_w = -sl.cho_solve(schur, hinv_ct.T, check_finite=False)
         self._factors = (c_w, self._hinv + hinv_ct @ m_w, m_w)
 
     def forget(self) -> None:

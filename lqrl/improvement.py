@@ -145,7 +145,9 @@ class MonotonePolicyFit:
         self.solver = solver
         m = self.delta.shape[0]
         self.ninputs = m
-        self._phi = grid(self.samples)                     # (N_s, N)
+        # (N_s, N), Fortran-ordered: phi @ theta.T (the Q-values at the samples) and
+        # phi.T @ targets read it along columns
+        self._phi = np.asfortranarray(grid(self.samples))
         gram = 2.0 * self._phi.T @ self._phi
         hessian = sp.kron(sp.identity(m), sp.csr_matrix(gram))
         self._h = _to_dm(hessian)
