@@ -28,6 +28,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.linalg as sl
 import scipy.sparse as sp
+from scipy.linalg import lapack
 
 __all__ = ["ActiveSetShortcut"]
 
@@ -82,14 +83,13 @@ class ActiveSetShortcut:
             self._factors = (c_w, self._hinv, np.zeros((0, self._hinv.shape[0])))
             return
         hinv_ct = self._hinv @ c_w.T
-        try:
-            schur = sl.cho_factor(c_w @ hinv_ct, check_finite=False)
-        except np.linalg.LinAlgError:
+        chol, info = lapack.dpotrf(c_w @ hinv_ct, lower=1)   # S = L Lᵀ
+        if info != 0:
             return
-        pivots = np.abs(np.diag(schur[0]))
+        pivots = np.abs(np.diag(chol))
         if pivots.min() <= 1e-7 * pivots.max():    # condition number above ~1e14
             return
-        m_w = -sl.cho_solve(schur, hinv_ct.T, check_finite=False)
+        m_w = -lapack.dpotrs(chol, hinv_ct.T, lower=1)[0]
         self._factors = (c_w, self._hinv + hinv_ct @ m_w, m_w)
 
     def forget(self) -> None:
