@@ -42,9 +42,9 @@ SINGLE_THREAD_ENV: dict[str, str] = {
 #: defaults, whether the fit re-solves on the previous active set first).
 VARIANTS: dict[str, tuple[str, dict[str, Any] | None, bool]] = {
     "qpoases+reuse": ("qpoases", None, True),          # lqrl's default configuration
+    "qpoases:dense+reuse": ("qpoases", {"printLevel": "none", "numRefinementSteps": 0}, True),
+    "qpoases:dense": ("qpoases", {"printLevel": "none", "numRefinementSteps": 0}, False),
     "qpoases:refined": ("qpoases", {"printLevel": "none"}, False),   # qpOASES' defaults
-    "qpoases:sparse": ("qpoases", {"printLevel": "none", "sparse": True,
-                                   "numRefinementSteps": 0}, False),
     "osqp:eps1e-6": ("osqp", {"osqp": {"verbose": False, "eps_abs": 1e-6, "eps_rel": 1e-6,
                                        "max_iter": 20000}}, False),
 }
