@@ -204,7 +204,7 @@ def package_versions() -> dict[str, str]:
     from importlib.metadata import PackageNotFoundError, version
 
     out = {"python": platform.python_version()}
-    for name in ("lqrl", "numpy", "scipy", "control", "casadi", "matplotlib", "fmpy"):
+    for name in ("lqrl", "numpy", "scipy", "control", "casadi", "matplotlib", "fmpy", "numba"):
         try:
             out[name] = version(name)
         except PackageNotFoundError:
