@@ -163,8 +163,8 @@ class ImprovementWorker:
                         stop = True
                         break
                     items.append(nxt)
+                n = learner.problem.nstates
                 for b in items:
-                    n = learner.problem.nstates
                     block = Segment(np.asarray(b.xs, dtype=float).reshape(-1, n),
                                     np.asarray(b.aa, dtype=np.int64),
                                     np.asarray(b.xn, dtype=float).reshape(-1, n))

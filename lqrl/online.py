@@ -76,11 +76,13 @@ def _block(segments: list[Segment], n: int) -> Segment:
     return Segment(*(np.concatenate([seg[i] for seg in segments]) for i in range(3)), feats)
 
 
-def check_finite_transitions(next_states: list[np.ndarray], last_step: int) -> None:
+def check_finite_transitions(next_states: np.ndarray | list[np.ndarray],
+                             last_step: int) -> None:
     """Raise a :class:`~lqrl.errors.PlantError` for the first non-finite next state.
 
-    ``next_states`` are the states returned by the plant at the steps
-    ``last_step - len + 1 ... last_step``. Checked once per block, not per step.
+    ``next_states`` (an array, or a list of rows) are the states returned by
+    the plant at the steps ``last_step - len + 1 ... last_step``. Checked once
+    per block, not per step.
     """
     if len(next_states) == 0:
         return
