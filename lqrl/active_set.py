@@ -32,6 +32,9 @@ from scipy.linalg import lapack
 
 __all__ = ["ActiveSetShortcut"]
 
+#: Constraint matrices up to this many entries are kept dense.
+_DENSE_MAX = 100_000
+
 
 class ActiveSetShortcut:
     """Solve ``min ½ϑᵀHϑ + gᵀϑ s.t. Cϑ <= 0`` on a remembered active set.
@@ -50,12 +53,14 @@ class ActiveSetShortcut:
                  rtol: float = 1e-9) -> None:
         hc = sl.cho_factor(np.asarray(hessian, dtype=float))
         self._hinv = sl.cho_solve(hc, np.eye(hc[0].shape[0]))
-        # dense: row selection and products on an (nc, n) array are cheaper than
-        # scipy.sparse's at the sizes of a policy fit (144 x 81 for the DC motor)
-        self._c = sp.csr_matrix(constraints).toarray()
+        # dense where small: row selection and products on an (nc, n) array are
+        # cheaper than scipy.sparse's at the DC motor's 144 x 81; sparse where large
+        # (a 4-D grid of 5^4 RBFs and two inputs: 50 instead of 12 MiB, C @ x 7.7 ms)
+        c = sp.csr_matrix(constraints)
+        self._c = c.toarray() if c.shape[0] * c.shape[1] <= _DENSE_MAX else c
         self.rtol = float(rtol)
         self._active: np.ndarray | None = None
-        self._factors: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._factors: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # C_W, P_W, M_W
 
     @property
     def active(self) -> np.ndarray | None:
@@ -79,6 +84,8 @@ class ActiveSetShortcut:
             return
         self._active, self._factors = active, None
         c_w = self._c[active]
+        if sp.issparse(c_w):
+            c_w = c_w.toarray()
         if active.size == 0:
             self._factors = (c_w, self._hinv, np.zeros((0, self._hinv.shape[0])))
             return

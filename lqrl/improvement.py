@@ -38,13 +38,13 @@ __all__ = ["DEFAULT_QP_SOLVER", "MonotonePolicyFit", "QPStats"]
 DEFAULT_QP_SOLVER = "qpoases"
 
 _DEFAULT_OPTIONS: dict[str, dict[str, Any]] = {
-    # measured on the 1,199 QPs of a 600-s run (docs/performance.md): with the
-    # active-set shortcut the solver only sees QPs whose active set changed, where
-    # qpOASES' sparse mode is faster (p99 3.4 instead of 4.7 ms); no iterative
-    # refinement and no nonzero-curvature tests (H is positive definite). Solutions
-    # within 1.1e-10 of qpOASES' defaults (dense, refined)
-    "qpoases": {"printLevel": "none", "numRefinementSteps": 0, "sparse": True,
-                "enableNZCTests": False},
+    # measured on 600-s runs (docs/performance.md): no iterative refinement and no
+    # nonzero-curvature tests (H is positive definite) give a median per-run p99 of
+    # 4.5 instead of 5.3 ms on the DC motor, solutions within 1.1e-10 of qpOASES'
+    # defaults. Dense, not sparse: sparse mode has a lower p99 on the DC motor (4.3 ms)
+    # but is much slower with regional monotonicity (p99 8.0 against 1.6 ms) and on
+    # large 4-D grids
+    "qpoases": {"printLevel": "none", "numRefinementSteps": 0, "enableNZCTests": False},
     "osqp": {"osqp": {"verbose": False, "eps_abs": 1e-9, "eps_rel": 1e-9, "max_iter": 20000}},
     "proxqp": {"proxqp": {"eps_abs": 1e-9}},
     "qrqp": {"print_iter": False, "print_header": False, "print_info": False},

@@ -21,6 +21,9 @@ from lqrl.policies import GreedyQPolicy
 
 __all__ = ["LSTDQ", "OfflineLSPIResult", "action_indices", "offline_lspi"]
 
+#: Entries of the work array of one LSTDQ.add pass (16 MiB); longer batches go in pieces.
+_W_BUDGET = 2**21
+
 
 def action_indices(u: np.ndarray, actions: np.ndarray) -> np.ndarray:
     """Indices of logged inputs ``u`` (M, m) in the discrete action set.
@@ -62,6 +65,7 @@ class LSTDQ:
         self.z = np.zeros(n)
         self.n_transitions = 0
         self._lu = np.empty((n, n), order="F")    # LAPACK's work copy of Γ
+        self._untried = set(range(basis.n_actions))   # actions add() has not seen yet
 
     def add(self, phi: np.ndarray, a: np.ndarray, r: np.ndarray, phi_next: np.ndarray,
             a_next: np.ndarray) -> None:
@@ -77,11 +81,21 @@ class LSTDQ:
             Rewards.
         """
         na, nb = self.basis.n_actions, self.basis.grid.size
-        m = len(a)
+        a = np.asarray(a, dtype=np.int64)
+        if a.size == 0:
+            return
         G = self.Gamma.reshape(na, nb, na * nb)
         z = self.z.reshape(na, nb)
         # rows grouped by action (stable: the order within an action is kept); each row
-        # of w is φ(x) in its action's block minus γ φ(x') in the next action's block
+        # of w is φ(x) in its action's block minus γ φ(x') in the next action's block,
+        # and each action's rows of Γ get one matrix product
+        m = len(a)
+        chunk = max(256, _W_BUDGET // (na * nb))
+        if m > chunk:                 # long batches (offline data) in pieces: bounded memory
+            for i in range(0, m, chunk):
+                part = slice(i, i + chunk)
+                self.add(phi[part], a[part], r[part], phi_next[part], a_next[part])
+            return
         order = np.argsort(a, kind="stable")
         counts = np.bincount(a, minlength=na)
         p_all = phi[order]
@@ -91,26 +105,66 @@ class LSTDQ:
         w = w.reshape(m, -1)
         r_all = r[order]
         start = 0
-        for act in np.flatnonzero(counts):
-            rows = slice(start, start + counts[act])
-            p = p_all[rows]
-            G[act] += p.T @ w[rows]
-            z[act] += p.T @ r_all[rows]
-            start += counts[act]
-        self.n_transitions += len(a)
+        for act, count in enumerate(counts.tolist()):
+            if count:
+                rows = slice(start, start + count)
+                start += count
+                p = p_all[rows]
+                G[act] += p.T @ w[rows]
+                z[act] += p.T @ r_all[rows]
+        if self._untried:
+            self._untried.difference_update(np.flatnonzero(counts).tolist())
+        self.n_transitions += m
 
     def solve(self) -> np.ndarray:
-        """``θ`` solving ``Γ θ = z`` (least squares if ``Γ`` is singular)."""
-        # LAPACK's LU of Γ in a Fortran-ordered buffer kept for it (0.48 vs 0.59 ms for
-        # numpy.linalg.solve at n = 243). Γ itself is factored, not Γᵀ, so the rows
-        # δ·e_i of actions never taken give θ_i = 0 exactly, as numpy.linalg.solve did
-        self._lu[...] = self.Gamma
-        lu, piv, info = lapack.dgetrf(self._lu, overwrite_a=1)
+        """``θ`` solving ``Γ θ = z`` (least squares if ``Γ`` is singular).
+
+        An action no transition has used has a diagonal row block in ``Γ``
+        (the regularization, and a diagonal prior if one was added): its
+        parameters are ``z / diag`` exactly (0 without a prior), and the other
+        unknowns are solved for without them. So greedy ties among untried
+        actions still go to the first one, not to rounding noise.
+        """
+        untried = self._untried_blocks()
+        if not untried:
+            return self._lu_solve(self.Gamma, self.z, self._lu)
+        nb = self.basis.grid.size
+        idx_u = np.concatenate([np.arange(u * nb, (u + 1) * nb) for u in untried])
+        idx_k = np.setdiff1d(np.arange(self.z.size), idx_u)
+        theta = np.empty_like(self.z)
+        theta[idx_u] = self.z[idx_u] / self.Gamma[idx_u, idx_u]
+        if idx_k.size:
+            rhs = self.z[idx_k] - self.Gamma[np.ix_(idx_k, idx_u)] @ theta[idx_u]
+            sub = self.Gamma[np.ix_(idx_k, idx_k)]
+            theta[idx_k] = self._lu_solve(sub, rhs, np.empty(sub.shape, order="F"))
+        return theta
+
+    def _untried_blocks(self) -> list[int]:
+        """Actions whose row block of ``Γ`` is still diagonal with a nonzero diagonal.
+
+        Actions that :meth:`add` has seen are never untried again; the others
+        are checked (``Γ`` may have been set directly, e.g. from a checkpoint)."""
+        if not self._untried:
+            return []
+        nb = self.basis.grid.size
+        for act in sorted(self._untried):
+            rows = self.Gamma[act * nb:(act + 1) * nb]
+            diag = rows[:, act * nb:(act + 1) * nb].diagonal()
+            if np.count_nonzero(rows) != np.count_nonzero(diag) or not np.all(diag != 0):
+                self._untried.discard(act)
+        return sorted(self._untried)
+
+    @staticmethod
+    def _lu_solve(gamma: np.ndarray, z: np.ndarray, buffer: np.ndarray) -> np.ndarray:
+        # LAPACK's LU of Γ in a Fortran-ordered buffer (0.48 vs 0.59 ms for
+        # numpy.linalg.solve at n = 243), the same factorization numpy uses
+        buffer[...] = gamma
+        lu, piv, info = lapack.dgetrf(buffer, overwrite_a=1)
         if info == 0:
-            theta, info = lapack.dgetrs(lu, piv, self.z)
+            theta, info = lapack.dgetrs(lu, piv, z)
             if info == 0 and np.all(np.isfinite(theta)):
                 return theta
-        return np.linalg.lstsq(self.Gamma, self.z, rcond=None)[0]
+        return np.linalg.lstsq(gamma, z, rcond=None)[0]
 
 
 @dataclass(frozen=True)

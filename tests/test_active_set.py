@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from lqrl import LSPIConfig, MonotonePolicyFit, RBFGrid
+from lqrl import LSPIConfig, MonotonePolicyFit, RBFGrid, active_set
 from lqrl.active_set import ActiveSetShortcut
 from lqrl.errors import InvalidParameterError
 
@@ -95,3 +95,19 @@ def test_reuse_flag_is_validated() -> None:
         MonotonePolicyFit(grid, np.array([[-1, -1]]), samples, reuse_active_set="yes")
     with pytest.raises(InvalidParameterError, match="qp_reuse_active_set"):
         LSPIConfig(qp_reuse_active_set=1)
+
+
+def test_large_constraint_matrices_stay_sparse_and_give_the_same_fit(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    grid, samples, targets = _sequence(2, 30)
+    delta = np.array([[-1, -1]])
+    dense = MonotonePolicyFit(grid, delta, samples)
+    monkeypatch.setattr(active_set, "_DENSE_MAX", 0)       # as for a large grid
+    sparse = MonotonePolicyFit(grid, delta, samples)
+    assert sp.issparse(sparse._shortcut._c) and not sp.issparse(dense._shortcut._c)
+    prev_d = prev_s = np.zeros((1, grid.size))
+    for t in targets:
+        prev_d, _ = dense.fit(t, prev_d)
+        prev_s, _ = sparse.fit(t, prev_s)
+        np.testing.assert_allclose(prev_s, prev_d, rtol=0, atol=1e-9)
+    assert sparse.stats.reused == dense.stats.reused > 0

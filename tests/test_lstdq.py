@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import tracemalloc
+
 import numpy as np
 import pytest
 
@@ -117,3 +119,58 @@ def test_actions_never_taken_get_exactly_zero_parameters() -> None:
     assert np.all(theta[2] == 0.0)
     assert np.all(theta[:2] != 0.0)
     np.testing.assert_allclose(acc.Gamma @ theta.ravel(), acc.z, atol=1e-9)
+
+
+def _setup() -> tuple[lqrl.Problem, lqrl.RBFGrid, lqrl.StateActionBasis]:
+    problem = lqrl.dc_motor_problem()
+    grid = lqrl.RBFGrid(problem.state_low, problem.state_high, (9, 9))
+    return problem, grid, lqrl.StateActionBasis(grid, problem.actions)
+
+
+def test_an_empty_batch_adds_nothing() -> None:
+    """An empty batch is a no-op (the learner never sends one; offline data may)."""
+    problem, grid, basis = _setup()
+    acc = LSTDQ(basis, problem.gamma, 1e-3)
+    empty = np.empty(0, dtype=np.int64)
+    acc.add(np.empty((0, grid.size)), empty, np.empty(0), np.empty((0, grid.size)), empty)
+    assert acc.n_transitions == 0
+    np.testing.assert_array_equal(acc.Gamma, 1e-3 * np.eye(basis.size))
+
+
+def test_an_untried_first_action_gets_exactly_zero_parameters() -> None:
+    """Action 0 untried: the greedy choice at θ = 0, so the usual a_next. A plain LU
+    of Γ gives it rounding noise (3.9e-11 here, from row pivoting); solve() must not."""
+    problem, grid, basis = _setup()
+    rng = np.random.default_rng(0)
+    worst = 0.0
+    for _ in range(20):
+        acc = LSTDQ(basis, problem.gamma, 1e-3)
+        x = rng.uniform(problem.state_low, problem.state_high, (60, 2))
+        xn = rng.uniform(problem.state_low, problem.state_high, (60, 2))
+        a = rng.integers(1, 3, size=60)              # actions 1 and 2 only
+        a_next = rng.integers(3, size=60)            # the policy may pick action 0
+        acc.add(grid(x), a, rng.uniform(-5, 0, 60), grid(xn), a_next)
+        theta = acc.solve().reshape(3, grid.size)
+        worst = max(worst, float(np.abs(theta[0]).max()))
+    assert worst == 0.0
+
+
+def test_add_does_not_hold_every_row_in_every_action_block_at_once() -> None:
+    """offline_lspi passes its whole data set to add(): the work array must not hold
+    every row in every action block at once (that was 1145 MiB for M = 20000 transitions
+    on a 4-D grid of 5^4 RBFs with 9 actions)."""
+    problem, grid, basis = _setup()
+    rng = np.random.default_rng(1)
+    m = 30000
+    phi = grid(rng.uniform(problem.state_low, problem.state_high, (m, 2)))
+    phin = grid(rng.uniform(problem.state_low, problem.state_high, (m, 2)))
+    a, a_next = rng.integers(3, size=m), rng.integers(3, size=m)
+    acc = LSTDQ(basis, problem.gamma, 1e-3)
+    tracemalloc.start()
+    try:
+        acc.add(phi, a, rng.uniform(-5, 0, m), phin, a_next)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    full_w = m * basis.size * 8
+    assert peak < 0.9 * full_w, f"peak {peak / 2**20:.0f} MiB, w alone {full_w / 2**20:.0f} MiB"
