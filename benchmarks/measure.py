@@ -42,8 +42,10 @@ SINGLE_THREAD_ENV: dict[str, str] = {
 #: defaults, whether the fit re-solves on the previous active set first).
 VARIANTS: dict[str, tuple[str, dict[str, Any] | None, bool]] = {
     "qpoases+reuse": ("qpoases", None, True),          # lqrl's default configuration
-    "qpoases:dense+reuse": ("qpoases", {"printLevel": "none", "numRefinementSteps": 0}, True),
-    "qpoases:dense": ("qpoases", {"printLevel": "none", "numRefinementSteps": 0}, False),
+    "qpoases:sparse+reuse": ("qpoases", {"printLevel": "none", "numRefinementSteps": 0,
+                                         "enableNZCTests": False, "sparse": True}, True),
+    "qpoases:sparse": ("qpoases", {"printLevel": "none", "numRefinementSteps": 0,
+                                   "enableNZCTests": False, "sparse": True}, False),
     "qpoases:refined": ("qpoases", {"printLevel": "none"}, False),   # qpOASES' defaults
     "osqp:eps1e-6": ("osqp", {"osqp": {"verbose": False, "eps_abs": 1e-6, "eps_rel": 1e-6,
                                        "max_iter": 20000}}, False),
