@@ -61,6 +61,7 @@ class ActiveSetShortcut:
         self.rtol = float(rtol)
         self._active: np.ndarray | None = None
         self._factors: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # C_W, P_W, M_W
+        self._stale = False          # a remembered set whose matrices are not formed yet
 
     @property
     def active(self) -> np.ndarray | None:
@@ -71,18 +72,27 @@ class ActiveSetShortcut:
         """Remember the active set of a solution: the rows with ``λ_i > 0``.
 
         Rows active with a zero multiplier are left out; they stay feasible
-        and the candidate keeps them at zero. For the set ``W`` the candidate
-        is linear in ``g``: ``ϑ = -P_W g`` and ``λ_W = M_W g``, with
-        ``M_W = -S⁻¹ C_W H⁻¹``, ``P_W = H⁻¹ + H⁻¹C_Wᵀ M_W`` and
-        ``S = C_W H⁻¹ C_Wᵀ``; both matrices are formed here, once per set, so
-        that a call costs two matrix-vector products. If ``S`` is singular or
-        nearly so (linearly dependent active rows), nothing is remembered and
-        the next call goes to the solver.
+        and the candidate keeps them at zero. The set's matrices are formed
+        by the next :meth:`solve`, not here: a solve the solver just finished
+        is not made longer by work that only the next QP needs.
         """
         active = np.flatnonzero(np.asarray(multipliers, dtype=float).reshape(-1) > 0)
         if self._active is not None and np.array_equal(active, self._active):
             return
-        self._active, self._factors = active, None
+        self._active, self._factors, self._stale = active, None, True
+
+    def _factorize(self) -> None:
+        """Form ``P_W`` and ``M_W`` for the remembered set ``W``.
+
+        For the set ``W`` the candidate is linear in ``g``: ``ϑ = -P_W g`` and
+        ``λ_W = M_W g``, with ``M_W = -S⁻¹ C_W H⁻¹``,
+        ``P_W = H⁻¹ + H⁻¹C_Wᵀ M_W`` and ``S = C_W H⁻¹ C_Wᵀ``; both are formed
+        once per set, so that a call costs two matrix-vector products. If
+        ``S`` is singular or nearly so (linearly dependent active rows), no
+        matrices are formed and the QPs go to the solver until the set changes.
+        """
+        self._stale = False
+        active = self._active
         c_w = self._c[active]
         if sp.issparse(c_w):
             c_w = c_w.toarray()
@@ -101,7 +111,7 @@ class ActiveSetShortcut:
 
     def forget(self) -> None:
         """Drop the remembered active set (e.g. after a failed solve)."""
-        self._active, self._factors = None, None
+        self._active, self._factors, self._stale = None, None, False
 
     def solve(self, g: np.ndarray) -> np.ndarray | None:
         """The optimum for the linear term ``g`` if it has the remembered active set.
@@ -109,6 +119,8 @@ class ActiveSetShortcut:
         Returns None when there is no remembered set or the candidate fails a
         check (then the active set changed, and the QP needs the solver).
         """
+        if self._stale:
+            self._factorize()
         if self._factors is None:
             return None
         c_w, p_w, m_w = self._factors
