@@ -408,8 +408,36 @@ def replay(spec: dict[str, Any], result_path: str) -> dict[str, Any]:
     return out
 
 
+def calibrate(spec: dict[str, Any]) -> dict[str, Any]:
+    """How fast this core is right now, on two fixed pieces of work.
+
+    ``dgetrf_243_ms``: one LU of a fixed 243 × 243 matrix (LAPACK through
+    scipy, one thread; the size of the LSTD-Q solve), the minimum over 5 × 300
+    calls. ``python_loop_ms``: a fixed pure-Python loop of 10^6 additions,
+    the minimum over 5 runs. A shared or throttled host shows up as larger
+    values, even when the load average inside the machine is low.
+    """
+    import timeit
+
+    import numpy as np
+    from scipy.linalg import lapack
+
+    rng = np.random.default_rng(0)
+    gamma = rng.standard_normal((243, 243)) + 243 * np.eye(243)
+    lu = min(timeit.repeat(lambda: lapack.dgetrf(gamma.T), number=300, repeat=5)) / 300
+
+    def loop() -> int:
+        total = 0
+        for i in range(1_000_000):
+            total += i
+        return total
+
+    py = min(timeit.repeat(loop, number=1, repeat=5))
+    return {"dgetrf_243_ms": lu * 1e3, "python_loop_ms": py * 1e3}
+
+
 def main(argv: list[str]) -> int:
-    """Entry point: ``measure.py {learn,replay} SPEC_JSON RESULT_JSON``."""
+    """Entry point: ``measure.py {learn,replay,calibrate} SPEC_JSON RESULT_JSON``."""
     clean = pin_threads()
     kind, spec_json, result_path = argv
     spec = json.loads(spec_json)
@@ -417,6 +445,8 @@ def main(argv: list[str]) -> int:
         out = learn(spec)
     elif kind == "replay":
         out = replay(spec, result_path)
+    elif kind == "calibrate":
+        out = calibrate(spec)
     else:
         raise SystemExit(f"unknown measurement {kind!r}")
     out["threads_pinned_before_numpy"] = clean

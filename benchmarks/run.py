@@ -192,6 +192,12 @@ def machine() -> dict[str, Any]:
             "python": platform.python_version(), "machine": platform.machine()}
 
 
+def host_speed(workdir: Path) -> dict[str, Any]:
+    """:func:`measure.calibrate` in a one-core child: how fast the host is right now."""
+    data, err = run_child("calibrate", {}, 120.0, workdir)
+    return {"error": err} if err else {k: data[k] for k in ("dgetrf_243_ms", "python_loop_ms")}
+
+
 def loadavg() -> list[float] | None:
     """1-, 5- and 15-minute load averages (None where unsupported)."""
     try:
@@ -624,6 +630,7 @@ def main(argv: list[str] | None = None) -> int:
     }
     with tempfile.TemporaryDirectory(prefix="lqrl-bench-") as tmp:
         workdir = Path(tmp)
+        results["host_speed_start"] = host_speed(workdir)
         record = workdir / "qps.npz" if "plugins" in plan.rows else None
         per_sim = []
         if "monotone" in plan.rows:
@@ -651,6 +658,7 @@ def main(argv: list[str] | None = None) -> int:
                                              / r["duration_s"] for r in row["runs"])
                            for row in per_sim)
             results["reproduce"] = reproduce_row(plan, workdir, cost)
+        results["host_speed_end"] = host_speed(workdir)
     results["versions"] = versions()
     results["loadavg_end"] = loadavg()
     results["lqrl_changed_during_run"] = source_hash() != results["git"]["lqrl_source_hash"]
@@ -665,6 +673,11 @@ def main(argv: list[str] | None = None) -> int:
              if results["git"]["lqrl_uncommitted_changes"] else "")
           + f"; {m['cpu_model']}, {m['logical_cores']} cores; load {results['loadavg_start']}"
           f" -> {results['loadavg_end']}")
+    speeds = [results.get("host_speed_start") or {}, results.get("host_speed_end") or {}]
+    if all("dgetrf_243_ms" in s for s in speeds):
+        print("host speed (start -> end): LU 243 "
+              + " -> ".join(f"{s['dgetrf_243_ms']:.3f}" for s in speeds) + " ms, Python loop "
+              + " -> ".join(f"{s['python_loop_ms']:.1f}" for s in speeds) + " ms")
     if results["lqrl_changed_during_run"]:
         print("WARNING: lqrl/ was edited while the benchmark ran; the runs may have measured "
               "different code")
