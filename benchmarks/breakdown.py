@@ -20,13 +20,12 @@ from __future__ import annotations
 
 import argparse
 import functools
-import json
 import sys
 import time
 from collections import Counter
 from typing import Any
 
-from measure import pin_threads
+from measure import pin_threads, write_json
 
 #: (module, class, method, label, top-level part)
 PARTS = [
@@ -98,8 +97,7 @@ def main(argv: list[str] | None = None) -> int:
         n = "" if part["calls"] is None else f"{part['calls']:>7d} calls"
         print(f"  {label:28s} {part['s']:7.3f} s {n}")
     if args.out:
-        with open(args.out, "w", encoding="utf-8") as f:
-            json.dump(data, f, indent=1)
+        write_json(args.out, data)
     return 0
 
 

@@ -74,7 +74,8 @@ def pin_threads() -> bool:
     return "numpy" not in sys.modules
 
 
-def _write_json(path: str | os.PathLike, data: dict[str, Any]) -> None:
+def write_json(path: str | os.PathLike, data: dict[str, Any]) -> None:
+    """Write ``data`` to ``path`` as indented JSON, atomically."""
     tmp = Path(f"{path}.tmp")
     tmp.write_text(json.dumps(data, indent=1) + "\n", encoding="utf-8")
     os.replace(tmp, path)
@@ -384,7 +385,7 @@ def replay(spec: dict[str, Any], result_path: str) -> dict[str, Any]:
     out: dict[str, Any] = {"plugins": dict(spec.get("done", {})), "in_progress": None}
     for label in spec["plugins"]:
         out["in_progress"] = label
-        _write_json(result_path, out)
+        write_json(result_path, out)
         plugin, options, reuse = resolve(label)
         if not casadi.has_conic(plugin):
             out["plugins"][label] = {"error": "plugin not available in this CasADi build"}
@@ -404,7 +405,7 @@ def replay(spec: dict[str, Any], result_path: str) -> dict[str, Any]:
             np.savez(ref_path, objective=np.asarray(sol["objective"]),
                      params=np.stack(sol["params"]), ok=np.asarray(sol["ok"]))
     out["in_progress"] = None
-    _write_json(result_path, out)
+    write_json(result_path, out)
     return out
 
 
@@ -450,7 +451,7 @@ def main(argv: list[str]) -> int:
     else:
         raise SystemExit(f"unknown measurement {kind!r}")
     out["threads_pinned_before_numpy"] = clean
-    _write_json(result_path, out)
+    write_json(result_path, out)
     return 0
 
 

@@ -16,12 +16,11 @@ time and of the run's wall time. Threads are pinned to 1 as in ``run.py``.
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 import sys
 from typing import Any
 
-from measure import pin_threads
+from measure import pin_threads, write_json
 
 #: qpOASES options compared (lqrl's default is "dense").
 MODES: dict[str, dict[str, Any]] = {
@@ -75,8 +74,7 @@ def main(argv: list[str] | None = None) -> int:
                       for k, v in MODES.items()},
             "results": measure(args.seeds, args.duration)}
     if args.out:
-        with open(args.out, "w", encoding="utf-8") as f:
-            json.dump(data, f, indent=1)
+        write_json(args.out, data)
     return 0
 
 
