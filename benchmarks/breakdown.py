@@ -25,7 +25,7 @@ import time
 from collections import Counter
 from typing import Any
 
-from measure import pin_threads, write_json
+from measure import pin_threads, warm_up, write_json
 
 #: (module, class, method, label, top-level part)
 PARTS = [
@@ -65,7 +65,7 @@ def breakdown(algorithm: str, duration: float, seed: int) -> dict[str, Any]:
 
     cls = {"monotone": MonotoneOnlineLSPI, "online": OnlineLSPI}[algorithm]
     problem = dc_motor_problem()
-    cls(problem).learn(1.5, seed=seed + 1000)            # warm-up: loads the compiled loop
+    warm_up(cls, problem, seed)
     totals: Counter = Counter()
     calls: Counter = Counter()
     for module, cls_name, method, label, _ in PARTS:

@@ -74,6 +74,19 @@ def pin_threads() -> bool:
     return "numpy" not in sys.modules
 
 
+def warm_up(learner_cls: Any, problem: Any, seed: int = 0) -> float:
+    """Run one 1.5-s trial in this process; returns its wall time (s).
+
+    It loads numba's cached compiled loop (or compiles it): the per-process
+    cost that a 20-run ``lqrl reproduce`` pays once per worker, kept out of
+    the timed runs. The seed is offset so the warm-up shares no draws with
+    the timed run of ``seed``.
+    """
+    t0 = time.perf_counter()
+    learner_cls(problem).learn(1.5, seed=seed + 1000)
+    return time.perf_counter() - t0
+
+
 def write_json(path: str | os.PathLike, data: dict[str, Any]) -> None:
     """Write ``data`` to ``path`` as indented JSON, atomically."""
     tmp = Path(f"{path}.tmp")
@@ -167,13 +180,7 @@ def learn(spec: dict[str, Any]) -> dict[str, Any]:
 
     problem = dc_motor_problem()
     cls = {"monotone": MonotoneOnlineLSPI, "online": OnlineLSPI}[spec["algorithm"]]
-    warmup = None
-    if spec.get("warmup", True):
-        # one trial first, in this process: loads numba's cached compiled loop (or
-        # compiles it), the per-process cost that a 20-run reproduce pays once per worker
-        t0 = time.perf_counter()
-        cls(problem).learn(1.5, seed=int(spec["seed"]) + 1000)
-        warmup = time.perf_counter() - t0
+    warmup = warm_up(cls, problem, int(spec["seed"])) if spec.get("warmup", True) else None
     recorder = _QPRecorder() if spec.get("record") else None   # the timed run's QPs only
     learner = cls(problem)
     c0, t0 = time.process_time(), time.perf_counter()

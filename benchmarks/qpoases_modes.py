@@ -20,7 +20,7 @@ import statistics
 import sys
 from typing import Any
 
-from measure import pin_threads, write_json
+from measure import pin_threads, warm_up, write_json
 
 #: qpOASES options compared (lqrl's default is "dense").
 MODES: dict[str, dict[str, Any]] = {
@@ -36,7 +36,7 @@ def measure(seeds: int, duration: float) -> dict[str, Any]:
     from lqrl import MonotoneOnlineLSPI, dc_motor_problem
 
     problem = dc_motor_problem()
-    MonotoneOnlineLSPI(problem).learn(1.5, seed=1000)      # load the compiled loop
+    warm_up(MonotoneOnlineLSPI, problem)
     settings = {"everywhere": {},
                 "region 0.4x box": {"region": (0.4 * problem.state_low,
                                                0.4 * problem.state_high),
