@@ -29,16 +29,16 @@ from measure import pin_threads, warm_up, write_json
 
 #: (module, class, method, label, top-level part)
 PARTS = [
-    ("lqrl.lstdq", "LSTDQ", "solve", "LSTD-Q solve", True),
-    ("lqrl.online", "_OnlineLearner", "_accumulate", "LSTD-Q accumulation", True),
-    ("lqrl.lstdq", "LSTDQ", "add", "  LSTDQ.add", False),
-    ("lqrl.algorithms", None, "_improved", "policy improvement", True),
-    ("lqrl.improvement", "MonotonePolicyFit", "_solve", "  qp solver calls", False),
-    ("lqrl.active_set", "ActiveSetShortcut", "solve", "  shortcut solves", False),
-    ("lqrl.active_set", "ActiveSetShortcut", "remember", "  new active sets", False),
-    ("lqrl.basis", "StateActionBasis", "q_values", "  Q-values at the samples", False),
-    ("lqrl.stepping", "CompiledSteps", "__call__", "steps (compiled)", True),
-    ("lqrl.stepping", "PythonSteps", "__call__", "steps (Python)", True),
+    ("lqrl.learning.lstdq", "LSTDQ", "solve", "LSTD-Q solve", True),
+    ("lqrl.learning.loop", "_OnlineLearner", "_accumulate", "LSTD-Q accumulation", True),
+    ("lqrl.learning.lstdq", "LSTDQ", "add", "  LSTDQ.add", False),
+    ("lqrl.learning.algorithms", None, "_improved", "policy improvement", True),
+    ("lqrl.learning.monotone_fit", "MonotonePolicyFit", "_solve", "  qp solver calls", False),
+    ("lqrl.learning.active_set", "ActiveSetShortcut", "solve", "  shortcut solves", False),
+    ("lqrl.learning.active_set", "ActiveSetShortcut", "remember", "  new active sets", False),
+    ("lqrl.learning.basis", "StateActionBasis", "q_values", "  Q-values at the samples", False),
+    ("lqrl.learning.stepping", "CompiledSteps", "__call__", "steps (compiled)", True),
+    ("lqrl.learning.stepping", "PythonSteps", "__call__", "steps (Python)", True),
 ]
 
 

@@ -12,8 +12,8 @@ Usage (internal; ``run.py`` builds these command lines)::
     python benchmarks/measure.py learn  SPEC_JSON RESULT_JSON
     python benchmarks/measure.py replay SPEC_JSON RESULT_JSON
 
-``learn`` times one learning run (:meth:`lqrl.online.OnlineLSPI.learn` or
-:meth:`lqrl.online.MonotoneOnlineLSPI.learn`) and, if asked, records every
+``learn`` times one learning run (:meth:`lqrl.learning.loop.OnlineLSPI.learn` or
+:meth:`lqrl.learning.loop.MonotoneOnlineLSPI.learn`) and, if asked, records every
 policy-improvement QP of the run. ``replay`` solves a recorded sequence of QPs
 again with several CasADi conic plugins. Results are written as JSON to
 ``RESULT_JSON``; ``replay`` rewrites it after every plugin, so a plugin that
@@ -106,7 +106,7 @@ class _QPRecorder:
     """
 
     def __init__(self) -> None:
-        from lqrl import MonotonePolicyFit
+        from lqrl.learning.monotone_fit import MonotonePolicyFit
 
         self.fit_object: Any = None
         self.targets: list[Any] = []
@@ -164,7 +164,7 @@ def learn(spec: dict[str, Any]) -> dict[str, Any]:
     spec : dict
         ``algorithm`` ("monotone" or "online"), ``duration`` (s), ``seed``,
         ``record`` (path of a ``.npz`` to record the QPs into, or None),
-        ``evaluate`` (also time :func:`lqrl.evaluation.learning_curve`) and
+        ``evaluate`` (also time :func:`lqrl.evaluation.scoring.learning_curve`) and
         ``warmup`` (default True: run one 1.5-s trial in the same process first
         and report its wall time as ``warmup_wall_s``).
 
@@ -258,7 +258,7 @@ def _replay_one(plugin: str, rec: Any, grid: Any, reference: dict[str, Any] | No
     """
     import numpy as np
 
-    from lqrl import MonotonePolicyFit
+    from lqrl.learning.monotone_fit import MonotonePolicyFit
 
     t0 = time.perf_counter()
     fit = MonotonePolicyFit(grid, rec["delta"], rec["samples"], plugin, options,
@@ -378,7 +378,7 @@ def replay(spec: dict[str, Any], result_path: str) -> dict[str, Any]:
     import casadi
     import numpy as np
 
-    from lqrl import RBFGrid
+    from lqrl.learning.basis import RBFGrid
 
     with np.load(spec["recording"]) as f:
         rec = {k: f[k] for k in f.files}

@@ -230,9 +230,9 @@ def source_hash() -> str:
 
 
 def versions() -> dict[str, str]:
-    """:func:`lqrl.experiments.package_versions`, or the core packages' versions if it moved."""
+    """:func:`lqrl.training.package_versions`, or the core packages' versions if it moved."""
     try:
-        from lqrl.experiments import package_versions
+        from lqrl.training import package_versions
 
         return dict(package_versions())
     except ImportError:

@@ -13,9 +13,9 @@ import tempfile
 from pathlib import Path
 
 import lqrl
-from lqrl.experiments import TrainConfig, run_experiment
-from lqrl.fmu_build import build_fmu
 from lqrl.plants.fmu import FMUPlant
+from lqrl.plants.fmu_build import build_fmu
+from lqrl.training import TrainConfig, run_experiment
 
 
 def learn_on_fmu(fmu: Path, duration: float, seed: int, inductance: bool) -> None:

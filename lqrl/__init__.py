@@ -3,12 +3,22 @@
 Online least-squares policy iteration (LSPI), and online LSPI with prior
 knowledge about monotonic policies whose directions come from the signs of a
 discounted LQR gain (Busoniu, De Schutter, Babuska, Ernst, AQTR 2010).
+
+The names here are the scripting API. Everything else is importable from the
+sub-package that holds it: :mod:`lqrl.control` (LQR design),
+:mod:`lqrl.learning` (basis, LSTD-Q, improvements, the loop),
+:mod:`lqrl.policies`, :mod:`lqrl.plants`, :mod:`lqrl.problems`,
+:mod:`lqrl.evaluation`, :mod:`lqrl.reproduction`, :mod:`lqrl.io`.
 """
 
-from lqrl.algorithms import MonotoneOnlineLSPI, OnlineLSPI
-from lqrl.basis import RBFGrid, StateActionBasis
-from lqrl.config import LSPIConfig
-from lqrl.dc_motor import PAPER_X0, DCMotorParameters, dc_motor_problem, dc_motor_system
+from __future__ import annotations
+
+import importlib
+import warnings
+from typing import Any
+
+from lqrl import _compat
+from lqrl.control.lqr import LQRDesign, discounted_lqr, monotonicity_from_gain
 from lqrl.errors import (
     DependencyError,
     InvalidParameterError,
@@ -19,32 +29,22 @@ from lqrl.errors import (
     ResultsError,
     SolverError,
 )
-from lqrl.evaluation import horizon, learning_curve, rollout, score
-from lqrl.improvement import MonotonePolicyFit
-from lqrl.lqr import LQRDesign, discounted_lqr, monotonicity_from_gain
-from lqrl.lstdq import LSTDQ, offline_lspi
+from lqrl.evaluation.scoring import horizon, learning_curve, rollout, score
+from lqrl.learning.algorithms import MonotoneOnlineLSPI, OnlineLSPI
+from lqrl.learning.config import LSPIConfig
+from lqrl.learning.results import LearningResult
 from lqrl.plants import LinearPlant, Plant, check_plant
-from lqrl.policies import (
-    GreedyQPolicy,
-    MonotoneRBFPolicy,
-    constraint_count,
-    load_policy,
-    monotonicity_constraints,
-    region_mask,
-    save_policy,
-)
-from lqrl.problem import Problem
-from lqrl.problems import get_problem, problem_names
-from lqrl.resources import RunSize
-from lqrl.results import LearningResult
-from lqrl.two_inertia import TwoInertiaParameters, two_inertia_problem
+from lqrl.policies import GreedyQPolicy, MonotoneRBFPolicy, Policy, load_policy, save_policy
+from lqrl.problems import Problem, get_problem, problem_names
+from lqrl.problems.dc_motor import dc_motor_problem
+from lqrl.reproduction import ReproduceConfig, reproduce
+from lqrl.training import TrainConfig, run_experiment
 
-__version__ = "0.1.0"
+_compat.install()
+
+__version__ = "0.2.0"
 
 __all__ = [
-    "LSTDQ",
-    "PAPER_X0",
-    "DCMotorParameters",
     "DependencyError",
     "GreedyQPolicy",
     "InvalidParameterError",
@@ -55,36 +55,58 @@ __all__ = [
     "LqrlError",
     "LqrlWarning",
     "MonotoneOnlineLSPI",
-    "MonotonePolicyFit",
     "MonotoneRBFPolicy",
     "MonotonicityWarning",
     "OnlineLSPI",
     "Plant",
     "PlantError",
+    "Policy",
     "Problem",
-    "RBFGrid",
+    "ReproduceConfig",
     "ResultsError",
-    "RunSize",
     "SolverError",
-    "StateActionBasis",
-    "TwoInertiaParameters",
+    "TrainConfig",
     "__version__",
     "check_plant",
-    "constraint_count",
     "dc_motor_problem",
-    "dc_motor_system",
     "discounted_lqr",
     "get_problem",
     "horizon",
     "learning_curve",
     "load_policy",
-    "monotonicity_constraints",
     "monotonicity_from_gain",
-    "offline_lspi",
     "problem_names",
-    "region_mask",
+    "reproduce",
     "rollout",
+    "run_experiment",
     "save_policy",
     "score",
-    "two_inertia_problem",
 ]
+
+#: Names that were top-level once and now live in a sub-package.
+_MOVED_NAMES: dict[str, str] = {
+    "LSTDQ": "lqrl.learning.lstdq",
+    "offline_lspi": "lqrl.learning.lstdq",
+    "MonotonePolicyFit": "lqrl.learning.monotone_fit",
+    "RBFGrid": "lqrl.learning.basis",
+    "StateActionBasis": "lqrl.learning.basis",
+    "RunSize": "lqrl.learning.run_size",
+    "constraint_count": "lqrl.policies",
+    "monotonicity_constraints": "lqrl.policies",
+    "region_mask": "lqrl.policies",
+    "PAPER_X0": "lqrl.problems.dc_motor",
+    "DCMotorParameters": "lqrl.problems.dc_motor",
+    "dc_motor_system": "lqrl.problems.dc_motor",
+    "TwoInertiaParameters": "lqrl.problems.two_inertia",
+    "two_inertia_problem": "lqrl.problems.two_inertia",
+}
+
+
+def __getattr__(name: str) -> Any:
+    """Moved names still resolve, with a DeprecationWarning naming the new home."""
+    home = _MOVED_NAMES.get(name)
+    if home is None:
+        raise AttributeError(f"module 'lqrl' has no attribute {name!r}")
+    warnings.warn(f"lqrl.{name} is deprecated: use {home}.{name}", DeprecationWarning,
+                  stacklevel=2)
+    return getattr(importlib.import_module(home), name)

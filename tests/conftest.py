@@ -11,8 +11,8 @@ import pytest
 from hypothesis import HealthCheck, settings
 
 import lqrl
-from lqrl.lqr import LQRDesign
-from lqrl.online import LearningResult
+from lqrl.control.lqr import LQRDesign
+from lqrl.learning.loop import LearningResult
 
 settings.register_profile(
     "lqrl",

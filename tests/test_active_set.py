@@ -1,4 +1,4 @@
-"""The active-set shortcut of the monotone improvement (lqrl.active_set).
+"""The active-set shortcut of the monotone improvement (lqrl.learning.active_set).
 
 A QP re-solved on the previous active set must be the QP's optimum or be
 refused; the fit with the shortcut must equal the fit that calls the solver
@@ -11,9 +11,12 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from lqrl import LSPIConfig, MonotonePolicyFit, RBFGrid, active_set
-from lqrl.active_set import ActiveSetShortcut
+from lqrl import LSPIConfig
 from lqrl.errors import InvalidParameterError
+from lqrl.learning import active_set
+from lqrl.learning.active_set import ActiveSetShortcut
+from lqrl.learning.basis import RBFGrid
+from lqrl.learning.monotone_fit import MonotonePolicyFit
 
 
 def _tiny() -> ActiveSetShortcut:

@@ -12,20 +12,19 @@ import pytest
 
 import lqrl
 from lqrl import (
-    LSTDQ,
-    DCMotorParameters,
     GreedyQPolicy,
     LinearPlant,
     LSPIConfig,
     MonotoneOnlineLSPI,
-    MonotonePolicyFit,
     MonotoneRBFPolicy,
     OnlineLSPI,
     Problem,
-    RBFGrid,
-    StateActionBasis,
 )
-from lqrl.experiments import TrainConfig
+from lqrl.learning.basis import RBFGrid, StateActionBasis
+from lqrl.learning.lstdq import LSTDQ
+from lqrl.learning.monotone_fit import MonotonePolicyFit
+from lqrl.problems.dc_motor import DCMotorParameters
+from lqrl.training import TrainConfig
 
 DT = 0.005
 A = np.array([[1.0, 0.0049], [0.0, 0.954]])
@@ -56,7 +55,7 @@ def _offline(**over: Any) -> Any:
     kw: dict[str, Any] = dict(x=rng.uniform(-1, 1, (20, 2)), u=np.ones(20), r=np.zeros(20),
                               x_next=rng.uniform(-1, 1, (20, 2)))
     kw.update(over)
-    return lqrl.offline_lspi(basis, 0.9, **kw)
+    return lqrl.learning.lstdq.offline_lspi(basis, 0.9, **kw)
 
 
 P = lqrl.dc_motor_problem()
@@ -95,7 +94,7 @@ CASES: list[tuple[str, Callable[[], Any], str]] = [
     # DC motor
     ("motor-negative-inertia", lambda: DCMotorParameters(J=-1.0), "J"),
     ("motor-zero-resistance", lambda: DCMotorParameters(R=0.0), "R"),
-    ("motor-dt-zero", lambda: lqrl.dc_motor_system(dt=0.0), "dt"),
+    ("motor-dt-zero", lambda: lqrl.problems.dc_motor.dc_motor_system(dt=0.0), "dt"),
     ("motor-gamma", lambda: lqrl.dc_motor_problem(gamma=1.0), "gamma"),
     ("motor-actions", lambda: lqrl.dc_motor_problem(actions=(-20.0, 0.0, 10.0)), "actions"),
     # LQR
@@ -113,10 +112,10 @@ CASES: list[tuple[str, Callable[[], Any], str]] = [
     ("grid-eval-shape", lambda: G(np.zeros((4, 3))), "x"),
     ("basis-actions-shape", lambda: StateActionBasis(G, np.zeros((2, 2, 2))), "actions"),
     # Monotonicity directions and constraints
-    ("delta-two", lambda: lqrl.monotonicity_constraints((3, 3), [2, -1]), "delta"),
-    ("delta-half", lambda: lqrl.monotonicity_constraints((3, 3), [0.5, -1]), "delta"),
-    ("delta-shape", lambda: lqrl.monotonicity_constraints((3, 3), [1, -1, 1]), "delta"),
-    ("count-delta", lambda: lqrl.constraint_count((3, 3), [[-1, 3]]), "delta"),
+    ("delta-two", lambda: lqrl.policies.monotonicity_constraints((3, 3), [2, -1]), "delta"),
+    ("delta-half", lambda: lqrl.policies.monotonicity_constraints((3, 3), [0.5, -1]), "delta"),
+    ("delta-shape", lambda: lqrl.policies.monotonicity_constraints((3, 3), [1, -1, 1]), "delta"),
+    ("count-delta", lambda: lqrl.policies.constraint_count((3, 3), [[-1, 3]]), "delta"),
     # QP fit
     ("fit-solver", lambda: MonotonePolicyFit(G, [[-1, -1]], SAMPLES, solver="nope"), "solver"),
     ("fit-samples-few", lambda: MonotonePolicyFit(G, [[-1, -1]], SAMPLES[:5]), "samples"),
@@ -205,7 +204,7 @@ CASES: list[tuple[str, Callable[[], Any], str]] = [
      "trial_length"),
     ("learn-snapshot-too-short",
      lambda: OnlineLSPI(P, LSPIConfig(snapshot_interval=1e-4)).learn(2.0), "snapshot_interval"),
-    ("delta-bool", lambda: lqrl.monotonicity_constraints((3, 3), [True, False]), "delta"),
+    ("delta-bool", lambda: lqrl.policies.monotonicity_constraints((3, 3), [True, False]), "delta"),
     ("score-x0-outside", lambda: lqrl.score(P, lambda x: np.zeros((len(x), 1)), x0=[[10.0, 0.0]]),
      "x0"),
     ("grid-nan-state", lambda: G(np.array([np.nan, 0.0])), "x"),

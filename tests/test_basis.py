@@ -10,7 +10,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 import lqrl
-from lqrl import RBFGrid, StateActionBasis
+from lqrl.learning.basis import RBFGrid, StateActionBasis
 
 
 def direct_rbf(x: np.ndarray, low: np.ndarray, high: np.ndarray,

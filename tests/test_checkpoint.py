@@ -14,7 +14,7 @@ import pytest
 
 import lqrl
 import lqrl.cli
-from lqrl.checkpoint import LearnerState, load_state, save_state
+from lqrl.io.checkpoint import LearnerState, load_state, save_state
 
 
 @pytest.fixture(scope="module")

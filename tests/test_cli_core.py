@@ -13,7 +13,7 @@ import pytest
 
 import lqrl
 from lqrl.cli import main
-from lqrl.experiments import TrainConfig, run_experiment
+from lqrl.training import TrainConfig, run_experiment
 
 TRAIN_S = 10.0
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import lqrl
-from lqrl.dc_motor import DCMotorParameters, dc_motor_system
+from lqrl.problems.dc_motor import DCMotorParameters, dc_motor_system
 
 
 def test_paper_matrices_to_printed_precision(problem: lqrl.Problem) -> None:
@@ -61,7 +61,7 @@ def test_bounds_reward_and_actions(problem: lqrl.Problem) -> None:
 
 
 def test_paper_x0_grid() -> None:
-    x0 = lqrl.PAPER_X0
+    x0 = lqrl.problems.dc_motor.PAPER_X0
     assert x0.shape == (45, 2)
     angles = [-np.pi, -np.pi / 2, 0.0, np.pi / 2, np.pi]
     speeds = np.pi * np.array([-10, -5, -2, -1, 0, 1, 2, 5, 10])

@@ -87,7 +87,7 @@ def _row_id(row: list[str]) -> str:
 def fmu_path(tmp_path_factory: pytest.TempPathFactory) -> Path:
     if shutil.which("cmake") is None:
         pytest.skip("building the FMU needs CMake")
-    from lqrl.fmu_build import build_fmu
+    from lqrl.plants.fmu_build import build_fmu
 
     return build_fmu(tmp_path_factory.mktemp("errors_doc_fmu") / "dc_motor.fmu")
 

@@ -9,15 +9,15 @@ import pytest
 
 import lqrl
 from lqrl import horizon, learning_curve, rollout, score
-from lqrl.lqr import LQRDesign
-from lqrl.online import LearningResult
+from lqrl.control.lqr import LQRDesign
+from lqrl.learning.loop import LearningResult
 
 Policy = Callable[[np.ndarray], np.ndarray]
 
 
 def independent_return(problem: lqrl.Problem, policy: Policy, x0: np.ndarray,
                        steps: int) -> float:
-    """Discounted return of one initial state by a plain loop (not lqrl.evaluation).
+    """Discounted return of one initial state by a plain loop (not lqrl.evaluation.scoring).
 
     Next state ``clip(A x + B sat(u))``, reward ``−xᵀQx − uᵀRu`` of the current
     state and the applied (saturated) input.

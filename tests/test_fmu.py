@@ -21,10 +21,10 @@ import pytest
 
 import lqrl
 from lqrl.cli import main
-from lqrl.experiments import TrainConfig, run_experiment
-from lqrl.fmu_build import build_fmu
 from lqrl.plants.fmu import FMUPlant
+from lqrl.plants.fmu_build import build_fmu
 from lqrl.plants.spec import make_plant, parse_fmu_spec, resolve_spec
+from lqrl.training import TrainConfig, run_experiment
 
 #: Documented bound (docs/fmu.md, models/README.md): with use_inductance the
 #: states stay within this fraction of the state box half-width of the
@@ -75,7 +75,7 @@ def rel_error(x: np.ndarray, ref: np.ndarray) -> float:
 
 def three_state_plant(problem: lqrl.Problem) -> control.StateSpace:
     """ZOH model of angle, velocity and current (independent of the C code)."""
-    p = lqrl.DCMotorParameters()
+    p = lqrl.problems.dc_motor.DCMotorParameters()
     a = [[0, 1, 0], [0, -p.b / p.J, p.K / p.J], [0, -p.K / p.L, -p.R / p.L]]
     cont = control.ss(a, [[0], [0], [1 / p.L]], np.eye(3), np.zeros((3, 1)))
     return control.c2d(cont, problem.dt, method="zoh")
@@ -89,7 +89,7 @@ def test_build_contains_binary_sources_and_valid_description(fmu_path: Path) -> 
     md = fmpy.read_model_description(str(fmu_path), validate=True)
     assert md.fmiVersion == "2.0" and md.coSimulation.modelIdentifier == "dc_motor"
     starts = {v.name: float(v.start) for v in md.modelVariables if v.type == "Real"}
-    params = lqrl.DCMotorParameters()
+    params = lqrl.problems.dc_motor.DCMotorParameters()
     for name in ("J", "b", "K", "R", "L"):
         assert starts[name] == getattr(params, name)
 
@@ -103,7 +103,7 @@ def test_build_rejects_bad_source_and_output(tmp_path: Path) -> None:
 
 # -- dynamics ---------------------------------------------------------------------------
 def test_one_step_matches_python_control_zoh(fmu_path: Path, problem: lqrl.Problem) -> None:
-    sys_d = lqrl.dc_motor_system()
+    sys_d = lqrl.problems.dc_motor.dc_motor_system()
     rng = np.random.default_rng(1)
     with FMUPlant.for_problem(fmu_path, problem) as plant:
         for _ in range(50):

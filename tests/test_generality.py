@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import lqrl
-from lqrl.improvement import MonotonePolicyFit
+from lqrl.learning.monotone_fit import MonotonePolicyFit
 
 
 def _zero_score(problem: lqrl.Problem) -> float:
@@ -35,7 +35,7 @@ def _triple() -> lqrl.Problem:
 
 def _two_motors() -> lqrl.Problem:
     """m = 2: two DC motors side by side (block-diagonal), per-input action levels."""
-    one = lqrl.dc_motor_system()
+    one = lqrl.problems.dc_motor.dc_motor_system()
     a = np.kron(np.eye(2), np.asarray(one.A))
     b = np.kron(np.eye(2), np.asarray(one.B))
     sys = control.ss(a, b, np.eye(4), np.zeros((4, 2)), dt=one.dt)
@@ -62,7 +62,7 @@ def test_other_dimensions_learn(make: type, algorithm: type) -> None:
     assert lqr > zero                                  # there is something to learn
     assert scores[-1] > zero + 0.5 * (lqr - zero), (zero, lqr, scores[-1])
     if algorithm is lqrl.MonotoneOnlineLSPI:
-        C = lqrl.monotonicity_constraints(sizes, res.delta_mon)
+        C = lqrl.policies.monotonicity_constraints(sizes, res.delta_mon)
         assert all(np.all(C @ p.ravel() <= 1e-7) for p in res.params)
 
 
@@ -77,8 +77,8 @@ def test_two_inputs_one_parameter_vector_and_direction_each() -> None:
         learner = lqrl.MonotoneOnlineLSPI(problem, cfg)
     res = learner.learn(30.0, seed=1)
     assert res.params.shape[1:] == (2, 81)
-    C = lqrl.monotonicity_constraints(cfg.sizes, res.delta_mon)
-    assert C.shape[0] == lqrl.constraint_count(cfg.sizes, res.delta_mon) == 2 * 2 * 54
+    C = lqrl.policies.monotonicity_constraints(cfg.sizes, res.delta_mon)
+    assert C.shape[0] == lqrl.policies.constraint_count(cfg.sizes, res.delta_mon) == 2 * 2 * 54
     assert all(np.all(C @ p.ravel() <= 1e-7) for p in res.params)
     u = res.policy()(problem.eval_states)
     assert u.shape == (3, 2)
@@ -101,21 +101,22 @@ def test_a_configuration_that_does_not_fit_is_refused_with_the_estimate() -> Non
 @pytest.mark.parametrize(("low", "high"), [([-1.0, -20.0], [2.0, 30.0]),
                                            ([0.0, 0.0], [np.pi, 16 * np.pi])])
 def test_regional_constraint_count_is_the_formula_on_the_sub_grid(low: list, high: list) -> None:
-    grid = lqrl.RBFGrid([-np.pi, -16 * np.pi], [np.pi, 16 * np.pi], (9, 9))
-    mask = lqrl.region_mask(grid, low, high)
+    grid = lqrl.learning.basis.RBFGrid([-np.pi, -16 * np.pi], [np.pi, 16 * np.pi], (9, 9))
+    mask = lqrl.policies.region_mask(grid, low, high)
     m1 = int(np.sum((grid.centers_1d[0] >= low[0]) & (grid.centers_1d[0] <= high[0])))
     m2 = int(np.sum((grid.centers_1d[1] >= low[1]) & (grid.centers_1d[1] <= high[1])))
     for delta in ([[-1, -1]], [[1, 0]], [[0, -1]]):
-        C = lqrl.monotonicity_constraints((9, 9), delta, mask)
+        C = lqrl.policies.monotonicity_constraints((9, 9), delta, mask)
         want = (delta[0][0] != 0) * (m1 - 1) * m2 + (delta[0][1] != 0) * (m2 - 1) * m1
-        assert C.shape[0] == want == lqrl.constraint_count((9, 9), delta, (low, high), grid)
+        count = lqrl.policies.constraint_count((9, 9), delta, (low, high), grid)
+        assert C.shape[0] == want == count
         # every constrained pair lies inside the region
         touched = np.unique(C.indices)
         assert mask.ravel()[touched].all()
 
 
 def test_regional_monotonicity_holds_inside_the_region_only() -> None:
-    grid = lqrl.RBFGrid([0.0, 0.0], [1.0, 1.0], (13, 13))
+    grid = lqrl.learning.basis.RBFGrid([0.0, 0.0], [1.0, 1.0], (13, 13))
     rng = np.random.default_rng(0)
     samples = rng.uniform(0.0, 1.0, (2000, 2))
     # increasing targets everywhere: the opposite of the imposed decreasing order
@@ -123,7 +124,7 @@ def test_regional_monotonicity_holds_inside_the_region_only() -> None:
                       -10, 10)
     low, high = np.array([0.4, 0.3]), np.array([0.7, 0.6])
     fit = MonotonePolicyFit(grid, [[-1, -1]], samples,
-                            inside=lqrl.region_mask(grid, low, high, margin=3.0))
+                            inside=lqrl.policies.region_mask(grid, low, high, margin=3.0))
     params, ok = fit.fit(targets, np.zeros((1, grid.size)))
     assert ok
     policy = lqrl.MonotoneRBFPolicy(grid, params, [-1e9], [1e9])

@@ -7,7 +7,9 @@ import pytest
 from scipy.optimize import LinearConstraint, minimize
 
 import lqrl
-from lqrl import MonotonePolicyFit, RBFGrid, monotonicity_constraints
+from lqrl.learning.basis import RBFGrid
+from lqrl.learning.monotone_fit import MonotonePolicyFit
+from lqrl.policies import monotonicity_constraints
 
 
 def _small_problem(seed: int, sizes: tuple[int, ...] = (3, 4), n_samples: int = 60,

@@ -1,4 +1,4 @@
-"""The compiled per-step loop (lqrl.kernels) against the Python loop and the numpy basis."""
+"""The compiled per-step loop against the Python loop and the numpy basis."""
 
 from __future__ import annotations
 
@@ -6,15 +6,15 @@ import numpy as np
 import pytest
 
 import lqrl
-from lqrl import kernels
 from lqrl.errors import InvalidParameterError
+from lqrl.learning import kernels
 
 
 @pytest.mark.parametrize("sizes", [(9, 9), (3, 4, 5)])
 def test_rbf_vector_equals_the_basis(sizes: tuple[int, ...]) -> None:
     rng = np.random.default_rng(0)
     d = len(sizes)
-    grid = lqrl.RBFGrid(-np.arange(1, d + 1.0), np.arange(1, d + 1.0), sizes)
+    grid = lqrl.learning.basis.RBFGrid(-np.arange(1, d + 1.0), np.arange(1, d + 1.0), sizes)
     # inside the box and far outside it (where unshifted Gaussians underflow)
     states = np.vstack([rng.uniform(grid.low, grid.high, (50, d)),
                         rng.uniform(-1e3, 1e3, (10, d))])

@@ -16,11 +16,10 @@ from lqrl import (
     LSPIConfig,
     MonotoneOnlineLSPI,
     OnlineLSPI,
-    RBFGrid,
-    StateActionBasis,
     learning_curve,
 )
-from lqrl.online import LearningResult, exploration_schedule
+from lqrl.learning.basis import RBFGrid, StateActionBasis
+from lqrl.learning.loop import LearningResult, exploration_schedule
 
 
 class RecordingPlant:
@@ -220,7 +219,7 @@ def test_custom_snapshot_interval(problem: lqrl.Problem) -> None:
 
 
 def test_every_monotone_snapshot_satisfies_constraints(monotone_run: LearningResult) -> None:
-    C = lqrl.monotonicity_constraints((9, 9), monotone_run.delta_mon)
+    C = lqrl.policies.monotonicity_constraints((9, 9), monotone_run.delta_mon)
     np.testing.assert_array_equal(monotone_run.delta_mon, [[-1, -1]])
     for params in monotone_run.params:
         tol = 1e-8 * max(1.0, float(np.abs(params).max()))
@@ -239,7 +238,7 @@ def test_monotone_qp_figures(monotone_run: LearningResult) -> None:
 def test_user_delta_mon_is_respected(problem: lqrl.Problem) -> None:
     run = MonotoneOnlineLSPI(problem, LSPIConfig(sizes=(5, 4), n_samples=100),
                              delta_mon=[[0, -1]]).learn(3.0, seed=6)
-    C = lqrl.monotonicity_constraints((5, 4), [[0, -1]])
+    C = lqrl.policies.monotonicity_constraints((5, 4), [[0, -1]])
     assert C.shape[0] == 5 * 3
     for params in run.params:
         assert np.max(C @ params.ravel()) <= 1e-8 * max(1.0, float(np.abs(params).max()))

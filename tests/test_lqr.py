@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import lqrl
-from lqrl.lqr import DEFAULT_SIGN_RTOL, LQRDesign, monotonicity_from_gain
+from lqrl.control.lqr import DEFAULT_SIGN_RTOL, LQRDesign, monotonicity_from_gain
 
 
 def riccati_value_iteration(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray,

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import lqrl
-from lqrl.lqr_init import lqr_q_parameters
+from lqrl.control.seeding import lqr_q_parameters
 
 
 @pytest.fixture(scope="module")
@@ -28,7 +28,7 @@ def test_monotone_lqr_init_starts_near_lqr_and_never_falls_far_below(
     assert abs(scores[0] - lqr_score) <= 0.005 * abs(lqr_score)
     # ... and learning never loses more than 1 % of it (zero init: −500 at t = 0)
     assert scores.min() >= lqr_score - 0.01 * abs(lqr_score)
-    C = lqrl.monotonicity_constraints((9, 9), res.delta_mon)
+    C = lqrl.policies.monotonicity_constraints((9, 9), res.delta_mon)
     assert np.all(C @ res.params[0].ravel() <= 1e-7)
 
 
@@ -47,7 +47,7 @@ def test_online_lqr_init_starts_from_the_greedy_policy_of_the_lqr_q_function(
 
 def test_lqr_q_parameters_fit_the_lqr_q_function(problem: lqrl.Problem) -> None:
     design = lqrl.discounted_lqr(problem)
-    grid = lqrl.RBFGrid(problem.state_low, problem.state_high, (9, 9))
+    grid = lqrl.learning.basis.RBFGrid(problem.state_low, problem.state_high, (9, 9))
     rng = np.random.default_rng(0)
     samples = rng.uniform(problem.state_low, problem.state_high, (1000, 2))
     theta = lqr_q_parameters(problem, design, grid, samples)

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 import lqrl
-from lqrl import LSTDQ, RBFGrid, StateActionBasis, offline_lspi
+from lqrl.learning.basis import RBFGrid, StateActionBasis
+from lqrl.learning.lstdq import LSTDQ, offline_lspi
 
 
 def _transitions(problem: lqrl.Problem, n: int, seed: int) -> tuple[np.ndarray, ...]:
@@ -106,8 +107,8 @@ def test_actions_never_taken_get_exactly_zero_parameters() -> None:
     """Rows δ·e_i of an action without transitions: θ_i = 0 exactly, so greedy ties among
     untried actions still go to the first one (not to rounding noise)."""
     problem = lqrl.dc_motor_problem()
-    grid = lqrl.RBFGrid(problem.state_low, problem.state_high, (9, 9))
-    basis = lqrl.StateActionBasis(grid, problem.actions)
+    grid = lqrl.learning.basis.RBFGrid(problem.state_low, problem.state_high, (9, 9))
+    basis = lqrl.learning.basis.StateActionBasis(grid, problem.actions)
     acc = LSTDQ(basis, problem.gamma, 1e-3)
     rng = np.random.default_rng(0)
     x = rng.uniform(problem.state_low, problem.state_high, (50, 2))
@@ -121,10 +122,10 @@ def test_actions_never_taken_get_exactly_zero_parameters() -> None:
     np.testing.assert_allclose(acc.Gamma @ theta.ravel(), acc.z, atol=1e-9)
 
 
-def _setup() -> tuple[lqrl.Problem, lqrl.RBFGrid, lqrl.StateActionBasis]:
+def _setup() -> tuple[lqrl.Problem, RBFGrid, StateActionBasis]:
     problem = lqrl.dc_motor_problem()
-    grid = lqrl.RBFGrid(problem.state_low, problem.state_high, (9, 9))
-    return problem, grid, lqrl.StateActionBasis(grid, problem.actions)
+    grid = lqrl.learning.basis.RBFGrid(problem.state_low, problem.state_high, (9, 9))
+    return problem, grid, lqrl.learning.basis.StateActionBasis(grid, problem.actions)
 
 
 def test_an_empty_batch_adds_nothing() -> None:

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import lqrl
-from lqrl.plotting import (
+from lqrl.evaluation.plotting import (
     PolicyPanel,
     learning_curves_figure,
     policy_map,

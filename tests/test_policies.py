@@ -12,16 +12,9 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 import lqrl
-from lqrl import (
-    GreedyQPolicy,
-    MonotoneRBFPolicy,
-    RBFGrid,
-    StateActionBasis,
-    constraint_count,
-    load_policy,
-    monotonicity_constraints,
-    save_policy,
-)
+from lqrl import GreedyQPolicy, MonotoneRBFPolicy, load_policy, save_policy
+from lqrl.learning.basis import RBFGrid, StateActionBasis
+from lqrl.policies import constraint_count, monotonicity_constraints
 
 
 def paper_count(sizes: tuple[int, ...], delta: np.ndarray) -> int:

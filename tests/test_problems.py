@@ -23,8 +23,8 @@ import scipy.linalg
 import lqrl
 from lqrl.cli import main
 from lqrl.errors import InvalidParameterError, MonotonicityWarning
-from lqrl.problems import DEFAULT_PROBLEM, PROBLEMS, get_entry, get_problem, problem_names
-from lqrl.two_inertia import (
+from lqrl.problems.registry import DEFAULT_PROBLEM, PROBLEMS, get_entry, get_problem, problem_names
+from lqrl.problems.two_inertia import (
     TWO_INERTIA_X0,
     TwoInertiaParameters,
     shaft_stiffness,
@@ -161,7 +161,7 @@ def test_default_parameters_match_their_documented_sources() -> None:
     assert p.J_l == pytest.approx(0.5 * disc_mass * 0.030**2, rel=1e-2)
     j_eq = p.J_m * p.J_l / (p.J_m + p.J_l)
     assert p.d / (2 * math.sqrt(p.k * j_eq)) == pytest.approx(0.02, rel=0.05)
-    dc = lqrl.DCMotorParameters()
+    dc = lqrl.problems.dc_motor.DCMotorParameters()
     assert (p.J_m, p.b_m, p.K, p.R) == (dc.J, dc.b, dc.K, dc.R)
     # Shear stress at the box's 1-rad twist, G (d/2) twist / length, below spring steel's ~800 MPa.
     assert 79e9 * 0.5e-3 * 1.0 / 0.100 < 800e6

@@ -12,11 +12,11 @@ import numpy as np
 import pytest
 
 import lqrl
-from lqrl.improvement import MonotonePolicyFit
-from lqrl.online import exploration_schedule
+from lqrl.learning.loop import exploration_schedule
+from lqrl.learning.monotone_fit import MonotonePolicyFit
 
 
-def _phi_sa(grid: lqrl.RBFGrid, n_actions: int, x: np.ndarray, a: int) -> np.ndarray:
+def _phi_sa(grid: lqrl.learning.basis.RBFGrid, n_actions: int, x: np.ndarray, a: int) -> np.ndarray:
     out = np.zeros(n_actions * grid.size)
     out[a * grid.size:(a + 1) * grid.size] = grid(x)
     return out
@@ -25,7 +25,7 @@ def _phi_sa(grid: lqrl.RBFGrid, n_actions: int, x: np.ndarray, a: int) -> np.nda
 def _reference(problem: lqrl.Problem, config: lqrl.LSPIConfig, algorithm: str,
                duration: float, seed: int) -> list[np.ndarray]:
     rng = np.random.default_rng(seed)
-    grid = lqrl.RBFGrid(problem.state_low, problem.state_high, config.sizes)
+    grid = lqrl.learning.basis.RBFGrid(problem.state_low, problem.state_high, config.sizes)
     acts, na = problem.actions, problem.n_actions
     n = na * grid.size
     if algorithm == "monotone":

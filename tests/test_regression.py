@@ -56,3 +56,19 @@ def test_reproduce_matches_the_pinned_reference(tmp_path: Path) -> None:
             assert got["algorithms"][alg][key] == ref["algorithms"][alg][key], (alg, key)
     with open(out / "curves.csv") as fh:
         assert len(list(csv.DictReader(fh))) == 12
+
+
+def test_moved_names_and_modules_still_resolve_with_a_deprecation_warning() -> None:
+    import importlib
+    import sys
+
+    from lqrl.learning.basis import RBFGrid
+
+    with pytest.warns(DeprecationWarning, match="lqrl.learning.basis.RBFGrid"):
+        assert lqrl.RBFGrid is RBFGrid
+    sys.modules.pop("lqrl.basis", None)
+    with pytest.warns(DeprecationWarning, match="import lqrl.learning.basis instead"):
+        old = importlib.import_module("lqrl.basis")
+    assert old.RBFGrid is RBFGrid
+    with pytest.raises(AttributeError, match="no attribute 'nonsense'"):
+        lqrl.nonsense  # noqa: B018

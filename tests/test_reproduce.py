@@ -24,7 +24,7 @@ from scipy import stats
 
 from lqrl.cli import main
 from lqrl.errors import InvalidParameterError
-from lqrl.online import LSPIConfig
+from lqrl.learning.loop import LSPIConfig
 from lqrl.reproduction import OUTPUT_FILES, ReproduceConfig, comparable, reproduce, run_seeds
 from lqrl.reproduction.config import VARIANTS
 from lqrl.reproduction.report import claims

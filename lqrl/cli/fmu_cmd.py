@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from lqrl.fmu_build import DEFAULT_FMU_NAME, build_fmu, default_source
+from lqrl.plants.fmu_build import DEFAULT_FMU_NAME, build_fmu, default_source
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:

@@ -8,8 +8,8 @@ import json
 
 import numpy as np
 
-from lqrl.lqr import discounted_lqr
-from lqrl.problems import DEFAULT_PROBLEM, get_entry, problem_names
+from lqrl.control.lqr import discounted_lqr
+from lqrl.problems.registry import DEFAULT_PROBLEM, get_entry, problem_names
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:

@@ -10,10 +10,10 @@ from pathlib import Path
 from tqdm import tqdm
 
 from lqrl._validation import fail
-from lqrl.checkpoint import load_state
-from lqrl.experiments import ALGORITHMS, TrainConfig, make_learner, run_experiment, write_run
+from lqrl.io.checkpoint import load_state
 from lqrl.plants.spec import make_plant
-from lqrl.problems import DEFAULT_PROBLEM, get_entry, problem_names
+from lqrl.problems.registry import DEFAULT_PROBLEM, get_entry, problem_names
+from lqrl.training import ALGORITHMS, TrainConfig, make_learner, run_experiment, write_run
 
 CHECKPOINT = "checkpoint.npz"
 

@@ -50,7 +50,7 @@ from fmpy.model_description import ModelDescription, ModelVariable
 from lqrl._validation import fail
 from lqrl.errors import InvalidParameterError, PlantError
 from lqrl.plants.base import BoxedPlant
-from lqrl.problem import Problem
+from lqrl.problems.problem import Problem
 
 __all__ = ["DC_MOTOR_HIDDEN", "DC_MOTOR_INPUTS", "DC_MOTOR_STATES", "FMUPlant"]
 

@@ -57,7 +57,7 @@ class LinearPlant(BoxedPlant):
 
     def _kernel_arrays(self, actions: np.ndarray) -> tuple[np.ndarray, ...] | None:
         """``(A, B, state_low, state_high)`` for the compiled loop of
-        :mod:`lqrl.kernels`, which steps this plant with ``actions`` without
+        :mod:`lqrl.learning.kernels`, which steps this plant with ``actions`` without
         calling :meth:`step`; None where :meth:`step` has checks the loop does
         not repeat (an action outside the input box, a possible overflow)."""
         acts = np.asarray(actions, dtype=float)

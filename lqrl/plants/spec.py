@@ -20,7 +20,7 @@ from typing import Any
 from lqrl._validation import fail
 from lqrl.errors import DependencyError
 from lqrl.plants.base import Plant
-from lqrl.problem import Problem
+from lqrl.problems.problem import Problem
 
 __all__ = ["make_plant", "parse_fmu_spec", "resolve_spec"]
 

@@ -11,7 +11,7 @@ Variants
 canonical order: ``monotone`` (Algorithm 2, online LSPI with monotone
 policies), ``online`` (Algorithm 1, the original online LSPI) and
 ``monotone-lqr-init`` (Algorithm 2 started from the saturated discounted-LQR
-policy, ``LSPIConfig(init="lqr")``; see :mod:`lqrl.lqr_init`). A config keeps
+policy, ``LSPIConfig(init="lqr")``; see :mod:`lqrl.control.seeding`). A config keeps
 its variants in that canonical order whatever order they were given in, so
 the output files, ``config.json`` and the seeds never depend on how the
 option was typed. The default is the paper's pair ``monotone, online``.
@@ -39,8 +39,8 @@ from typing import Any
 import numpy as np
 
 from lqrl._validation import check_int, fail
-from lqrl.experiments import TrainConfig
-from lqrl.online import LSPIConfig
+from lqrl.learning.loop import LSPIConfig
+from lqrl.training import TrainConfig
 
 __all__ = ["DEFAULT_VARIANTS", "FORMAT_VERSION", "VARIANTS", "ReproduceConfig",
            "parse_variants", "run_seeds", "variant_algorithm"]
@@ -52,7 +52,7 @@ FORMAT_VERSION: int = 1
 VARIANTS: tuple[str, ...] = ("monotone", "online", "monotone-lqr-init")
 #: The variants run by default: the paper's comparison.
 DEFAULT_VARIANTS: tuple[str, ...] = ("monotone", "online")
-#: The algorithm (:data:`lqrl.experiments.ALGORITHMS`) and ``LSPIConfig.init`` of each variant.
+#: The algorithm (:data:`lqrl.training.ALGORITHMS`) and ``LSPIConfig.init`` of each variant.
 _VARIANT_SETTINGS: dict[str, tuple[str, str]] = {
     "monotone": ("monotone", "zero"),
     "online": ("online", "zero"),
@@ -161,7 +161,7 @@ class ReproduceConfig:
         object.__setattr__(self, "duration", float(train.duration))
 
     def train_config(self, variant: str) -> TrainConfig:
-        """The :class:`~lqrl.experiments.TrainConfig` of one run of ``variant``.
+        """The :class:`~lqrl.training.TrainConfig` of one run of ``variant``.
 
         ``monotone`` and ``online`` use :attr:`lspi` as it is;
         ``monotone-lqr-init`` uses it with ``init="lqr"``.

@@ -20,17 +20,17 @@ from typing import Any
 
 import numpy as np
 
-from lqrl.basis import RBFGrid, StateActionBasis
-from lqrl.dc_motor import dc_motor_problem
-from lqrl.evaluation import rollout, score
-from lqrl.experiments import package_versions
-from lqrl.lqr import discounted_lqr
-from lqrl.policies import GreedyQPolicy, MonotoneRBFPolicy
-from lqrl.problem import Problem
+from lqrl.control.lqr import discounted_lqr
+from lqrl.evaluation.scoring import rollout, score
+from lqrl.learning.basis import RBFGrid, StateActionBasis
+from lqrl.policies.legacy import GreedyQPolicy, MonotoneRBFPolicy
+from lqrl.problems.dc_motor import dc_motor_problem
+from lqrl.problems.problem import Problem
 from lqrl.reproduction.config import FORMAT_VERSION, VARIANTS, ReproduceConfig, variant_algorithm
 from lqrl.reproduction.report import render_report
 from lqrl.reproduction.stats import algorithm_summary, curve_band, curve_matrix
 from lqrl.reproduction.store import atomic_write_text
+from lqrl.training import package_versions
 
 __all__ = ["FIG2_DURATION", "FIG2_X0", "SEED_SCHEME", "fig2_variants", "final_policy",
            "machine_info", "write_outputs"]
@@ -104,7 +104,7 @@ def fig2_variants(variants: list[str] | tuple[str, ...]) -> list[str]:
 def _fig2_panels(problem: Problem, config: ReproduceConfig,
                  records: dict[str, list[dict[str, Any]]],
                  representative: dict[str, int]) -> list[Any]:
-    from lqrl.plotting import COLORS, LABELS, PolicyPanel, policy_map
+    from lqrl.evaluation.plotting import COLORS, LABELS, PolicyPanel, policy_map
 
     panels = []
     for alg, run in representative.items():
@@ -143,7 +143,11 @@ def write_outputs(out: str | os.PathLike, config: ReproduceConfig,
     """
     # matplotlib is imported only here: worker processes import this package for
     # run_one and never draw.
-    from lqrl.plotting import learning_curves_figure, policy_trajectories_figure, save_figure
+    from lqrl.evaluation.plotting import (
+        learning_curves_figure,
+        policy_trajectories_figure,
+        save_figure,
+    )
 
     out = Path(out)
     problem = dc_motor_problem()

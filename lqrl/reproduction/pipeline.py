@@ -22,9 +22,9 @@ from typing import Any
 from tqdm import tqdm
 
 from lqrl._validation import fail
-from lqrl.dc_motor import dc_motor_problem
 from lqrl.errors import ResultsError
 from lqrl.plants.spec import make_plant, resolve_spec
+from lqrl.problems.dc_motor import dc_motor_problem
 from lqrl.reproduction.config import ReproduceConfig, run_seeds
 from lqrl.reproduction.outputs import write_outputs
 from lqrl.reproduction.runner import RunTask, execute, open_executor

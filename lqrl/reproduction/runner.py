@@ -92,9 +92,9 @@ def run_one(settings: dict[str, Any], algorithm: str, run: int, entropy: int,
         ``qp_failures`` and the worker's ``lqrl_version``.
     """
     from lqrl import __version__
-    from lqrl.dc_motor import dc_motor_problem
-    from lqrl.experiments import run_experiment
     from lqrl.plants.spec import make_plant
+    from lqrl.problems.dc_motor import dc_motor_problem
+    from lqrl.training import run_experiment
 
     config = ReproduceConfig.from_dict(settings)
     problem = dc_motor_problem()

@@ -7,10 +7,10 @@ from typing import Any
 
 import numpy as np
 
-from lqrl.asynchronous import TimingReport
-from lqrl.basis import RBFGrid, StateActionBasis
-from lqrl.config import LSPIConfig
-from lqrl.policies import GreedyQPolicy, MonotoneRBFPolicy
+from lqrl.learning.asynchronous import TimingReport
+from lqrl.learning.basis import RBFGrid, StateActionBasis
+from lqrl.learning.config import LSPIConfig
+from lqrl.policies.legacy import GreedyQPolicy, MonotoneRBFPolicy
 
 __all__ = ["LearningResult", "RunRecord"]
 

@@ -8,7 +8,7 @@ from dataclasses import asdict, dataclass, fields
 from typing import Any
 
 from lqrl._validation import check_int, check_positive, check_sizes, fail
-from lqrl.improvement import DEFAULT_QP_SOLVER
+from lqrl.learning.monotone_fit import DEFAULT_QP_SOLVER
 
 __all__ = ["LSPIConfig", "exploration_schedule"]
 
@@ -43,16 +43,16 @@ class LSPIConfig:
         Re-solve each monotone improvement on the previous active set first,
         keeping that solution only if it passes the QP's optimality conditions,
         and call ``qp_solver`` only when the active set changed (True; see
-        :mod:`lqrl.active_set`).
+        :mod:`lqrl.learning.active_set`).
     compiled : bool
         Run the steps between two events (improvements, snapshots, trial
-        starts) in compiled code (:mod:`lqrl.kernels`, numba) when the plant is
+        starts) in compiled code (:mod:`lqrl.learning.kernels`, numba) when the plant is
         a :class:`~lqrl.plants.LinearPlant`; False runs them in Python. The
         results agree to floating-point rounding.
     init : {"zero", "lqr"}
         Initial policy: the paper's (ϑ = 0, θ = 0), or seeded from the saturated
         discounted LQR policy, on the policy and the Q-function side (see
-        :mod:`lqrl.lqr_init`).
+        :mod:`lqrl.control.seeding`).
     init_weight : float
         Weight ``λ`` of the LQR Q-function prior in LSTD-Q (``init="lqr"`` only).
     """

@@ -1,15 +1,15 @@
 """The registry of benchmark problems, by name.
 
 ``lqrl train --problem NAME`` and ``lqrl lqr --problem NAME`` look problems up
-here. Each :class:`ProblemEntry` builds its :class:`~lqrl.problem.Problem` and
+here. Each :class:`ProblemEntry` builds its :class:`~lqrl.problems.problem.Problem` and
 carries the learner settings recommended for it (:meth:`ProblemEntry.recommended_config`):
 the RBF grid sizes above all, chosen so that a run fits a 2-core machine.
 
 ============  ======  ======  ==========  =======================================
 name          states  inputs  RBF grid    model
 ============  ======  ======  ==========  =======================================
-dc_motor      2       1       9 × 9       the paper's DC motor (:mod:`lqrl.dc_motor`)
-two_inertia   3       1       5 × 5 × 5   motor, flexible shaft, load (:mod:`lqrl.two_inertia`)
+dc_motor      2       1       9 × 9       the paper's DC motor
+two_inertia   3       1       5 × 5 × 5   motor, flexible shaft, load
 ============  ======  ======  ==========  =======================================
 """
 
@@ -22,10 +22,10 @@ from types import MappingProxyType
 from typing import Any
 
 from lqrl._validation import fail
-from lqrl.dc_motor import dc_motor_problem
-from lqrl.online import LSPIConfig
-from lqrl.problem import Problem
-from lqrl.two_inertia import two_inertia_problem
+from lqrl.learning.config import LSPIConfig
+from lqrl.problems.dc_motor import dc_motor_problem
+from lqrl.problems.problem import Problem
+from lqrl.problems.two_inertia import two_inertia_problem
 
 __all__ = ["DEFAULT_PROBLEM", "PROBLEMS", "ProblemEntry", "get_entry", "get_problem",
            "problem_names"]
@@ -45,7 +45,7 @@ class ProblemEntry:
     title : str
         A short human-readable label for reports.
     build : callable
-        ``build()`` returns a new :class:`~lqrl.problem.Problem`.
+        ``build()`` returns a new :class:`~lqrl.problems.problem.Problem`.
     sizes : tuple of int
         Recommended RBF grid sizes, one per state.
     """
@@ -60,12 +60,12 @@ class ProblemEntry:
         return self.build()
 
     def recommended_config(self, **overrides: Any) -> LSPIConfig:
-        """The paper's :class:`~lqrl.online.LSPIConfig` with this problem's grid sizes.
+        """The paper's :class:`~lqrl.learning.loop.LSPIConfig` with this problem's grid sizes.
 
         Parameters
         ----------
         **overrides
-            Any other :class:`~lqrl.online.LSPIConfig` field, e.g. ``n_samples=500``.
+            Any other :class:`~lqrl.learning.loop.LSPIConfig` field, e.g. ``n_samples=500``.
 
         Returns
         -------

@@ -1,7 +1,7 @@
 """A two-inertia drive: the paper's DC motor driving a load disc through a flexible shaft.
 
 The second benchmark plant of lqrl (three states, one input). The motor is the
-paper's (armature inductance neglected, as for :mod:`lqrl.dc_motor`); its
+paper's (armature inductance neglected, as for :mod:`lqrl.problems.dc_motor`); its
 shaft is coupled to a load inertia by a torsion rod of stiffness ``k`` and
 internal damping ``d``. With the shaft twist ``Δθ = θ_m - θ_l`` and the two
 speeds as the state,
@@ -28,7 +28,7 @@ import control
 import numpy as np
 
 from lqrl._validation import check_positive
-from lqrl.problem import Problem, grid_states
+from lqrl.problems.problem import Problem, grid_states
 
 __all__ = [
     "TWO_INERTIA_X0",

@@ -13,8 +13,8 @@ import numpy as np
 import scipy.sparse as sp
 
 from lqrl._validation import as_bounds, as_matrix, fail, read_npz
-from lqrl.basis import RBFGrid, StateActionBasis
 from lqrl.errors import InvalidParameterError, ResultsError
+from lqrl.learning.basis import RBFGrid, StateActionBasis
 
 __all__ = [
     "GreedyQPolicy",

@@ -15,9 +15,9 @@ import numpy as np
 from scipy.linalg import lapack
 
 from lqrl._validation import as_matrix, check_gamma, check_int, check_positive, fail
-from lqrl.basis import StateActionBasis
 from lqrl.errors import InvalidParameterError
-from lqrl.policies import GreedyQPolicy
+from lqrl.learning.basis import StateActionBasis
+from lqrl.policies.legacy import GreedyQPolicy
 
 __all__ = ["LSTDQ", "OfflineLSPIResult", "action_indices", "offline_lspi"]
 

@@ -34,7 +34,7 @@ def default_source() -> Path:
     ``models/dc_motor`` of the lqrl checkout when lqrl runs from one (editable
     install), else the copy a wheel installs under ``<prefix>/share/lqrl/models``.
     """
-    checkout = Path(__file__).resolve().parent.parent / "models" / "dc_motor"
+    checkout = Path(__file__).resolve().parents[2] / "models" / "dc_motor"
     if checkout.is_dir():
         return checkout
     return Path(sysconfig.get_path("data")) / "share" / "lqrl" / "models" / "dc_motor"

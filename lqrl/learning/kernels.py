@@ -12,7 +12,7 @@ run. :func:`run_segment` does those steps in compiled code, for a
 * ``MONOTONE``: ``φᵀ(x) ϑ_j`` per input, saturated to the input box, then the
   nearest discrete action, ties to the first (Algorithm 2, lines 5 and 7).
 
-The RBF vector is formed as :meth:`lqrl.basis.RBFGrid.__call__` does (per
+The RBF vector is formed as :meth:`lqrl.learning.basis.RBFGrid.__call__` does (per
 dimension shifted, normalized Gaussians, then their Kronecker product in C
 order), so actions agree with the numpy path up to floating-point rounding.
 The loop also returns what LSTD-Q needs of each transition (``φ(x)``,

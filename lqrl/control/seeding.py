@@ -25,10 +25,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from lqrl.basis import RBFGrid
-from lqrl.evaluation import discounted_returns, horizon
-from lqrl.lqr import LQRDesign
-from lqrl.problem import Problem
+from lqrl.control.lqr import LQRDesign
+from lqrl.evaluation.scoring import discounted_returns, horizon
+from lqrl.learning.basis import RBFGrid
+from lqrl.problems.problem import Problem
 
 __all__ = ["lqr_q_parameters"]
 

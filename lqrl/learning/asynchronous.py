@@ -30,11 +30,11 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from lqrl.errors import LqrlError
-from lqrl.lstdq import LSTDQ
-from lqrl.stepping import Segment
+from lqrl.learning.lstdq import LSTDQ
+from lqrl.learning.stepping import Segment
 
 if TYPE_CHECKING:  # pragma: no cover
-    from lqrl.online import RunRecord, _OnlineLearner
+    from lqrl.learning.loop import RunRecord, _OnlineLearner
     from lqrl.plants.base import Plant
 
 __all__ = ["ImprovementWorker", "TimingReport", "run_async"]
@@ -133,7 +133,7 @@ class ImprovementWorker:
         loop, at the block that holds it (as in a synchronous run), not later
         when the worker gets to it.
         """
-        from lqrl.online import check_finite_transitions  # here: avoids an import cycle
+        from lqrl.learning.loop import check_finite_transitions  # here: avoids an import cycle
 
         self.check()
         check_finite_transitions(block.xn, block.last_step)
@@ -195,9 +195,9 @@ def run_async(learner: _OnlineLearner, plant: Plant, rng: np.random.Generator, n
     """The control loop of an asynchronous run, paced at ``pace`` × real time if given.
 
     Draws its randomness exactly like the synchronous loop
-    (:meth:`lqrl.online._OnlineLearner._run`).
+    (:meth:`lqrl.learning.loop._OnlineLearner._run`).
     """
-    from lqrl.online import (  # here: avoids an import cycle
+    from lqrl.learning.loop import (  # here: avoids an import cycle
         check_finite_transitions,
         exploration_schedule,
         trial_draws,

@@ -17,10 +17,10 @@ import numpy as np
 
 from lqrl._validation import as_matrix, check_positive, fail
 from lqrl.errors import InvalidParameterError
-from lqrl.problem import Problem
+from lqrl.problems.problem import Problem
 
 if TYPE_CHECKING:  # pragma: no cover
-    from lqrl.online import LearningResult
+    from lqrl.learning.loop import LearningResult
 
 __all__ = ["discounted_returns", "horizon", "learning_curve", "rollout", "score"]
 

@@ -3,7 +3,7 @@ a discount factor, bounds, and the discrete action set used by the Q-function.
 
 A :class:`Problem` is what the learners, the LQR design and the evaluation share.
 It is built from any discrete-time :class:`control.StateSpace`, with any number
-of states and inputs; :func:`lqrl.dc_motor.dc_motor_problem` builds the paper's.
+of states and inputs; :func:`lqrl.problems.dc_motor.dc_motor_problem` builds the paper's.
 """
 
 from __future__ import annotations

@@ -7,7 +7,7 @@ only the linear term. The CasADi ``conic`` object is created once per fit object
 and called again for each improvement, which lets qpOASES hot-start from the
 previous active set. Before calling it, the QP is re-solved on the previous
 solution's active set and that candidate kept if it passes the optimality
-conditions (:mod:`lqrl.active_set`); the solver is called only when the active
+conditions (:mod:`lqrl.learning.active_set`); the solver is called only when the active
 set changed.
 """
 
@@ -27,10 +27,10 @@ import numpy as np
 import scipy.sparse as sp
 
 from lqrl._validation import as_matrix, fail
-from lqrl.active_set import ActiveSetShortcut
-from lqrl.basis import RBFGrid
 from lqrl.errors import InvalidParameterError, SolverError
-from lqrl.policies import _check_delta, monotonicity_constraints
+from lqrl.learning.active_set import ActiveSetShortcut
+from lqrl.learning.basis import RBFGrid
+from lqrl.policies.legacy import _check_delta, monotonicity_constraints
 
 __all__ = ["DEFAULT_QP_SOLVER", "MonotonePolicyFit", "QPStats"]
 
@@ -124,11 +124,11 @@ class MonotonePolicyFit:
         Options passed to :func:`casadi.conic`, replacing lqrl's defaults.
     inside : ndarray of bool, shape ``grid.sizes``, optional
         Impose monotonicity only between neighbours whose centres are both
-        inside (see :func:`lqrl.policies.monotonicity_constraints`).
+        inside (see :func:`lqrl.policies.legacy.monotonicity_constraints`).
     reuse_active_set : bool
         Re-solve each QP on the previous solution's active set first and call
         the solver only if that candidate is not optimal (see
-        :mod:`lqrl.active_set`); False calls the solver every time.
+        :mod:`lqrl.learning.active_set`); False calls the solver every time.
     """
 
     def __init__(self, grid: RBFGrid, delta: np.ndarray, samples: np.ndarray,

@@ -3,7 +3,7 @@
 :class:`_OnlineLearner` runs ε-greedy exploration with an exponential schedule,
 trials of fixed length from uniformly random initial states, LSTD-Q
 accumulation of every transition, and a policy improvement every ``K_θ``
-transitions; the two algorithms (:mod:`lqrl.algorithms`) differ only in the
+transitions; the two algorithms (:mod:`lqrl.learning.algorithms`) differ only in the
 policy: greedy in ``Q̂`` (Algorithm 1, line 11) or a monotone RBF policy fitted
 by a QP (Algorithm 2, line 11).
 
@@ -24,19 +24,19 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from lqrl._validation import check_positive, check_seed, fail
-from lqrl.asynchronous import run_async
-from lqrl.basis import RBFGrid, StateActionBasis
-from lqrl.checkpoint import LearnerState
-from lqrl.config import LSPIConfig, exploration_schedule
+from lqrl.control.lqr import LQRDesign, discounted_lqr
+from lqrl.control.seeding import lqr_q_parameters
 from lqrl.errors import PlantError
-from lqrl.lqr import LQRDesign, discounted_lqr
-from lqrl.lqr_init import lqr_q_parameters
-from lqrl.lstdq import LSTDQ
+from lqrl.io.checkpoint import LearnerState
+from lqrl.learning.asynchronous import run_async
+from lqrl.learning.basis import RBFGrid, StateActionBasis
+from lqrl.learning.config import LSPIConfig, exploration_schedule
+from lqrl.learning.lstdq import LSTDQ
+from lqrl.learning.results import LearningResult, RunRecord
+from lqrl.learning.run_size import RunSize, check_fits, estimate_run_size
+from lqrl.learning.stepping import CompiledSteps, PythonSteps, Segment, make_stepper
 from lqrl.plants.base import Plant
-from lqrl.problem import Problem
-from lqrl.resources import RunSize, check_fits, estimate_run_size
-from lqrl.results import LearningResult, RunRecord
-from lqrl.stepping import CompiledSteps, PythonSteps, Segment, make_stepper
+from lqrl.problems.problem import Problem
 
 __all__ = ["LSPIConfig", "LearningResult", "RunRecord", "check_finite_transitions",
            "exploration_schedule", "trial_draws"]
@@ -200,7 +200,7 @@ class _OnlineLearner:
             to drive a progress bar.
         asynchronous : bool
             Improve the policy on a worker thread while the control loop keeps
-            acting with the last available policy (see :mod:`lqrl.asynchronous`);
+            acting with the last available policy (see :mod:`lqrl.learning.asynchronous`);
             not bit-for-bit reproducible, since it depends on thread timing.
         pace : float, optional
             Pace the loop at ``pace`` × real time (1.0: one step per sampling
@@ -208,7 +208,7 @@ class _OnlineLearner:
             ``asynchronous``. The result's ``timing`` reports deadline misses
             and step latencies.
         checkpoint : callable, optional
-            Called with the run's :class:`~lqrl.checkpoint.LearnerState` at the
+            Called with the run's :class:`~lqrl.io.checkpoint.LearnerState` at the
             first trial start after every ``checkpoint_every`` seconds of
             simulated time (e.g. ``lambda s: save_state(s, path)``).
         checkpoint_every : float, optional
@@ -313,7 +313,7 @@ class _OnlineLearner:
                            checkpoint_every)
         if resume is not None:
             if not isinstance(resume, LearnerState):
-                raise fail("resume", "a LearnerState (lqrl.checkpoint.load_state)",
+                raise fail("resume", "a LearnerState (lqrl.io.checkpoint.load_state)",
                            type(resume).__name__)
             if resume.algorithm != self.algorithm:
                 raise fail("resume", f"a checkpoint of the {self.algorithm!r} algorithm",
@@ -446,9 +446,9 @@ class _OnlineLearner:
 
 
 def __getattr__(name: str) -> Any:
-    """The two algorithms live in :mod:`lqrl.algorithms`; importable from here too."""
+    """The two algorithms live in :mod:`lqrl.learning.algorithms`; importable from here too."""
     if name in ("OnlineLSPI", "MonotoneOnlineLSPI"):
-        from lqrl import algorithms
+        from lqrl.learning import algorithms
 
         return getattr(algorithms, name)
-    raise AttributeError(f"module 'lqrl.online' has no attribute {name!r}")
+    raise AttributeError(f"module 'lqrl.learning.loop' has no attribute {name!r}")

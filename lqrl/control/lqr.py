@@ -17,7 +17,7 @@ import numpy as np
 
 from lqrl._validation import as_matrix, check_gamma, check_positive
 from lqrl.errors import InvalidParameterError, MonotonicityWarning
-from lqrl.problem import Problem
+from lqrl.problems.problem import Problem
 
 __all__ = ["DEFAULT_SIGN_RTOL", "LQRDesign", "discounted_lqr", "monotonicity_from_gain"]
 

@@ -13,7 +13,7 @@ import control
 import numpy as np
 
 from lqrl._validation import check_positive
-from lqrl.problem import Problem, grid_states
+from lqrl.problems.problem import Problem, grid_states
 
 __all__ = ["PAPER_X0", "DCMotorParameters", "dc_motor_problem", "dc_motor_system"]
 

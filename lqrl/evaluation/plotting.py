@@ -152,7 +152,7 @@ class PolicyPanel:
         Policy output on the grid (see :func:`policy_map`).
     trajectory : mapping
         ``t`` (K+1,), ``x`` (K+1, 2), ``u`` (K, m), ``r`` (K,), as returned by
-        :func:`lqrl.evaluation.rollout`.
+        :func:`lqrl.evaluation.scoring.rollout`.
     discrete : bool
         True when the policy takes discrete actions (colour bar ticks at them).
     actions : sequence of float, optional

@@ -1,5 +1,5 @@
 """The paper's two learners: online LSPI (Algorithm 1) and online LSPI with
-monotone policies (Algorithm 2), on the loop of :mod:`lqrl.online`."""
+monotone policies (Algorithm 2), on the loop of :mod:`lqrl.learning.loop`."""
 
 from __future__ import annotations
 
@@ -10,14 +10,14 @@ import casadi
 import numpy as np
 
 from lqrl._validation import fail
-from lqrl.config import LSPIConfig
+from lqrl.control.lqr import LQRDesign, discounted_lqr
 from lqrl.errors import SolverError
-from lqrl.improvement import MonotonePolicyFit
-from lqrl.lqr import LQRDesign, discounted_lqr
-from lqrl.online import _OnlineLearner
+from lqrl.learning.config import LSPIConfig
+from lqrl.learning.loop import _OnlineLearner
+from lqrl.learning.monotone_fit import MonotonePolicyFit
 from lqrl.plants.base import Plant
-from lqrl.policies import _check_delta, nearest_action, region_mask
-from lqrl.problem import Problem
+from lqrl.policies.legacy import _check_delta, nearest_action, region_mask
+from lqrl.problems.problem import Problem
 
 __all__ = ["MonotoneOnlineLSPI", "OnlineLSPI"]
 
@@ -49,7 +49,7 @@ class OnlineLSPI(_OnlineLearner):
         return np.argmax(phi @ params.T, axis=1)
 
     def _kernel_kind(self) -> int:
-        from lqrl.kernels import GREEDY
+        from lqrl.learning.kernels import GREEDY
 
         return GREEDY
 
@@ -70,10 +70,10 @@ class MonotoneOnlineLSPI(_OnlineLearner):
     delta_mon : array_like, shape (ninputs, nstates), optional
         Monotonicity directions per input, entries in {-1, 0, +1}. Default:
         the signs of the problem's discounted LQR gain
-        (:func:`lqrl.lqr.discounted_lqr`).
+        (:func:`lqrl.control.lqr.discounted_lqr`).
     plant : Plant, optional
     solver_options : dict, optional
-        Options of the CasADi conic (see :class:`~lqrl.improvement.MonotonePolicyFit`).
+        Options of the CasADi conic (see :class:`~lqrl.learning.monotone_fit.MonotonePolicyFit`).
     region : (array_like, array_like), optional
         ``(low, high)`` of a sub-box of the state space: monotonicity is then
         imposed only between RBF neighbours whose centres both lie inside it,
@@ -82,7 +82,7 @@ class MonotoneOnlineLSPI(_OnlineLearner):
     region_margin : float
         Grid steps by which the constrained set extends past ``region`` so that
         the policy is monotone inside the region itself (see
-        :func:`lqrl.policies.region_mask`); 3 by default, 0 constrains only the
+        :func:`lqrl.policies.legacy.region_mask`); 3 by default, 0 constrains only the
         centres inside the region.
 
     Notes
@@ -159,7 +159,7 @@ class MonotoneOnlineLSPI(_OnlineLearner):
         return self._quantize(phi @ params.T)
 
     def _kernel_kind(self) -> int:
-        from lqrl.kernels import MONOTONE
+        from lqrl.learning.kernels import MONOTONE
 
         return MONOTONE
 

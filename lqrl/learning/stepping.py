@@ -2,7 +2,7 @@
 
 Between an improvement, a snapshot and a trial start the learner only acts
 (Algorithms 1 and 2, lines 5-6). :func:`make_stepper` returns the object that
-makes those steps: the compiled loop of :mod:`lqrl.kernels` where the plant is
+makes those steps: the compiled loop of :mod:`lqrl.learning.kernels` where the plant is
 a :class:`~lqrl.plants.LinearPlant` it can repeat, Python steps through
 :meth:`Plant.step` otherwise (FMUs, user plants).
 
@@ -69,11 +69,11 @@ class PythonSteps:
 
 
 class CompiledSteps:
-    """Steps of a :class:`~lqrl.plants.LinearPlant` in :func:`lqrl.kernels.run_segment`."""
+    """Steps of a :class:`~lqrl.plants.LinearPlant` in :func:`lqrl.learning.kernels.run_segment`."""
 
     def __init__(self, learner: Any, plant: LinearPlant, linear: tuple[np.ndarray, ...],
                  kind: int) -> None:
-        from lqrl import kernels  # numba is imported only when it is used
+        from lqrl.learning import kernels  # numba is imported only when it is used
 
         self._kernels = kernels
         self._learner, self._plant, self._linear, self._kind = learner, plant, linear, kind
@@ -113,7 +113,7 @@ class CompiledSteps:
 def make_stepper(learner: Any, plant: Plant) -> PythonSteps | CompiledSteps:
     """The stepper for ``learner``'s run on ``plant``.
 
-    Compiled (:mod:`lqrl.kernels`) for a :class:`~lqrl.plants.LinearPlant`
+    Compiled (:mod:`lqrl.learning.kernels`) for a :class:`~lqrl.plants.LinearPlant`
     (or a subclass that keeps its ``step``) whose boxes rule out overflow and
     whose input box holds every action, unless ``config.compiled`` is False;
     Python steps for any other plant.

@@ -21,14 +21,14 @@ from typing import Any
 import numpy as np
 
 from lqrl._validation import check_int, check_positive, fail
-from lqrl.algorithms import MonotoneOnlineLSPI, OnlineLSPI
-from lqrl.checkpoint import LearnerState, save_state
-from lqrl.config import LSPIConfig
-from lqrl.evaluation import learning_curve
+from lqrl.evaluation.scoring import learning_curve
+from lqrl.io.checkpoint import LearnerState, save_state
+from lqrl.learning.algorithms import MonotoneOnlineLSPI, OnlineLSPI
+from lqrl.learning.config import LSPIConfig
+from lqrl.learning.results import LearningResult
 from lqrl.plants.base import Plant
-from lqrl.policies import save_policy
-from lqrl.problem import Problem
-from lqrl.results import LearningResult
+from lqrl.policies.legacy import save_policy
+from lqrl.problems.problem import Problem
 
 __all__ = ["ALGORITHMS", "ExperimentResult", "TrainConfig", "make_learner", "package_versions",
            "run_experiment", "write_run"]
@@ -55,13 +55,13 @@ class TrainConfig:
         Truncation tolerance of the score (0.1).
     asynchronous : bool
         Improve on a worker thread while the control loop acts (not
-        bit-for-bit reproducible; see :mod:`lqrl.asynchronous`).
+        bit-for-bit reproducible; see :mod:`lqrl.learning.asynchronous`).
     pace : float or None
         Pace the control loop at this multiple of real time (1.0 = one step
         per sampling period of wall clock); implies ``asynchronous``.
     problem : str
-        Name of the benchmark problem (:mod:`lqrl.problems`), used when no
-        :class:`~lqrl.problem.Problem` is passed to :func:`run_experiment`.
+        Name of the benchmark problem (:mod:`lqrl.problems.registry`), used when no
+        :class:`~lqrl.problems.problem.Problem` is passed to :func:`run_experiment`.
     plant : str
         The plant spec it was learned on (``linear`` or ``fmu:PATH``), recorded
         for reports and resume.
@@ -161,19 +161,19 @@ def run_experiment(config: TrainConfig, problem: Problem | None = None,
         ``lqrl reproduce`` to hand each run its own spawned sequence).
     callback : callable, optional
         Progress callback ``callback(steps_done, n_steps)``, see
-        :meth:`lqrl.online.OnlineLSPI.learn`.
+        :meth:`lqrl.learning.loop.OnlineLSPI.learn`.
     checkpoint : path, optional
         Write the run's state to this file (atomically) every
         ``checkpoint_every`` simulated seconds.
     checkpoint_every : float, optional
     resume : LearnerState, optional
-        Continue from a checkpoint (see :mod:`lqrl.checkpoint`).
+        Continue from a checkpoint (see :mod:`lqrl.io.checkpoint`).
     meta : dict, optional
         Stored in each checkpoint next to the configuration (e.g. the problem
         name and plant spec a command line needs to resume).
     """
     if problem is None:
-        from lqrl.problems import get_problem  # here: the registry imports the learners
+        from lqrl.problems.registry import get_problem  # here: the registry imports the learners
 
         problem = get_problem(config.problem)
     learner = make_learner(config.algorithm, problem, config.lspi, plant)
@@ -222,7 +222,7 @@ def write_run(result: ExperimentResult, out: str | os.PathLike) -> Path:
     """Write ``curve.csv``, ``policy.npz`` and ``run.json`` into ``out``.
 
     ``curve.csv`` has the header ``time_s,score``; ``policy.npz`` is the final
-    policy (see :func:`lqrl.policies.save_policy`); ``run.json`` holds the
+    policy (see :func:`lqrl.policies.legacy.save_policy`); ``run.json`` holds the
     configuration, ``seed``, ``wall_time_s``, ``n_improvements`` and, for the
     monotone algorithm, the QP figures ``qp`` (``median_ms``, ``p99_ms``,
     ``max_ms``, ``failures``).

@@ -1,0 +1,1 @@
+"""Files: atomic writes, ``.npz`` reading, and the checkpoint format."""
