@@ -2,8 +2,11 @@
 
 A plant is anything with ``dt``, ``state_bounds``, ``input_bounds``,
 ``reset(x0)``, ``step(u)`` and ``close()``; learners see nothing else, so a
-linear model and an FMU are interchangeable. :func:`check_plant` is the
-conformance check that every plant in lqrl passes (and a user's plant should).
+linear model, a nonlinear model and an FMU are interchangeable. The rules each
+member follows (what it accepts, returns and raises) are in ``docs/plants.md``;
+:func:`~lqrl.plants.checks.check_plant` (defined in :mod:`lqrl.plants.checks`,
+re-exported here) is the conformance check that every plant in lqrl passes
+(and a user's plant should).
 """
 
 from __future__ import annotations
@@ -13,19 +16,26 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from lqrl._validation import as_bounds, check_positive, fail
-from lqrl.errors import InvalidParameterError, PlantError
+from lqrl.errors import InvalidParameterError
+from lqrl.plants.checks import Violation, check_plant, plant_violations
 
-__all__ = ["BoxedPlant", "Plant", "check_plant"]
+__all__ = ["BoxedPlant", "Plant", "Violation", "check_plant", "plant_violations"]
 
 
 @runtime_checkable
 class Plant(Protocol):
     """A discrete-time system sampled every ``dt`` seconds.
 
-    ``reset(x0)`` sets the state and returns it (as a float array of shape
-    ``(nstates,)``); ``step(u)`` applies the input ``u`` (shape ``(ninputs,)``)
-    over one sampling period and returns the next state, saturated to
-    ``state_bounds``. ``close()`` frees resources; plants are context managers.
+    ``dt`` is a float > 0; ``state_bounds`` and ``input_bounds`` are ``(low,
+    high)`` pairs of float arrays. ``reset(x0)`` sets the state and returns the
+    actual initial state (a new float array of shape ``(nstates,)``);
+    ``step(u)`` applies the input ``u`` (shape ``(ninputs,)``) over one sampling
+    period and returns the next state as a new array, saturated to
+    ``state_bounds`` (or wrapped, for a periodic state). A bad state or input
+    raises :class:`~lqrl.errors.InvalidParameterError`, a failure of the plant
+    :class:`~lqrl.errors.PlantError`. ``close()`` frees resources and may be
+    called more than once; a plant may be a context manager. See
+    ``docs/plants.md``.
     """
 
     @property
@@ -97,57 +107,3 @@ class BoxedPlant:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
-
-
-def check_plant(plant: Plant, rng: np.random.Generator | int | None = 0, steps: int = 50) -> None:
-    """Check that ``plant`` honours the :class:`Plant` contract.
-
-    Raises
-    ------
-    AssertionError
-        Naming the first broken rule.
-    """
-    rng = np.random.default_rng(rng)
-    assert isinstance(plant, Plant), f"{type(plant).__name__} lacks Plant methods"
-    assert isinstance(plant.dt, float) and plant.dt > 0, f"dt must be a float > 0, got {plant.dt!r}"
-    slo, shi = (np.asarray(b) for b in plant.state_bounds)
-    ilo, ihi = (np.asarray(b) for b in plant.input_bounds)
-    assert slo.ndim == 1 and slo.shape == shi.shape and np.all(slo < shi), "bad state_bounds"
-    assert ilo.ndim == 1 and ilo.shape == ihi.shape and np.all(ilo < ihi), "bad input_bounds"
-    n, m = slo.size, ilo.size
-
-    def run(x0: np.ndarray, us: np.ndarray) -> np.ndarray:
-        x = plant.reset(x0)
-        assert isinstance(x, np.ndarray) and x.shape == (n,), f"reset returned {x!r}"
-        assert np.allclose(x, x0), "reset must return the state it was given"
-        traj = [x.copy()]
-        for u in us:
-            x = plant.step(u)
-            assert isinstance(x, np.ndarray) and x.shape == (n,), f"step returned {x!r}"
-            assert np.all(np.isfinite(x)), "step returned a non-finite state"
-            assert np.all((x >= slo) & (x <= shi)), f"state {x} left the bounds"
-            traj.append(x.copy())
-        return np.array(traj)
-
-    x0 = rng.uniform(slo, shi)
-    us = rng.uniform(ilo, ihi, size=(steps, m))
-    first = run(x0, us)
-    again = run(x0, us)
-    assert np.array_equal(first, again), "reset to the same state must replay identically"
-    extreme = np.tile(ihi, (steps, 1))
-    run(shi.copy(), extreme)  # saturation at the upper corner
-    for bad_x0 in (np.full(n + 1, 0.0), np.full(n, np.nan), shi + (shi - slo)):
-        try:
-            plant.reset(bad_x0)
-        except (InvalidParameterError, PlantError):
-            pass
-        else:
-            raise AssertionError(f"reset accepted the bad initial state {bad_x0}")
-    plant.reset(slo.copy())
-    for bad_u in (np.full(m + 1, 0.0), np.full(m, np.nan), ihi + 1.0):
-        try:
-            plant.step(bad_u)
-        except (InvalidParameterError, PlantError):
-            pass
-        else:
-            raise AssertionError(f"step accepted the bad input {bad_u}")
