@@ -8,8 +8,9 @@ of states and inputs; :func:`lqrl.problems.dc_motor.dc_motor_problem` builds the
 
 from __future__ import annotations
 
+import functools
 import itertools
-from collections.abc import Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -58,6 +59,19 @@ class Problem:
         dimension over the state box.
     name : str
         A label for reports.
+    periodic : sequence of bool, optional
+        One flag per state: True for a periodic state (an angle), which the
+        plant wraps to ``[low, high)`` instead of saturating. Default: all False.
+    plant_factory : callable, optional
+        ``plant_factory()`` returns a new plant to learn and score on (see
+        :meth:`plant`). Default None: the problem's own linear model.
+        :meth:`from_nonlinear` sets it to build a
+        :class:`~lqrl.plants.nonlinear.NonlinearPlant`.
+
+    Notes
+    -----
+    The system's ``C`` matrix must be the identity: lqrl learns on the full
+    state, so the outputs must be the states (``D`` is not used).
     """
 
     system: control.StateSpace
@@ -71,6 +85,8 @@ class Problem:
     actions: np.ndarray
     eval_states: np.ndarray = field(default=None)  # type: ignore[assignment]
     name: str = "linear"
+    periodic: tuple[bool, ...] = field(default=None)  # type: ignore[assignment]
+    plant_factory: Callable[[], Any] | None = None
 
     def __post_init__(self) -> None:
         sys = self.system
@@ -81,7 +97,17 @@ class Problem:
         n, m = sys.nstates, sys.ninputs
         if not (np.all(np.isfinite(sys.A)) and np.all(np.isfinite(sys.B))):
             raise fail("system", "finite A and B matrices", "a model with inf or NaN entries")
+        C = np.asarray(sys.C, dtype=float)
+        if C.shape != (n, n) or not np.array_equal(C, np.eye(n)):
+            raise fail("system.C", f"the ({n}, {n}) identity (lqrl learns on the full state, "
+                       "so the outputs must be the states)", C)
         setter = object.__setattr__
+        from lqrl.plants.nonlinear import check_periodic
+
+        setter(self, "periodic", check_periodic(self.periodic, n))
+        if self.plant_factory is not None and not callable(self.plant_factory):
+            raise fail("plant_factory", "a callable returning a plant, or None",
+                       type(self.plant_factory).__name__)
         setter(self, "Q", as_matrix("Q", self.Q, (n, n)))
         setter(self, "R", as_matrix("R", np.atleast_2d(self.R), (m, m)))
         if not np.allclose(self.Q, self.Q.T) or np.linalg.eigvalsh(self.Q).min() < -1e-12:
@@ -201,9 +227,147 @@ class Problem:
         """Clip inputs to the input box (used by policies, as in the paper)."""
         return np.clip(u, self.input_low, self.input_high)
 
+    def constrain_state(self, x: np.ndarray) -> np.ndarray:
+        """Wrap the periodic states to ``[low, high)`` and clip the others to the box
+        (what the problem's plant does after every step)."""
+        x = np.asarray(x, dtype=float)
+        out = np.clip(x, self.state_low, self.state_high)
+        wrap = np.array(self.periodic, dtype=bool)
+        if wrap.any():
+            span = self.state_high - self.state_low
+            w = self.state_low + np.mod(x - self.state_low, span)
+            w = np.where(w >= self.state_high, self.state_low, w)
+            out = np.where(wrap, w, out)
+        return out
+
+    @property
+    def plant_is_model(self) -> bool:
+        """True if :meth:`plant` simulates exactly the linear model ``system`` with
+        saturation (no ``plant_factory``, no periodic state): a score on the model
+        is then a score on the plant."""
+        return self.plant_factory is None and not any(self.periodic)
+
     def plant(self) -> Any:
-        """A new :class:`~lqrl.plants.LinearPlant` simulating this problem's model."""
+        """A new plant to learn and score on.
+
+        ``plant_factory()`` if the problem has one (e.g. the
+        :class:`~lqrl.plants.nonlinear.NonlinearPlant` of :meth:`from_nonlinear`);
+        otherwise the linear model: a :class:`~lqrl.plants.LinearPlant`, or, if
+        some state is periodic, a :class:`~lqrl.plants.nonlinear.NonlinearPlant`
+        stepping ``x' = A x + B u`` that wraps those states.
+        """
+        if self.plant_factory is not None:
+            return self.plant_factory()
+        if any(self.periodic):
+            from lqrl.plants.nonlinear import NonlinearPlant
+
+            A, B = self.A, self.B
+            sys = control.nlsys(lambda t, x, u, params: A @ x + B @ u, None,
+                                states=self.nstates, inputs=self.ninputs, dt=self.dt,
+                                name=self.name)
+            return NonlinearPlant(sys, self.state_low, self.state_high, self.input_low,
+                                  self.input_high, periodic=self.periodic)
         from lqrl.plants.linear import LinearPlant
 
         return LinearPlant(self.system, self.state_low, self.state_high, self.input_low,
                            self.input_high)
+
+    @classmethod
+    def from_nonlinear(
+        cls,
+        sys: control.NonlinearIOSystem,
+        xeq: Any,
+        ueq: Any,
+        dt: float,
+        *,
+        Q: Any,
+        R: Any,
+        gamma: float,
+        state_low: Any,
+        state_high: Any,
+        input_low: Any,
+        input_high: Any,
+        actions: Any,
+        periodic: Sequence[bool] | None = None,
+        method: str = "rk4",
+        substeps: int = 1,
+        rtol: float = 1e-8,
+        atol: float = 1e-10,
+        params: Mapping[str, Any] | None = None,
+        name: str = "nonlinear",
+        eval_states: Any = None,
+    ) -> Problem:
+        """A problem whose model is the linearisation of ``sys`` and whose plant is ``sys``.
+
+        ``sys`` is linearised at ``(xeq, ueq)`` by :func:`control.linearize`; a
+        continuous-time linearisation is discretised with a zero-order hold at
+        ``dt`` (:func:`control.c2d`). The discrete linear model is the
+        problem's ``system`` (so the LQR design and ``delta_mon`` come from it);
+        :meth:`plant` returns a :class:`~lqrl.plants.nonlinear.NonlinearPlant`
+        simulating ``sys`` itself.
+
+        Parameters
+        ----------
+        sys : control.NonlinearIOSystem
+            Continuous- or discrete-time model whose outputs are its states.
+        xeq, ueq : array_like
+            The equilibrium to linearise at. It must be the origin (the
+            reward, the boxes and the policies are in the system's
+            coordinates): shift the state of ``sys`` to put it there.
+        dt : float
+            Sampling period (s); for a discrete-time ``sys`` its own ``dt``.
+        Q, R, gamma, state_low, state_high, input_low, input_high, actions, eval_states, name
+            As for :class:`Problem`.
+        periodic : sequence of bool, optional
+            Periodic states, wrapped by the plant (see :class:`Problem`).
+        method, substeps, rtol, atol, params
+            Passed to :class:`~lqrl.plants.nonlinear.NonlinearPlant`.
+
+        Returns
+        -------
+        Problem
+            With ``plant_is_model`` False.
+
+        Raises
+        ------
+        InvalidParameterError
+            If ``sys`` is not a NonlinearIOSystem, ``(xeq, ueq)`` is not an
+            equilibrium at the origin, or the linearisation's ``C`` is not the
+            identity.
+        """
+        from lqrl.plants.nonlinear import NonlinearPlant
+
+        if not isinstance(sys, control.NonlinearIOSystem):
+            raise fail("sys", "a control.NonlinearIOSystem", type(sys).__name__)
+        n, m = sys.nstates, sys.ninputs
+        x_eq = as_matrix("xeq", np.atleast_1d(np.asarray(xeq, dtype=float)), (n,))
+        u_eq = as_matrix("ueq", np.atleast_1d(np.asarray(ueq, dtype=float)), (m,))
+        if np.any(x_eq != 0) or np.any(u_eq != 0):
+            raise fail("xeq, ueq", "the origin (shift the state and input of sys so that the "
+                       "equilibrium is at 0)", np.concatenate([x_eq, u_eq]))
+        merged = {**sys.params, **dict(params or {})}
+        f0 = np.asarray(sys.updfcn(0.0, x_eq, u_eq, merged), dtype=float).reshape(-1)
+        rest = x_eq if sys.isdtime(strict=True) else np.zeros(n)
+        if not np.allclose(f0, rest, rtol=0.0, atol=1e-9):
+            raise fail("xeq, ueq", "an equilibrium of sys (f(xeq, ueq) = "
+                       f"{'xeq' if sys.isdtime(strict=True) else '0'})", f0)
+        plant_factory = functools.partial(
+            NonlinearPlant, sys, state_low, state_high, input_low, input_high, dt,
+            method=method, substeps=substeps, rtol=rtol, atol=atol, periodic=periodic,
+            params=params)
+        plant_factory().close()  # refuse bad plant settings now, not at plant()
+        lin = control.linearize(sys, x_eq, u_eq, params=merged)
+        C = np.asarray(lin.C, dtype=float)
+        if C.shape != (n, n) or not np.allclose(C, np.eye(n), rtol=0.0, atol=1e-12):
+            raise fail("C", f"the ({n}, {n}) identity: the outputs of sys must be its states "
+                       "(lqrl learns on the full state)", C)
+        lin = control.ss(lin.A, lin.B, np.eye(n), np.zeros((n, m)), lin.dt,
+                         states=list(sys.state_labels), inputs=list(sys.input_labels),
+                         name=f"{sys.name}_linearised")
+        discrete = lin if lin.isdtime(strict=True) else control.c2d(lin, dt, method="zoh")
+        if discrete.dt is True:
+            discrete = control.ss(discrete.A, discrete.B, discrete.C, discrete.D, dt)
+        return cls(system=discrete, Q=Q, R=R, gamma=gamma, state_low=state_low,
+                   state_high=state_high, input_low=input_low, input_high=input_high,
+                   actions=actions, eval_states=eval_states, name=name, periodic=periodic,
+                   plant_factory=plant_factory)
