@@ -5,12 +5,13 @@ here. Each :class:`ProblemEntry` builds its :class:`~lqrl.problems.problem.Probl
 carries the learner settings recommended for it (:meth:`ProblemEntry.recommended_config`):
 the RBF grid sizes above all, chosen so that a run fits a 2-core machine.
 
-============  ======  ======  ==========  =======================================
-name          states  inputs  RBF grid    model
-============  ======  ======  ==========  =======================================
-dc_motor      2       1       9 × 9       the paper's DC motor
-two_inertia   3       1       5 × 5 × 5   motor, flexible shaft, load
-============  ======  ======  ==========  =======================================
+================  ======  ======  ==========  =======================================
+name              states  inputs  RBF grid    model
+================  ======  ======  ==========  =======================================
+dc_motor          2       1       9 × 9       the paper's DC motor
+two_inertia       3       1       5 × 5 × 5   motor, flexible shaft, load
+pendulum_swingup  2       1       11 × 11     pendulum swing-up (nonlinear plant)
+================  ======  ======  ==========  =======================================
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from typing import Any
 from lqrl._validation import fail
 from lqrl.learning.config import LSPIConfig
 from lqrl.problems.dc_motor import dc_motor_problem
+from lqrl.problems.pendulum import pendulum_swingup_problem
 from lqrl.problems.problem import Problem
 from lqrl.problems.two_inertia import two_inertia_problem
 
@@ -82,6 +84,10 @@ PROBLEMS: Mapping[str, ProblemEntry] = MappingProxyType({
     "dc_motor": ProblemEntry("dc_motor", "DC motor", dc_motor_problem, (9, 9)),
     "two_inertia": ProblemEntry("two_inertia", "Two-inertia drive", two_inertia_problem,
                                 (5, 5, 5)),
+    # 11 x 11: the swing-up policy is bang-bang with switching curves across the
+    # whole box; an odd count puts a centre on the upright equilibrium
+    "pendulum_swingup": ProblemEntry("pendulum_swingup", "Inverted pendulum swing-up",
+                                     pendulum_swingup_problem, (11, 11)),
 })
 
 
