@@ -1,0 +1,228 @@
+"""What every export needs to know about a policy, in one plain record.
+
+:func:`describe` turns a :class:`~lqrl.policies.GreedyQPolicy` or a
+:class:`~lqrl.policies.MonotoneRBFPolicy` (through their public attributes
+only) and an optional :class:`~lqrl.problems.problem.Problem` into a
+:class:`PolicySpec`: the RBF grid, the parameters, the bounds, the variable
+names and units, and the provenance every generated file records (lqrl
+version, parameter hash, problem name).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import re
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from lqrl._validation import fail
+
+__all__ = ["KNOWN_UNITS", "PolicySpec", "describe", "policy_hash"]
+
+#: Units of the registry problems' states and inputs (SI).
+KNOWN_UNITS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
+    "dc_motor": (("rad", "rad/s"), ("V",)),
+    "two_inertia": (("rad", "rad/s", "rad/s"), ("V",)),
+}
+
+_KINDS = ("greedy-q", "monotone-rbf")
+_DEFAULT_LABEL = re.compile(r"^[xu]\[\d+\]$")
+_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_.]*$")
+
+
+@dataclass(frozen=True)
+class PolicySpec:
+    """A policy as the exporters see it.
+
+    Attributes
+    ----------
+    kind : str
+        ``"greedy-q"`` or ``"monotone-rbf"``.
+    centers : list of ndarray
+        The 1-D RBF centres per state dimension.
+    widths : ndarray, shape (D,)
+    params : ndarray, shape (P, N)
+        ``θ`` (one row per discrete action) or ``ϑ`` (one row per input), flat
+        grid index in C order.
+    actions : ndarray, shape (n_actions, ninputs) or None
+        The discrete actions of a greedy policy.
+    input_low, input_high : ndarray, shape (ninputs,)
+        Saturation bounds of a monotone policy; for a greedy one the problem's
+        input box, else the range of its actions.
+    state_low, state_high : ndarray, shape (D,)
+        The problem's state box, else the RBF grid's bounds.
+    state_names, input_names, state_units, input_units : tuple of str
+    problem : str or None
+        The problem's name, when a problem was given.
+    dt : float or None
+        The problem's sampling period.
+    version : str
+        The lqrl version that wrote the export.
+    sha256 : str
+        :func:`policy_hash` of the policy.
+    """
+
+    kind: str
+    centers: list[np.ndarray]
+    widths: np.ndarray
+    params: np.ndarray
+    actions: np.ndarray | None
+    input_low: np.ndarray
+    input_high: np.ndarray
+    state_low: np.ndarray
+    state_high: np.ndarray
+    state_names: tuple[str, ...]
+    input_names: tuple[str, ...]
+    state_units: tuple[str, ...]
+    input_units: tuple[str, ...]
+    problem: str | None
+    dt: float | None
+    version: str
+    sha256: str
+
+    @property
+    def nstates(self) -> int:
+        """Number of states (RBF grid dimensions)."""
+        return len(self.centers)
+
+    @property
+    def ninputs(self) -> int:
+        """Number of inputs."""
+        return int(self.input_low.size)
+
+    @property
+    def sizes(self) -> tuple[int, ...]:
+        """RBF grid sizes."""
+        return tuple(int(c.size) for c in self.centers)
+
+    def provenance(self) -> list[str]:
+        """Lines recording where the export comes from, for file headers."""
+        units = ", ".join(f"{n} [{u or '-'}]" for n, u in zip(self.state_names,
+                                                              self.state_units))
+        iunits = ", ".join(f"{n} [{u or '-'}]" for n, u in zip(self.input_names,
+                                                               self.input_units))
+        return [
+            f"lqrl version: {self.version}",
+            f"policy kind: {self.kind}, RBF grid {' x '.join(map(str, self.sizes))}",
+            f"policy sha256: {self.sha256}",
+            f"problem: {self.problem or 'not given'}",
+            f"states: {units}",
+            f"inputs: {iunits}",
+        ]
+
+
+def _grid_arrays(policy: Any) -> tuple[Any, np.ndarray, np.ndarray | None, str]:
+    kind = getattr(policy, "kind", None)
+    if kind == "monotone-rbf":
+        return policy.grid, np.asarray(policy.params, dtype=float), (
+            None if policy.actions is None else np.asarray(policy.actions, dtype=float)), kind
+    if kind == "greedy-q":
+        return (policy.basis.grid, np.asarray(policy.theta, dtype=float),
+                np.asarray(policy.basis.actions, dtype=float), kind)
+    raise fail("policy", f"an lqrl policy of kind {' or '.join(_KINDS)}",
+               f"{type(policy).__name__} (kind {kind!r})")
+
+
+def policy_hash(policy: Any) -> str:
+    """SHA-256 (hex) of a policy's parameters.
+
+    Hashed, in this order, as little-endian float64 (sizes as int64) bytes:
+    the kind (UTF-8), the grid's ``low``, ``high``, ``sizes`` and ``widths``,
+    the parameters, the discrete actions (if any) and, for a monotone policy,
+    its input bounds. Two policies with equal hashes act identically.
+    """
+    grid, params, actions, kind = _grid_arrays(policy)
+    h = hashlib.sha256(kind.encode())
+    arrays = [grid.low, grid.high, np.asarray(grid.sizes, dtype="<i8"), grid.widths, params]
+    if actions is not None:
+        arrays.append(actions)
+    if kind == "monotone-rbf":
+        arrays += [policy.input_low, policy.input_high]
+    for arr in arrays:
+        a = np.ascontiguousarray(arr)
+        h.update(str(a.shape).encode())
+        h.update(a.astype("<i8" if a.dtype.kind in "iu" else "<f8").tobytes())
+    return h.hexdigest()
+
+
+def _names(option: str, given: Sequence[str] | None, labels: Sequence[str] | None,
+           count: int, prefix: str) -> tuple[str, ...]:
+    if given is None:
+        if labels is not None and len(labels) == count and not any(
+                _DEFAULT_LABEL.match(s) for s in labels):
+            given = list(labels)
+        else:
+            given = [f"{prefix}{i + 1}" for i in range(count)]
+    names = tuple(given)
+    if len(names) != count or not all(isinstance(s, str) and _NAME.match(s) for s in names):
+        raise fail(option, f"{count} variable names (letters, digits, '_' or '.', not "
+                   "starting with a digit)", list(names))
+    if len(set(names)) != count:
+        raise fail(option, "distinct names", list(names))
+    return names
+
+
+def _units(option: str, given: Sequence[str] | None, known: Sequence[str] | None,
+           count: int) -> tuple[str, ...]:
+    units = tuple(given) if given is not None else tuple(known or ("",) * count)
+    if len(units) != count or not all(isinstance(u, str) and '"' not in u and "*/" not in u
+                                      for u in units):
+        raise fail(option, f"{count} unit strings", list(units))
+    return units
+
+
+def describe(policy: Any, problem: Any = None, *, state_names: Sequence[str] | None = None,
+             input_names: Sequence[str] | None = None, state_units: Sequence[str] | None = None,
+             input_units: Sequence[str] | None = None) -> PolicySpec:
+    """The :class:`PolicySpec` of ``policy``, with names, units and boxes from ``problem``.
+
+    Names default to the problem's state and input labels (python-control's
+    ``state_labels`` / ``input_labels``) unless these are python-control's
+    defaults, else ``x1..xn`` and ``u1..um``. Units default to
+    :data:`KNOWN_UNITS` for registry problems, else empty.
+
+    Raises
+    ------
+    InvalidParameterError
+        Not an lqrl policy, names or units of the wrong count, or a problem
+        whose state or input dimension differs from the policy's.
+    """
+    from lqrl import __version__
+
+    grid, params, actions, kind = _grid_arrays(policy)
+    n = int(grid.ndim)
+    if kind == "monotone-rbf":
+        ilo = np.asarray(policy.input_low, dtype=float)
+        ihi = np.asarray(policy.input_high, dtype=float)
+    elif problem is not None:
+        ilo, ihi = np.asarray(problem.input_low), np.asarray(problem.input_high)
+    else:
+        assert actions is not None
+        ilo, ihi = actions.min(axis=0), actions.max(axis=0)
+    m = int(ilo.size)
+    slabels = ilabels = None
+    name = dt = None
+    slo, shi = np.asarray(grid.low, dtype=float), np.asarray(grid.high, dtype=float)
+    if problem is not None:
+        if problem.nstates != n or problem.ninputs != m:
+            raise fail("problem", f"a problem with {n} states and {m} inputs (the policy's)",
+                       f"{problem.name!r} with {problem.nstates} states and "
+                       f"{problem.ninputs} inputs")
+        slabels = list(problem.system.state_labels)
+        ilabels = list(problem.system.input_labels)
+        slo, shi = np.asarray(problem.state_low), np.asarray(problem.state_high)
+        name, dt = str(problem.name), float(problem.dt)
+    known = KNOWN_UNITS.get(name or "", (None, None))
+    return PolicySpec(
+        kind=kind, centers=[np.asarray(c, dtype=float) for c in grid.centers_1d],
+        widths=np.asarray(grid.widths, dtype=float), params=params, actions=actions,
+        input_low=ilo.astype(float), input_high=ihi.astype(float),
+        state_low=slo.astype(float), state_high=shi.astype(float),
+        state_names=_names("state_names", state_names, slabels, n, "x"),
+        input_names=_names("input_names", input_names, ilabels, m, "u"),
+        state_units=_units("state_units", state_units, known[0], n),
+        input_units=_units("input_units", input_units, known[1], m),
+        problem=name, dt=dt, version=__version__, sha256=policy_hash(policy))

@@ -1,0 +1,230 @@
+"""A policy as dependency-free C99: ``void lqrl_policy(const double *x, double *u)``.
+
+The source is written from a template (no code generator involved) and
+mirrors :class:`~lqrl.learning.basis.RBFGrid` operation by operation: per
+state dimension the squared scaled distances ``e_i = ((x_d - c_i) / b_d)²``,
+the shift by their minimum, ``g_i = exp(min e - e_i)`` and the normalization
+``g_i / Σ g``; the RBF vector is the Kronecker product of these factors (C
+order, first dimension slowest), contracted with the parameters. The shift
+keeps the largest factor at ``exp(0) = 1``, so the result is exact far outside
+the state box, where unshifted Gaussians would all underflow to zero.
+
+A monotone policy then saturates ``φᵀ(x) ϑ_j`` to ``[input_low_j,
+input_high_j]``; a greedy policy returns the discrete action with the largest
+``φᵀ(x) θ_a``, the first one on a tie (as :func:`numpy.argmax`). Parameters
+are written with 17 significant digits, which round-trip exactly. The code
+needs only ``<math.h>`` (``exp``) and compiles with
+``gcc -std=c99 -Wall -Wextra -Werror -pedantic``. States must be finite; the
+function does not check them.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterable
+from pathlib import Path
+
+import numpy as np
+
+from lqrl.export._spec import PolicySpec
+
+__all__ = ["HEADER_NAME", "SOURCE_NAME", "c_header", "c_source", "write_c"]
+
+#: File names written by :func:`write_c`.
+HEADER_NAME = "lqrl_policy.h"
+SOURCE_NAME = "lqrl_policy.c"
+
+
+def _num(v: float) -> str:
+    text = repr(float(v))
+    return text if any(ch in text for ch in ".en") else text + ".0"
+
+
+def _array(values: Iterable[float], per_line: int = 4, indent: str = "    ") -> str:
+    vals = [_num(v) for v in values]
+    lines = [", ".join(vals[i:i + per_line]) for i in range(0, len(vals), per_line)]
+    return ",\n".join(indent + line for line in lines)
+
+
+def _comment(spec: PolicySpec, title: str) -> str:
+    lines = [title, "", *spec.provenance()]
+    return "/*\n" + "\n".join(f" * {s}".rstrip() for s in lines) + "\n */\n"
+
+
+def c_header(spec: PolicySpec) -> str:
+    """The header: sizes, bounds and the prototype of ``lqrl_policy``."""
+    names = ", ".join(spec.state_names)
+    inames = ", ".join(spec.input_names)
+    head = _comment(spec, "lqrl policy: generated C99 header (edit the policy, not this file)")
+    return head + f"""
+#ifndef LQRL_POLICY_H
+#define LQRL_POLICY_H
+
+#ifdef __cplusplus
+extern "C" {{
+#endif
+
+/* Number of states x and inputs u. */
+#define LQRL_NSTATES {spec.nstates}
+#define LQRL_NINPUTS {spec.ninputs}
+
+/* State box (state order: {names}). */
+extern const double lqrl_state_low[LQRL_NSTATES];
+extern const double lqrl_state_high[LQRL_NSTATES];
+/* Input box (input order: {inames}); lqrl_policy's outputs lie inside it. */
+extern const double lqrl_input_low[LQRL_NINPUTS];
+extern const double lqrl_input_high[LQRL_NINPUTS];
+
+/*
+ * The policy u = h(x).
+ * x: LQRL_NSTATES finite states ({names}); any value, also outside the box.
+ * u: LQRL_NINPUTS inputs ({inames}), written.
+ * Pure function: no state, no allocation, thread-safe.
+ */
+void lqrl_policy(const double *x, double *u);
+
+#ifdef __cplusplus
+}}
+#endif
+
+#endif /* LQRL_POLICY_H */
+"""
+
+
+def c_source(spec: PolicySpec) -> str:
+    """The source implementing ``lqrl_policy`` (includes :data:`HEADER_NAME`)."""
+    sizes = spec.sizes
+    offsets = np.concatenate([[0], np.cumsum(sizes)])[:-1]
+    n_rbf = int(np.prod(sizes))
+    n_rows = spec.params.shape[0]
+    greedy = spec.kind == "greedy-q"
+    head = _comment(spec, "lqrl policy: generated C99 source (edit the policy, not this file)")
+    parts = [head, f"""
+#include <math.h>
+
+#include "{HEADER_NAME}"
+
+#define NDIM {spec.nstates}
+#define NRBF {n_rbf}
+#define NCENTERS {int(sum(sizes))}
+#define NROWS {n_rows} /* {'discrete actions' if greedy else 'inputs'} */
+
+const double lqrl_state_low[LQRL_NSTATES] = {{
+{_array(spec.state_low)}
+}};
+const double lqrl_state_high[LQRL_NSTATES] = {{
+{_array(spec.state_high)}
+}};
+const double lqrl_input_low[LQRL_NINPUTS] = {{
+{_array(spec.input_low)}
+}};
+const double lqrl_input_high[LQRL_NINPUTS] = {{
+{_array(spec.input_high)}
+}};
+
+/* RBF grid: sizes, offsets into CENTERS, centres per dimension, widths. */
+static const int SIZES[NDIM] = {{ {", ".join(map(str, sizes))} }};
+static const int OFFSETS[NDIM] = {{ {", ".join(str(int(o)) for o in offsets)} }};
+static const double CENTERS[NCENTERS] = {{
+{_array(np.concatenate(spec.centers))}
+}};
+static const double WIDTHS[NDIM] = {{
+{_array(spec.widths)}
+}};
+
+/* Parameters, one row per {'discrete action (theta)' if greedy else 'input (vartheta)'},
+   flat RBF index in C order (first state dimension slowest). */
+static const double PARAMS[NROWS][NRBF] = {{
+"""]
+    parts.append(",\n".join("    {\n" + _array(row, indent="        ") + "\n    }"
+                            for row in spec.params))
+    parts.append("\n};\n")
+    if greedy:
+        assert spec.actions is not None
+        parts.append("\n/* The discrete actions. */\n"
+                     "static const double ACTIONS[NROWS][LQRL_NINPUTS] = {\n")
+        parts.append(",\n".join("    { " + ", ".join(_num(v) for v in a) + " }"
+                                for a in spec.actions))
+        parts.append("\n};\n")
+    parts.append("""
+/* Normalized 1-D RBF factors per dimension, shifted by the smallest exponent. */
+static void rbf_factors(const double *x, double *f) {
+    int d, i;
+    for (d = 0; d < NDIM; ++d) {
+        const double *c = CENTERS + OFFSETS[d];
+        double *fd = f + OFFSETS[d];
+        double emin = 0.0, sum = 0.0;
+        for (i = 0; i < SIZES[d]; ++i) {
+            double e = (x[d] - c[i]) / WIDTHS[d];
+            e = e * e;
+            fd[i] = e;
+            if (i == 0 || e < emin) emin = e;
+        }
+        for (i = 0; i < SIZES[d]; ++i) {
+            fd[i] = exp(emin - fd[i]);
+            sum += fd[i];
+        }
+        for (i = 0; i < SIZES[d]; ++i) fd[i] /= sum;
+    }
+}
+
+/* out[r] = sum_k phi_k(x) PARAMS[r][k], phi the Kronecker product of the factors. */
+static void contract(const double *f, double *out) {
+    int idx[NDIM];
+    int d, k, r;
+    for (d = 0; d < NDIM; ++d) idx[d] = 0;
+    for (r = 0; r < NROWS; ++r) out[r] = 0.0;
+    for (k = 0; k < NRBF; ++k) {
+        double phi = f[OFFSETS[0] + idx[0]];
+        for (d = 1; d < NDIM; ++d) phi *= f[OFFSETS[d] + idx[d]];
+        for (r = 0; r < NROWS; ++r) out[r] += phi * PARAMS[r][k];
+        for (d = NDIM - 1; d >= 0; --d) { /* next grid index, last dimension fastest */
+            if (++idx[d] < SIZES[d]) break;
+            idx[d] = 0;
+        }
+    }
+}
+
+void lqrl_policy(const double *x, double *u) {
+    double f[NCENTERS];
+    double out[NROWS];
+    int j;
+    rbf_factors(x, f);
+    contract(f, out);
+""")
+    if greedy:
+        parts.append("""    {
+        int a, best = 0;
+        for (a = 1; a < NROWS; ++a) {
+            if (out[a] > out[best]) best = a; /* ties: the first action */
+        }
+        for (j = 0; j < LQRL_NINPUTS; ++j) u[j] = ACTIONS[best][j];
+    }
+}
+""")
+    else:
+        parts.append("""    for (j = 0; j < LQRL_NINPUTS; ++j) {
+        double v = out[j];
+        if (v < lqrl_input_low[j]) v = lqrl_input_low[j];
+        if (v > lqrl_input_high[j]) v = lqrl_input_high[j];
+        u[j] = v;
+    }
+}
+""")
+    return "".join(parts)
+
+
+def write_c(spec: PolicySpec, out: str | os.PathLike[str]) -> list[Path]:
+    """Write :data:`SOURCE_NAME` and :data:`HEADER_NAME` into the folder ``out``.
+
+    Returns
+    -------
+    list of pathlib.Path
+        The source and the header written.
+    """
+    folder = Path(out)
+    folder.mkdir(exist_ok=True)
+    src, hdr = folder / SOURCE_NAME, folder / HEADER_NAME
+    hdr.write_text(c_header(spec), encoding="utf-8")
+    src.write_text(c_source(spec), encoding="utf-8")
+    return [src, hdr]
