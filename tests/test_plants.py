@@ -16,6 +16,7 @@ def test_linear_plant_passes_conformance(problem: lqrl.Problem) -> None:
     assert isinstance(plant, Plant)
     check_plant(plant)
     check_plant(plant, rng=np.random.default_rng(123), steps=10)
+    check_plant(plant, close=True)
 
 
 def test_step_is_the_discrete_model(problem: lqrl.Problem) -> None:
@@ -89,7 +90,8 @@ def test_conformance_check_catches_a_clipping_plant(problem: lqrl.Problem) -> No
 
     plant = Clipping(problem.system, problem.state_low, problem.state_high,
                      problem.input_low, problem.input_high)
-    with pytest.raises(AssertionError, match="bad input"):
+    with pytest.raises(lqrl.InvalidParameterError, match=r"\[step-rejects-bad-u\] .* "
+                       r"above input_high\) was accepted \(docs/plants.md#errors\)"):
         check_plant(plant)
 
 

@@ -198,24 +198,34 @@ def _dynamic(out: _Collector, plant: Any, rng: np.random.Generator, steps: int,
     n, m = slo.size, ilo.size
     x0 = rng.uniform(slo, shi)
     us = rng.uniform(ilo, ihi, size=(steps, m))
-    first = _run(out, plant, x0, us, sbox)
-    if not np.allclose(first[0], x0, rtol=1e-12, atol=1e-12):
+
+    def attempt(*args: Any, **kw: Any) -> np.ndarray | None:
+        # a run that cannot go on is recorded; the other checks still run
+        try:
+            return _run(out, plant, *args, **kw)
+        except _Stop:
+            return None
+
+    first = attempt(x0, us, sbox)
+    if first is not None and not np.allclose(first[0], x0, rtol=1e-12, atol=1e-12):
         out.add("reset-uses-x0", f"reset({x0.tolist()}) returned {first[0].tolist()}")
-    again = _run(out, plant, x0, us, sbox)
-    if not np.array_equal(first, again):
-        k = int(np.flatnonzero(np.any(first != again, axis=1))[0])
-        out.add("deterministic", f"the replay differs first at call {k}: {first[k].tolist()} "
-                                 f"then {again[k].tolist()}")
-    elif steps >= 2:
-        for k, rule in ((0, "reset-returns-copy"), (1, "step-returns-copy")):
-            mutated = _run(out, plant, x0, us[:2], sbox, mutate_at=k)
-            if not np.array_equal(mutated[k + 1:], first[k + 1:3]):
-                what = "reset()" if k == 0 else "step()"
-                out.add(rule, f"overwriting the array {what} returned changed the next state "
-                              f"from {first[k + 1].tolist()} to {mutated[k + 1].tolist()}")
+    again = attempt(x0, us, sbox)
+    if first is not None and again is not None:
+        if not np.array_equal(first, again):
+            k = int(np.flatnonzero(np.any(first != again, axis=1))[0])
+            out.add("deterministic", f"the replay differs first at call {k}: "
+                                     f"{first[k].tolist()} then {again[k].tolist()}")
+        elif steps >= 2:
+            for k, rule in ((0, "reset-returns-copy"), (1, "step-returns-copy")):
+                mutated = attempt(x0, us[:2], sbox, mutate_at=k)
+                if mutated is not None and not np.array_equal(mutated[k + 1:], first[k + 1:3]):
+                    what = "reset()" if k == 0 else "step()"
+                    out.add(rule, f"overwriting the array {what} returned changed the next "
+                                  f"state from {first[k + 1].tolist()} to "
+                                  f"{mutated[k + 1].tolist()}")
     # the corners, with the extreme inputs: saturation must hold there too
-    _run(out, plant, shi.copy(), np.tile(ihi, (steps, 1)), sbox)
-    _run(out, plant, slo.copy(), np.tile(ilo, (steps, 1)), sbox)
+    attempt(shi.copy(), np.tile(ihi, (steps, 1)), sbox)
+    attempt(slo.copy(), np.tile(ilo, (steps, 1)), sbox)
     mid = (slo + shi) / 2
     for bad, why in ((np.zeros(n + 1), "of shape (n + 1,)"), (np.full(n, np.nan), "of NaNs"),
                      (shi + (shi - slo), "outside the box")):
@@ -224,7 +234,10 @@ def _dynamic(out: _Collector, plant: Any, rng: np.random.Generator, steps: int,
     for bad, why in ((np.zeros(m + 1), "of shape (m + 1,)"), (np.full(m, np.nan), "of NaNs"),
                      (ihi + (ihi - ilo), "above input_high"),
                      (ilo - (ihi - ilo), "below input_low")):
-        _call(out, f"reset({mid.tolist()})", lambda: plant.reset(mid.copy()))
+        try:
+            _call(out, f"reset({mid.tolist()})", lambda: plant.reset(mid.copy()))
+        except _Stop:
+            return
         _expect_refusal(out, "step-rejects-bad-u", f"step({bad.tolist()}) (a u {why})",
                         lambda bad=bad: plant.step(bad))
 
@@ -238,11 +251,11 @@ def _closing(out: _Collector, plant: Any) -> None:
                     out.add("context-manager", f"__enter__ returned {entered!r}")
         except Exception as exc:  # a user plant may raise anything
             out.add("context-manager", f"the with block raised {_desc(exc)}")
-    for attempt in ("first", "second"):
+    for _ in range(2):
         try:
             plant.close()
         except Exception as exc:  # a user plant may raise anything
-            out.add("close-idempotent", f"the {attempt} close() raised {_desc(exc)}")
+            out.add("close-idempotent", f"close() raised {_desc(exc)} when called again")
             return
 
 
@@ -287,10 +300,7 @@ def plant_violations(plant: Any, rng: np.random.Generator | int | None = 0, step
     sbox = _bounds(out, plant, "state_bounds", "state-bounds")
     ibox = _bounds(out, plant, "input_bounds", "input-bounds")
     if sbox is not None and ibox is not None:
-        try:
-            _dynamic(out, plant, gen, steps, sbox, ibox)
-        except _Stop:
-            pass
+        _dynamic(out, plant, gen, steps, sbox, ibox)
     if close:
         _closing(out, plant)
     order = list(RULES)
