@@ -88,7 +88,10 @@ def test_build_contains_binary_sources_and_valid_description(fmu_path: Path) -> 
     assert {"modelDescription.xml", binary, "sources/dc_motor.c"} <= set(names)
     md = fmpy.read_model_description(str(fmu_path), validate=True)
     assert md.fmiVersion == "2.0" and md.coSimulation.modelIdentifier == "dc_motor"
-    starts = {v.name: float(v.start) for v in md.modelVariables if v.type == "Real"}
+    assert md.modelExchange.modelIdentifier == "dc_motor"  # both interfaces, one binary
+    assert md.numberOfContinuousStates == 3
+    starts = {v.name: float(v.start) for v in md.modelVariables
+              if v.type == "Real" and v.start is not None}
     params = lqrl.problems.dc_motor.DCMotorParameters()
     for name in ("J", "b", "K", "R", "L"):
         assert starts[name] == getattr(params, name)

@@ -1,55 +1,52 @@
-"""A plant co-simulating an FMI 2.0 co-simulation FMU through fmpy's slave API.
+"""A plant stepping an FMU: FMI 2.0 co-simulation or model exchange, FMI 3.0 co-simulation.
 
 The FMU is extracted into a private temporary folder and instantiated once per
-plant; every :meth:`FMUPlant.reset` re-initialises that instance
-(``fmi2Reset``, the parameters, the start values of the states, then
-``fmi2SetupExperiment`` / ``fmi2EnterInitializationMode`` /
-``fmi2ExitInitializationMode``) and every :meth:`FMUPlant.step` is one
-``fmi2SetReal`` (inputs), one ``fmi2DoStep`` over ``dt`` and one
-``fmi2GetReal`` (states), on value references and ctypes buffers resolved once.
+plant (:mod:`lqrl.plants.fmu_drivers`). Every :meth:`FMUPlant.reset`
+re-initialises that instance: reset, the parameters, the initial state — as
+start values of the state variables or, for FMUs whose states are outputs that
+cannot be started (``initial="calculated"``), as the values of *start
+parameters* — then initialisation. Every :meth:`FMUPlant.step` sets the inputs,
+advances one sampling period with them held (``fmi2DoStep``, ``fmi3DoStep``,
+or CVode over a model-exchange FMU) and reads the states.
 
 State saturation is the linear plant's: the state read after a step is
-clipped to the state box, and when clipping changed it the FMU is
-re-initialised at the clipped state (at the current simulated time), so the
-next step starts from the saturated state as in
-:class:`~lqrl.plants.LinearPlant`. FMI 2.0 allows setting a state only before
-initialisation ends, hence the re-initialisation; ``hidden_states`` (e.g. the
-DC motor's armature current) are read before it and restored, so hidden
-dynamics survive the clipping.
+clipped to the state box, and when clipping changed it the FMU continues from
+the clipped state, as in :class:`~lqrl.plants.LinearPlant`. A model-exchange
+FMU whose state variables are its continuous states gets the clipped values
+through ``fmi2SetContinuousStates``; otherwise the FMU is re-initialised at the
+clipped state at the current simulated time (FMI lets an importer set a state
+only before initialisation ends), with the ``hidden_states`` (e.g. the DC
+motor's armature current) read before and restored, so hidden dynamics survive
+the clipping.
 
-See ``docs/fmu.md`` for the variable mapping and ``models/README.md`` for the
-DC motor FMU that the defaults name.
+See ``docs/fmu.md`` for the variable mapping and the plant-spec grammar, and
+``models/README.md`` for the DC motor FMU that the defaults name.
 """
 
 from __future__ import annotations
 
-import shutil
-import tempfile
+import functools
 import weakref
-import zipfile
-from collections import deque
 from collections.abc import Callable, Mapping, Sequence
-from ctypes import Array, c_double, c_int, c_uint
+from ctypes import Array, c_double, c_uint
 from pathlib import Path
 from typing import Any
 
-import fmpy
 import numpy as np
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import (
-    FMU2Slave,
-    fmi2CallbackAllocateMemoryTYPE,
-    fmi2CallbackFreeMemoryTYPE,
-    fmi2CallbackFunctions,
-    fmi2CallbackLoggerTYPE,
-    fmi2False,
-    fmi2True,
-)
-from fmpy.model_description import ModelDescription, ModelVariable
 
 from lqrl._validation import fail
 from lqrl.errors import InvalidParameterError, PlantError
 from lqrl.plants.base import BoxedPlant
+from lqrl.plants.fmu_drivers import FATAL, ME2Driver, SolverFailure, open_driver
+from lqrl.plants.fmu_model import (
+    REAL_TYPES,
+    FMUModel,
+    coerce,
+    is_parameter,
+    is_readable_real,
+    is_settable_state,
+)
 from lqrl.problems.problem import Problem
 
 __all__ = ["DC_MOTOR_HIDDEN", "DC_MOTOR_INPUTS", "DC_MOTOR_STATES", "FMUPlant"]
@@ -61,9 +58,8 @@ DC_MOTOR_STATES: tuple[str, ...] = ("angle", "velocity")
 #: Default hidden states: the DC motor FMU's armature current.
 DC_MOTOR_HIDDEN: tuple[str, ...] = ("current",)
 
-_STATUS = ("fmi2OK", "fmi2Warning", "fmi2Discard", "fmi2Error", "fmi2Fatal", "fmi2Pending")
-_FATAL = 4
-_SETTABLE_INITIAL = ("exact", "approx")
+#: Relative difference allowed between ``x0`` and the state observed after a reset.
+_RESET_TOLERANCE = 1e-9
 
 
 def _names(option: str, value: str | Sequence[str]) -> tuple[str, ...]:
@@ -73,155 +69,32 @@ def _names(option: str, value: str | Sequence[str]) -> tuple[str, ...]:
     return names
 
 
-def _path_error(expected: str, path: Path, why: str) -> InvalidParameterError:
-    return InvalidParameterError(f"path: expected {expected}, got '{path}' ({why})")
-
-
-class _Model:
-    """The model description of an FMU file, with variable lookup by name."""
-
-    def __init__(self, path: str | Path) -> None:
-        p = Path(path).expanduser()
-        if not p.is_file():
-            raise _path_error("an existing FMU file", p, "no such file")
-        try:
-            with zipfile.ZipFile(p) as zf:
-                members = set(zf.namelist())
-            md = fmpy.read_model_description(str(p), validate=True)
-        except Exception as exc:  # zipfile, lxml and fmpy raise many kinds
-            raise _path_error("an FMU (a zip archive with a valid modelDescription.xml)", p,
-                              f"{type(exc).__name__}: {exc}") from exc
-        if md.fmiVersion != "2.0":
-            raise _path_error("an FMI 2.0 FMU", p, f"FMI {md.fmiVersion}")
-        if md.coSimulation is None:
-            raise _path_error("a co-simulation FMU", p, "model exchange only")
-        self.path = p.resolve()
-        self.md: ModelDescription = md
-        self.identifier: str = md.coSimulation.modelIdentifier
-        self.binary = f"binaries/{fmpy.platform}/{self.identifier}{fmpy.sharedLibraryExtension}"
-        if self.binary not in members:
-            found = sorted({m.split("/")[1] for m in members
-                            if m.startswith("binaries/") and m.count("/") >= 2}) or ["none"]
-            raise _path_error(f"an FMU with a binary for {fmpy.platform} ({self.binary})", p,
-                              f"binaries for {', '.join(found)}; build one with "
-                              "'lqrl fmu build'")
-        self.variables: dict[str, ModelVariable] = {v.name: v for v in md.modelVariables}
-
-    def lookup(self, option: str, name: str, rule: str,
-               ok: Callable[[ModelVariable], bool]) -> ModelVariable:
-        """The variable ``name``; an unknown name or a broken ``rule`` raises."""
-        var = self.variables.get(name)
-        if var is None:
-            raise InvalidParameterError(
-                f"{option}: expected names of variables of the FMU {self.identifier!r}, got "
-                f"{name!r}; its variables are: {', '.join(self.variables)}")
-        if not ok(var):
-            raise InvalidParameterError(
-                f"{option}: expected {rule}, got {name!r} (type {var.type}, causality "
-                f"{var.causality}, variability {var.variability}, initial {var.initial})")
-        return var
-
-    def settable_reals(self, option: str, names: tuple[str, ...]) -> list[ModelVariable]:
-        """Real variables whose start value can be set before initialisation."""
-        return [self.lookup(option, n, "a Real variable with an exact or approx start value",
-                            lambda v: v.type == "Real" and v.initial in _SETTABLE_INITIAL
-                            and v.variability in ("continuous", "discrete"))
-                for n in names]
-
-
-def _coerce(var: ModelVariable, value: Any) -> float | int:
-    """``value`` as the number the FMU's type of ``var`` needs (strings allowed)."""
-    try:
-        if var.type == "Boolean":
-            if isinstance(value, (bool, np.bool_)):
-                return int(bool(value))
-            text = str(value).strip().lower()
-            if text not in ("true", "false", "1", "0"):
-                raise ValueError(value)
-            return int(text in ("true", "1"))
-        if var.type in ("Integer", "Enumeration"):
-            number = float(value)
-            if number != int(number):
-                raise ValueError(value)
-            return int(number)
-        number = float(value)
-        if not np.isfinite(number):
-            raise ValueError(value)
-        return number
-    except (TypeError, ValueError, OverflowError):
-        kind = {"Boolean": "a Boolean (true, false, 1 or 0)", "Real": "a finite real number"}
-        raise fail(f"parameters[{var.name!r}]", kind.get(var.type, "an integer"), value) from None
-
-
-class _Handle:
-    """The FMU instance and its extracted folder; freed once, also by the GC."""
-
-    def __init__(self, model: _Model, instance_name: str) -> None:
-        self.log: deque[str] = deque(maxlen=20)
-        self.fatal = False
-        self.fmu: FMU2Slave | None = None
-        self.directory = Path(tempfile.mkdtemp(prefix="lqrl-fmu-"))
-        log = self.log
-
-        def logger(env: Any, name: Any, status: int, category: Any, message: Any) -> None:
-            label = _STATUS[status] if 0 <= status < len(_STATUS) else str(status)
-            text = message.decode("utf-8", "replace") if message else ""
-            log.append(f"[{label}] {text}")
-
-        self.callbacks = fmi2CallbackFunctions()
-        self.callbacks.logger = fmi2CallbackLoggerTYPE(logger)
-        self.callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(fmpy.calloc)
-        self.callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(fmpy.free)
-        try:
-            fmpy.extract(model.path, self.directory,
-                         include=lambda n: n == "modelDescription.xml" or n.startswith(
-                             (f"binaries/{fmpy.platform}/", "resources/")))
-            fmu = FMU2Slave(guid=model.md.guid, modelIdentifier=model.identifier,
-                            unzipDirectory=str(self.directory), instanceName=instance_name)
-            try:
-                fmu.instantiate(callbacks=self.callbacks, loggingOn=False)
-            except Exception:
-                fmu.freeLibrary()
-                raise
-            self.fmu = fmu
-        except Exception as exc:
-            self.close()
-            detail = f"; FMU log: {self.log[-1]}" if self.log else ""
-            raise PlantError(f"FMU {model.identifier!r} from {str(model.path)!r} could not be "
-                             f"loaded and instantiated: {exc}{detail}") from exc
-
-    def close(self) -> None:
-        fmu, self.fmu = self.fmu, None
-        if fmu is not None:
-            if not self.fatal:
-                fmu.fmi2FreeInstance(fmu.component)
-            fmu.freeLibrary()
-        shutil.rmtree(self.directory, ignore_errors=True)
-
-
 def _buffer(ctype: type, values: Sequence[float | int]) -> Array[Any]:
     return (ctype * max(len(values), 1))(*values)
 
 
 class FMUPlant(BoxedPlant):
-    """A plant whose step is one ``fmi2DoStep`` of an FMI 2.0 co-simulation FMU.
+    """A plant whose step is one sampling period of an FMU.
 
     Parameters
     ----------
     path : path-like
-        The ``.fmu`` file (FMI 2.0 co-simulation with a binary for this platform).
+        The ``.fmu`` file, with a binary for this platform.
     dt : float
-        Sampling period (s): the communication step of every ``fmi2DoStep``.
+        Sampling period (s): the communication step (co-simulation) or the
+        integration interval (model exchange) of every step.
     state_low, state_high : array_like
         State box; the state is saturated to it after every step (see the module
-        docstring for how the FMU is set back to the saturated state).
+        docstring for how the FMU continues from the saturated state).
     input_low, input_high : array_like
         Input box. An input outside it is an error, as for the linear plant.
     input_names : sequence of str
-        FMU variables (Real, causality input) receiving the input vector, in order.
+        FMU variables (Real, causality input) receiving the input vector, in order
+        (or ``actuate(u)``'s result).
     state_names : sequence of str
-        FMU variables read as the state vector after every step and whose start
-        values :meth:`reset` sets (Real, ``initial`` exact or approx).
+        FMU variables read as the state vector after every step (or passed to
+        ``observe``). Without ``start_parameters`` their start values are the
+        initial state, so they need ``initial`` exact or approx.
     hidden_states : sequence of str
         Further FMU states that are not part of the plant's state: reset to their
         start values by :meth:`reset`, carried over when saturation re-initialises
@@ -229,27 +102,48 @@ class FMUPlant(BoxedPlant):
     parameters : mapping, optional
         Start values of FMU parameters (e.g. ``{"use_inductance": True}``), applied
         at every (re-)initialisation; values may be numbers, bools or strings.
+    start_parameters : sequence of str, optional
+        Real parameters through which the FMU takes its initial state, one per
+        state in state order (e.g. ``("theta0", "omega0")``). :meth:`reset` sets
+        them to ``x0``; the state variables may then be outputs with
+        ``initial="calculated"``.
+    hidden_start_parameters : sequence of str, optional
+        Likewise for ``hidden_states``, one per hidden state.
+    observe : callable, optional
+        ``observe(outputs) -> x``: the plant state from the values of
+        ``state_names`` (a float array), e.g. a unit conversion or a
+        reordering. Default: the values themselves.
+    actuate : callable, optional
+        ``actuate(u) -> inputs``: the values of ``input_names`` for the plant
+        input ``u`` (checked against the input box before). Default: ``u``.
+    interface : {"auto", "cs", "me"}
+        ``"cs"``: co-simulation (FMI 2.0 or 3.0); ``"me"``: FMI 2.0 model
+        exchange integrated by CVode; ``"auto"``: co-simulation if the FMU has
+        it, else model exchange.
+    tolerance : float
+        Relative tolerance of CVode for model exchange (absolute: this times
+        the nominal values of the states); unused for co-simulation.
     instance_name : str
         Name of the FMU instance in its log messages.
 
     Raises
     ------
     InvalidParameterError
-        Missing file, not an FMI 2.0 co-simulation FMU, no binary for this
-        platform, a name that is not an FMU variable (the message lists them), or
-        a variable of the wrong kind.
+        Missing file, an FMI version or interface that cannot be used, no binary
+        for this platform, a name that is not an FMU variable (the message lists
+        them), or a variable of the wrong kind.
     PlantError
         The FMU cannot be loaded, instantiated or initialised.
 
     Notes
     -----
     The defaults name the DC motor FMU built by ``lqrl fmu build``
-    (``models/README.md``). An error status of an FMU call or a non-finite state
-    raises :class:`~lqrl.errors.PlantError` naming the FMI function, the status,
-    the simulated time since the last reset and the step index; the recent FMU
-    log messages are in :attr:`log`. The instance and its extracted folder are
-    freed by :meth:`close` (also on leaving a ``with`` block, and when the plant
-    is garbage-collected).
+    (``models/README.md``). An error status of an FMU call, a failure of the
+    integrator or a non-finite state raises :class:`~lqrl.errors.PlantError`
+    naming the FMI function, the status, the simulated time since the last
+    reset and the step index; the recent FMU log messages are in :attr:`log`.
+    The instance and its extracted folder are freed by :meth:`close` (also on
+    leaving a ``with`` block, and when the plant is garbage-collected).
     """
 
     def __init__(
@@ -265,6 +159,12 @@ class FMUPlant(BoxedPlant):
         state_names: str | Sequence[str] = DC_MOTOR_STATES,
         hidden_states: str | Sequence[str] = DC_MOTOR_HIDDEN,
         parameters: Mapping[str, Any] | None = None,
+        start_parameters: str | Sequence[str] | None = None,
+        hidden_start_parameters: str | Sequence[str] | None = None,
+        observe: Callable[[np.ndarray], Any] | None = None,
+        actuate: Callable[[np.ndarray], Any] | None = None,
+        interface: str = "auto",
+        tolerance: float = 1e-11,
         instance_name: str = "lqrl",
     ) -> None:
         super().__init__(dt, state_low, state_high, input_low, input_high)
@@ -273,119 +173,181 @@ class FMUPlant(BoxedPlant):
         n, m = self._slo.size, self._ilo.size
         inputs, states = _names("input_names", input_names), _names("state_names", state_names)
         hidden = _names("hidden_states", hidden_states)
-        if len(inputs) != m:
+        for option, function in (("observe", observe), ("actuate", actuate)):
+            if function is not None and not callable(function):
+                raise fail(option, "a callable or None", function)
+        if not (isinstance(tolerance, (int, float)) and 0 < tolerance < 1):
+            raise fail("tolerance", "a number in (0, 1)", tolerance)
+        if actuate is None and len(inputs) != m:
             raise fail("input_names", f"{m} names (one per input)", list(inputs))
-        if len(states) != n:
-            raise fail("state_names", f"{n} names (one per state)", list(states))
-        used = inputs + states + hidden
+        if (observe is None or start_parameters is None) and len(states) != n:
+            raise fail("state_names", f"{n} names (one per state; with observe and "
+                       "start_parameters any number of outputs)", list(states))
+        starts = None if start_parameters is None else _names("start_parameters",
+                                                             start_parameters)
+        hidden_starts = None if hidden_start_parameters is None else _names(
+            "hidden_start_parameters", hidden_start_parameters)
+        if starts is not None and len(starts) != n:
+            raise fail("start_parameters", f"{n} names (one per state)", list(starts))
+        if hidden_starts is not None and len(hidden_starts) != len(hidden):
+            raise fail("hidden_start_parameters",
+                       f"{len(hidden)} names (one per hidden state)", list(hidden_starts))
+        used = inputs + states + hidden + (starts or ()) + (hidden_starts or ())
         if len(set(used)) != len(used):
-            raise fail("input_names, state_names, hidden_states", "distinct names", list(used))
-        model = _Model(path)
+            raise fail("input_names, state_names, hidden_states, start parameters",
+                       "distinct names", list(used))
+        overlap = set(parameters or {}) & set((starts or ()) + (hidden_starts or ()))
+        if overlap:
+            raise fail("parameters", "no value for a start parameter (reset sets those)",
+                       sorted(overlap))
+        model = FMUModel(path, interface)
         in_vars = [model.lookup("input_names", s, "a Real variable with causality input",
-                                lambda v: v.type == "Real" and v.causality == "input")
+                                lambda v: v.type in REAL_TYPES and v.causality == "input")
                    for s in inputs]
-        x_vars = model.settable_reals("state_names", states)
-        h_vars = model.settable_reals("hidden_states", hidden)
-        by_type: dict[str, list[tuple[int, float | int]]] = {"Real": [], "Integer": [],
-                                                               "Boolean": []}
+        x_vars = self._state_vars(model, "state_names", states, starts, "start=")
+        h_vars = self._state_vars(model, "hidden_states", hidden, hidden_starts,
+                                  "hidden_start=")
+        start_rule = "a Real parameter (causality parameter, variability fixed or tunable)"
+        s_vars = [model.lookup("start_parameters", s, start_rule,
+                               lambda v: is_parameter(v) and v.type in REAL_TYPES)
+                  for s in starts or ()]
+        hs_vars = [model.lookup("hidden_start_parameters", s, start_rule,
+                                lambda v: is_parameter(v) and v.type in REAL_TYPES)
+                   for s in hidden_starts or ()]
+        by_type: dict[str, list[tuple[int, float | int]]] = {}
         for key, value in (parameters or {}).items():
             var = model.lookup("parameters", str(key), "a parameter (causality parameter, "
-                               "variability fixed or tunable) of type Real, Integer or Boolean",
-                               lambda v: v.causality == "parameter"
-                               and v.variability in ("fixed", "tunable")
-                               and v.type in ("Real", "Integer", "Boolean", "Enumeration"))
-            kind = "Integer" if var.type == "Enumeration" else var.type
-            by_type[kind].append((var.valueReference, _coerce(var, value)))
-        self._model, self._names = model, (inputs, states, hidden)
+                               "variability fixed or tunable) of a numeric or Boolean type",
+                               is_parameter)
+            by_type.setdefault(var.type, []).append((var.valueReference, coerce(var, value)))
+        self._model = model
+        self._names = (inputs, states, hidden)
+        self._starts = (starts, hidden_starts)
         self._parameters = dict(parameters or {})
+        self._observe, self._actuate = observe, actuate
         self._hidden_start = [float(v.start) if v.start is not None else 0.0 for v in h_vars]
 
-        self._handle = _Handle(model, instance_name)
-        self._finalizer = weakref.finalize(self, self._handle.close)
-        fmu = self._handle.fmu
-        assert fmu is not None
-        self._c = fmu.component
+        self._driver = open_driver(model, instance_name, float(tolerance))
+        self._finalizer = weakref.finalize(self, self._driver.close)
+        driver = self._driver
         self._u_vr = _buffer(c_uint, [v.valueReference for v in in_vars])
         self._x_vr = _buffer(c_uint, [v.valueReference for v in x_vars])
         self._h_vr = _buffer(c_uint, [v.valueReference for v in h_vars])
-        self._u_buf, self._x_buf = _buffer(c_double, [0.0] * m), _buffer(c_double, [0.0] * n)
+        self._xs_vr = _buffer(c_uint, [v.valueReference for v in (s_vars or x_vars)])
+        self._hs_vr = _buffer(c_uint, [v.valueReference for v in (hs_vars or h_vars)])
+        self._nu, self._nx, self._nh = len(in_vars), len(x_vars), len(h_vars)
+        self._u_buf, self._x_buf = _buffer(c_double, [0.0] * self._nu), _buffer(
+            c_double, [0.0] * self._nx)
+        self._s_buf = _buffer(c_double, [0.0] * n)
         self._h_buf = _buffer(c_double, self._hidden_start)
-        self._u_view = np.ctypeslib.as_array(self._u_buf)[:m]
-        self._x_view = np.ctypeslib.as_array(self._x_buf)[:n]
-        self._h_view = np.ctypeslib.as_array(self._h_buf)[:len(h_vars)]
-        self._m, self._n, self._nh = m, n, len(h_vars)
-        setters = {"Real": (fmu.fmi2SetReal, c_double), "Integer": (fmu.fmi2SetInteger, c_int),
-                   "Boolean": (fmu.fmi2SetBoolean, c_int)}
-        self._param_calls = [
-            (setters[kind][0], _buffer(c_uint, [vr for vr, _ in pairs]), len(pairs),
-             _buffer(setters[kind][1], [val for _, val in pairs]))
-            for kind, pairs in by_type.items() if pairs]
-        self._set_real, self._get_real = fmu.fmi2SetReal, fmu.fmi2GetReal
-        self._do_step = fmu.fmi2DoStep
+        self._n = n
+        self._param_calls = []
+        for kind, pairs in by_type.items():
+            setter, ctype = driver.setter(kind)
+            self._param_calls.append((setter, _buffer(c_uint, [vr for vr, _ in pairs]),
+                                      len(pairs), _buffer(ctype, [val for _, val in pairs])))
+        self._set_real, self._get_real = driver.set_real, driver.get_real
+        self._advance = driver.advance
+        # model exchange: clip the continuous states in place when they are the state
+        self._direct: list[int] | None = None
+        if isinstance(driver, ME2Driver) and starts is None and observe is None:
+            index = model.state_index()
+            if all(name in index for name in states):
+                self._direct = [index[name] for name in states]
         self._t, self._k = 0.0, 0
-        starts = np.array([float(v.start) if v.start is not None else 0.0 for v in x_vars])
+        initial = np.array([float(v.start) if v.start is not None else 0.0
+                            for v in (s_vars or x_vars)])
         try:
-            self._initialise(np.clip(starts, self._slo, self._shi), 0.0, carry=False)
+            self._initialise(np.clip(initial, self._slo, self._shi), 0.0, carry=False)
         except BaseException:
             self.close()
             raise
+
+    @staticmethod
+    def _state_vars(model: FMUModel, option: str, names: tuple[str, ...],
+                    starts: tuple[str, ...] | None, key: str) -> list[Any]:
+        if starts is not None:
+            return [model.lookup(option, s, "a Real output or local variable",
+                                 is_readable_real) for s in names]
+        keyword = "start_parameters" if option == "state_names" else "hidden_start_parameters"
+        hint = (f"; if the FMU takes its initial state through parameters, name them with "
+                f"{keyword} (plant spec key {key}PARAM,...)")
+        return [model.lookup(option, s, "a Real variable with an exact or approx start value",
+                             is_settable_state, hint) for s in names]
 
     @classmethod
     def for_problem(cls, path: str | Path, problem: Problem, **options: Any) -> FMUPlant:
         """An FMU plant with the sampling period and boxes of ``problem``.
 
         ``options`` are the keyword arguments of :class:`FMUPlant` (variable
-        mapping, ``parameters``, ``instance_name``).
+        mapping, ``parameters``, start parameters, ``observe``/``actuate``,
+        ``interface``, ``tolerance``, ``instance_name``).
         """
         return cls(path, problem.dt, problem.state_low, problem.state_high, problem.input_low,
                    problem.input_high, **options)
 
     # -- the Plant contract ----------------------------------------------------------
     def reset(self, x0: np.ndarray) -> np.ndarray:
-        """Re-initialise the FMU at state ``x0`` (inside the state box), time 0."""
+        """Re-initialise the FMU at state ``x0`` (inside the state box), time 0.
+
+        Returns the state observed after initialisation, which must equal ``x0``
+        (to a relative 1e-9): an FMU that ignored its start values or start
+        parameters raises :class:`~lqrl.errors.PlantError`.
+        """
         x = self._checked_x0(x0)
         self._check_open()
         self._initialise(x, 0.0, carry=False)
         self._t, self._k = 0.0, 0
-        self._call("fmi2GetReal", self._get_real, self._x_vr, self._n, self._x_buf)
-        if any(abs(got - want) > 1e-12 * (1.0 + abs(want))
-               for got, want in zip(self._x_buf, x.tolist())):
+        self._call("GetReal", self._get_real, self._x_vr, self._nx, self._x_buf)
+        got = self._observed()
+        if not np.all(np.abs(got - x) <= _RESET_TOLERANCE * (1.0 + np.abs(x))):
+            via = (f"start parameters {list(self._starts[0])}" if self._starts[0]
+                   else f"start values of {list(self._names[1])}")
             raise PlantError(
-                f"FMU {self._model.identifier!r} did not take the start values of "
-                f"{list(self._names[1])}: set {x}, read {self._x_view} after initialisation")
-        return x.copy()
+                f"FMU {self._model.identifier!r} did not take the initial state through the "
+                f"{via}: set {x}, observed {got} after initialisation")
+        return np.clip(got, self._slo, self._shi)
 
     def step(self, u: np.ndarray) -> np.ndarray:
         """Apply ``u`` for one sampling period and return the saturated next state."""
         u = np.asarray(u, dtype=float).reshape(-1)
         if u.shape != self._ilo.shape:
             raise InvalidParameterError(f"u: expected shape {self._ilo.shape}, got shape {u.shape}")
-        self._u_view[:] = u
         # plain-float loops: for a handful of values they are several times faster than numpy
-        for value, low, high in zip(self._u_buf, self._ilo_list, self._ihi_list):
+        values = u.tolist()
+        for value, low, high in zip(values, self._ilo_list, self._ihi_list):
             if not low <= value <= high:
                 raise fail("u", f"an input inside [{self._ilo_list}, {self._ihi_list}]", u)
+        if self._actuate is not None:
+            values = self._inputs(u)
         self._check_open()
-        c, t = self._c, self._t
+        self._u_buf[:self._nu] = values
+        t = self._t
         try:
-            self._set_real(c, self._u_vr, self._m, self._u_buf)
-            self._do_step(c, t, self._dt, fmi2True)
-            self._get_real(c, self._x_vr, self._n, self._x_buf)
+            self._set_real(self._u_vr, self._nu, self._u_buf)
+            self._advance(t, self._dt)
+            self._get_real(self._x_vr, self._nx, self._x_buf)
         except FMICallException as exc:
             raise self._error(exc.function, exc.status) from None
-        x = self._x_buf[:]
+        except SolverFailure as exc:
+            where = "CVode" if isinstance(self._driver, ME2Driver) else "DoStep"
+            raise self._error(where, -1, str(exc)) from None
+        x = self._x_buf[:self._nx] if self._observe is None else self._observed().tolist()
         clipped = False
         for i, (value, low, high) in enumerate(zip(x, self._slo_list, self._shi_list)):
             if not low <= value <= high:
                 if not np.isfinite(value):
-                    raise self._error("fmi2GetReal", 0, f"non-finite output "
-                                      f"{self._names[1][i]} = {value}")
+                    name = self._names[1][i] if self._observe is None else f"x[{i}]"
+                    raise self._error("GetReal", 0, f"non-finite output {name} = {value}")
                 x[i] = low if value < low else high
                 clipped = True
         self._t, self._k = t + self._dt, self._k + 1
         state = np.array(x)
         if clipped:
-            self._initialise(state, self._t, carry=True)
+            if self._direct is not None:
+                self._clip_continuous(state)
+            else:
+                self._initialise(state, self._t, carry=True)
         return state
 
     def close(self) -> None:
@@ -399,6 +361,16 @@ class FMUPlant(BoxedPlant):
         return self._model.path
 
     @property
+    def interface(self) -> str:
+        """The interface in use: ``"cs"`` or ``"me"``."""
+        return self._model.interface
+
+    @property
+    def fmi_version(self) -> str:
+        """The FMU's FMI version (``"2.0"`` or ``"3.0"``)."""
+        return self._model.version
+
+    @property
     def variables(self) -> tuple[str, ...]:
         """Names of all variables of the FMU."""
         return tuple(self._model.variables)
@@ -406,12 +378,12 @@ class FMUPlant(BoxedPlant):
     @property
     def log(self) -> tuple[str, ...]:
         """The FMU's most recent log messages (at most 20)."""
-        return tuple(self._handle.log)
+        return tuple(self._driver.log)
 
     @property
     def directory(self) -> Path:
         """The folder the FMU was extracted into (deleted by :meth:`close`)."""
-        return self._handle.directory
+        return self._driver.directory
 
     @property
     def closed(self) -> bool:
@@ -425,52 +397,87 @@ class FMUPlant(BoxedPlant):
 
     def __repr__(self) -> str:
         inputs, states, hidden = self._names
-        return (f"FMUPlant({str(self._model.path)!r}, dt={self._dt}, input_names={inputs}, "
-                f"state_names={states}, hidden_states={hidden}, parameters={self._parameters})")
+        starts = "" if self._starts[0] is None else f", start_parameters={self._starts[0]}"
+        return (f"FMUPlant({str(self._model.path)!r}, dt={self._dt}, "
+                f"interface={self.interface!r}, input_names={inputs}, state_names={states}, "
+                f"hidden_states={hidden}{starts}, parameters={self._parameters})")
 
     # -- internals ----------------------------------------------------------------
+    def _observed(self) -> np.ndarray:
+        """The plant state from the values read into the state buffer."""
+        raw = np.array(self._x_buf[:self._nx])
+        if self._observe is None:
+            return raw
+        x = np.asarray(self._observe(raw), dtype=float).reshape(-1)
+        if x.shape != (self._n,):
+            raise fail("observe", f"a callable returning {self._n} state values", x)
+        return x
+
+    def _inputs(self, u: np.ndarray) -> list[float]:
+        values = np.asarray(self._actuate(u.copy()), dtype=float).reshape(-1)  # type: ignore[misc]
+        if values.shape != (self._nu,) or not np.all(np.isfinite(values)):
+            raise fail("actuate", f"a callable returning {self._nu} finite input values",
+                       values)
+        return values.tolist()
+
     def _check_open(self) -> None:
         if self.closed:
             raise PlantError(f"FMUPlant of {str(self._model.path)!r} is closed")
-        if self._handle.fatal:
-            raise PlantError(f"FMU {self._model.identifier!r} reported fmi2Fatal earlier; it "
-                             "cannot be used any more, close it")
+        if self._driver.fatal:
+            raise PlantError(f"FMU {self._model.identifier!r} reported a fatal error earlier; "
+                             "it cannot be used any more, close it")
 
     def _error(self, function: str, status: int, what: str = "") -> PlantError:
-        label = _STATUS[status] if 0 <= status < len(_STATUS) else "illegal status"
-        if status >= _FATAL:
-            self._handle.fatal = True
-        log = self._handle.log
+        driver = self._driver
+        if function in ("GetReal", "DoStep"):
+            function = driver.prefix + function
+        label = driver.status_label(status) if status >= 0 else ""
+        if status >= FATAL:
+            driver.fatal = True
+        log = driver.log
         detail = f"; FMU log: {log[-1]}" if log else ""
         what = f" ({what})" if what else ""
+        returned = f" returned status {status} ({label})" if status >= 0 else " failed"
         return PlantError(
-            f"FMU {self._model.identifier!r}: {function} returned status {status} ({label})"
-            f"{what} at t = {self._t:.6g} s, step index {self._k} since the last reset{detail}")
+            f"FMU {self._model.identifier!r}: {function}{returned}{what} at t = {self._t:.6g} s,"
+            f" step index {self._k} since the last reset{detail}")
 
-    def _call(self, function: str, call: Callable[..., int], *args: Any) -> None:
+    def _call(self, function: str, call: Callable[..., Any], *args: Any) -> None:
         try:
-            call(self._c, *args)
+            call(*args)
         except FMICallException as exc:
-            raise self._error(function, exc.status) from None
+            raise self._error(exc.function, exc.status) from None
+        except SolverFailure as exc:
+            raise self._error(function, -1, str(exc)) from None
+
+    def _clip_continuous(self, state: np.ndarray) -> None:
+        """Model exchange: write the clipped state into the continuous-state vector."""
+        driver = self._driver
+        assert isinstance(driver, ME2Driver) and self._direct is not None
+        try:
+            buffer = driver.get_states()
+            for i, value in zip(self._direct, state.tolist()):
+                buffer[i] = value
+            driver.set_states()
+        except FMICallException as exc:
+            raise self._error(exc.function, exc.status) from None
 
     def _initialise(self, x: np.ndarray, t: float, *, carry: bool) -> None:
-        """``fmi2Reset``, parameters, start values ``x`` (and hidden states), init at ``t``."""
-        fmu = self._handle.fmu
-        assert fmu is not None
+        """Reset, parameters, initial state ``x`` (and hidden states), initialise at ``t``."""
+        hidden_params = self._starts[1] is not None
         if self._nh:
             if carry:
-                self._call("fmi2GetReal", self._get_real, self._h_vr, self._nh, self._h_buf)
+                self._call("GetReal", self._get_real, self._h_vr, self._nh, self._h_buf)
             else:
-                self._h_view[:] = self._hidden_start
-        self._call("fmi2Reset", fmu.fmi2Reset)
-        for setter, vrs, count, values in self._param_calls:
-            self._call(setter.__name__, setter, vrs, count, values)
-        self._x_view[:] = x
-        self._call("fmi2SetReal", self._set_real, self._x_vr, self._n, self._x_buf)
-        if self._nh:
-            self._call("fmi2SetReal", self._set_real, self._h_vr, self._nh, self._h_buf)
-        self._call("fmi2SetupExperiment", fmu.fmi2SetupExperiment, fmi2False, 0.0, t, fmi2False,
-                   0.0)
-        self._call("fmi2EnterInitializationMode", fmu.fmi2EnterInitializationMode)
-        self._call("fmi2ExitInitializationMode", fmu.fmi2ExitInitializationMode)
+                self._h_buf[:self._nh] = self._hidden_start
+        self._s_buf[:self._n] = x.tolist()
+        set_real = self._set_real
 
+        def before() -> None:
+            for setter, vrs, count, values in self._param_calls:
+                setter(vrs, count, values)
+            set_real(self._xs_vr, self._n, self._s_buf)
+            if self._nh and (carry or not hidden_params):
+                set_real(self._hs_vr, self._nh, self._h_buf)
+
+        self._call("initialise", functools.partial(self._driver.initialise, before, t))

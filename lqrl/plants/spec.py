@@ -4,12 +4,20 @@ A specification is a plain string, so a process pool can hand it to each worker,
 which builds its own plant with :func:`make_plant` (an FMU plant extracts and
 instantiates its FMU privately; nothing needs to be pickled).
 
-``OPTIONS`` are ``name=value`` pairs joined by ``&``: ``inputs=``, ``states=``
-and ``hidden=`` take comma-separated FMU variable names (the variable mapping of
-:class:`~lqrl.plants.fmu.FMUPlant`; an empty ``hidden=`` means none); any other
-name is an FMU parameter and its value the parameter's start value, e.g.
-``fmu:dc_motor.fmu?use_inductance=true`` or
-``fmu:plant.fmu?inputs=V&states=phi,omega&hidden=&J=3.3e-5``.
+``OPTIONS`` are ``key=value`` pairs joined by ``&`` (the grammar, with
+examples, is in ``docs/fmu.md``, "Plant specs"):
+
+- ``inputs=``, ``states=``, ``hidden=``: comma-separated FMU variable names
+  (the variable mapping of :class:`~lqrl.plants.fmu.FMUPlant`; an empty
+  ``hidden=`` means none);
+- ``start=``, ``hidden_start=``: parameters that set the initial state (one
+  per state / hidden state);
+- ``interface=``: ``auto`` (default), ``cs`` or ``me``;
+- ``tolerance=``: CVode's relative tolerance for model exchange;
+- any other key is an FMU parameter and its value the parameter's start
+  value, e.g. ``fmu:dc_motor.fmu?use_inductance=true`` or
+  ``fmu:motor.fmu?inputs=voltage&states=theta,omega&hidden=&start=theta0,omega0&tau_c=0.005``.
+  A key that is neither names the keys that exist.
 """
 
 from __future__ import annotations
@@ -18,15 +26,20 @@ from pathlib import Path
 from typing import Any
 
 from lqrl._validation import fail
-from lqrl.errors import DependencyError
+from lqrl.errors import DependencyError, InvalidParameterError
 from lqrl.plants.base import Plant
 from lqrl.problems.problem import Problem
 
-__all__ = ["make_plant", "parse_fmu_spec", "resolve_spec"]
+__all__ = ["SPEC_KEYS", "make_plant", "parse_fmu_spec", "resolve_spec"]
 
-#: Options of an ``fmu:`` specification that map variables, and their keywords.
-_MAPPING = {"inputs": "input_names", "states": "state_names", "hidden": "hidden_states"}
-_FORM = "'linear' or 'fmu:PATH[?name=value&...]'"
+#: Options of an ``fmu:`` specification that take lists of names, and their keywords.
+_MAPPING = {"inputs": "input_names", "states": "state_names", "hidden": "hidden_states",
+            "start": "start_parameters", "hidden_start": "hidden_start_parameters"}
+#: Options that take one value.
+_SCALARS = {"interface": "interface", "tolerance": "tolerance"}
+#: Every key of an ``fmu:`` specification that is not an FMU parameter.
+SPEC_KEYS: tuple[str, ...] = (*_MAPPING, *_SCALARS)
+_FORM = "'linear' or 'fmu:PATH[?key=value&...]'"
 
 
 def parse_fmu_spec(spec: str) -> tuple[str, dict[str, Any]]:
@@ -36,8 +49,10 @@ def parse_fmu_spec(spec: str) -> tuple[str, dict[str, Any]]:
     -------
     path : str
     options : dict
-        ``input_names`` / ``state_names`` / ``hidden_states`` tuples where given,
-        and ``parameters`` (a dict of strings) if any parameter was given.
+        ``input_names`` / ``state_names`` / ``hidden_states`` /
+        ``start_parameters`` / ``hidden_start_parameters`` tuples,
+        ``interface`` (str) and ``tolerance`` (float) where given, and
+        ``parameters`` (a dict of strings) if any other key was given.
     """
     if not isinstance(spec, str) or not spec.startswith("fmu:"):
         raise fail("plant", _FORM, spec)
@@ -50,10 +65,19 @@ def parse_fmu_spec(spec: str) -> tuple[str, dict[str, Any]]:
         key, sep, value = item.partition("=")
         if not sep or not key:
             raise fail("plant", "FMU options of the form name=value joined by '&'", item)
-        if key in options or key in parameters or _MAPPING.get(key) in options:
+        keyword = _MAPPING.get(key) or _SCALARS.get(key)
+        if key in parameters or keyword in options:
             raise fail("plant", "each FMU option at most once", key)
         if key in _MAPPING:
-            options[_MAPPING[key]] = tuple(name for name in value.split(",") if name)
+            options[keyword] = tuple(name for name in value.split(",") if name)
+        elif key == "tolerance":
+            try:
+                options[keyword] = float(value)
+            except ValueError:
+                raise fail("plant", "tolerance=NUMBER (CVode's relative tolerance)",
+                           item) from None
+        elif key == "interface":
+            options[keyword] = value
         else:
             parameters[key] = value
     if parameters:
@@ -92,5 +116,23 @@ def make_plant(spec: str, problem: Problem) -> Plant:
         except ImportError as exc:
             raise DependencyError(f"the FMU plant needs fmpy ({exc}); install it with "
                                   "'pip install fmpy'") from exc
+        _check_parameter_keys(spec, path, options)
         return FMUPlant.for_problem(path, problem, **options)
     raise fail("plant", _FORM, spec)
+
+
+def _check_parameter_keys(spec: str, path: str, options: dict[str, Any]) -> None:
+    """Refuse a key that is neither an option nor a parameter of the FMU, naming both."""
+    parameters = options.get("parameters") or {}
+    if not parameters:
+        return
+    from lqrl.plants.fmu_model import FMUModel, is_parameter
+
+    model = FMUModel(path, options.get("interface", "auto"))
+    known = [v.name for v in model.md.modelVariables if is_parameter(v)]
+    unknown = [key for key in parameters if key not in known]
+    if unknown:
+        raise InvalidParameterError(
+            f"plant: expected keys of an fmu: spec ({', '.join(SPEC_KEYS)}) or parameters of "
+            f"the FMU {model.identifier!r} ({', '.join(known) or 'none'}), got "
+            f"{', '.join(repr(k) for k in unknown)} in {spec!r}")

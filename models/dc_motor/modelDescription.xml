@@ -8,6 +8,18 @@
   variableNamingConvention="flat"
   numberOfEventIndicators="0">
 
+  <ModelExchange
+    modelIdentifier="dc_motor"
+    needsExecutionTool="false"
+    completedIntegratorStepNotNeeded="true"
+    canGetAndSetFMUstate="true"
+    canSerializeFMUstate="false"
+    canNotUseMemoryManagementFunctions="false">
+    <SourceFiles>
+      <File name="dc_motor.c"/>
+    </SourceFiles>
+  </ModelExchange>
+
   <CoSimulation
     modelIdentifier="dc_motor"
     canHandleVariableCommunicationStepSize="true"
@@ -71,6 +83,15 @@
     <!-- 12 --> <ScalarVariable name="fault" valueReference="11" causality="parameter" variability="fixed" initial="exact" description="Fault injection for tests: 0 none, 1 fmi2DoStep returns fmi2Error, 2 outputs become NaN (from fault_time on)">
       <Integer start="0"/>
     </ScalarVariable>
+    <!-- 13 --> <ScalarVariable name="der(angle)" valueReference="12" causality="local" variability="continuous" description="Time derivative of the angle (model exchange)">
+      <Real unit="rad/s" derivative="1"/>
+    </ScalarVariable>
+    <!-- 14 --> <ScalarVariable name="der(velocity)" valueReference="13" causality="local" variability="continuous" description="Time derivative of the velocity (model exchange)">
+      <Real derivative="2"/>
+    </ScalarVariable>
+    <!-- 15 --> <ScalarVariable name="der(current)" valueReference="14" causality="local" variability="continuous" description="Time derivative of the current (model exchange; 0 unless use_inductance)">
+      <Real derivative="3"/>
+    </ScalarVariable>
   </ModelVariables>
 
   <ModelStructure>
@@ -79,6 +100,16 @@
       <Unknown index="2"/>
       <Unknown index="3"/>
     </Outputs>
+    <Derivatives>
+      <Unknown index="13"/>
+      <Unknown index="14"/>
+      <Unknown index="15"/>
+    </Derivatives>
+    <InitialUnknowns>
+      <Unknown index="13"/>
+      <Unknown index="14"/>
+      <Unknown index="15"/>
+    </InitialUnknowns>
   </ModelStructure>
 
 </fmiModelDescription>

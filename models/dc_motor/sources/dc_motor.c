@@ -1,5 +1,5 @@
 /*
- * DC motor, FMI 2.0 co-simulation.
+ * DC motor, FMI 2.0 co-simulation and model exchange (one source, both interfaces).
  *
  * States: angle (rad), velocity (rad/s) and, with use_inductance = true, the
  * armature current (A). Input: the armature voltage u (V), held constant over
@@ -17,6 +17,14 @@
  * 1-norm <= 1/2, truncation below 1e-20). Phi and Gamma are cached per step
  * size h. The parameter `fault` makes fmi2DoStep fail (1) or return NaN
  * outputs (2) from the time `fault_time` on; it exists to test error handling.
+ *
+ * Model exchange: the continuous state vector is always (angle, velocity,
+ * current), so its size is fixed as FMI requires; without use_inductance the
+ * third component is inert (derivative 0) and the `current` output is the
+ * algebraic (u - K velocity) / R. fmi2GetDerivatives evaluates the equations
+ * above; there are no event indicators and no time events. The fault
+ * injection acts on fmi2GetDerivatives (1: fmi2Error, 2: a NaN derivative of
+ * the angle) from fault_time on.
  *
  * The FMI headers are fmpy's copies of the Modelica Association's
  * (2-clause BSD); `lqrl fmu build` compiles this file with them.
@@ -37,14 +45,20 @@ enum {
     VR_J = 4, VR_B = 5, VR_K = 6, VR_R = 7, VR_L = 8, VR_FAULT_TIME = 9,
     N_REAL = 10,
     VR_USE_INDUCTANCE = 10,
-    VR_FAULT = 11
+    VR_FAULT = 11,
+    VR_DER_ANGLE = 12, VR_DER_VELOCITY = 13, VR_DER_CURRENT = 14 /* model exchange */
 };
+
+#define NX 3 /* continuous states of the model-exchange interface */
 
 static const char *const REAL_NAMES[N_REAL] = {
     "angle", "velocity", "current", "u", "J", "b", "K", "R", "L", "fault_time"
 };
 
-typedef enum { ST_INSTANTIATED, ST_INIT, ST_STEP, ST_TERMINATED, ST_ERROR } Mode;
+/* ST_STEP: co-simulation step mode; ST_EVENT / ST_CONT: model-exchange event and
+ * continuous-time modes. */
+typedef enum { ST_INSTANTIATED, ST_INIT, ST_STEP, ST_EVENT, ST_CONT, ST_TERMINATED,
+               ST_ERROR } Mode;
 
 #define NMAX 4 /* augmented matrix size: 3 states + 1 input */
 
@@ -69,6 +83,7 @@ typedef struct {
     fmi2ComponentEnvironment env;
     char *name;
     int logging_on;
+    fmi2Type type;
 } Model;
 
 static void set_defaults(Data *d) {
@@ -186,6 +201,14 @@ static void discretise(Data *d, double h) {
     d->cache_valid = 1;
 }
 
+/* Initialised: co-simulation step mode or a model-exchange mode. */
+static int running(const Data *d) {
+    return d->mode == ST_STEP || d->mode == ST_EVENT || d->mode == ST_CONT;
+}
+
+/* Time derivatives of (angle, velocity, current); the last is 0 without inductance. */
+static void derivatives(const Data *d, double dx[NX]);
+
 static double current(const Data *d) {
     if (d->use_inductance) return d->r[VR_CURRENT];
     return (d->r[VR_U] - d->r[VR_K] * d->r[VR_VELOCITY]) / d->r[VR_R];
@@ -218,11 +241,12 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         return NULL;
     }
     if (instanceName == NULL) instanceName = "dc_motor";
-    if (fmuType != fmi2CoSimulation || fmuGUID == NULL || strcmp(fmuGUID, MODEL_GUID) != 0) {
+    if ((fmuType != fmi2CoSimulation && fmuType != fmi2ModelExchange) || fmuGUID == NULL ||
+        strcmp(fmuGUID, MODEL_GUID) != 0) {
         if (functions->logger != NULL) {
             functions->logger(functions->componentEnvironment, instanceName, fmi2Error,
                               "logStatusError",
-                              "fmi2Instantiate: not a co-simulation instance of this GUID");
+                              "fmi2Instantiate: not an instance of this GUID");
         }
         return NULL;
     }
@@ -240,6 +264,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     m->release = functions->freeMemory;
     m->env = functions->componentEnvironment;
     m->logging_on = loggingOn ? 1 : 0;
+    m->type = fmuType;
     set_defaults(&m->d);
     return m;
 }
@@ -308,14 +333,14 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
         return fail(m, "fmi2ExitInitializationMode", what);
     }
     d->cache_valid = 0;
-    d->mode = ST_STEP;
+    d->mode = m->type == fmi2CoSimulation ? ST_STEP : ST_EVENT;
     return fmi2OK;
 }
 
 fmi2Status fmi2Terminate(fmi2Component c) {
     Model *m = (Model *)c;
     if (m == NULL) return fmi2Error;
-    if (m->d.mode != ST_STEP) return fail(m, "fmi2Terminate", "not in step mode");
+    if (!running(&m->d)) return fail(m, "fmi2Terminate", "not initialised");
     m->d.mode = ST_TERMINATED;
     return fmi2OK;
 }
@@ -353,9 +378,18 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
     Model *m = (Model *)c;
     size_t i;
     if (m == NULL) return fmi2Error;
-    if (!check_vrs(m, "fmi2GetReal", vr, nvr, 0, N_REAL - 1)) return fmi2Error;
+    double dx[NX];
+    if (!check_vrs(m, "fmi2GetReal", vr, nvr, 0, VR_DER_CURRENT)) return fmi2Error;
+    derivatives(&m->d, dx);
     for (i = 0; i < nvr; ++i) {
-        value[i] = vr[i] == VR_CURRENT ? current(&m->d) : m->d.r[vr[i]];
+        if (vr[i] == VR_USE_INDUCTANCE || vr[i] == VR_FAULT) {
+            return fail(m, "fmi2GetReal", "value reference of a non-Real variable");
+        }
+        if (vr[i] >= VR_DER_ANGLE) {
+            value[i] = dx[vr[i] - VR_DER_ANGLE];
+        } else {
+            value[i] = vr[i] == VR_CURRENT ? current(&m->d) : m->d.r[vr[i]];
+        }
     }
     return fmi2OK;
 }
@@ -405,7 +439,7 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
     }
     if (!check_vrs(m, "fmi2SetReal", vr, nvr, 0, N_REAL - 1)) return fmi2Error;
     for (i = 0; i < nvr; ++i) {
-        if (m->d.mode == ST_STEP && vr[i] != VR_U) {
+        if (running(&m->d) && vr[i] != VR_U) {
             snprintf(what, sizeof(what), "%s can only be set before initialisation ends",
                      REAL_NAMES[vr[i]]);
             return fail(m, "fmi2SetReal", what);
@@ -625,4 +659,150 @@ fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2Stri
     (void)s;
     (void)value;
     return fmi2Discard;
+}
+
+/* --------------------------------------------------------- model exchange */
+
+static void derivatives(const Data *d, double dx[NX]) {
+    const double J = d->r[VR_J], bf = d->r[VR_B], K = d->r[VR_K];
+    const double R = d->r[VR_R], L = d->r[VR_L];
+    const double w = d->r[VR_VELOCITY], i = current(d);
+    dx[0] = w;
+    dx[1] = (K * i - bf * w) / J;
+    dx[2] = d->use_inductance ? (d->r[VR_U] - R * i - K * w) / L : 0.0;
+}
+
+static int model_exchange(Model *m, const char *function) {
+    if (m->type != fmi2ModelExchange) {
+        fail(m, function, "only for a model-exchange instance");
+        return 0;
+    }
+    return 1;
+}
+
+fmi2Status fmi2EnterEventMode(fmi2Component c) {
+    Model *m = (Model *)c;
+    if (m == NULL) return fmi2Error;
+    if (!model_exchange(m, "fmi2EnterEventMode")) return fmi2Error;
+    if (m->d.mode != ST_EVENT && m->d.mode != ST_CONT) {
+        return fail(m, "fmi2EnterEventMode", "not initialised");
+    }
+    m->d.mode = ST_EVENT;
+    return fmi2OK;
+}
+
+fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *info) {
+    Model *m = (Model *)c;
+    if (m == NULL || info == NULL) return fmi2Error;
+    if (!model_exchange(m, "fmi2NewDiscreteStates")) return fmi2Error;
+    if (m->d.mode != ST_EVENT) return fail(m, "fmi2NewDiscreteStates", "not in event mode");
+    info->newDiscreteStatesNeeded = fmi2False;
+    info->terminateSimulation = fmi2False;
+    info->nominalsOfContinuousStatesChanged = fmi2False;
+    info->valuesOfContinuousStatesChanged = fmi2False;
+    info->nextEventTimeDefined = fmi2False;
+    info->nextEventTime = 0.0;
+    return fmi2OK;
+}
+
+fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c) {
+    Model *m = (Model *)c;
+    if (m == NULL) return fmi2Error;
+    if (!model_exchange(m, "fmi2EnterContinuousTimeMode")) return fmi2Error;
+    if (m->d.mode != ST_EVENT) return fail(m, "fmi2EnterContinuousTimeMode", "not in event mode");
+    m->d.mode = ST_CONT;
+    return fmi2OK;
+}
+
+fmi2Status fmi2CompletedIntegratorStep(fmi2Component c,
+                                       fmi2Boolean noSetFMUStatePriorToCurrentPoint,
+                                       fmi2Boolean *enterEventMode,
+                                       fmi2Boolean *terminateSimulation) {
+    Model *m = (Model *)c;
+    (void)noSetFMUStatePriorToCurrentPoint;
+    if (m == NULL || enterEventMode == NULL || terminateSimulation == NULL) return fmi2Error;
+    if (m->d.mode != ST_CONT) {
+        return fail(m, "fmi2CompletedIntegratorStep", "not in continuous-time mode");
+    }
+    *enterEventMode = fmi2False;
+    *terminateSimulation = fmi2False;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetTime(fmi2Component c, fmi2Real time) {
+    Model *m = (Model *)c;
+    if (m == NULL) return fmi2Error;
+    if (!model_exchange(m, "fmi2SetTime")) return fmi2Error;
+    if (!isfinite(time)) return fail(m, "fmi2SetTime", "time is not finite");
+    m->d.time = time;
+    return fmi2OK;
+}
+
+static int check_nx(Model *m, const char *function, const void *values, size_t nx) {
+    if (!model_exchange(m, function)) return 0;
+    if (values == NULL || nx != NX) {
+        fail(m, function, "expected an array of 3 values (angle, velocity, current)");
+        return 0;
+    }
+    return 1;
+}
+
+fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t nx) {
+    Model *m = (Model *)c;
+    if (m == NULL) return fmi2Error;
+    if (!check_nx(m, "fmi2SetContinuousStates", x, nx)) return fmi2Error;
+    if (m->d.mode != ST_CONT) {
+        return fail(m, "fmi2SetContinuousStates", "not in continuous-time mode");
+    }
+    m->d.r[VR_ANGLE] = x[0];
+    m->d.r[VR_VELOCITY] = x[1];
+    m->d.r[VR_CURRENT] = x[2];
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real dx[], size_t nx) {
+    Model *m = (Model *)c;
+    Data *d;
+    char what[160];
+    if (m == NULL) return fmi2Error;
+    if (!check_nx(m, "fmi2GetDerivatives", dx, nx)) return fmi2Error;
+    d = &m->d;
+    if (!running(d)) return fail(m, "fmi2GetDerivatives", "not initialised");
+    if (d->fault == 1 && d->time >= d->r[VR_FAULT_TIME]) {
+        snprintf(what, sizeof(what), "injected fault (fault = 1) at t = %.17g >= fault_time",
+                 d->time);
+        return fail(m, "fmi2GetDerivatives", what);
+    }
+    derivatives(d, dx);
+    if (d->fault == 2 && d->time >= d->r[VR_FAULT_TIME]) dx[0] = NAN;
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real z[], size_t nz) {
+    Model *m = (Model *)c;
+    (void)z;
+    if (m == NULL) return fmi2Error;
+    if (nz != 0) return fail(m, "fmi2GetEventIndicators", "the model has no event indicators");
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx) {
+    Model *m = (Model *)c;
+    if (m == NULL) return fmi2Error;
+    if (!check_nx(m, "fmi2GetContinuousStates", x, nx)) return fmi2Error;
+    x[0] = m->d.r[VR_ANGLE];
+    x[1] = m->d.r[VR_VELOCITY];
+    x[2] = m->d.r[VR_CURRENT];
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal[],
+                                             size_t nx) {
+    Model *m = (Model *)c;
+    if (m == NULL) return fmi2Error;
+    if (!check_nx(m, "fmi2GetNominalsOfContinuousStates", x_nominal, nx)) return fmi2Error;
+    x_nominal[0] = 1.0;
+    x_nominal[1] = 1.0;
+    x_nominal[2] = 1.0;
+    return fmi2OK;
 }

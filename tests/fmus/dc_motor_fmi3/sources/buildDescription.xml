@@ -1,0 +1,9 @@
+<?xml version="1.0" encoding="UTF-8"?>
+<fmiBuildDescription fmiVersion="3.0">
+  <BuildConfiguration modelIdentifier="dc_motor3">
+    <SourceFileSet language="C99">
+      <SourceFile name="dc_motor3.c"/>
+      <SourceFile name="fmi3_unused.c"/>
+    </SourceFileSet>
+  </BuildConfiguration>
+</fmiBuildDescription>
