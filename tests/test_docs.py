@@ -1,0 +1,172 @@
+"""The documentation points at things that exist.
+
+- every relative Markdown link in README.md and docs/*.md names an existing file;
+- every ``lqrl.xxx`` dotted name in backticks in the hand-written guides resolves
+  to a module or attribute, without a DeprecationWarning (so no old module path
+  survives in them), and every backticked repository path there exists;
+- .ci/run runs the README's Quickstart commands exactly as the README writes them;
+- CITATION.cff and CHANGELOG.md name the package's version.
+"""
+
+from __future__ import annotations
+
+import importlib
+import re
+import warnings
+from pathlib import Path
+
+import pytest
+
+import lqrl
+
+ROOT = Path(__file__).resolve().parents[1]
+DOCS = ROOT / "docs"
+
+#: Every Markdown file whose relative links are checked.
+MARKDOWN = [ROOT / "README.md", ROOT / "CHANGELOG.md", *sorted(DOCS.glob("*.md"))]
+
+#: The guides whose backticked names and paths are checked.
+GUIDES = [ROOT / "README.md"] + [DOCS / f"{name}.md" for name in (
+    "index", "architecture", "getting-started", "method", "lqr-convention", "cli",
+    "reproduction", "advanced", "errors", "performance")]
+
+#: Top-level folders a backticked repository path may start with.
+REPO_FOLDERS = ("lqrl/", "tests/", "benchmarks/", "examples/", "docs/", "models/", ".ci/")
+
+#: Paths the docs name that a build creates (the API reference's HTML).
+BUILD_OUTPUT = ("docs/_build/", "docs/api/generated/")
+
+_FENCE = re.compile(r"^(```|~~~).*?^\1", re.S | re.M)
+_INLINE_CODE = re.compile(r"`[^`\n]+`")
+_LINK = re.compile(r"!?\[[^\]]*\]\(\s*<?([^)\s>]+)>?(?:\s+\"[^\"]*\")?\s*\)")
+_DOTTED = re.compile(r"(?<![\w.])lqrl(?:\.[A-Za-z_]\w*)+(?::[A-Za-z_]\w*)?")
+
+
+def _prose(text: str) -> str:
+    """``text`` without fenced code blocks and inline code (links there are not links)."""
+    return _INLINE_CODE.sub("", _FENCE.sub("", text))
+
+
+def _code_spans(text: str) -> list[str]:
+    """The contents of the inline code spans of ``text``, outside fenced blocks."""
+    return [span[1:-1] for span in _INLINE_CODE.findall(_FENCE.sub("", text))]
+
+
+def _relative_links(path: Path) -> list[str]:
+    targets = _LINK.findall(_prose(path.read_text(encoding="utf-8")))
+    return [t for t in targets if not re.match(r"^([a-z][a-z0-9+.-]*:|#)", t)]
+
+
+def _resolve(dotted: str) -> object:
+    """Import the longest importable prefix of ``dotted``, then get the rest as attributes.
+
+    ``module:name`` (the notation of method.md) is ``module.name``; only the
+    first name after the colon is checked, since the docs may go on to
+    private members that change more often than the public ones.
+    """
+    parts = dotted.replace(":", ".").split(".")
+    for cut in range(len(parts), 0, -1):
+        try:
+            obj: object = importlib.import_module(".".join(parts[:cut]))
+        except ModuleNotFoundError:
+            continue
+        for attribute in parts[cut:]:
+            obj = getattr(obj, attribute)
+        return obj
+    raise ModuleNotFoundError(dotted)
+
+
+@pytest.mark.parametrize("path", MARKDOWN, ids=lambda p: str(p.relative_to(ROOT)))
+def test_relative_links_point_at_files(path: Path) -> None:
+    missing = [t for t in _relative_links(path)
+               if not (path.parent / t.split("#", 1)[0]).exists()]
+    assert missing == [], f"{path.name} links to files that do not exist: {missing}"
+
+
+def test_link_check_sees_links() -> None:
+    # The README links to the docs: if the pattern found nothing, the check above is empty.
+    assert "docs/index.md" in _relative_links(ROOT / "README.md")
+
+
+@pytest.mark.parametrize("path", GUIDES, ids=lambda p: str(p.relative_to(ROOT)))
+def test_dotted_names_resolve(path: Path) -> None:
+    names = sorted({m for span in _code_spans(path.read_text(encoding="utf-8"))
+                    for m in _DOTTED.findall(span)})
+    broken = []
+    for name in names:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", DeprecationWarning)
+            try:
+                _resolve(name)
+            except (ImportError, AttributeError, DeprecationWarning) as exc:
+                broken.append(f"{name}: {type(exc).__name__}: {exc}")
+    assert broken == [], f"{path.name} names what lqrl no longer has:\n" + "\n".join(broken)
+
+
+@pytest.mark.parametrize("path", GUIDES, ids=lambda p: str(p.relative_to(ROOT)))
+def test_repository_paths_exist(path: Path) -> None:
+    spans = _code_spans(path.read_text(encoding="utf-8"))
+    paths = {s.split()[0].split(":")[0].rstrip(",.") for s in spans if s.startswith(REPO_FOLDERS)}
+    paths = {p for p in paths  # patterns and build output are not paths to check
+             if not re.search(r"[<>*{}\[\]$]", p) and not p.startswith(BUILD_OUTPUT)}
+    missing = sorted(p for p in paths if not (ROOT / p).exists())
+    assert missing == [], f"{path.name} names paths that do not exist: {missing}"
+
+
+def test_resolve_rejects_what_lqrl_lacks() -> None:
+    with pytest.raises(AttributeError):
+        _resolve("lqrl.learning.basis.NoSuchName")
+    assert _resolve("lqrl.learning.basis.RBFGrid").__name__ == "RBFGrid"
+
+
+def _quickstart_commands() -> list[str]:
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    section = text.split("## Quickstart", 1)[1]
+    block = re.search(r"```bash\n(.*?)```", section, re.S)
+    assert block is not None, "README's Quickstart has no bash block"
+    return [line.strip() for line in block.group(1).splitlines()
+            if line.strip() and not line.lstrip().startswith("#")]
+
+
+def test_ci_runs_the_readme_commands_in_order() -> None:
+    commands = _quickstart_commands()
+    assert len(commands) >= 2
+    ci_lines = [line.strip() for line in (ROOT / ".ci" / "run").read_text().splitlines()]
+    positions = []
+    for command in commands:
+        hits = [i for i, line in enumerate(ci_lines)
+                if line == command or line.startswith(command + " || exit")]
+        assert hits, f".ci/run does not run the README's command {command!r}"
+        positions.append(hits[0])
+    assert positions == sorted(positions), "README commands run out of order in .ci/run"
+
+
+def test_citation_names_the_version_and_the_paper() -> None:
+    text = (ROOT / "CITATION.cff").read_text(encoding="utf-8")
+    assert re.search(r"^cff-version: 1\.2\.0$", text, re.M)
+    assert re.search(rf"^version: \"?{re.escape(lqrl.__version__)}\"?$", text, re.M)
+    assert "preferred-citation:" in text
+    assert "Using prior knowledge to accelerate online least-squares policy iteration" in text
+
+
+def test_citation_is_valid_yaml() -> None:
+    yaml = pytest.importorskip("yaml")
+    data = yaml.safe_load((ROOT / "CITATION.cff").read_text(encoding="utf-8"))
+    assert data["cff-version"] == "1.2.0"
+    assert str(data["version"]) == lqrl.__version__
+    for key in ("title", "message", "authors", "type"):
+        assert data[key], key
+    paper = data["preferred-citation"]
+    assert paper["type"] == "conference-paper"
+    assert [a["family-names"] for a in paper["authors"]] == [
+        "Buşoniu", "De Schutter", "Babuška", "Ernst"]
+    assert paper["year"] == 2010
+
+
+def test_changelog_has_a_section_for_this_version() -> None:
+    text = (ROOT / "CHANGELOG.md").read_text(encoding="utf-8")
+    headings = re.findall(r"^## \[([^\]]+)\]", text, re.M)
+    assert lqrl.__version__ in headings or "Unreleased" in headings
+    assert "0.1.0" in headings
+    for kind in ("Added", "Changed", "Deprecated"):
+        assert re.search(rf"^### {kind}$", text, re.M), kind
