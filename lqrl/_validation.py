@@ -129,24 +129,3 @@ def check_sizes(name: str, sizes: Sequence[int] | int, ndim: int | None = None) 
         if isinstance(s, bool) or not isinstance(s, (int, np.integer)) or s < 2:
             raise fail(name, "integer grid sizes >= 2", list(seq))
     return tuple(int(s) for s in seq)
-
-
-def read_npz(path: Any, name: str, kind: str) -> dict[str, np.ndarray]:
-    """All arrays of the ``.npz`` file ``path`` (no pickles).
-
-    A missing or unreadable file raises :class:`~lqrl.errors.ResultsError`
-    naming the parameter ``name`` and the ``kind`` of file expected.
-    """
-    from pathlib import Path
-
-    from lqrl.errors import ResultsError
-
-    p = Path(path)
-    if not p.is_file():
-        raise ResultsError(f"{name}: expected an existing {kind} file, got {str(p)!r}")
-    try:
-        with np.load(p, allow_pickle=False) as f:
-            return {k: f[k] for k in f.files}
-    except (OSError, ValueError) as exc:   # numpy's text for a non-zip file speaks of pickles
-        raise ResultsError(f"{name}: expected a {kind} file, got {str(p)!r}, which is not a "
-                           "readable .npz archive") from exc

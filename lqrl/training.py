@@ -14,7 +14,7 @@ import os
 import platform
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -23,6 +23,7 @@ import numpy as np
 from lqrl._validation import check_int, check_positive, fail
 from lqrl.evaluation.scoring import learning_curve
 from lqrl.io.checkpoint import LearnerState, save_state
+from lqrl.io.config_dict import ConfigDict
 from lqrl.learning.algorithms import MonotoneOnlineLSPI, OnlineLSPI
 from lqrl.learning.config import LSPIConfig
 from lqrl.learning.results import LearningResult
@@ -38,7 +39,7 @@ ALGORITHMS: tuple[str, ...] = ("monotone", "online")
 
 
 @dataclass(frozen=True)
-class TrainConfig:
+class TrainConfig(ConfigDict):
     """Configuration of one learning experiment (``lqrl train``).
 
     Attributes
@@ -94,22 +95,6 @@ class TrainConfig:
         if self.duration < self.lspi.trial_length:
             raise fail("duration", f"at least one trial ({self.lspi.trial_length} s)",
                        self.duration)
-
-    def to_dict(self) -> dict[str, Any]:
-        """Plain-JSON form."""
-        d = asdict(self)
-        d["lspi"] = self.lspi.to_dict()
-        return d
-
-    @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> TrainConfig:
-        """Inverse of :meth:`to_dict` (validated like the constructor)."""
-        d = dict(data)
-        lspi = LSPIConfig.from_dict(d.pop("lspi", {}))
-        try:
-            return cls(lspi=lspi, **d)
-        except TypeError as exc:
-            raise fail("config", "the keys of TrainConfig.to_dict()", sorted(data)) from exc
 
 
 @dataclass

@@ -63,7 +63,7 @@ def test_unpaced_asynchronous_run_keeps_the_sample_stream(problem: lqrl.Problem)
 
 
 class _Failing(lqrl.MonotoneOnlineLSPI):
-    def _improved(self, theta: np.ndarray, params: np.ndarray) -> np.ndarray:
+    def improve(self, theta: np.ndarray, policy: lqrl.Policy) -> np.ndarray:
         raise RuntimeError("solver exploded")
 
 

@@ -52,9 +52,9 @@ def test_compiled_loop_leaves_the_plant_where_the_steps_took_it(problem: lqrl.Pr
 
 def test_plants_the_loop_cannot_repeat_run_in_python(problem: lqrl.Problem) -> None:
     plant = problem.plant()
-    assert plant._kernel_arrays(problem.actions) is not None
+    assert plant.compiled_dynamics(problem.actions) is not None
     # an action outside the plant's input box: step() must raise, so no compiled loop
-    assert plant._kernel_arrays(problem.actions * 2) is None
+    assert plant.compiled_dynamics(problem.actions * 2) is None
     narrow = lqrl.plants.LinearPlant(problem.system, problem.state_low, problem.state_high,
                                      [-5.0], [5.0])
     with pytest.raises(InvalidParameterError, match="u: expected an input inside"):

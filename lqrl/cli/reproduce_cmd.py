@@ -6,6 +6,9 @@ from __future__ import annotations
 import argparse
 import sys
 
+from lqrl.cli.options import add_config_options, config_from_args
+from lqrl.learning.config import LSPIConfig
+from lqrl.problems.registry import DEFAULT_PROBLEM, get_entry, problem_names
 from lqrl.reproduction import ReproduceConfig, reproduce
 from lqrl.reproduction.config import DEFAULT_VARIANTS, VARIANTS
 
@@ -40,16 +43,24 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="seconds to wait for the Dask scheduler (default 5)")
     p.add_argument("--plant", default="linear",
                    help="system to learn on: 'linear' (default) or 'fmu:PATH'")
+    p.add_argument("--problem", choices=problem_names(), default=DEFAULT_PROBLEM,
+                   help=f"benchmark problem (default {DEFAULT_PROBLEM}); its recommended "
+                   "learner settings are the base of the options below")
     p.add_argument("--out", default="results", help="output directory (default results/)")
     p.add_argument("--resume", action="store_true",
                    help="keep the runs already in --out and compute only the missing ones")
+    add_config_options(p, LSPIConfig, exclude=("init",),
+                       title="learner settings (default: the problem's recommended ones, the "
+                       "paper's for the DC motor)")
     p.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
     """Execute ``lqrl reproduce``."""
+    lspi = config_from_args(get_entry(args.problem).recommended_config(), args)
     config = ReproduceConfig(runs=args.runs, duration=args.duration, seed=args.seed,
-                             plant=args.plant, variants=args.variants)
+                             plant=args.plant, variants=args.variants, problem=args.problem,
+                             lspi=lspi)
     result = reproduce(config, args.out, workers=args.workers, scheduler=args.scheduler,
                        scheduler_timeout=args.scheduler_timeout, resume=args.resume)
     s = result.summary

@@ -10,7 +10,9 @@ from pathlib import Path
 from tqdm import tqdm
 
 from lqrl._validation import fail
+from lqrl.cli.options import add_config_options, config_from_args
 from lqrl.io.checkpoint import load_state
+from lqrl.learning.config import LSPIConfig
 from lqrl.plants.spec import make_plant
 from lqrl.problems.registry import DEFAULT_PROBLEM, get_entry, problem_names
 from lqrl.training import ALGORITHMS, TrainConfig, make_learner, run_experiment, write_run
@@ -42,14 +44,13 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    "(implies --async); reports deadline misses and the worst step latency")
     p.add_argument("--pace", type=float, default=None,
                    help="like --realtime at PACE x real time (e.g. 10)")
-    p.add_argument("--init", choices=("zero", "lqr"), default="zero",
-                   help="initial policy: the paper's (zero, default) or seeded from the "
-                   "saturated discounted LQR policy (lqr)")
     p.add_argument("--checkpoint-every", type=float, default=None, metavar="S",
                    help=f"write the run's state to OUT/{CHECKPOINT} every S simulated seconds")
     p.add_argument("--resume", default=None, metavar="DIR",
                    help=f"continue the run checkpointed in DIR/{CHECKPOINT} with its settings "
                    "(other options are ignored) and write the results into DIR")
+    add_config_options(p, LSPIConfig, title="learner settings (default: the problem's "
+                       "recommended ones, the paper's for the DC motor)")
     p.set_defaults(run=run)
 
 
@@ -62,7 +63,7 @@ def run(args: argparse.Namespace) -> int:
         out, every = Path(args.resume), resume.meta.get("checkpoint_every")
     else:
         pace = 1.0 if args.realtime and args.pace is None else args.pace
-        lspi = get_entry(args.problem).recommended_config(init=args.init)
+        lspi = config_from_args(get_entry(args.problem).recommended_config(), args)
         config = TrainConfig(algorithm=args.algorithm, duration=args.duration, seed=args.seed,
                              lspi=lspi, asynchronous=args.asynchronous, pace=pace,
                              problem=args.problem, plant=args.plant)

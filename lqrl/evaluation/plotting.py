@@ -19,7 +19,8 @@ from typing import Any
 import numpy as np
 from matplotlib.figure import Figure
 
-from lqrl._validation import check_int
+from lqrl._validation import check_int, fail
+from lqrl.io.atomic import atomic_write
 
 __all__ = [
     "COLORS",
@@ -110,18 +111,25 @@ def learning_curves_figure(times: np.ndarray, bands: Mapping[str, Band],
 
 
 def policy_map(policy: Callable[[np.ndarray], np.ndarray], low: Sequence[float],
-               high: Sequence[float], resolution: int = 201
-               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """A two-state policy's (first) input on a regular grid over a box.
+               high: Sequence[float], resolution: int = 201, *,
+               axes: tuple[int, int] = (0, 1), at: Sequence[float] | None = None,
+               input_index: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One input of a policy on a regular grid over two state axes of a box.
 
     Parameters
     ----------
     policy : callable
-        Maps states (M, 2) to inputs (M, m).
-    low, high : sequence of 2 floats
-        The box.
+        Maps states (M, n) to inputs (M, m).
+    low, high : sequence of n floats
+        The state box.
     resolution : int
         Points per axis.
+    axes : (int, int)
+        The two state axes spanned (default the first two).
+    at : sequence of n floats, optional
+        The state the other axes are held at (default 0, clipped into the box).
+    input_index : int
+        Which input is shown.
 
     Returns
     -------
@@ -131,11 +139,17 @@ def policy_map(policy: Callable[[np.ndarray], np.ndarray], low: Sequence[float],
         ``u[j, i]`` is the input at ``(x1[i], x2[j])``.
     """
     n = check_int("resolution", resolution, 2)
-    x1 = np.linspace(low[0], high[0], n)
-    x2 = np.linspace(low[1], high[1], n)
+    lo, hi = np.asarray(low, dtype=float), np.asarray(high, dtype=float)
+    i, j = axes
+    if not (0 <= i < lo.size and 0 <= j < lo.size and i != j):
+        raise fail("axes", f"two different state indices in [0, {lo.size})", axes)
+    base = np.clip(np.zeros(lo.size) if at is None else np.asarray(at, dtype=float), lo, hi)
+    x1 = np.linspace(lo[i], hi[i], n)
+    x2 = np.linspace(lo[j], hi[j], n)
     g1, g2 = np.meshgrid(x1, x2)
-    states = np.column_stack([g1.ravel(), g2.ravel()])
-    u = np.reshape(policy(states), (states.shape[0], -1))[:, 0]
+    states = np.tile(base, (g1.size, 1))
+    states[:, i], states[:, j] = g1.ravel(), g2.ravel()
+    u = np.reshape(policy(states), (states.shape[0], -1))[:, input_index]
     return x1, x2, u.reshape(n, n)
 
 
@@ -157,6 +171,8 @@ class PolicyPanel:
         True when the policy takes discrete actions (colour bar ticks at them).
     actions : sequence of float, optional
         The discrete actions, for the colour bar ticks.
+    input_index : int
+        The input shown in the heat map and the input row (default 0).
     color : str, optional
         Line colour of the trajectory plots.
     """
@@ -169,12 +185,14 @@ class PolicyPanel:
     discrete: bool = False
     actions: Sequence[float] | None = None
     color: str | None = None
+    input_index: int = 0
 
 
 def policy_trajectories_figure(panels: Sequence[PolicyPanel], input_range: tuple[float, float],
                                state_labels: tuple[str, str] = ("angle x1 [rad]",
                                                                 "velocity x2 [rad/s]"),
-                               input_label: str = "voltage u [V]") -> Figure:
+                               input_label: str = "voltage u [V]",
+                               state_axes: tuple[int, int] = (0, 1)) -> Figure:
     """Policies as heat maps over the state space, and their controlled
     trajectories (angle, velocity, input, reward vs time), one column per panel.
 
@@ -184,7 +202,10 @@ def policy_trajectories_figure(panels: Sequence[PolicyPanel], input_range: tuple
     input_range : (float, float)
         Colour range of the heat maps and vertical range of the input plots.
     state_labels : (str, str)
+        Labels of the two state axes shown.
     input_label : str
+    state_axes : (int, int)
+        The state axes of the heat maps and of the trajectory rows.
 
     Returns
     -------
@@ -206,14 +227,15 @@ def policy_trajectories_figure(panels: Sequence[PolicyPanel], input_range: tuple
         color = panel.color or "tab:blue"
         tr = panel.trajectory
         x = np.asarray(tr["x"])
-        ax.plot(x[:, 0], x[:, 1], color="black", linewidth=1.2)
-        ax.plot(x[0, 0], x[0, 1], "o", color="black", markersize=4)
+        s1, s2 = state_axes
+        ax.plot(x[:, s1], x[:, s2], color="black", linewidth=1.2)
+        ax.plot(x[0, s1], x[0, s2], "o", color="black", markersize=4)
         ax.set_xlabel(state_labels[0])
         ax.set_ylabel(state_labels[1])
         ax.set_title(f"({letters[c]}) {panel.title}", fontsize="medium")
         t = np.asarray(tr["t"])
-        u = np.reshape(np.asarray(tr["u"]), (len(t) - 1, -1))[:, 0]
-        rows = [(t, x[:, 0], state_labels[0], "plot"), (t, x[:, 1], state_labels[1], "plot"),
+        u = np.reshape(np.asarray(tr["u"]), (len(t) - 1, -1))[:, panel.input_index]
+        rows = [(t, x[:, s1], state_labels[0], "plot"), (t, x[:, s2], state_labels[1], "plot"),
                 (t[:-1], u, input_label, "step"), (t[:-1], np.asarray(tr["r"]), "reward r [-]",
                                                    "plot")]
         for r, (tt, yy, label, kind) in enumerate(rows, start=1):
@@ -228,7 +250,8 @@ def policy_trajectories_figure(panels: Sequence[PolicyPanel], input_range: tuple
             a.set_xlim(t[0], t[-1])
             if r == 1:
                 a.set_title(f"({letters[ncol + c]}) controlled trajectory, "
-                            f"x0 = [{x[0, 0]:.3g}, {x[0, 1]:.3g}]", fontsize="medium")
+                            f"x0 = [{', '.join(f'{v:.3g}' for v in x[0])}]",
+                            fontsize="medium")
             if r == len(rows):
                 a.set_xlabel("time t [s]")
     return fig
@@ -238,16 +261,15 @@ def save_figure(fig: Figure, stem: str | os.PathLike, formats: Sequence[str] = (
                 dpi: int = 150) -> list[Path]:
     """Write ``fig`` as ``stem.<format>`` for each format; returns the paths.
 
-    Files are written atomically (temporary file, then :func:`os.replace`) and
+    Files are written atomically (:func:`lqrl.io.atomic.atomic_write`) and
     without timestamps, so the same figure gives the same bytes.
     """
     stem = Path(stem)
     out = []
     for fmt in formats:
         path = stem.with_suffix(f".{fmt}")
-        tmp = path.with_name(f".{path.name}.tmp")
         metadata = {"CreationDate": None} if fmt == "pdf" else None
-        fig.savefig(tmp, format=fmt, dpi=dpi, metadata=metadata)
-        os.replace(tmp, path)
+        atomic_write(path, lambda tmp, fmt=fmt, metadata=metadata: fig.savefig(
+            tmp, format=fmt, dpi=dpi, metadata=metadata))
         out.append(path)
     return out

@@ -11,18 +11,19 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from lqrl._validation import as_matrix, check_positive, fail
 from lqrl.errors import InvalidParameterError
+from lqrl.plants.base import Plant
 from lqrl.problems.problem import Problem
 
 if TYPE_CHECKING:  # pragma: no cover
     from lqrl.learning.loop import LearningResult
 
-__all__ = ["discounted_returns", "horizon", "learning_curve", "rollout", "score"]
+__all__ = ["discounted_returns", "horizon", "learning_curve", "plant_returns", "rollout", "score"]
 
 
 def horizon(problem: Problem, tol: float = 0.1) -> int:
@@ -56,7 +57,7 @@ def discounted_returns(problem: Problem, x0: np.ndarray,
 
 
 def score(problem: Problem, policy: Callable[[np.ndarray], np.ndarray],
-          x0: np.ndarray | None = None, tol: float = 0.1) -> float:
+          x0: np.ndarray | None = None, tol: float = 0.1, plant: Plant | None = None) -> float:
     """Mean discounted return of ``policy`` over the initial states ``x0``.
 
     Parameters
@@ -71,6 +72,10 @@ def score(problem: Problem, policy: Callable[[np.ndarray], np.ndarray],
         DC motor).
     tol : float
         Truncation tolerance of the return (0.1).
+    plant : Plant, optional
+        Simulate this plant (an FMU, a nonlinear or a user plant) instead of
+        the problem's linear model; one initial state after the other, each
+        starting with ``plant.reset``. The plant is not closed.
     """
     states = _initial_states(problem, x0)
     m = problem.ninputs
@@ -85,39 +90,71 @@ def score(problem: Problem, policy: Callable[[np.ndarray], np.ndarray],
             raise fail("policy", "finite inputs", u[~np.isfinite(u)][:3])
         return problem.saturate_input(u.reshape(x.shape[0], m))
 
-    return float(np.mean(discounted_returns(problem, states, act, horizon(problem, tol))))
+    if plant is None:
+        return float(np.mean(discounted_returns(problem, states, act, horizon(problem, tol))))
+    if abs(plant.dt - problem.dt) > 1e-12 * problem.dt:
+        raise fail("plant", f"a plant with dt = {problem.dt} (the problem's)", f"dt={plant.dt}")
+    return float(np.mean(plant_returns(problem, plant, states, act, horizon(problem, tol))))
 
 
 def learning_curve(problem: Problem, result: LearningResult, x0: np.ndarray | None = None,
-                   tol: float = 0.1) -> tuple[np.ndarray, np.ndarray]:
+                   tol: float = 0.1, plant: Plant | None = None,
+                   progress: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """Scores of every policy snapshot of a learning run.
 
-    All snapshots are simulated together, as one batch of shape
-    (snapshots, initial states). Monotone policies act with their continuous
-    saturated output; greedy policies with their discrete greedy action.
+    On the model, all snapshots are simulated together, as one batch of shape
+    (snapshots, initial states), each acting as its policy does
+    (:meth:`lqrl.policies.Policy.stacked_inputs`). With a ``plant``, each
+    snapshot is scored on it by :func:`score`.
 
     Returns
     -------
     times, scores : ndarray, shape (S,)
     """
     states = _initial_states(problem, x0)
+    if plant is not None:
+        scores = [score(problem, result.policy(i), states, tol, plant=plant)
+                  for i in _progress(range(len(result.times)), progress, "scoring on the plant")]
+        return result.times.copy(), np.asarray(scores)
     params = result.params                          # (S, P, N)
-    grid = result.grid
-    S = params.shape[0]
-    x_init = np.broadcast_to(states, (S, *states.shape))
-    if result.algorithm == "monotone":
-        def act(x: np.ndarray) -> np.ndarray:
-            phi = grid(x.reshape(-1, x.shape[-1])).reshape(S, -1, grid.size)
-            return problem.saturate_input(np.einsum("smn,spn->smp", phi, params))
-    else:
-        actions = result.actions
+    prototype = result.prototype
+    x_init = np.broadcast_to(states, (params.shape[0], *states.shape))
 
-        def act(x: np.ndarray) -> np.ndarray:
-            phi = grid(x.reshape(-1, x.shape[-1])).reshape(S, -1, grid.size)
-            q = np.einsum("smn,san->sma", phi, params)
-            return actions[np.argmax(q, axis=2)]
+    def act(x: np.ndarray) -> np.ndarray:
+        return problem.saturate_input(prototype.stacked_inputs(params, x))
+
     returns = discounted_returns(problem, x_init, act, horizon(problem, tol))
     return result.times.copy(), returns.mean(axis=1)
+
+
+def _progress(items: range, show: bool, what: str) -> Any:
+    if not show:
+        return items
+    from tqdm import tqdm
+
+    return tqdm(items, desc=what, unit="policy", leave=False)
+
+
+def plant_returns(problem: Problem, plant: Plant, x0: np.ndarray,
+                  act: Callable[[np.ndarray], np.ndarray], steps: int) -> np.ndarray:
+    """Discounted returns of the initial states ``x0`` (M, n) simulated on ``plant``.
+
+    Each state is a ``reset`` followed by ``steps`` steps with the (already
+    saturated) inputs ``act(x)`` of shape (1, m); the reward is the problem's,
+    on the state the plant returns.
+    """
+    out = np.empty(len(x0))
+    g = problem.gamma
+    for i, start in enumerate(x0):
+        x = np.asarray(plant.reset(start), dtype=float)
+        total, disc = 0.0, 1.0
+        for _ in range(steps):
+            u = act(x[None, :])
+            total += disc * float(np.asarray(problem.reward(x[None, :], u)).reshape(-1)[0])
+            x = np.asarray(plant.step(u[0]), dtype=float)
+            disc *= g
+        out[i] = total
+    return out
 
 
 def rollout(problem: Problem, policy: Callable[[np.ndarray], np.ndarray], x0: np.ndarray,

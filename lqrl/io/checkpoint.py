@@ -16,6 +16,7 @@ uninterrupted run did.
 
 from __future__ import annotations
 
+import io
 import json
 import os
 from dataclasses import dataclass, field
@@ -24,8 +25,9 @@ from typing import Any
 
 import numpy as np
 
-from lqrl._validation import read_npz
 from lqrl.errors import ResultsError
+from lqrl.io.atomic import atomic_write_bytes
+from lqrl.io.npz import read_npz
 
 __all__ = ["LearnerState", "load_state", "save_state"]
 
@@ -97,10 +99,9 @@ def save_state(state: LearnerState, path: str | os.PathLike) -> Path:
         "n_improvements": state.n_improvements, "steps_done": state.steps_done,
         "extras": extra_values, "meta": state.meta,
     }
-    tmp = path.with_name(path.name + ".tmp.npz")
-    np.savez(tmp, header=np.array(json.dumps(header)), **arrays, **extra_arrays)
-    os.replace(tmp, path)
-    return path
+    buf = io.BytesIO()
+    np.savez(buf, header=np.array(json.dumps(header)), **arrays, **extra_arrays)
+    return atomic_write_bytes(path, buf.getvalue())
 
 
 def load_state(path: str | os.PathLike) -> LearnerState:

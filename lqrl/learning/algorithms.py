@@ -3,7 +3,6 @@ monotone policies (Algorithm 2), on the loop of :mod:`lqrl.learning.loop`."""
 
 from __future__ import annotations
 
-import bisect
 from typing import Any
 
 import casadi
@@ -13,16 +12,17 @@ from lqrl._validation import fail
 from lqrl.control.lqr import LQRDesign, discounted_lqr
 from lqrl.errors import SolverError
 from lqrl.learning.config import LSPIConfig
-from lqrl.learning.loop import _OnlineLearner
+from lqrl.learning.loop import OnlineLearner
 from lqrl.learning.monotone_fit import MonotonePolicyFit
 from lqrl.plants.base import Plant
-from lqrl.policies.legacy import _check_delta, nearest_action, region_mask
+from lqrl.policies import GreedyQPolicy, MonotoneRBFPolicy, Policy
+from lqrl.policies.constraints import check_delta, region_mask
 from lqrl.problems.problem import Problem
 
 __all__ = ["MonotoneOnlineLSPI", "OnlineLSPI"]
 
 
-class OnlineLSPI(_OnlineLearner):
+class OnlineLSPI(OnlineLearner):
     """Online LSPI with ε-greedy exploration (the paper's Algorithm 1).
 
     The policy is greedy in ``Q̂(x, a) = φ^T(x, a) θ`` with ties going to the
@@ -39,28 +39,21 @@ class OnlineLSPI(_OnlineLearner):
 
     algorithm = "online"
 
+    def make_policy(self, params: np.ndarray) -> GreedyQPolicy:
+        prob = self.problem
+        return GreedyQPolicy(self.basis, params, prob.input_low, prob.input_high)
+
     def _init_policy(self, rng: np.random.Generator) -> None:
-        self._publish(np.zeros((self.basis.n_actions, self.grid.size)))
+        self.publish(np.zeros((self.basis.n_actions, self.grid.size)))
 
-    def _act(self, x: np.ndarray) -> int:
-        return int(np.argmax(self.grid.contract(x, self._current[1])))
-
-    def _act_batch(self, phi: np.ndarray, params: np.ndarray) -> np.ndarray:
-        return np.argmax(phi @ params.T, axis=1)
-
-    def _kernel_kind(self) -> int:
-        from lqrl.learning.kernels import GREEDY
-
-        return GREEDY
-
-    def _improved(self, theta: np.ndarray, params: np.ndarray) -> np.ndarray:
+    def improve(self, theta: np.ndarray, policy: Policy) -> np.ndarray:
         return theta.reshape(self.basis.n_actions, self.grid.size)
 
     def _seed_policy(self, theta0: np.ndarray, samples: np.ndarray, design: LQRDesign) -> None:
-        self._publish(np.array(theta0, dtype=float))
+        self.publish(np.array(theta0, dtype=float))
 
 
-class MonotoneOnlineLSPI(_OnlineLearner):
+class MonotoneOnlineLSPI(OnlineLearner):
     """Online LSPI with monotone RBF policies (the paper's Algorithm 2).
 
     Parameters
@@ -103,7 +96,7 @@ class MonotoneOnlineLSPI(_OnlineLearner):
         super().__init__(problem, config, plant)
         if delta_mon is None:
             delta_mon = discounted_lqr(problem).delta_mon
-        self.delta_mon = _check_delta(delta_mon, problem.nstates, "delta_mon")
+        self.delta_mon = check_delta(delta_mon, problem.nstates, "delta_mon")
         if self.delta_mon.shape[0] != problem.ninputs:
             raise fail("delta_mon", f"{problem.ninputs} rows (one per input)", self.delta_mon)
         if self.config.n_samples < self.grid.size:
@@ -116,64 +109,36 @@ class MonotoneOnlineLSPI(_OnlineLearner):
         self.inside = None if region is None else region_mask(self.grid, *region,
                                                               margin=region_margin)
 
+    def make_policy(self, params: np.ndarray) -> MonotoneRBFPolicy:
+        prob = self.problem
+        return MonotoneRBFPolicy(self.grid, params, prob.input_low, prob.input_high,
+                                 prob.actions)
+
     def _init_policy(self, rng: np.random.Generator) -> None:
         prob = self.problem
         samples = rng.uniform(prob.state_low, prob.state_high,
                               size=(self.config.n_samples, prob.nstates))
         self._fit = self._make_fit(samples)
-        self._publish(np.zeros((prob.ninputs, self.grid.size)))
-        self._init_levels()
+        self.publish(np.zeros((prob.ninputs, self.grid.size)))
 
     def _make_fit(self, samples: np.ndarray) -> MonotonePolicyFit:
         cfg = self.config
         return MonotonePolicyFit(self.grid, self.delta_mon, samples, cfg.qp_solver,
                                  self.solver_options, self.inside, cfg.qp_reuse_active_set)
 
-    def _init_levels(self) -> None:
-        prob = self.problem
-        acts = prob.actions
-        # one input with distinct levels: nearest level by bisection on the midpoints
-        self._levels = None
-        if prob.ninputs == 1:
-            order = np.argsort(acts[:, 0], kind="stable")
-            lv = acts[order, 0]
-            self._levels = ((lv[:-1] + lv[1:]) / 2).tolist(), order.tolist()
-            self._ulo, self._uhi = float(prob.input_low[0]), float(prob.input_high[0])
-
-    def _quantize(self, raw: np.ndarray) -> np.ndarray:
-        u = np.clip(raw, self.problem.input_low, self.problem.input_high)
-        return nearest_action(u, self.problem.actions)
-
-    def _act(self, x: np.ndarray) -> int:
-        raw = self.grid.contract(x, self._current[1])
-        if self._levels is None:
-            return int(self._quantize(raw[None, :])[0])
-        mids, order = self._levels
-        u = min(max(float(raw[0]), self._ulo), self._uhi)
-        i = bisect.bisect_left(mids, u)
-        if i < len(mids) and u == mids[i]:   # exact tie: same rule as nearest_action
-            return int(self._quantize(np.array([[u]]))[0])
-        return order[i]
-
-    def _act_batch(self, phi: np.ndarray, params: np.ndarray) -> np.ndarray:
-        return self._quantize(phi @ params.T)
-
-    def _kernel_kind(self) -> int:
-        from lqrl.learning.kernels import MONOTONE
-
-        return MONOTONE
-
     def _lqr_samples(self, rng: np.random.Generator) -> np.ndarray:
         return self._fit.samples            # the improvement samples of eq. (12)
 
     def _seed_policy(self, theta0: np.ndarray, samples: np.ndarray, design: LQRDesign) -> None:
-        params, ok = self._fit.fit(design.policy(samples, self.problem), self._params())
+        params, ok = self._fit.fit(design.policy(samples, self.problem),
+                                   self.policy.parameters)
         if not ok:
             why = self._fit.stats.messages[-1] if self._fit.stats.messages else "unknown"
             raise SolverError(f"init: the monotone fit of the LQR policy failed ({why})")
-        self._publish(params)
+        self.publish(params)
 
-    def _improved(self, theta: np.ndarray, params: np.ndarray) -> np.ndarray:
+    def improve(self, theta: np.ndarray, policy: Policy) -> np.ndarray:
+        params = policy.parameters
         q = self.basis.q_values(self._fit.phi, theta)
         targets = self.problem.actions[np.argmax(q, axis=1)]       # eq. (12) targets
         self._last_fit = (targets, params)
@@ -192,7 +157,6 @@ class MonotoneOnlineLSPI(_OnlineLearner):
 
     def _restore_extras(self, extras: dict[str, Any]) -> None:
         self._fit = self._make_fit(extras["samples"])
-        self._init_levels()
         if "last_targets" in extras:     # the same active set as before the interruption
             self._fit.fit(extras["last_targets"], extras["last_previous"])
             self._last_fit = (extras["last_targets"], extras["last_previous"])

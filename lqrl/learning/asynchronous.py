@@ -30,12 +30,16 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from lqrl.errors import LqrlError
+from lqrl.learning.config import exploration_schedule
 from lqrl.learning.lstdq import LSTDQ
 from lqrl.learning.stepping import Segment
+from lqrl.learning.trials import check_finite_transitions, trial_draws
 
 if TYPE_CHECKING:  # pragma: no cover
-    from lqrl.learning.loop import RunRecord, _OnlineLearner
+    from lqrl.learning.loop import OnlineLearner
+    from lqrl.learning.results import RunRecord
     from lqrl.plants.base import Plant
+    from lqrl.policies.base import Policy
 
 __all__ = ["ImprovementWorker", "TimingReport", "run_async"]
 
@@ -48,7 +52,9 @@ class TimingReport:
     ----------
     improvement_lag_steps : ndarray of int
         For each published improvement, the steps between the last transition
-        it used and the step at which the control loop first acted with it.
+        it used and the step at which the control loop first acted with it or
+        with a newer policy (``n_steps`` for one published after the last
+        step); one entry per improvement counted in ``n_improvements``.
     deadline_misses : int
         Steps whose work finished after the next sampling instant (paced runs only).
     worst_step_latency_ms, p99_step_latency_ms : float
@@ -100,7 +106,7 @@ class _Block:
     xs: list[np.ndarray]
     aa: list[int]
     xn: list[np.ndarray]
-    params: np.ndarray       # the policy the transitions were made under (line 7)
+    policy: Policy           # the policy the transitions were made under (line 7)
     last_step: int
     improve: bool            # a full K_theta block: improve after accumulating it
 
@@ -110,19 +116,20 @@ class ImprovementWorker:
 
     Parameters
     ----------
-    learner : _OnlineLearner
-        Supplies ``_accumulate``, ``_improved`` and ``_publish``.
+    learner : OnlineLearner
+        Supplies ``accumulate``, ``improve`` and ``publish``.
     acc : LSTDQ
         The accumulator, used only by this thread once started.
     """
 
-    def __init__(self, learner: _OnlineLearner, acc: LSTDQ) -> None:
+    def __init__(self, learner: OnlineLearner, acc: LSTDQ) -> None:
         self._learner = learner
         self._acc = acc
         self._queue: queue.SimpleQueue[_Block | None] = queue.SimpleQueue()
         self._thread = threading.Thread(target=self._loop, name="lqrl-improvement", daemon=True)
         self.error: BaseException | None = None
-        self.improvements = 0
+        #: ``last_step`` of every policy published, in order.
+        self.published: list[int] = []
         self.merged_blocks = 0
         self._thread.start()
 
@@ -133,8 +140,6 @@ class ImprovementWorker:
         loop, at the block that holds it (as in a synchronous run), not later
         when the worker gets to it.
         """
-        from lqrl.learning.loop import check_finite_transitions  # here: avoids an import cycle
-
         self.check()
         check_finite_transitions(block.xn, block.last_step)
         self._queue.put(block)
@@ -168,12 +173,12 @@ class ImprovementWorker:
                     block = Segment(np.asarray(b.xs, dtype=float).reshape(-1, n),
                                     np.asarray(b.aa, dtype=np.int64),
                                     np.asarray(b.xn, dtype=float).reshape(-1, n))
-                    learner._accumulate(acc, block, b.params, b.last_step)
+                    learner.accumulate(acc, block, b.policy, b.last_step)
                 if any(b.improve for b in items):
                     self.merged_blocks += sum(b.improve for b in items) - 1
-                    new = learner._improved(acc.solve(), learner._params())
-                    learner._publish(new, items[-1].last_step)
-                    self.improvements += 1
+                    new = learner.improve(acc.solve(), learner.policy)
+                    learner.publish(new, items[-1].last_step)
+                    self.published.append(items[-1].last_step)
                 if stop:
                     return
         except BaseException as exc:  # reported to the control loop, never lost
@@ -189,40 +194,36 @@ class ImprovementWorker:
         self.check()
 
 
-def run_async(learner: _OnlineLearner, plant: Plant, rng: np.random.Generator, n_steps: int,
+def run_async(learner: OnlineLearner, plant: Plant, rng: np.random.Generator, n_steps: int,
               trial: int, snap_every: int, callback: Callable[[int, int], None] | None,
               pace: float | None, record: RunRecord) -> TimingReport:
     """The control loop of an asynchronous run, paced at ``pace`` × real time if given.
 
     Draws its randomness exactly like the synchronous loop
-    (:meth:`lqrl.learning.loop._OnlineLearner._run`).
+    (:meth:`lqrl.learning.loop.OnlineLearner._run`, via
+    :func:`lqrl.learning.trials.trial_draws`).
     """
-    from lqrl.learning.loop import (  # here: avoids an import cycle
-        check_finite_transitions,
-        exploration_schedule,
-        trial_draws,
-    )
-
     cfg, prob = learner.config, learner.problem
     dt = prob.dt
-    acc = learner._start(rng)
+    acc = learner.start(rng)
     eps0, decay = exploration_schedule(cfg, dt)
     actions, k_theta = prob.actions, cfg.k_theta
-    record.snapshot(0.0, learner._params())
+    record.snapshot(0.0, learner.policy.parameters)
     lags: list[int] = []
     latencies: list[float] = []
     misses = 0
     xs: list[np.ndarray] = []
     xn: list[np.ndarray] = []
     aa: list[int] = []
-    act = learner._act
-    current = learner._current
+    current = learner.current
+    act = current.policy.act
     realtime = pace is not None
     period = dt / pace if pace is not None else 0.0
     old_switch = sys.getswitchinterval()
     if realtime:
         sys.setswitchinterval(min(old_switch, 2e-4))   # let the control thread in quickly
     worker = ImprovementWorker(learner, acc)
+    snapped = current
     t_start = time.perf_counter()
     try:
         for start in range(0, n_steps, trial):
@@ -235,12 +236,13 @@ def run_async(learner: _OnlineLearner, plant: Plant, rng: np.random.Generator, n
                     delay = instant - time.perf_counter()
                     if delay > 0:
                         time.sleep(delay)
-                if learner._current is not current:          # a new policy arrived
+                if learner.current is not current:           # a new policy arrived
                     if xs:                                   # close the old policy's segment
-                        worker.submit(_Block(xs, aa, xn, current[0], k - 1, False))
+                        worker.submit(_Block(xs, aa, xn, current.policy, k - 1, False))
                         xs, xn, aa = [], [], []
-                    current = learner._current
-                    lags.append(k - current[2])
+                    current = learner.current
+                    act = current.policy.act
+                    lags += [k - s for s in worker.published[len(lags):]]   # incl. skipped
                 a = random_actions[i] if explore[i] else act(x)
                 x_next = plant.step(actions[a])
                 xs.append(x)
@@ -248,7 +250,7 @@ def run_async(learner: _OnlineLearner, plant: Plant, rng: np.random.Generator, n
                 aa.append(a)
                 x = x_next
                 if k and k % k_theta == 0:
-                    worker.submit(_Block(xs, aa, xn, current[0], k, True))
+                    worker.submit(_Block(xs, aa, xn, current.policy, k, True))
                     xs, xn, aa = [], [], []
                 record.steps_done = k + 1
                 if realtime:
@@ -257,13 +259,19 @@ def run_async(learner: _OnlineLearner, plant: Plant, rng: np.random.Generator, n
                     if done > instant + period:
                         misses += 1
                 if (k + 1) % snap_every == 0:
-                    record.snapshot((k + 1) * dt, learner._params())
+                    snapped = learner.current
+                    record.snapshot((k + 1) * dt, snapped.policy.parameters)
                     if callback is not None:
                         callback(k + 1, n_steps)
         check_finite_transitions(xn, n_steps - 1)
     finally:
         sys.setswitchinterval(old_switch)
         worker.close()
+    # policies published after the last step: in effect from step n_steps on, and the
+    # last of them is the run's final policy
+    lags += [n_steps - s for s in worker.published[len(lags):]]
+    if record.times and record.times[-1] == n_steps * dt and learner.current is not snapped:
+        record.snaps[-1] = learner.policy.parameters.copy()
     lat = np.asarray(latencies) * 1e3
     report = TimingReport(
         improvement_lag_steps=np.asarray(lags, dtype=int), deadline_misses=misses,
@@ -271,5 +279,5 @@ def run_async(learner: _OnlineLearner, plant: Plant, rng: np.random.Generator, n
         p99_step_latency_ms=float(np.percentile(lat, 99)) if lat.size else float("nan"),
         merged_blocks=worker.merged_blocks, paced=realtime,
     )
-    record.n_improvements = worker.improvements
+    record.n_improvements = len(worker.published)
     return report

@@ -90,6 +90,12 @@ class RBFGrid:
             out.append(g / g.sum(axis=1, keepdims=True))
         return out
 
+    def kernel_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(centers, inv_widths, offsets)``: every 1-D centre and inverse width,
+        the centres of dimension ``d`` at ``offsets[d]:offsets[d + 1]`` (the
+        layout :func:`lqrl.learning.kernels.rbf_vector` reads)."""
+        return self._c_all, self._iw_all, self._offsets
+
     def augment(self, params: np.ndarray) -> np.ndarray:
         """``params`` (P, N) as the grid tensor (P + 1, N_1, ..., N_D) that
         :meth:`contract` takes: a last slice of ones yields the normalizer."""

@@ -4,17 +4,17 @@ exploration schedule."""
 from __future__ import annotations
 
 import numbers
-from dataclasses import asdict, dataclass, fields
-from typing import Any
+from dataclasses import dataclass
 
 from lqrl._validation import check_int, check_positive, check_sizes, fail
+from lqrl.io.config_dict import ConfigDict
 from lqrl.learning.monotone_fit import DEFAULT_QP_SOLVER
 
 __all__ = ["LSPIConfig", "exploration_schedule"]
 
 
 @dataclass(frozen=True)
-class LSPIConfig:
+class LSPIConfig(ConfigDict):
     """Settings of an online LSPI run; the defaults are the paper's (Sec. IV-B).
 
     Attributes
@@ -98,23 +98,6 @@ class LSPIConfig:
         if self.init not in ("zero", "lqr"):
             raise fail("init", "'zero' or 'lqr'", self.init)
         check_positive("init_weight", self.init_weight)
-
-    def to_dict(self) -> dict[str, Any]:
-        """Plain-JSON form."""
-        d = asdict(self)
-        d["sizes"] = list(self.sizes)
-        return d
-
-    @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> LSPIConfig:
-        """Inverse of :meth:`to_dict`, validated like the constructor."""
-        d = dict(data)
-        if "sizes" in d:
-            d["sizes"] = tuple(d["sizes"])
-        unknown = sorted(set(d) - {f.name for f in fields(cls)})
-        if unknown:
-            raise fail("lspi", "the keys of LSPIConfig.to_dict()", unknown)
-        return cls(**d)
 
 
 def exploration_schedule(config: LSPIConfig, dt: float) -> tuple[float, float]:

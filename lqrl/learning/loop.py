@@ -1,6 +1,6 @@
 """The interaction loop of online LSPI, shared by Algorithms 1 and 2.
 
-:class:`_OnlineLearner` runs ε-greedy exploration with an exponential schedule,
+:class:`OnlineLearner` runs ε-greedy exploration with an exponential schedule,
 trials of fixed length from uniformly random initial states, LSTD-Q
 accumulation of every transition, and a policy improvement every ``K_θ``
 transitions; the two algorithms (:mod:`lqrl.learning.algorithms`) differ only in the
@@ -35,33 +35,13 @@ from lqrl.learning.lstdq import LSTDQ
 from lqrl.learning.results import LearningResult, RunRecord
 from lqrl.learning.run_size import RunSize, check_fits, estimate_run_size
 from lqrl.learning.stepping import CompiledSteps, PythonSteps, Segment, make_stepper
+from lqrl.learning.trials import Published, check_finite_transitions, trial_draws
 from lqrl.plants.base import Plant
+from lqrl.policies.base import Policy
 from lqrl.problems.problem import Problem
 
-__all__ = ["LSPIConfig", "LearningResult", "RunRecord", "check_finite_transitions",
-           "exploration_schedule", "trial_draws"]
-
-
-def trial_draws(rng: np.random.Generator, plant: Plant, problem: Problem, start: int,
-                trial: int, eps0: float, decay: float) -> tuple[np.ndarray, np.ndarray,
-                                                                 np.ndarray]:
-    """Start the trial beginning at step ``start``: reset the plant and draw its randomness.
-
-    The draws, in this order, are the convention that makes a seed reproduce a
-    run: the initial state ``rng.uniform(low, high)``, ``trial`` uniform numbers
-    for the ε-tests (``ε_k = ε_0 ρ^k``), ``trial`` exploratory action indices.
-
-    Returns
-    -------
-    x0 : ndarray
-    random_actions : ndarray of int64
-    explore : ndarray of bool
-    """
-    x = plant.reset(rng.uniform(problem.state_low, problem.state_high))
-    coins = rng.random(trial)
-    random_actions = rng.integers(problem.n_actions, size=trial)
-    explore = coins < eps0 * decay ** np.arange(start, start + trial)
-    return x, random_actions, explore
+__all__ = ["LSPIConfig", "LearningResult", "OnlineLearner", "Published", "RunRecord",
+           "check_finite_transitions", "exploration_schedule", "trial_draws"]
 
 
 def _block(segments: list[Segment], n: int) -> Segment:
@@ -76,28 +56,8 @@ def _block(segments: list[Segment], n: int) -> Segment:
     return Segment(*(np.concatenate([seg[i] for seg in segments]) for i in range(3)), feats)
 
 
-def check_finite_transitions(next_states: np.ndarray | list[np.ndarray],
-                             last_step: int) -> None:
-    """Raise a :class:`~lqrl.errors.PlantError` for the first non-finite next state.
-
-    ``next_states`` (an array, or a list of rows) are the states returned by
-    the plant at the steps ``last_step - len + 1 ... last_step``. Checked once
-    per block, not per step.
-    """
-    if len(next_states) == 0:
-        return
-    arr = np.asarray(next_states, dtype=float)
-    finite = np.isfinite(arr).all(axis=1)
-    if not finite.all():
-        i = int(np.argmin(finite))
-        k = last_step - len(next_states) + 1 + i
-        raise PlantError(f"plant returned the non-finite state {arr[i].tolist()} at step {k}; "
-                         "the run stops and keeps its data so far in the error's "
-                         "partial_result")
-
-
-class _OnlineLearner:
-    """The interaction loop shared by Algorithms 1 and 2."""
+class OnlineLearner:
+    """The interaction loop shared by Algorithms 1 and 2 (subclassed by each)."""
 
     algorithm = ""
 
@@ -123,32 +83,35 @@ class _OnlineLearner:
         return estimate_run_size(cfg.sizes, self.problem.n_actions, self.problem.ninputs,
                                  cfg.n_samples, snaps, self.algorithm == "monotone")
 
-    # -- the policy: one immutable parameter array, replaced as a whole ---------------
-    def _publish(self, params: np.ndarray, last_step: int = -1) -> None:
-        """Make ``params`` the current policy (one assignment: safe across threads).
+    # -- the policy: one immutable Policy object, replaced as a whole ------------------
+    def publish(self, params: np.ndarray, last_step: int = -1) -> None:
+        """Make the policy with ``params`` the current one (one assignment: safe
+        across threads).
 
         ``last_step`` is the index of the last transition the policy was learned from.
         """
-        self._current = (params, self.grid.augment(params), last_step)
+        self._current = Published(self.make_policy(params), last_step)
 
-    def _params(self) -> np.ndarray:
-        """The current policy parameters (not to be modified)."""
-        return self._current[0]
+    @property
+    def current(self) -> Published:
+        """The current policy and the last transition it was learned from."""
+        return self._current
 
-    # -- hooks for the two algorithms ---------------------------------------------
+    @property
+    def policy(self) -> Policy:
+        """The current policy."""
+        return self._current.policy
+
+    # -- what the two algorithms define ------------------------------------------------
+    def make_policy(self, params: np.ndarray) -> Policy:
+        """The learner's kind of :class:`~lqrl.policies.Policy` with parameters ``params``."""
+        raise NotImplementedError
+
     def _init_policy(self, rng: np.random.Generator) -> None:
         """Set up the initial policy (and anything drawn from ``rng``)."""
         raise NotImplementedError
 
-    def _act(self, x: np.ndarray) -> int:
-        """Greedy discrete action index of the current policy at one state."""
-        raise NotImplementedError
-
-    def _act_batch(self, phi: np.ndarray, params: np.ndarray) -> np.ndarray:
-        """Discrete action indices of the policy ``params`` at RBF values ``phi`` (M, N)."""
-        raise NotImplementedError
-
-    def _improved(self, theta: np.ndarray, params: np.ndarray) -> np.ndarray:
+    def improve(self, theta: np.ndarray, policy: Policy) -> np.ndarray:
         """Parameters of the policy improved from ``Q̂ = φ^T θ`` (line 11)."""
         raise NotImplementedError
 
@@ -162,7 +125,7 @@ class _OnlineLearner:
         """Publish the LQR-seeded initial policy (``init="lqr"``)."""
         raise NotImplementedError
 
-    def _start(self, rng: np.random.Generator) -> LSTDQ:
+    def start(self, rng: np.random.Generator) -> LSTDQ:
         """Initial policy (lines 1) and accumulator (line 2), with the LQR seed if asked."""
         cfg, prob = self.config, self.problem
         self._init_policy(rng)
@@ -241,6 +204,7 @@ class _OnlineLearner:
                 input_low=prob.input_low, input_high=prob.input_high, seed=seed_value,
                 wall_time_s=time.perf_counter() - t0, n_steps=steps,
                 n_improvements=record.n_improvements, config=cfg, timing=timing,
+                prototype=self.policy,
                 **self._extras())
 
         try:
@@ -259,7 +223,7 @@ class _OnlineLearner:
             if own_plant:
                 plant.close()
         if n_steps % snap_every:             # the final policy is always a snapshot
-            record.snapshot(n_steps * prob.dt, self._params())
+            record.snapshot(n_steps * prob.dt, self.policy.parameters)
         return result(n_steps)
 
     def validate_run(self, duration: float, *, asynchronous: bool = False,
@@ -338,15 +302,17 @@ class _OnlineLearner:
         dt = prob.dt
         eps0, decay = exploration_schedule(cfg, dt)
         k_theta = cfg.k_theta
-        steps = make_stepper(self, plant)
         n = prob.nstates
         pending: list[Segment] = []          # the transitions since the last improvement
         if resume is None:
-            acc = self._start(rng)
-            record.snapshot(0.0, self._params())
+            acc = self.start(rng)
+            steps = self._stepper(plant)
+            record.snapshot(0.0, self.policy.parameters)
             first = 0
         else:
-            acc, pending = self._restore(resume, rng, record, steps)
+            acc = self._restore(resume, rng, record)
+            steps = self._stepper(plant)
+            pending = self._restore_pending(resume, steps)
             first = resume.next_step
         for start in range(first, n_steps, trial):
             if checkpoint is not None and every and start > first and (
@@ -362,7 +328,7 @@ class _OnlineLearner:
                 stop = min(end, improve_at + 1, (k // snap_every + 1) * snap_every)
                 i, j = k - start, stop - start
                 try:
-                    x, segment = steps(x, explore[i:j], random_actions[i:j])   # lines 5-6
+                    x, segment = steps(self.policy, x, explore[i:j], random_actions[i:j])  # l. 5-6
                 except PlantError as exc:
                     record.steps_done = k + getattr(exc, "steps_in_segment", 0)
                     raise
@@ -370,14 +336,14 @@ class _OnlineLearner:
                 k = stop
                 if k - 1 == improve_at:
                     record.steps_done = k - 1     # as counted if lines 7-8 find a bad state
-                    params = self._params()
-                    self._accumulate(acc, _block(pending, n), params, k - 1)   # lines 7-8
+                    policy = self.policy
+                    self.accumulate(acc, _block(pending, n), policy, k - 1)   # lines 7-8
                     pending = []
-                    self._publish(self._improved(acc.solve(), params))   # lines 10-11
+                    self.publish(self.improve(acc.solve(), policy))   # lines 10-11
                     record.n_improvements += 1
                 record.steps_done = k
                 if k % snap_every == 0:
-                    record.snapshot(k * dt, self._params())
+                    record.snapshot(k * dt, self.policy.parameters)
                     if callback is not None:
                         callback(k, n_steps)
         check_finite_transitions(_block(pending, n).x_next,
@@ -390,19 +356,20 @@ class _OnlineLearner:
         return LearnerState(
             algorithm=self.algorithm, next_step=start, rng_state=rng.bit_generator.state,
             gamma_matrix=acc.Gamma.copy(), z=acc.z.copy(), n_transitions=acc.n_transitions,
-            params=self._params().copy(), params_last_step=self._current[2],
+            params=self.policy.parameters.copy(), params_last_step=self._current.last_step,
             pending_x=pending.x, pending_a=pending.a.astype(int),
             pending_x_next=pending.x_next, times=list(record.times),
             snaps=np.stack(record.snaps), n_improvements=record.n_improvements,
             steps_done=record.steps_done, extras=self._capture_extras())
 
-    def _restore(self, state: LearnerState, rng: np.random.Generator, record: RunRecord,
-                 steps: PythonSteps | CompiledSteps) -> tuple[LSTDQ, list[Segment]]:
-        """Undo :meth:`_capture`: the accumulator, the pending block, the record.
+    def _stepper(self, plant: Plant) -> PythonSteps | CompiledSteps:
+        prob = self.problem
+        return make_stepper(plant, self.policy, self.grid, prob.actions, prob.input_low,
+                            prob.input_high, self.config.compiled)
 
-        The pending block's LSTD-Q features are recomputed by ``steps`` as its
-        loop computed them, so the resumed run adds the same numbers to ``Γ``.
-        """
+    def _restore(self, state: LearnerState, rng: np.random.Generator,
+                 record: RunRecord) -> LSTDQ:
+        """Undo :meth:`_capture`: the generator, the accumulator, the policy, the record."""
         rng.bit_generator.state = state.rng_state
         acc = LSTDQ(self.basis, self.problem.gamma, self.config.regularization)
         if state.gamma_matrix.shape != acc.Gamma.shape:
@@ -412,17 +379,23 @@ class _OnlineLearner:
         acc.z[...] = state.z
         acc.n_transitions = state.n_transitions
         self._restore_extras(state.extras)
-        self._publish(np.array(state.params, dtype=float), state.params_last_step)
+        self.publish(np.array(state.params, dtype=float), state.params_last_step)
         record.times[:] = state.times
         record.snaps[:] = list(state.snaps)
         record.n_improvements, record.steps_done = state.n_improvements, state.steps_done
+        return acc
+
+    def _restore_pending(self, state: LearnerState,
+                         steps: PythonSteps | CompiledSteps) -> list[Segment]:
+        """The checkpoint's pending block, its LSTD-Q features recomputed by ``steps``
+        as its loop computed them (so the resumed run adds the same numbers to ``Γ``)."""
         if not len(state.pending_a):
-            return acc, []
+            return []
         n = self.problem.nstates
         x = np.asarray(state.pending_x, dtype=float).reshape(-1, n)
         x_next = np.asarray(state.pending_x_next, dtype=float).reshape(-1, n)
         a = np.asarray(state.pending_a, dtype=np.int64).reshape(-1)
-        return acc, [Segment(x, a, x_next, steps.features(x, x_next, self._params()))]
+        return [Segment(x, a, x_next, steps.features(self.policy, x, x_next))]
 
     def _capture_extras(self) -> dict[str, Any]:
         return {}
@@ -430,9 +403,8 @@ class _OnlineLearner:
     def _restore_extras(self, extras: dict[str, Any]) -> None:
         pass
 
-    def _accumulate(self, acc: LSTDQ, block: Segment, params: np.ndarray,
-                    last_step: int) -> None:
-        """Lines 7-8 for a block of transitions made under the policy ``params``;
+    def accumulate(self, acc: LSTDQ, block: Segment, policy: Policy, last_step: int) -> None:
+        """Lines 7-8 for a block of transitions made under ``policy``;
         ``last_step`` is the step index of the block's last transition."""
         check_finite_transitions(block.x_next, last_step)
         r = self.problem.reward(block.x, self.problem.actions[block.a])
@@ -441,7 +413,7 @@ class _OnlineLearner:
         else:
             phi = self.grid(np.concatenate([block.x, block.x_next]))   # one evaluation
             phi_x, phi_next = phi[:len(block.x)], phi[len(block.x):]
-            a_next = self._act_batch(phi_next, params)
+            a_next = policy.action_index_at_features(phi_next)
         acc.add(phi_x, block.a, r, phi_next, a_next)
 
 

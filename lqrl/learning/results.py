@@ -3,14 +3,16 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from lqrl.learning.asynchronous import TimingReport
-from lqrl.learning.basis import RBFGrid, StateActionBasis
+from lqrl.learning.basis import RBFGrid
 from lqrl.learning.config import LSPIConfig
-from lqrl.policies.legacy import GreedyQPolicy, MonotoneRBFPolicy
+from lqrl.policies.base import Policy
+
+if TYPE_CHECKING:  # pragma: no cover
+    from lqrl.learning.asynchronous import TimingReport
 
 __all__ = ["LearningResult", "RunRecord"]
 
@@ -22,7 +24,8 @@ class LearningResult:
     Attributes
     ----------
     algorithm : str
-        ``"monotone"`` or ``"online"``.
+        ``"monotone"`` or ``"online"`` (a label; what the policy is and does is
+        :attr:`prototype`'s business).
     times : ndarray, shape (S,)
         Simulated times (s) of the snapshots, starting at 0.
     params : ndarray, shape (S, P, N)
@@ -49,6 +52,9 @@ class LearningResult:
     timing : TimingReport or None
         Improvement lags and step latencies of an asynchronous / real-time run.
     config : LSPIConfig
+    prototype : Policy
+        A policy of the run's kind and structure; :meth:`policy` gives it the
+        parameters of a snapshot.
     """
 
     algorithm: str
@@ -63,17 +69,15 @@ class LearningResult:
     n_steps: int
     n_improvements: int
     config: LSPIConfig
+    prototype: Policy
     qp: dict[str, Any] = field(default_factory=dict)
     qp_solve_ms: np.ndarray = field(default_factory=lambda: np.zeros(0))
     delta_mon: np.ndarray | None = None
     timing: TimingReport | None = None
 
-    def policy(self, index: int = -1) -> GreedyQPolicy | MonotoneRBFPolicy:
+    def policy(self, index: int = -1) -> Policy:
         """The policy of snapshot ``index`` (default the last)."""
-        p = self.params[index]
-        if self.algorithm == "monotone":
-            return MonotoneRBFPolicy(self.grid, p, self.input_low, self.input_high, self.actions)
-        return GreedyQPolicy(StateActionBasis(self.grid, self.actions), p)
+        return self.prototype.with_parameters(self.params[index])
 
 
 @dataclass

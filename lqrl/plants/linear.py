@@ -8,12 +8,16 @@ import numpy as np
 from lqrl._validation import fail
 from lqrl.errors import InvalidParameterError, PlantError
 from lqrl.plants.base import BoxedPlant
+from lqrl.plants.capabilities import LinearDynamics
 
 __all__ = ["LinearPlant"]
 
 
 class LinearPlant(BoxedPlant):
     """``x' = sat(A x + B u)`` for a discrete :class:`control.StateSpace`.
+
+    Implements :class:`~lqrl.plants.capabilities.SupportsCompiledSteps`: the
+    learning loop may make its steps in compiled code.
 
     Parameters
     ----------
@@ -55,19 +59,22 @@ class LinearPlant(BoxedPlant):
             bound = np.abs(self._A) @ xmax + np.abs(self._B) @ umax
         self._may_overflow = not bool(np.all(bound < 1e300))
 
-    def _kernel_arrays(self, actions: np.ndarray) -> tuple[np.ndarray, ...] | None:
+    def compiled_dynamics(self, actions: np.ndarray) -> LinearDynamics | None:
         """``(A, B, state_low, state_high)`` for the compiled loop of
-        :mod:`lqrl.learning.kernels`, which steps this plant with ``actions`` without
-        calling :meth:`step`; None where :meth:`step` has checks the loop does
-        not repeat (an action outside the input box, a possible overflow)."""
+        :mod:`lqrl.learning.kernels`, which steps this plant with ``actions``
+        without calling :meth:`step`; None where :meth:`step` has checks the
+        loop does not repeat (an action outside the input box, a possible
+        overflow) or a subclass has changed :meth:`step`."""
+        if type(self).step is not LinearPlant.step:
+            return None
         acts = np.asarray(actions, dtype=float)
         if self._may_overflow or acts.ndim != 2 or acts.shape[1] != self._ilo.size or not (
                 np.all(acts >= self._ilo) and np.all(acts <= self._ihi)):
             return None
-        return (np.ascontiguousarray(self._A), np.ascontiguousarray(self._B), self._slo,
-                self._shi)
+        return LinearDynamics(np.ascontiguousarray(self._A), np.ascontiguousarray(self._B),
+                              self._slo, self._shi)
 
-    def _advance(self, x: np.ndarray, steps: int) -> None:
+    def sync(self, x: np.ndarray, steps: int) -> None:
         """Take the state ``x`` reached by ``steps`` steps made outside :meth:`step`."""
         self._x = np.array(x, dtype=float)
         self._k += int(steps)

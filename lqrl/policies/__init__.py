@@ -1,16 +1,20 @@
-"""Policies: greedy in a Q-function, or an explicit monotone RBF policy."""
+"""Policies: one :class:`Policy` type per kind, and the monotonicity constraints.
 
-from lqrl.policies.legacy import (
-    GreedyQPolicy,
-    MonotoneRBFPolicy,
-    Policy,
+* :class:`GreedyQPolicy` -- greedy in a linear Q-function (Algorithm 1);
+* :class:`MonotoneRBFPolicy` -- an explicit RBF policy, saturated (Algorithm 2).
+"""
+
+from lqrl.policies.base import CompiledPolicy, Policy, RBFPolicy, nearest_action
+from lqrl.policies.constraints import (
+    check_delta,
     constraint_count,
-    load_policy,
     monotonicity_constraints,
-    nearest_action,
     region_mask,
-    save_policy,
 )
+from lqrl.policies.files import load_policy, save_policy
+from lqrl.policies.greedy import GreedyQPolicy
+from lqrl.policies.monotone import MonotoneRBFPolicy
 
-__all__ = ["GreedyQPolicy", "MonotoneRBFPolicy", "Policy", "constraint_count", "load_policy",
-           "monotonicity_constraints", "nearest_action", "region_mask", "save_policy"]
+__all__ = ["CompiledPolicy", "GreedyQPolicy", "MonotoneRBFPolicy", "Policy", "RBFPolicy",
+           "check_delta", "constraint_count", "load_policy", "monotonicity_constraints",
+           "nearest_action", "region_mask", "save_policy"]

@@ -128,6 +128,9 @@ class ReproduceConfig:
     plant : str
         Plant specification, ``"linear"`` or ``"fmu:PATH"`` (see
         :func:`lqrl.plants.spec.make_plant`).
+    problem : str
+        The benchmark problem (:mod:`lqrl.problems.registry`); the paper's DC motor
+        by default. Use its recommended ``lspi`` (:meth:`ReproduceConfig.for_problem`).
     lspi : LSPIConfig
         The learners' settings, shared by every variant; its ``init`` must be
         ``"zero"`` (the ``monotone-lqr-init`` variant sets ``init="lqr"``).
@@ -145,6 +148,16 @@ class ReproduceConfig:
     lspi: LSPIConfig = field(default_factory=LSPIConfig)
     eval_tol: float = 0.1
     variants: tuple[str, ...] = DEFAULT_VARIANTS
+    problem: str = "dc_motor"
+
+    @classmethod
+    def for_problem(cls, problem: str, **settings: Any) -> ReproduceConfig:
+        """The configuration for the registry problem ``problem`` with its
+        recommended learner settings (``settings`` override any other field)."""
+        from lqrl.problems.registry import get_entry
+
+        settings.setdefault("lspi", get_entry(problem).recommended_config())
+        return cls(problem=problem, **settings)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "variants", parse_variants(self.variants))
@@ -170,7 +183,8 @@ class ReproduceConfig:
         init = _VARIANT_SETTINGS[variant][1]
         lspi = self.lspi if init == self.lspi.init else replace(self.lspi, init=init)
         return TrainConfig(algorithm=algorithm, duration=self.duration, seed=self.seed,
-                           lspi=lspi, eval_tol=self.eval_tol)
+                           lspi=lspi, eval_tol=self.eval_tol, problem=self.problem,
+                           plant=self.plant)
 
     @property
     def algorithms(self) -> tuple[str, ...]:
@@ -192,6 +206,7 @@ class ReproduceConfig:
             "duration": self.duration,
             "seed": self.seed,
             "plant": self.plant,
+            "problem": self.problem,
             "eval_tol": self.eval_tol,
             "lspi": self.lspi.to_dict(),
         }
@@ -229,6 +244,8 @@ def _upgrade(data: dict[str, Any]) -> dict[str, Any]:
     (always ``["monotone", "online"]``) read as ``variants``."""
     if "variants" not in data and "algorithms" in data:
         data = {("variants" if k == "algorithms" else k): v for k, v in data.items()}
+    if "problem" not in data:           # written before problems could be chosen
+        data = {**data, "problem": "dc_motor"}
     return data
 
 

@@ -22,21 +22,30 @@ import numpy as np
 
 from lqrl.control.lqr import discounted_lqr
 from lqrl.evaluation.scoring import rollout, score
-from lqrl.learning.basis import RBFGrid, StateActionBasis
-from lqrl.policies.legacy import GreedyQPolicy, MonotoneRBFPolicy
-from lqrl.problems.dc_motor import dc_motor_problem
+from lqrl.io.atomic import atomic_write_text
+from lqrl.policies.base import Policy
+from lqrl.policies.greedy import GreedyQPolicy
 from lqrl.problems.problem import Problem
+from lqrl.problems.registry import get_problem
 from lqrl.reproduction.config import FORMAT_VERSION, VARIANTS, ReproduceConfig, variant_algorithm
 from lqrl.reproduction.report import render_report
 from lqrl.reproduction.stats import algorithm_summary, curve_band, curve_matrix
-from lqrl.reproduction.store import atomic_write_text
-from lqrl.training import package_versions
+from lqrl.training import make_learner, package_versions
 
 __all__ = ["FIG2_DURATION", "FIG2_X0", "SEED_SCHEME", "fig2_variants", "final_policy",
            "machine_info", "write_outputs"]
 
 #: Initial state of the controlled trajectories of Fig. 2 (angle -π rad, at rest).
 FIG2_X0: tuple[float, float] = (-float(np.pi), 0.0)
+
+
+def fig2_x0(problem: Problem) -> np.ndarray:
+    """The initial state of Fig. 2's trajectories: the low end of the first state's
+    range, every other state at 0 (clipped into the box); the paper's ``[-π, 0]``
+    for the DC motor."""
+    x0 = np.clip(np.zeros(problem.nstates), problem.state_low, problem.state_high)
+    x0[0] = problem.state_low[0]
+    return x0
 #: Length of the controlled trajectories of Fig. 2 (s): one learning trial.
 FIG2_DURATION: float = 1.5
 #: Human-readable seed scheme, stored in ``summary.json``.
@@ -65,15 +74,10 @@ def machine_info() -> dict[str, Any]:
     return info
 
 
-def final_policy(problem: Problem, config: ReproduceConfig,
-                 record: dict[str, Any]) -> MonotoneRBFPolicy | GreedyQPolicy:
+def final_policy(problem: Problem, config: ReproduceConfig, record: dict[str, Any]) -> Policy:
     """The final policy of a run record (the parameters of its last snapshot)."""
-    grid = RBFGrid(problem.state_low, problem.state_high, config.lspi.sizes)
-    params = np.asarray(record["final_params"], dtype=float)
-    if variant_algorithm(record["algorithm"]) == "monotone":
-        return MonotoneRBFPolicy(grid, params, problem.input_low, problem.input_high,
-                                 problem.actions)
-    return GreedyQPolicy(StateActionBasis(grid, problem.actions), params)
+    learner = make_learner(variant_algorithm(record["algorithm"]), problem, config.lspi)
+    return learner.make_policy(np.asarray(record["final_params"], dtype=float))
 
 
 def _curves_csv(records: dict[str, list[dict[str, Any]]]) -> str:
@@ -104,18 +108,24 @@ def fig2_variants(variants: list[str] | tuple[str, ...]) -> list[str]:
 def _fig2_panels(problem: Problem, config: ReproduceConfig,
                  records: dict[str, list[dict[str, Any]]],
                  representative: dict[str, int]) -> list[Any]:
+    """One panel per shown variant and input: the policy over the first two state
+    axes (the others at 0) and its trajectory from :func:`fig2_x0`."""
     from lqrl.evaluation.plotting import COLORS, LABELS, PolicyPanel, policy_map
 
     panels = []
     for alg, run in representative.items():
         policy = final_policy(problem, config, records[alg][run])
-        x1, x2, u = policy_map(policy, problem.state_low, problem.state_high)
-        traj = rollout(problem, policy, np.array(FIG2_X0), FIG2_DURATION)
-        monotone = variant_algorithm(alg) == "monotone"
-        kind = "continuous saturated action" if monotone else "greedy discrete action"
-        panels.append(PolicyPanel(title=f"{LABELS[alg]}\nrun {run}, {kind}", x1=x1, x2=x2, u=u,
-                                  trajectory=traj, discrete=not monotone,
-                                  actions=problem.actions[:, 0].tolist(), color=COLORS[alg]))
+        traj = rollout(problem, policy, fig2_x0(problem), FIG2_DURATION)
+        discrete = isinstance(policy, GreedyQPolicy)
+        kind = "greedy discrete action" if discrete else "continuous saturated action"
+        for j in range(problem.ninputs):
+            x1, x2, u = policy_map(policy, problem.state_low, problem.state_high,
+                                   input_index=j)
+            which = f", input {j + 1}" if problem.ninputs > 1 else ""
+            panels.append(PolicyPanel(title=f"{LABELS[alg]}\nrun {run}, {kind}{which}", x1=x1,
+                                      x2=x2, u=u, trajectory=traj, discrete=discrete,
+                                      actions=sorted(set(problem.actions[:, j].tolist())),
+                                      color=COLORS[alg], input_index=j))
     return panels
 
 
@@ -150,7 +160,7 @@ def write_outputs(out: str | os.PathLike, config: ReproduceConfig,
     )
 
     out = Path(out)
-    problem = dc_motor_problem()
+    problem = get_problem(config.problem)
     design = discounted_lqr(problem)
     reference = score(problem, lambda x: design.policy(x, problem), tol=config.eval_tol)
     algos = {alg: algorithm_summary(recs) for alg, recs in records.items()}
@@ -160,7 +170,7 @@ def write_outputs(out: str | os.PathLike, config: ReproduceConfig,
         "seed_scheme": SEED_SCHEME,
         "reference": {"saturated_lqr_score": reference, "L": design.L.tolist(),
                       "gamma": design.gamma},
-        "fig2": {"x0": list(FIG2_X0), "duration_s": FIG2_DURATION,
+        "fig2": {"x0": fig2_x0(problem).tolist(), "duration_s": FIG2_DURATION,
                  "runs": {a: algos[a]["representative_run"] for a in fig2_variants(list(algos))}},
         "algorithms": algos,
         "total_wall_time_s": float(total_wall_time_s),
@@ -182,8 +192,12 @@ def write_outputs(out: str | os.PathLike, config: ReproduceConfig,
     fig1 = learning_curves_figure(times, bands, reference=reference, zoom=zoom)
     save_figure(fig1, out / "fig1")
     panels = _fig2_panels(problem, config, records, summary["fig2"]["runs"])
+    labels = ("angle x1 [rad]", "velocity x2 [rad/s]") if config.problem == "dc_motor" else (
+        "state x1", "state x2")
     fig2 = policy_trajectories_figure(
-        panels, (float(problem.input_low[0]), float(problem.input_high[0])))
+        panels, (float(problem.input_low.min()), float(problem.input_high.max())),
+        state_labels=labels, input_label="voltage u [V]" if config.problem == "dc_motor"
+        else "input u")
     save_figure(fig2, out / "fig2")
     atomic_write_text(out / "report.md", render_report(summary))
     return summary

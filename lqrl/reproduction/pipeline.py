@@ -24,7 +24,7 @@ from tqdm import tqdm
 from lqrl._validation import fail
 from lqrl.errors import ResultsError
 from lqrl.plants.spec import make_plant, resolve_spec
-from lqrl.problems.dc_motor import dc_motor_problem
+from lqrl.problems.registry import get_problem
 from lqrl.reproduction.config import ReproduceConfig, run_seeds
 from lqrl.reproduction.outputs import write_outputs
 from lqrl.reproduction.runner import RunTask, execute, open_executor
@@ -67,9 +67,9 @@ def _given(executor: Executor) -> Iterator[tuple[Executor, dict[str, Any]]]:
     yield executor, {"executor": type(executor).__name__, "workers": None}
 
 
-def _check_plant(spec: str) -> None:
+def _check_plant(spec: str, problem: str) -> None:
     """Build and close the plant once here, so a bad ``--plant`` fails before any run."""
-    make_plant(spec, dc_motor_problem()).close()
+    make_plant(spec, get_problem(problem)).close()
 
 
 def reproduce(config: ReproduceConfig | None = None, out: str | os.PathLike = "results", *,
@@ -126,7 +126,7 @@ def reproduce(config: ReproduceConfig | None = None, out: str | os.PathLike = "r
                    f"workers={workers}, scheduler={scheduler}")
     store = ResultsStore(out)
     store.check(config, resume)
-    _check_plant(config.plant)
+    _check_plant(config.plant, config.problem)
     done = store.completed(config) if resume else set()
     seeds = run_seeds(config.seed, config.runs, config.variants)
     pending = [RunTask.make(config, alg, i, seeds[(alg, i)])

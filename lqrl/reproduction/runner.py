@@ -93,11 +93,11 @@ def run_one(settings: dict[str, Any], algorithm: str, run: int, entropy: int,
     """
     from lqrl import __version__
     from lqrl.plants.spec import make_plant
-    from lqrl.problems.dc_motor import dc_motor_problem
+    from lqrl.problems.registry import get_problem
     from lqrl.training import run_experiment
 
     config = ReproduceConfig.from_dict(settings)
-    problem = dc_motor_problem()
+    problem = get_problem(config.problem)
     seq = np.random.SeedSequence(entropy, spawn_key=tuple(spawn_key))
     plant = make_plant(config.plant, problem)
     try:

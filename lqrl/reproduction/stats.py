@@ -15,7 +15,6 @@ import numpy as np
 from scipy import stats
 
 from lqrl._validation import check_positive
-from lqrl.reproduction.config import variant_algorithm
 
 __all__ = [
     "SCORE_TIMES",
@@ -165,7 +164,7 @@ def algorithm_summary(records: Sequence[dict[str, Any]]) -> dict[str, Any]:
     out["n_improvements"] = float(np.mean([r["n_improvements"] for r in records]))
     out["wall_time_s"] = mean_ci([r["wall_time_s"] for r in records])
     solve = np.concatenate([np.asarray(r["qp_solve_ms"], dtype=float) for r in records])
-    if variant_algorithm(records[0]["algorithm"]) == "monotone":
+    if any(len(r["qp_solve_ms"]) or r["qp_failures"] for r in records):   # it solved QPs
         fails = int(sum(r["qp_failures"] for r in records))
         if solve.size:
             out["qp"] = {"median_ms": float(np.median(solve)),

@@ -19,31 +19,10 @@ from pathlib import Path
 from typing import Any
 
 from lqrl.errors import ResultsError
+from lqrl.io.atomic import atomic_write_text
 from lqrl.reproduction.config import ReproduceConfig
 
-__all__ = ["ResultsStore", "atomic_write_bytes", "atomic_write_text"]
-
-
-def atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` through a temporary file and :func:`os.replace`."""
-    path = Path(path)
-    # a name of this process in the same directory (os.replace must not cross
-    # file systems), created with the usual permissions (mkstemp's are 0600)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        with open(tmp, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-
-
-def atomic_write_text(path: Path, text: str) -> None:
-    """UTF-8 text version of :func:`atomic_write_bytes`."""
-    atomic_write_bytes(path, text.encode("utf-8"))
+__all__ = ["ResultsStore"]
 
 
 def _dumps(data: Any) -> str:

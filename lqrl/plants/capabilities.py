@@ -1,0 +1,39 @@
+"""Optional plant capabilities, declared publicly.
+
+The learning loop steps any :class:`~lqrl.plants.base.Plant` through
+``step()``. A plant that can also hand its dynamics to the compiled per-step
+loop (:mod:`lqrl.learning.kernels`) implements :class:`SupportsCompiledSteps`;
+the loop then makes the steps between two events in compiled code and tells
+the plant where they ended with :meth:`SupportsCompiledSteps.sync`.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple, Protocol, runtime_checkable
+
+import numpy as np
+
+__all__ = ["LinearDynamics", "SupportsCompiledSteps"]
+
+
+class LinearDynamics(NamedTuple):
+    """``x' = clip(A x + B u, state_low, state_high)``, the dynamics the compiled loop runs."""
+
+    A: np.ndarray
+    B: np.ndarray
+    state_low: np.ndarray
+    state_high: np.ndarray
+
+
+@runtime_checkable
+class SupportsCompiledSteps(Protocol):
+    """A plant whose steps the compiled loop may make on its behalf."""
+
+    def compiled_dynamics(self, actions: np.ndarray) -> LinearDynamics | None:
+        """The dynamics under the discrete ``actions``, or None where ``step()`` does
+        more than they say (then the loop calls ``step()``)."""
+        ...
+
+    def sync(self, x: np.ndarray, steps: int) -> None:
+        """Take the state ``x`` reached by ``steps`` steps the compiled loop made."""
+        ...

@@ -1,0 +1,220 @@
+"""The :class:`Policy` type: one class per kind of policy, owning its parameters.
+
+A policy maps states to inputs (``policy(x)``), gives the discrete action a
+learner applies (:meth:`Policy.action_index`, :meth:`Policy.act`), names the
+compiled form the per-step loop runs (:meth:`Policy.compiled`), scores many
+parameter snapshots in one batch (:meth:`Policy.stacked_inputs`), and writes
+and reads itself in the ``policy.npz`` format (:meth:`Policy.save`,
+:meth:`Policy.load`). Each kind registers itself by its :attr:`Policy.kind`
+string, the ``kind`` key of the file; adding a kind of policy means adding
+one subclass in one module.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import os
+from abc import ABC, abstractmethod
+from pathlib import Path
+from typing import Any, ClassVar, NamedTuple
+
+import numpy as np
+
+from lqrl._validation import fail
+from lqrl.errors import ResultsError
+from lqrl.io.atomic import atomic_write_bytes
+from lqrl.io.npz import read_npz
+from lqrl.learning.basis import RBFGrid
+
+__all__ = ["CompiledPolicy", "Policy", "RBFPolicy", "nearest_action"]
+
+#: Keys every ``policy.npz`` holds (besides what a kind adds).
+FILE_KEYS = frozenset({"kind", "low", "high", "sizes", "widths", "params", "actions",
+                       "input_low", "input_high"})
+
+
+class CompiledPolicy(NamedTuple):
+    """What the compiled per-step loop needs of a policy.
+
+    Attributes
+    ----------
+    code : int
+        The kernel's policy code (``lqrl.learning.kernels.GREEDY`` or ``MONOTONE``).
+    params : ndarray, shape (P, N)
+        C-contiguous parameters.
+    """
+
+    code: int
+    params: np.ndarray
+
+
+def nearest_action(u: np.ndarray, actions: np.ndarray) -> np.ndarray:
+    """Index of the nearest discrete action for each row of ``u`` (ties to the first)."""
+    u2 = np.atleast_2d(u)
+    dist = ((u2[:, None, :] - actions[None, :, :]) ** 2).sum(axis=2)
+    return np.argmin(dist, axis=1)
+
+
+class Policy(ABC):
+    """A state-feedback policy ``u = h(x)`` with explicit parameters.
+
+    Subclasses set :attr:`kind` and implement :meth:`__call__`,
+    :meth:`action_index`, :attr:`parameters`, :meth:`with_parameters`,
+    :meth:`stacked_inputs` and the file hooks :meth:`_to_arrays` /
+    :meth:`_from_arrays`.
+    """
+
+    #: The kind's name: the ``kind`` key of ``policy.npz``.
+    kind: ClassVar[str] = ""
+    _kinds: ClassVar[dict[str, type[Policy]]] = {}
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        if cls.kind:
+            Policy._kinds[cls.kind] = cls
+
+    # -- what every policy has ---------------------------------------------------------
+    input_low: np.ndarray
+    input_high: np.ndarray
+
+    @property
+    @abstractmethod
+    def nstates(self) -> int:
+        """Length of the state vector the policy takes."""
+
+    @property
+    def ninputs(self) -> int:
+        """Length of the input vector the policy returns."""
+        return int(self.input_low.size)
+
+    @property
+    @abstractmethod
+    def parameters(self) -> np.ndarray:
+        """The parameter array (not to be modified; policies are immutable)."""
+
+    @abstractmethod
+    def with_parameters(self, params: np.ndarray) -> Policy:
+        """A policy of the same kind and structure with other parameters."""
+
+    @abstractmethod
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        """Inputs for states: shape (m,) for one state (n,), (M, m) for (M, n)."""
+
+    @abstractmethod
+    def action_index(self, x: np.ndarray) -> np.ndarray:
+        """Index of the discrete action the learner applies at each state of ``x`` (M, n)."""
+
+    def act(self, x: np.ndarray) -> int:
+        """Discrete action index at one state (the learner's per-step call)."""
+        return int(self.action_index(np.asarray(x, dtype=float)[None, :])[0])
+
+    @abstractmethod
+    def stacked_inputs(self, params: np.ndarray, x: np.ndarray) -> np.ndarray:
+        """Inputs of ``S`` parameter snapshots at once.
+
+        Parameters
+        ----------
+        params : ndarray, shape (S, *parameters.shape)
+        x : ndarray, shape (S, M, n)
+            States, one batch per snapshot.
+
+        Returns
+        -------
+        ndarray, shape (S, M, m)
+            The inputs each snapshot's policy applies (as :meth:`__call__`).
+        """
+
+    def compiled(self) -> CompiledPolicy | None:
+        """The form the compiled per-step loop runs, or None (then Python steps)."""
+        return None
+
+    def describe(self) -> str:
+        """One line: kind, sizes, parameter hash."""
+        return f"{self.kind} policy, {self.nstates} states -> {self.ninputs} inputs, " \
+               f"{self.parameters.size} parameters (sha256 {self.parameter_hash()[:12]})"
+
+    def parameter_hash(self) -> str:
+        """SHA-256 of the parameters (identifies a policy in exported files)."""
+        return hashlib.sha256(np.ascontiguousarray(self.parameters, dtype="<f8")
+                              .tobytes()).hexdigest()
+
+    # -- the policy.npz format -----------------------------------------------------------
+    @abstractmethod
+    def _to_arrays(self) -> dict[str, np.ndarray]:
+        """The file's arrays (every key of :data:`FILE_KEYS` but ``kind``)."""
+
+    @classmethod
+    @abstractmethod
+    def _from_arrays(cls, data: dict[str, np.ndarray], path: Path) -> Policy:
+        """Build the policy from a file's arrays (keys already checked)."""
+
+    def save(self, path: str | os.PathLike) -> Path:
+        """Write the policy to ``path`` (``policy.npz`` format), atomically.
+
+        Keys: ``kind``, ``low``, ``high``, ``sizes``, ``widths`` (the RBF grid),
+        ``params`` (flat grid index in C order, ``i_1`` slowest), ``actions``
+        (``(n_actions, ninputs)``, may be empty), ``input_low``, ``input_high``.
+        """
+        buf = io.BytesIO()
+        np.savez(buf, kind=np.array(self.kind), **self._to_arrays())
+        target = Path(path)
+        atomic_write_bytes(target, buf.getvalue())
+        return target
+
+    @staticmethod
+    def load(path: str | os.PathLike) -> Policy:
+        """Read a ``policy.npz`` (written by :meth:`save` or ``lqrl train``)."""
+        p = Path(path)
+        data = read_npz(p, "path", "policy.npz")
+        if missing := sorted(FILE_KEYS - data.keys()):
+            raise ResultsError(f"{p}: missing keys {missing}")
+        kind = str(data["kind"])
+        cls = Policy._kinds.get(kind)
+        if cls is None:
+            raise ResultsError(f"{p}: kind must be one of {sorted(Policy._kinds)}, got {kind!r}")
+        try:
+            return cls._from_arrays(data, p)
+        except (ValueError, TypeError) as exc:   # InvalidParameterError is a ValueError
+            raise ResultsError(f"{p}: not a valid {kind} policy: {exc}") from exc
+
+    def export(self, format: str, out: str | os.PathLike, **options: Any) -> Path:
+        """Export the policy as a controller (see :func:`lqrl.export.export_policy`)."""
+        from lqrl.export import export_policy
+
+        return export_policy(self, format, out, **options)
+
+
+class RBFPolicy(Policy):
+    """A policy whose parameters weigh normalized RBFs on a grid (:class:`RBFGrid`)."""
+
+    grid: RBFGrid
+
+    @property
+    def nstates(self) -> int:
+        return self.grid.ndim
+
+    def _grid_arrays(self) -> dict[str, np.ndarray]:
+        g = self.grid
+        return {"low": g.low, "high": g.high, "sizes": np.array(g.sizes), "widths": g.widths}
+
+    @staticmethod
+    def _grid_from(data: dict[str, np.ndarray], path: Path) -> RBFGrid:
+        sizes = np.asarray(data["sizes"])
+        if sizes.ndim != 1 or not np.issubdtype(sizes.dtype, np.integer):
+            raise ResultsError(f"{path}: sizes must be a vector of integers, got "
+                               f"{sizes.dtype} array {sizes.tolist()}")
+        return RBFGrid(data["low"], data["high"], [int(s) for s in sizes], data["widths"])
+
+    def features(self, x: np.ndarray) -> np.ndarray:
+        """Normalized RBF values of states ``x`` (M, n) -> (M, N)."""
+        return self.grid(np.atleast_2d(np.asarray(x, dtype=float)))
+
+    def _stacked_features(self, x: np.ndarray) -> np.ndarray:
+        s = x.shape[0]
+        return self.grid(x.reshape(-1, x.shape[-1])).reshape(s, -1, self.grid.size)
+
+    @staticmethod
+    def _check_bounds_pair(low: np.ndarray, high: np.ndarray) -> None:
+        if np.any(low > high):
+            raise fail("input bounds", "input_low <= input_high", (low, high))
