@@ -48,5 +48,5 @@ def run(args: argparse.Namespace) -> int:
         print(path)
     if args.format == "fmu":
         print(f"simulate it with: lqrl cosim --controller {files[0]} --plant linear "
-              "--x0 ... --duration ...", file=sys.stderr)
+              "--x0=X1,X2,... --duration S --out DIR", file=sys.stderr)
     return 0
