@@ -9,6 +9,7 @@ snapshots and returns everything; :func:`write_run` writes ``curve.csv``,
 from __future__ import annotations
 
 import csv
+import io
 import json
 import os
 import platform
@@ -22,13 +23,13 @@ import numpy as np
 
 from lqrl._validation import check_int, check_positive, fail
 from lqrl.evaluation.scoring import learning_curve
+from lqrl.io.atomic import atomic_write_text
 from lqrl.io.checkpoint import LearnerState, save_state
 from lqrl.io.config_dict import ConfigDict
 from lqrl.learning.algorithms import MonotoneOnlineLSPI, OnlineLSPI
 from lqrl.learning.config import LSPIConfig
 from lqrl.learning.results import LearningResult
 from lqrl.plants.base import Plant
-from lqrl.policies.legacy import save_policy
 from lqrl.problems.problem import Problem
 
 __all__ = ["ALGORITHMS", "ExperimentResult", "TrainConfig", "make_learner", "package_versions",
@@ -85,6 +86,8 @@ class TrainConfig(ConfigDict):
             raise fail("algorithm", f"one of {list(ALGORITHMS)}", self.algorithm)
         check_positive("duration", self.duration)
         check_int("seed", self.seed, 0)
+        if not isinstance(self.asynchronous, bool):
+            raise fail("asynchronous", "True or False", self.asynchronous)
         check_positive("eval_tol", self.eval_tol)
         if self.pace is not None:
             check_positive("pace", self.pace)
@@ -197,17 +200,12 @@ def package_versions() -> dict[str, str]:
     return out
 
 
-def _atomic_write_text(path: Path, text: str) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, path)
-
-
 def write_run(result: ExperimentResult, out: str | os.PathLike) -> Path:
     """Write ``curve.csv``, ``policy.npz`` and ``run.json`` into ``out``.
 
-    ``curve.csv`` has the header ``time_s,score``; ``policy.npz`` is the final
-    policy (see :func:`lqrl.policies.legacy.save_policy`); ``run.json`` holds the
+    Every file is written atomically and ``run.json`` last, so a folder with a
+    ``run.json`` is complete. ``curve.csv`` has the header ``time_s,score``;
+    ``policy.npz`` is the final policy (:meth:`lqrl.policies.Policy.save`); ``run.json`` holds the
     configuration, ``seed``, ``wall_time_s``, ``n_improvements`` and, for the
     monotone algorithm, the QP figures ``qp`` (``median_ms``, ``p99_ms``,
     ``max_ms``, ``failures``).
@@ -215,13 +213,13 @@ def write_run(result: ExperimentResult, out: str | os.PathLike) -> Path:
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     lr = result.learning
-    with open(out / "curve.csv.tmp", "w", newline="", encoding="utf-8") as f:
-        w = csv.writer(f, lineterminator="\n")
-        w.writerow(["time_s", "score"])
-        for t, s in zip(result.times, result.scores):
-            w.writerow([f"{t:.6g}", repr(float(s))])
-    os.replace(out / "curve.csv.tmp", out / "curve.csv")
-    save_policy(lr.policy(-1), out / "policy.npz", lr.input_low, lr.input_high)
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["time_s", "score"])
+    for t, s in zip(result.times, result.scores):
+        w.writerow([f"{t:.6g}", repr(float(s))])
+    atomic_write_text(out / "curve.csv", buf.getvalue())
+    lr.policy(-1).save(out / "policy.npz")
     info: dict[str, Any] = {
         "config": result.config.to_dict(),
         "algorithm": lr.algorithm,
@@ -235,8 +233,9 @@ def write_run(result: ExperimentResult, out: str | os.PathLike) -> Path:
     }
     if lr.timing is not None:
         info["timing"] = lr.timing.to_dict()
-    if lr.algorithm == "monotone":
+    if lr.qp:
         info["qp"] = lr.qp
+    if lr.delta_mon is not None:
         info["delta_mon"] = np.asarray(lr.delta_mon).tolist()
-    _atomic_write_text(out / "run.json", json.dumps(info, indent=2) + "\n")
+    atomic_write_text(out / "run.json", json.dumps(info, indent=2) + "\n")   # last: complete
     return out

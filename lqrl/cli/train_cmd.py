@@ -96,6 +96,8 @@ def run(args: argparse.Namespace) -> int:
         bar.close()
         plant.close()
     out = write_run(result, out)
+    # the run is complete: a checkpoint of it would only let --resume replace it later
+    (out / CHECKPOINT).unlink(missing_ok=True)
     lr = result.learning
     msg = (f"{config.algorithm}: final score {result.scores[-1]:.2f} after {config.duration:g} s "
            f"simulated, wall {lr.wall_time_s:.1f} s, {lr.n_improvements} improvements")

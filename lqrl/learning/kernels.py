@@ -2,10 +2,8 @@
 
 Between two events of a run (an improvement, a snapshot, a trial start) the
 learner only acts: evaluate the policy at the state, apply the action to the
-plant, store the transition. In Python that costs ≈ 12 µs per step (the
-interpreter, not the arithmetic: a 2-state plant step and 81 RBFs), 1.4 s of
-a 120,000-step run, which alone is more than the issue-5 target for a whole
-run. :func:`run_segment` does those steps in compiled code, for a
+plant, store the transition. In Python the interpreter, not the arithmetic,
+dominates that cost. :func:`run_segment` does those steps in compiled code, for a
 :class:`~lqrl.plants.LinearPlant` and the two policies of the paper:
 
 * ``GREEDY``: ``argmax_a φᵀ(x) θ_a``, ties to the first action (Algorithm 1);
@@ -21,11 +19,22 @@ Everything random is drawn by the caller, in the documented order; the
 kernel only reads it. Other plants (FMUs) and the asynchronous loop run the
 same steps in Python.
 
-Compiled once per machine and cached next to this module (numba's
-``cache=True``; the first run pays ≈ 2 s of compilation).
+Compiled once per machine and cached in the user's cache directory
+(``platformdirs.user_cache_dir("lqrl")``, or wherever ``NUMBA_CACHE_DIR``
+points), never inside the installed package; the first run pays the
+compilation.
 """
 
 from __future__ import annotations
+
+import os
+
+import platformdirs
+
+# numba writes its cache beside the module unless told otherwise: keep it out of
+# site-packages (an installed package must not grow files that shadow a later install)
+os.environ.setdefault("NUMBA_CACHE_DIR", os.path.join(platformdirs.user_cache_dir("lqrl"),
+                                                      "numba"))
 
 import numba
 import numpy as np
