@@ -1,9 +1,10 @@
 """The documentation points at things that exist.
 
 - every relative Markdown link in README.md and docs/*.md names an existing file;
-- every ``lqrl.xxx`` dotted name in backticks in the hand-written guides resolves
-  to a module or attribute, without a DeprecationWarning (so no old module path
-  survives in them), and every backticked repository path there exists;
+- every ``lqrl.xxx`` dotted name in the hand-written guides (prose, code spans
+  and code blocks) resolves to a module or attribute, without a
+  DeprecationWarning (so no old module path survives in them), and every
+  backticked repository path there exists;
 - .ci/run runs the README's Quickstart commands exactly as the README writes them;
 - CITATION.cff and CHANGELOG.md name the package's version.
 """
@@ -90,8 +91,7 @@ def test_link_check_sees_links() -> None:
 
 @pytest.mark.parametrize("path", GUIDES, ids=lambda p: str(p.relative_to(ROOT)))
 def test_dotted_names_resolve(path: Path) -> None:
-    names = sorted({m for span in _code_spans(path.read_text(encoding="utf-8"))
-                    for m in _DOTTED.findall(span)})
+    names = sorted(set(_DOTTED.findall(path.read_text(encoding="utf-8"))))
     broken = []
     for name in names:
         with warnings.catch_warnings():
