@@ -434,8 +434,8 @@ class FMUPlant(BoxedPlant):
         label = driver.status_label(status) if status >= 0 else ""
         if status >= FATAL:
             driver.fatal = True
-        log = driver.log
-        detail = f"; FMU log: {log[-1]}" if log else ""
+        message = driver.failure_message or (driver.log[-1] if driver.log else None)
+        detail = f"; FMU log: {message}" if message else ""
         what = f" ({what})" if what else ""
         returned = f" returned status {status} ({label})" if status >= 0 else " failed"
         return PlantError(

@@ -87,6 +87,8 @@ class Driver:
     def __init__(self, model: FMUModel, instance_name: str, tolerance: float) -> None:
         self.model = model
         self.log: deque[str] = deque(maxlen=20)
+        #: The log message of a failure the importer saw late (after further calls).
+        self.failure_message: str | None = None
         self.fatal = False
         self.fmu: Any = None
         self.tolerance = tolerance
@@ -211,6 +213,21 @@ class _HeldInput:
         """Nothing to do: the input is held over the sampling period."""
 
 
+@functools.cache
+def _solver_class() -> type:
+    """fmpy's CVode wrapper whose right-hand side passes on the FMU's failure."""
+    from fmpy.sundials import CVodeSolver
+    from fmpy.sundials.nvector_serial import NV_DATA_S
+
+    class Solver(CVodeSolver):  # type: ignore[misc]
+        def f(self, t: float, y: Any, ydot: Any, user_data: Any) -> int:
+            self.set_time(t)
+            self.set_x(NV_DATA_S(y), self.nx)
+            return int(self.get_dx(NV_DATA_S(ydot), self.nx))
+
+    return Solver
+
+
 class ME2Driver(_FMI2):
     """FMI 2.0 model exchange integrated by CVode (BDF) over each sampling period."""
 
@@ -224,14 +241,16 @@ class ME2Driver(_FMI2):
         self.next_event: float | None = None
         self.continuous = (c_double * max(self.nx, 1))()
 
-    def _get_dx(self, dx: Any, nx: int) -> None:
-        """Derivatives for CVode; a failing FMU call is kept and reported after the step."""
+    def _get_dx(self, dx: Any, nx: int) -> int:
+        """Derivatives for CVode; a failing FMU call is kept, reported after the step, and
+        stops the integration (a negative return value of the right-hand side)."""
         status = self._raw_get_dx(self.c, dx, nx)
         if status > _WARNING:
             self.callback_error = FMICallException(function="fmi2GetDerivatives",
                                                    status=status)
-            for i in range(nx):
-                dx[i] = math.nan
+            self.failure_message = self.log[-1] if self.log else None
+            return -1
+        return 0
 
     def _event_iteration(self) -> None:
         fmu = self.fmu
@@ -247,14 +266,12 @@ class ME2Driver(_FMI2):
         self._event_iteration()
         self.fmu.fmi2EnterContinuousTimeMode(self.c)
         if self.solver is None:
-            from fmpy.sundials import CVodeSolver
-
             # the integrator calls these for every right-hand side: the library's
             # functions themselves (fmpy set their argument types), without fmpy's
             # per-call wrapper; the derivative call's status is checked in _get_dx
             fmu, dll, c = self.fmu, self.fmu.dll, self.c
             self._raw_get_dx = dll.fmi2GetDerivatives
-            self.solver = CVodeSolver(
+            self.solver = _solver_class()(
                 nx=self.nx, nz=self.nz, get_x=fmu.getContinuousStates,
                 set_x=functools.partial(dll.fmi2SetContinuousStates, c), get_dx=self._get_dx,
                 get_z=fmu.getEventIndicators, get_nominals=fmu.getNominalsOfContinuousStates,
@@ -274,7 +291,7 @@ class ME2Driver(_FMI2):
 
     def advance(self, t: float, dt: float) -> None:
         fmu, solver, end = self.fmu, self.solver, t + dt
-        self.callback_error = None
+        self.callback_error = self.failure_message = None
         time = t
         solver.reset(time)  # the held input jumps at the start of each period
         while True:

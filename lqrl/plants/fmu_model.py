@@ -197,34 +197,47 @@ def _variable(var: ModelVariable) -> dict[str, Any]:
             "description": var.description}
 
 
-def _suggest(path: Path, md: ModelDescription, variables: list[ModelVariable]) -> str | None:
-    """A plant spec for the FMU where its variables suggest one, else None."""
+def _start_parameter(name: str, params: set[str]) -> str:
+    """The parameter that likely sets the initial value of ``name``, or a placeholder."""
+    candidates = (f"{name}0", f"{name}_0", f"{name}_start", f"{name}Start", f"{name}_init",
+                  f"{name}_initial", f"{name}0_")
+    return next((c for c in candidates if c in params), f"<parameter for {name}>")
+
+
+def _suggest(path: Path, variables: list[ModelVariable], nstates: int | None) -> str | None:
+    """A plant spec for the FMU where its variables suggest one, else None.
+
+    The real inputs are the inputs; the first ``nstates`` real outputs (all if
+    None) the states, the other outputs hidden states; outputs whose start
+    value cannot be set get start parameters named like ``theta0``.
+    """
     inputs = [v.name for v in variables if v.causality == "input" and v.type in REAL_TYPES]
     outputs = [v for v in variables if v.causality == "output" and v.type in REAL_TYPES]
-    if not inputs or not outputs:
+    if not inputs or not outputs or (nstates is not None and len(outputs) < nstates):
         return None
-    states = [v.name for v in outputs]
+    states, hidden = outputs[:nstates], outputs[len(outputs) if nstates is None else nstates:]
     params = {v.name for v in variables if is_parameter(v) and v.type in REAL_TYPES}
-    query = [f"inputs={','.join(inputs)}", f"states={','.join(states)}"]
-    if not all(is_settable_state(v) for v in outputs):
-        starts = []
-        for name in states:
-            candidates = [f"{name}0", f"{name}_0", f"{name}_start", f"{name}Start",
-                          f"{name}_init", f"{name}_initial"]
-            found = next((c for c in candidates if c in params), None)
-            starts.append(found if found is not None else f"<parameter for {name}>")
-        query.append(f"start={','.join(starts)}")
-    query.append("hidden=")
+    query = [f"inputs={','.join(inputs)}", f"states={','.join(v.name for v in states)}",
+             f"hidden={','.join(v.name for v in hidden)}"]
+    if not all(is_settable_state(v) for v in states):
+        query.append("start=" + ",".join(_start_parameter(v.name, params) for v in states))
+    if hidden and not all(is_settable_state(v) for v in hidden):
+        query.append("hidden_start=" + ",".join(_start_parameter(v.name, params)
+                                                for v in hidden))
     return f"fmu:{path}?" + "&".join(query)
 
 
-def describe_fmu(path: str | Path) -> dict[str, Any]:
+def describe_fmu(path: str | Path, nstates: int | None = None) -> dict[str, Any]:
     """What ``lqrl fmu info`` prints: FMI version, interfaces, variables, a plant spec.
 
     Parameters
     ----------
     path : path-like
         The ``.fmu`` file.
+    nstates : int, optional
+        States of the learner's problem: the suggested spec maps the first
+        ``nstates`` outputs to ``states=`` and the others to ``hidden=``
+        (default: every output is a state).
 
     Returns
     -------
@@ -267,5 +280,5 @@ def describe_fmu(path: str | Path) -> dict[str, Any]:
         "outputs": [_variable(v) for v in variables if v.causality == "output"],
         "parameters": [_variable(v) for v in variables if v.causality == "parameter"],
         "continuous_states": [s.name for s in states if s is not None],
-        "suggested_spec": _suggest(p.resolve(), md, variables),
+        "suggested_spec": _suggest(p.resolve(), variables, nstates),
     }

@@ -28,7 +28,7 @@ from scipy.linalg import expm
 _DISCRETISATIONS: dict = {}
 
 
-class dc_motor_py(Fmi2Slave):  # noqa: N801 - the class name is the FMU's model name
+class dc_motor_py(Fmi2Slave):  # the class name is the FMU's model name
     """Voltage in; angle and velocity out; initial state through parameters."""
 
     author = "lqrl tests"
