@@ -250,6 +250,7 @@ class FMUPlant(BoxedPlant):
         self._advance = driver.advance
         # model exchange: clip the continuous states in place when they are the state
         self._direct: list[int] | None = None
+        self._restart_on_change = driver if isinstance(driver, ME2Driver) else None
         if isinstance(driver, ME2Driver) and starts is None and observe is None:
             index = model.state_index()
             if all(name in index for name in states):
@@ -321,6 +322,8 @@ class FMUPlant(BoxedPlant):
         if self._actuate is not None:
             values = self._inputs(u)
         self._check_open()
+        if self._restart_on_change is not None and self._u_buf[:self._nu] != values:
+            self._restart_on_change.restart = True  # the held input jumps: restart CVode
         self._u_buf[:self._nu] = values
         t = self._t
         try:

@@ -11,9 +11,9 @@ interface:
   calls bound once;
 - :meth:`advance` — one sampling period with the inputs held: ``fmi2DoStep``,
   ``fmi3DoStep``, or CVode (fmpy's :class:`~fmpy.sundials.CVodeSolver`) over
-  the model equations, re-initialised at the start of each period because the
-  held input jumps there, with step, time and state events handled as
-  :func:`fmpy.simulate_fmu` handles them;
+  the model equations, re-initialised at the start of a period where the held
+  input jumps or the state was set, with step, time and state events handled
+  as :func:`fmpy.simulate_fmu` handles them;
 - :meth:`close` — free the instance, unload the library, delete the folder
   (once; also by the garbage collector through the plant's finalizer).
 
@@ -240,6 +240,11 @@ class ME2Driver(_FMI2):
         self.callback_error: Exception | None = None
         self.next_event: float | None = None
         self.continuous = (c_double * max(self.nx, 1))()
+        #: Whether the integrator must restart at the next step: set after an
+        #: initialisation, a state set from outside, and by the plant when the
+        #: held input changes (a jump in the right-hand side). While the input
+        #: stays, CVode goes on with its step size and order.
+        self.restart = True
 
     def _get_dx(self, dx: Any, nx: int) -> int:
         """Derivatives for CVode; a failing FMU call is kept, reported after the step, and
@@ -265,6 +270,7 @@ class ME2Driver(_FMI2):
         self._setup(before, t)
         self._event_iteration()
         self.fmu.fmi2EnterContinuousTimeMode(self.c)
+        self.restart = True
         if self.solver is None:
             # the integrator calls these for every right-hand side: the library's
             # functions themselves (fmpy set their argument types), without fmpy's
@@ -277,8 +283,6 @@ class ME2Driver(_FMI2):
                 get_z=fmu.getEventIndicators, get_nominals=fmu.getNominalsOfContinuousStates,
                 set_time=functools.partial(dll.fmi2SetTime, c), input=_HeldInput(),
                 startTime=t, relativeTolerance=self.tolerance, maxNumSteps=100_000)
-        else:
-            self.solver.reset(t)
 
     def get_states(self) -> Array[c_double]:
         """The continuous-state vector (a buffer owned by the driver)."""
@@ -288,12 +292,15 @@ class ME2Driver(_FMI2):
     def set_states(self) -> None:
         """Write :meth:`get_states`'s buffer back into the FMU."""
         self.fmu.fmi2SetContinuousStates(self.c, self.continuous, self.nx)
+        self.restart = True
 
     def advance(self, t: float, dt: float) -> None:
         fmu, solver, end = self.fmu, self.solver, t + dt
         self.callback_error = self.failure_message = None
         time = t
-        solver.reset(time)  # the held input jumps at the start of each period
+        if self.restart:
+            solver.reset(time)
+            self.restart = False
         while True:
             target = end
             if self.next_event is not None and time < self.next_event < end:
@@ -319,6 +326,7 @@ class ME2Driver(_FMI2):
                 self._event_iteration()
                 fmu.fmi2EnterContinuousTimeMode(self.c)
                 solver.reset(time)
+                self.restart = False
             if time >= end or math.isclose(time, end, rel_tol=1e-12, abs_tol=1e-14):
                 break
         if time != end:
