@@ -30,10 +30,14 @@ from lqrl.learning.algorithms import MonotoneOnlineLSPI, OnlineLSPI
 from lqrl.learning.config import LSPIConfig
 from lqrl.learning.results import LearningResult
 from lqrl.plants.base import Plant
+from lqrl.plants.linear import LinearPlant
 from lqrl.problems.problem import Problem
 
 __all__ = ["ALGORITHMS", "ExperimentResult", "TrainConfig", "make_learner", "package_versions",
            "run_experiment", "write_run"]
+
+#: Where :class:`TrainConfig` can score the snapshots.
+SCORE_ON: tuple[str, ...] = ("auto", "model", "plant", "both")
 
 #: Algorithm names accepted by :class:`TrainConfig`.
 ALGORITHMS: tuple[str, ...] = ("monotone", "online")
@@ -67,6 +71,11 @@ class TrainConfig(ConfigDict):
     plant : str
         The plant spec it was learned on (``linear`` or ``fmu:PATH``), recorded
         for reports and resume.
+    score_on : {"auto", "model", "plant", "both"}
+        Where the snapshots are scored: on the problem's own dynamics
+        (``model``), on the plant learned on (``plant``), or both; ``auto``
+        scores on both when the plant is another system than the problem's
+        own (an FMU, a user plant), else on the model.
     """
 
     algorithm: str = "monotone"
@@ -78,6 +87,7 @@ class TrainConfig(ConfigDict):
     pace: float | None = None
     problem: str = "dc_motor"
     plant: str = "linear"
+    score_on: str = "auto"
 
     def __post_init__(self) -> None:
         if not isinstance(self.lspi, LSPIConfig):
@@ -86,6 +96,8 @@ class TrainConfig(ConfigDict):
             raise fail("algorithm", f"one of {list(ALGORITHMS)}", self.algorithm)
         check_positive("duration", self.duration)
         check_int("seed", self.seed, 0)
+        if self.score_on not in SCORE_ON:
+            raise fail("score_on", f"one of {list(SCORE_ON)}", self.score_on)
         if not isinstance(self.asynchronous, bool):
             raise fail("asynchronous", "True or False", self.asynchronous)
         check_positive("eval_tol", self.eval_tol)
@@ -106,7 +118,9 @@ class ExperimentResult:
 
     ``seed`` records the randomness actually used: ``config.seed``, or the
     ``entropy`` and ``spawn_key`` of the SeedSequence given to
-    :func:`run_experiment`.
+    :func:`run_experiment`. ``scores`` are on the problem's own dynamics
+    (None when scored on the plant only), ``scores_plant`` on the plant
+    learned on (None when not scored there).
     """
 
     config: TrainConfig
@@ -115,6 +129,13 @@ class ExperimentResult:
     scores: np.ndarray
     eval_time_s: float
     seed: int | dict[str, Any] = 0
+    scores_plant: np.ndarray | None = None
+
+    @property
+    def final_score(self) -> float:
+        """The last snapshot's score: on the model if scored there, else on the plant."""
+        s = self.scores if self.scores is not None else self.scores_plant
+        return float(s[-1])
 
 
 def make_learner(algorithm: str, problem: Problem, lspi: LSPIConfig,
@@ -134,7 +155,8 @@ def run_experiment(config: TrainConfig, problem: Problem | None = None,
                    checkpoint: str | os.PathLike | None = None,
                    checkpoint_every: float | None = None,
                    resume: LearnerState | None = None,
-                   meta: dict[str, Any] | None = None) -> ExperimentResult:
+                   meta: dict[str, Any] | None = None,
+                   progress: bool = False) -> ExperimentResult:
     """Learn with ``config`` and score every snapshot.
 
     Parameters
@@ -159,6 +181,8 @@ def run_experiment(config: TrainConfig, problem: Problem | None = None,
     meta : dict, optional
         Stored in each checkpoint next to the configuration (e.g. the problem
         name and plant spec a command line needs to resume).
+    progress : bool
+        Show a progress bar while scoring on the plant.
     """
     if problem is None:
         from lqrl.problems.registry import get_problem  # here: the registry imports the learners
@@ -179,12 +203,28 @@ def run_experiment(config: TrainConfig, problem: Problem | None = None,
                              checkpoint=writer, checkpoint_every=checkpoint_every,
                              resume=resume)
     t0 = time.perf_counter()
-    times, scores = learning_curve(problem, learning, tol=config.eval_tol)
+    on_model, on_plant = score_targets(config, plant)
+    times, scores = learning_curve(problem, learning, tol=config.eval_tol) if on_model else (
+        learning.times.copy(), None)
+    scores_plant = learning_curve(problem, learning, tol=config.eval_tol, plant=plant,
+                                  progress=progress)[1] if on_plant else None
     if isinstance(seed, np.random.SeedSequence):
         used: int | dict[str, Any] = {"entropy": seed.entropy, "spawn_key": list(seed.spawn_key)}
     else:
         used = config.seed if seed is None else int(seed)
-    return ExperimentResult(config, learning, times, scores, time.perf_counter() - t0, used)
+    return ExperimentResult(config, learning, times, scores, time.perf_counter() - t0, used,
+                            scores_plant)
+
+
+def score_targets(config: TrainConfig, plant: Plant | None) -> tuple[bool, bool]:
+    """``(on the model, on the plant)`` for ``config.score_on`` and the plant learned on."""
+    differs = plant is not None and (config.plant != "linear"
+                                     or not isinstance(plant, LinearPlant))
+    if config.score_on == "auto":
+        return True, differs
+    if config.score_on in ("plant", "both") and plant is None:
+        raise fail("score_on", "'model' or 'auto' when no plant is given", config.score_on)
+    return config.score_on in ("model", "both"), config.score_on in ("plant", "both")
 
 
 def package_versions() -> dict[str, str]:
@@ -204,7 +244,8 @@ def write_run(result: ExperimentResult, out: str | os.PathLike) -> Path:
     """Write ``curve.csv``, ``policy.npz`` and ``run.json`` into ``out``.
 
     Every file is written atomically and ``run.json`` last, so a folder with a
-    ``run.json`` is complete. ``curve.csv`` has the header ``time_s,score``;
+    ``run.json`` is complete. ``curve.csv`` has the header ``time_s,score`` (and a ``score_plant``
+    column when scored on the plant; only that one with ``score_on="plant"``);
     ``policy.npz`` is the final policy (:meth:`lqrl.policies.Policy.save`); ``run.json`` holds the
     configuration, ``seed``, ``wall_time_s``, ``n_improvements`` and, for the
     monotone algorithm, the QP figures ``qp`` (``median_ms``, ``p99_ms``,
@@ -215,9 +256,11 @@ def write_run(result: ExperimentResult, out: str | os.PathLike) -> Path:
     lr = result.learning
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow(["time_s", "score"])
-    for t, s in zip(result.times, result.scores):
-        w.writerow([f"{t:.6g}", repr(float(s))])
+    columns = {"score": result.scores, "score_plant": result.scores_plant}
+    columns = {k: v for k, v in columns.items() if v is not None}
+    w.writerow(["time_s", *columns])
+    for i, t in enumerate(result.times):
+        w.writerow([f"{t:.6g}", *(repr(float(v[i])) for v in columns.values())])
     atomic_write_text(out / "curve.csv", buf.getvalue())
     lr.policy(-1).save(out / "policy.npz")
     info: dict[str, Any] = {
@@ -228,7 +271,9 @@ def write_run(result: ExperimentResult, out: str | os.PathLike) -> Path:
         "eval_time_s": result.eval_time_s,
         "n_steps": lr.n_steps,
         "n_improvements": lr.n_improvements,
-        "final_score": float(result.scores[-1]),
+        "final_score": None if result.scores is None else float(result.scores[-1]),
+        "final_score_plant": (None if result.scores_plant is None
+                              else float(result.scores_plant[-1])),
         "versions": package_versions(),
     }
     if lr.timing is not None:

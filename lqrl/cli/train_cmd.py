@@ -15,7 +15,7 @@ from lqrl.io.checkpoint import load_state
 from lqrl.learning.config import LSPIConfig
 from lqrl.plants.spec import make_plant
 from lqrl.problems.registry import DEFAULT_PROBLEM, get_entry, problem_names
-from lqrl.training import ALGORITHMS, TrainConfig, make_learner, run_experiment, write_run
+from lqrl.training import ALGORITHMS, SCORE_ON, TrainConfig, make_learner, run_experiment, write_run
 
 CHECKPOINT = "checkpoint.npz"
 
@@ -37,6 +37,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--plant", default="linear",
                    help="system to learn on: 'linear' (default) or 'fmu:PATH[?name=value&...]' "
                    "(see docs/fmu.md)")
+    p.add_argument("--score-on", choices=SCORE_ON, default="auto",
+                   help="score the snapshots on the problem's model, on the plant learned on, "
+                   "or both (auto, the default: both when --plant is not the model)")
     p.add_argument("--async", dest="asynchronous", action="store_true",
                    help="improve the policy on a worker thread while the control loop acts")
     p.add_argument("--realtime", action="store_true",
@@ -66,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
         lspi = config_from_args(get_entry(args.problem).recommended_config(), args)
         config = TrainConfig(algorithm=args.algorithm, duration=args.duration, seed=args.seed,
                              lspi=lspi, asynchronous=args.asynchronous, pace=pace,
-                             problem=args.problem, plant=args.plant)
+                             problem=args.problem, plant=args.plant, score_on=args.score_on)
         out, every = Path(args.out), args.checkpoint_every
     problem = get_entry(config.problem).problem()
     learner = make_learner(config.algorithm, problem, config.lspi)
@@ -91,7 +94,8 @@ def run(args: argparse.Namespace) -> int:
         result = run_experiment(
             config, problem, plant, callback=progress,
             checkpoint=out / CHECKPOINT if every is not None else None,
-            checkpoint_every=every, resume=resume, meta={"checkpoint_every": every})
+            checkpoint_every=every, resume=resume, meta={"checkpoint_every": every},
+            progress=sys.stderr.isatty())
     finally:
         bar.close()
         plant.close()
@@ -99,8 +103,12 @@ def run(args: argparse.Namespace) -> int:
     # the run is complete: a checkpoint of it would only let --resume replace it later
     (out / CHECKPOINT).unlink(missing_ok=True)
     lr = result.learning
-    msg = (f"{config.algorithm}: final score {result.scores[-1]:.2f} after {config.duration:g} s "
-           f"simulated, wall {lr.wall_time_s:.1f} s, {lr.n_improvements} improvements")
+    where = ("" if result.scores_plant is None else
+             f" (on the plant {result.scores_plant[-1]:.2f})" if result.scores is not None
+             else " on the plant")
+    msg = (f"{config.algorithm}: final score {result.final_score:.2f}{where} after "
+           f"{config.duration:g} s simulated, wall {lr.wall_time_s:.1f} s, "
+           f"{lr.n_improvements} improvements")
     if lr.qp:
         msg += (f"; QP median {lr.qp['median_ms']:.2f} ms, p99 {lr.qp['p99_ms']:.2f} ms, "
                 f"max {lr.qp['max_ms']:.2f} ms, failures {lr.qp['failures']}")

@@ -10,7 +10,8 @@ learning and exploration off.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -74,8 +75,11 @@ def score(problem: Problem, policy: Callable[[np.ndarray], np.ndarray],
         Truncation tolerance of the return (0.1).
     plant : Plant, optional
         Simulate this plant (an FMU, a nonlinear or a user plant) instead of
-        the problem's linear model; one initial state after the other, each
-        starting with ``plant.reset``. The plant is not closed.
+        the problem's own dynamics; one initial state after the other, each
+        starting with ``plant.reset``. The plant is not closed. Without it, a
+        problem whose plant is its linear model (``problem.plant_is_model``)
+        is simulated in one batch, any other on a new instance of
+        ``problem.plant()``.
     """
     states = _initial_states(problem, x0)
     m = problem.ninputs
@@ -90,11 +94,11 @@ def score(problem: Problem, policy: Callable[[np.ndarray], np.ndarray],
             raise fail("policy", "finite inputs", u[~np.isfinite(u)][:3])
         return problem.saturate_input(u.reshape(x.shape[0], m))
 
-    if plant is None:
-        return float(np.mean(discounted_returns(problem, states, act, horizon(problem, tol))))
-    if abs(plant.dt - problem.dt) > 1e-12 * problem.dt:
-        raise fail("plant", f"a plant with dt = {problem.dt} (the problem's)", f"dt={plant.dt}")
-    return float(np.mean(plant_returns(problem, plant, states, act, horizon(problem, tol))))
+    steps = horizon(problem, tol)
+    if plant is None and problem.plant_is_model:
+        return float(np.mean(discounted_returns(problem, states, act, steps)))
+    with _plant_for(problem, plant) as sim:
+        return float(np.mean(plant_returns(problem, sim, states, act, steps)))
 
 
 def learning_curve(problem: Problem, result: LearningResult, x0: np.ndarray | None = None,
@@ -112,9 +116,11 @@ def learning_curve(problem: Problem, result: LearningResult, x0: np.ndarray | No
     times, scores : ndarray, shape (S,)
     """
     states = _initial_states(problem, x0)
-    if plant is not None:
-        scores = [score(problem, result.policy(i), states, tol, plant=plant)
-                  for i in _progress(range(len(result.times)), progress, "scoring on the plant")]
+    if plant is not None or not problem.plant_is_model:
+        with _plant_for(problem, plant) as sim:
+            scores = [score(problem, result.policy(i), states, tol, plant=sim)
+                      for i in _progress(range(len(result.times)), progress,
+                                         "scoring on the plant")]
         return result.times.copy(), np.asarray(scores)
     params = result.params                          # (S, P, N)
     prototype = result.prototype
@@ -125,6 +131,22 @@ def learning_curve(problem: Problem, result: LearningResult, x0: np.ndarray | No
 
     returns = discounted_returns(problem, x_init, act, horizon(problem, tol))
     return result.times.copy(), returns.mean(axis=1)
+
+
+@contextmanager
+def _plant_for(problem: Problem, plant: Plant | None) -> Iterator[Plant]:
+    """``plant`` (left open), or a new instance of the problem's own plant (closed after)."""
+    if plant is not None:
+        if abs(plant.dt - problem.dt) > 1e-12 * problem.dt:
+            raise fail("plant", f"a plant with dt = {problem.dt} (the problem's)",
+                       f"dt={plant.dt}")
+        yield plant
+        return
+    own = problem.plant()
+    try:
+        yield own
+    finally:
+        own.close()
 
 
 def _progress(items: range, show: bool, what: str) -> Any:

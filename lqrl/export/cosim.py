@@ -229,7 +229,6 @@ def cosimulate(controller: str | os.PathLike[str], plant: Any = "linear", proble
     from lqrl.plants.spec import make_plant
     from lqrl.problems.registry import get_problem
 
-    steps_dt = None
     if problem is None or isinstance(problem, str):
         name = problem
         if name is None:
@@ -239,8 +238,9 @@ def cosimulate(controller: str | os.PathLike[str], plant: Any = "linear", proble
             if name is None:
                 raise fail("problem", "a problem (the controller FMU records none)", None)
         problem = get_problem(name)
-    steps_dt = problem.dt
-    x_init = problem.check_states("x0", as_matrix("x0", np.ravel(x0), (problem.nstates,))[None])[0]
+    steps_dt = float(problem.dt)
+    x_init = problem.check_states("x0", as_matrix("x0", np.ravel(x0),
+                                                  (problem.nstates,))[None])[0]
     steps = int(round(check_positive("duration", duration) / steps_dt))
     spec = _plant_spec(plant)
     default_states, default_inputs = plant_names(spec, problem)

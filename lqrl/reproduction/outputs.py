@@ -81,13 +81,17 @@ def final_policy(problem: Problem, config: ReproduceConfig, record: dict[str, An
 
 
 def _curves_csv(records: dict[str, list[dict[str, Any]]]) -> str:
+    """``algorithm,run,time_s,score`` (and ``score_plant`` when the runs were also
+    scored on a plant other than the model)."""
+    plant = all("scores_plant" in r for recs in records.values() for r in recs)
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow(["algorithm", "run", "time_s", "score"])
+    w.writerow(["algorithm", "run", "time_s", "score", *(["score_plant"] if plant else [])])
     for alg, recs in records.items():
         for rec in recs:
-            for t, s in zip(rec["times"], rec["scores"]):
-                w.writerow([alg, rec["run"], f"{t:.10g}", repr(float(s))])
+            for i, (t, s) in enumerate(zip(rec["times"], rec["scores"])):
+                extra = [repr(float(rec["scores_plant"][i]))] if plant else []
+                w.writerow([alg, rec["run"], f"{t:.10g}", repr(float(s)), *extra])
     return buf.getvalue()
 
 
@@ -162,14 +166,28 @@ def write_outputs(out: str | os.PathLike, config: ReproduceConfig,
     out = Path(out)
     problem = get_problem(config.problem)
     design = discounted_lqr(problem)
-    reference = score(problem, lambda x: design.policy(x, problem), tol=config.eval_tol)
+    lqr = (lambda x: design.policy(x, problem))  # noqa: E731
+    reference = score(problem, lqr, tol=config.eval_tol)
+    refs: dict[str, Any] = {"saturated_lqr_score": reference, "L": design.L.tolist(),
+                            "gamma": design.gamma}
+    if any("scores_plant" in r for recs in records.values() for r in recs):
+        from lqrl.plants.spec import make_plant
+
+        zero = (lambda x: np.zeros((len(x), problem.ninputs)))  # noqa: E731
+        plant = make_plant(config.plant, problem)
+        try:
+            refs["saturated_lqr_score_plant"] = score(problem, lqr, tol=config.eval_tol,
+                                                      plant=plant)
+            refs["zero_input_score_plant"] = score(problem, zero, tol=config.eval_tol,
+                                                   plant=plant)
+        finally:
+            plant.close()
     algos = {alg: algorithm_summary(recs) for alg, recs in records.items()}
     summary: dict[str, Any] = {
         "format": FORMAT_VERSION,
         "config": config.to_dict(),
         "seed_scheme": SEED_SCHEME,
-        "reference": {"saturated_lqr_score": reference, "L": design.L.tolist(),
-                      "gamma": design.gamma},
+        "reference": refs,
         "fig2": {"x0": fig2_x0(problem).tolist(), "duration_s": FIG2_DURATION,
                  "runs": {a: algos[a]["representative_run"] for a in fig2_variants(list(algos))}},
         "algorithms": algos,

@@ -201,6 +201,28 @@ def render_report(summary: dict[str, Any]) -> str:
               "| | " + " | ".join(_NAMES[n] for n in algos) + " |",
               "| --- |" + " --- |" * len(algos)]
     lines += ["| " + " | ".join(row) + " |" for row in _curve_rows(summary)]
+    ref = summary["reference"]
+    if "saturated_lqr_score_plant" in ref:
+        lines += ["", f"Scored on the plant learned on ({cfg.get('plant')}), not only on the "
+                  "model:", "", "| policy | score on the model | score on the plant |",
+                  "| --- | --- | --- |",
+                  f"| saturated LQR of the model | {ref['saturated_lqr_score']:.2f} | "
+                  f"{ref['saturated_lqr_score_plant']:.2f} |",
+                  f"| u = 0 | | {ref['zero_input_score_plant']:.2f} |"]
+        for n, entry in algos.items():
+            if "final_score_plant" in entry:
+                lines.append(f"| {_NAMES[n]}, final (mean of runs) | "
+                             f"{entry['final_score']['mean']:.2f} | "
+                             f"{entry['final_score_plant']['mean']:.2f} |")
+        if any("final_score_plant" in e for e in algos.values()):
+            best = max(e["final_score_plant"]["mean"] for e in algos.values()
+                       if "final_score_plant" in e)
+            verdict = "beats" if best > ref["saturated_lqr_score_plant"] else "does not beat"
+            lines += ["", f"On the plant, the best learner {verdict} the model-based "
+                      "saturated LQR."]
+    if cfg.get("problem", "dc_motor") != "dc_motor":
+        lines += ["", f"Problem: {cfg['problem']}; the paper's figures above are the DC "
+                  "motor's and are not comparable."]
     lines += ["", "Checks of the paper's claims:", ""]
     for text, ok in claims(summary):
         mark = "n/a" if ok is None else ("yes" if ok else "**no**")

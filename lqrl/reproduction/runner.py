@@ -105,7 +105,7 @@ def run_one(settings: dict[str, Any], algorithm: str, run: int, entropy: int,
     finally:
         plant.close()
     lr = result.learning
-    return {
+    record = {
         "format": FORMAT_VERSION,
         "lqrl_version": __version__,
         "algorithm": algorithm,
@@ -121,6 +121,9 @@ def run_one(settings: dict[str, Any], algorithm: str, run: int, entropy: int,
         "qp_solve_ms": [float(t) for t in np.asarray(lr.qp_solve_ms, dtype=float)],
         "qp_failures": int(lr.qp.get("failures", 0)) if lr.qp else 0,
     }
+    if result.scores_plant is not None:     # scored on a plant other than the model too
+        record["scores_plant"] = [float(s) for s in result.scores_plant]
+    return record
 
 
 def default_workers() -> int:

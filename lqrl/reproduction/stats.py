@@ -160,6 +160,9 @@ def algorithm_summary(records: Sequence[dict[str, Any]]) -> dict[str, Any]:
             "mean_curve": time_to_within(times, mean_curve, pct),
             "per_run": mean_ci(per_run),
         }
+    if all("scores_plant" in r for r in records):
+        plant = np.array([r["scores_plant"] for r in records], dtype=float)
+        out["final_score_plant"] = mean_ci(plant[:, -1])
     out["representative_run"] = representative_run(scores[:, -1])
     out["n_improvements"] = float(np.mean([r["n_improvements"] for r in records]))
     out["wall_time_s"] = mean_ci([r["wall_time_s"] for r in records])
