@@ -160,6 +160,19 @@ def test_interface_matches_linear_plant_with_saturation(
         assert rel_error(trajectory(plant, x0, us), ref) <= MATCH
 
 
+def test_model_exchange_with_held_inputs_matches_linear_plant(motor_fmu: Path,
+                                                               problem: lqrl.Problem) -> None:
+    """Inputs held over several steps, as the learner's discrete actions are: CVode
+    then goes on without a restart, which must not cost accuracy."""
+    rng = np.random.default_rng(13)
+    us = np.repeat(rng.choice([-10.0, 0.0, 10.0], size=(400, 1)), 5, axis=0)
+    x0 = np.array([2.5, 30.0])
+    ref = trajectory(problem.plant(), x0, us)
+    assert np.any(ref == problem.state_high)
+    with FMUPlant.for_problem(motor_fmu, problem, interface="me", tolerance=1e-12) as plant:
+        assert rel_error(trajectory(plant, x0, us), ref) <= MATCH
+
+
 def test_model_exchange_third_order_model_matches_co_simulation(motor_fmu: Path,
                                                                 problem: lqrl.Problem) -> None:
     """With the inductance the ME model is stiff (L/R = 88 µs); CVode must still agree

@@ -1,13 +1,16 @@
-"""Build the DC motor FMU of ``models/dc_motor`` for this platform.
+"""Build the DC motor FMU of ``models/dc_motor`` (or any source FMU) for this platform.
 
 The committed source is an FMI 2.0 *source* FMU: ``modelDescription.xml`` (whose
-``<SourceFiles>`` lists the C files) and ``sources/``. :func:`build_fmu` copies
-it into a temporary folder, compiles it with the machine's C compiler through
-fmpy's generic CMake project (``fmpy/c-code/CMakeLists.txt``, which also
-supplies the FMI 2.0 headers), installs the shared library into
-``binaries/<platform>/`` and zips the result into a ``.fmu`` that holds both
-the binary and the sources. Nothing is downloaded; CMake and a C compiler must
-be installed.
+``<SourceFiles>`` lists the C files, for co-simulation and model exchange) and
+``sources/``. :func:`build_fmu` copies it into a temporary folder, compiles it
+with the machine's C compiler through fmpy's generic CMake project
+(``fmpy/c-code/CMakeLists.txt``, which also supplies the FMI 2.0 and 3.0
+headers), installs the shared library into ``binaries/<platform>/`` and zips
+the result into a ``.fmu`` that holds both the binary and the sources. An
+FMI 3.0 source FMU (its C files listed in ``sources/buildDescription.xml``,
+e.g. ``tests/fmus/dc_motor_fmi3``) builds the same way, into
+``binaries/<architecture>-<system>/``. Nothing is downloaded; CMake and a C
+compiler must be installed.
 """
 
 from __future__ import annotations
@@ -60,7 +63,7 @@ def _run(command: list[str], what: str) -> None:
 
 def build_fmu(out: str | os.PathLike[str] = DEFAULT_FMU_NAME,
               source: str | os.PathLike[str] | None = None, *, all_warnings: bool = True) -> Path:
-    """Compile the source FMU into a binary co-simulation FMU for this platform.
+    """Compile a source FMU into a binary FMU for this platform.
 
     Parameters
     ----------
