@@ -203,7 +203,7 @@ def run_experiment(config: TrainConfig, problem: Problem | None = None,
                              checkpoint=writer, checkpoint_every=checkpoint_every,
                              resume=resume)
     t0 = time.perf_counter()
-    on_model, on_plant = score_targets(config, plant)
+    on_model, on_plant = score_targets(config, problem, plant)
     times, scores = learning_curve(problem, learning, tol=config.eval_tol) if on_model else (
         learning.times.copy(), None)
     scores_plant = learning_curve(problem, learning, tol=config.eval_tol, plant=plant,
@@ -216,10 +216,12 @@ def run_experiment(config: TrainConfig, problem: Problem | None = None,
                             scores_plant)
 
 
-def score_targets(config: TrainConfig, plant: Plant | None) -> tuple[bool, bool]:
-    """``(on the model, on the plant)`` for ``config.score_on`` and the plant learned on."""
-    differs = plant is not None and (config.plant != "linear"
-                                     or not isinstance(plant, LinearPlant))
+def score_targets(config: TrainConfig, problem: Problem,
+                  plant: Plant | None) -> tuple[bool, bool]:
+    """``(on the model, on the plant)`` for ``config.score_on`` and the plant learned on
+    (None: the problem's own plant)."""
+    differs = plant is not None and not (isinstance(plant, LinearPlant)
+                                         and plant.is_model_of(problem))
     if config.score_on == "auto":
         return True, differs
     if config.score_on in ("plant", "both") and plant is None:

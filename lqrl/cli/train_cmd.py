@@ -77,11 +77,13 @@ def run(args: argparse.Namespace) -> int:
                          checkpoint=(lambda state: None) if every is not None else None,
                          checkpoint_every=every, resume=resume)
     size = learner.run_size(config.duration)
-    plant = make_plant(config.plant, problem)
+    # "linear" is the problem's own plant: the learner makes (and closes) it
+    plant = None if config.plant == "linear" else make_plant(config.plant, problem)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        plant.close()
+        if plant is not None:
+            plant.close()
         raise fail("out", "a writable directory", f"{str(out)!r}: {exc}") from exc
     print(f"{config.problem}, {config.algorithm}: {size.describe()}", file=sys.stderr)
     bar = tqdm(total=round(config.duration), unit="sim-s", desc=f"train {config.algorithm}",
@@ -98,7 +100,8 @@ def run(args: argparse.Namespace) -> int:
             progress=sys.stderr.isatty())
     finally:
         bar.close()
-        plant.close()
+        if plant is not None:
+            plant.close()
     out = write_run(result, out)
     # the run is complete: a checkpoint of it would only let --resume replace it later
     (out / CHECKPOINT).unlink(missing_ok=True)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import control
 import numpy as np
 
@@ -73,6 +75,17 @@ class LinearPlant(BoxedPlant):
             return None
         return LinearDynamics(np.ascontiguousarray(self._A), np.ascontiguousarray(self._B),
                               self._slo, self._shi)
+
+    def is_model_of(self, problem: Any) -> bool:
+        """True if this plant is ``problem``'s linear model: same ``A``, ``B``, ``dt``
+        and boxes, and :meth:`step` not changed by a subclass."""
+        return (type(self).step is LinearPlant.step and problem.plant_is_model
+                and self.dt == problem.dt
+                and np.array_equal(self._A, problem.A) and np.array_equal(self._B, problem.B)
+                and np.array_equal(self._slo, problem.state_low)
+                and np.array_equal(self._shi, problem.state_high)
+                and np.array_equal(self._ilo, problem.input_low)
+                and np.array_equal(self._ihi, problem.input_high))
 
     def sync(self, x: np.ndarray, steps: int) -> None:
         """Take the state ``x`` reached by ``steps`` steps made outside :meth:`step`."""

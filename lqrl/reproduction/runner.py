@@ -99,11 +99,12 @@ def run_one(settings: dict[str, Any], algorithm: str, run: int, entropy: int,
     config = ReproduceConfig.from_dict(settings)
     problem = get_problem(config.problem)
     seq = np.random.SeedSequence(entropy, spawn_key=tuple(spawn_key))
-    plant = make_plant(config.plant, problem)
+    plant = None if config.plant == "linear" else make_plant(config.plant, problem)
     try:
         result = run_experiment(config.train_config(algorithm), problem, plant, seed=seq)
     finally:
-        plant.close()
+        if plant is not None:
+            plant.close()
     lr = result.learning
     record = {
         "format": FORMAT_VERSION,
