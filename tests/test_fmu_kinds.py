@@ -160,6 +160,18 @@ def test_interface_matches_linear_plant_with_saturation(
         assert rel_error(trajectory(plant, x0, us), ref) <= MATCH
 
 
+def test_model_exchange_saturation_by_reinitialisation(motor_fmu: Path, problem: lqrl.Problem,
+                                                       saturating_run: tuple) -> None:
+    """With ``observe`` the plant cannot write the continuous states directly and
+    re-initialises the FMU at the clipped state instead; the result is the same."""
+    x0, us, ref = saturating_run
+    ref = ref[:501]
+    assert np.sum((ref == problem.state_low) | (ref == problem.state_high)) > 20
+    with FMUPlant.for_problem(motor_fmu, problem, interface="me",
+                              observe=lambda y: np.array([y[0], y[1]])) as plant:
+        assert rel_error(trajectory(plant, x0, us[:500]), ref) <= MATCH
+
+
 def test_model_exchange_with_held_inputs_matches_linear_plant(motor_fmu: Path,
                                                                problem: lqrl.Problem) -> None:
     """Inputs held over several steps, as the learner's discrete actions are: CVode
