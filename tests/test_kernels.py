@@ -20,7 +20,7 @@ def test_rbf_vector_equals_the_basis(sizes: tuple[int, ...]) -> None:
                         rng.uniform(-1e3, 1e3, (10, d))])
     out = np.empty(grid.size)
     for x in states:
-        kernels.rbf_vector(x, grid._c_all, grid._iw_all, grid._offsets, out)
+        kernels.rbf_vector(x, *grid.kernel_arrays(), out)
         np.testing.assert_allclose(out, grid(x), rtol=1e-10, atol=1e-14)
         assert abs(out.sum() - 1.0) < 1e-12
 

@@ -15,7 +15,7 @@ from lqrl.learning.config import LSPIConfig
 from lqrl.learning.loop import OnlineLearner
 from lqrl.learning.monotone_fit import MonotonePolicyFit
 from lqrl.plants.base import Plant
-from lqrl.policies import GreedyQPolicy, MonotoneRBFPolicy, Policy
+from lqrl.policies import GreedyQPolicy, LQRPlusRBFPolicy, MonotoneRBFPolicy, Policy
 from lqrl.policies.constraints import check_delta, region_mask
 from lqrl.problems.problem import Problem
 
@@ -38,6 +38,13 @@ class OnlineLSPI(OnlineLearner):
     """
 
     algorithm = "online"
+
+    def __init__(self, problem: Problem, config: LSPIConfig | None = None,
+                 plant: Plant | None = None) -> None:
+        super().__init__(problem, config, plant)
+        if self.config.policy != "rbf":
+            raise fail("config.policy", "'rbf' for online LSPI (a greedy-Q policy; "
+                       "'lqr+rbf' is a policy of MonotoneOnlineLSPI)", self.config.policy)
 
     def make_policy(self, params: np.ndarray) -> GreedyQPolicy:
         prob = self.problem
@@ -106,13 +113,24 @@ class MonotoneOnlineLSPI(OnlineLearner):
             raise fail("config.qp_solver", "the name of an installed CasADi conic plugin "
                        "(e.g. 'qpoases')", self.config.qp_solver)
         self.solver_options = solver_options
+        #: The LQR gain of an ``lqr+rbf`` policy (None for the paper's RBF policy).
+        self.gain = discounted_lqr(problem).L if self.config.policy == "lqr+rbf" else None
         self.inside = None if region is None else region_mask(self.grid, *region,
                                                               margin=region_margin)
 
     def make_policy(self, params: np.ndarray) -> MonotoneRBFPolicy:
         prob = self.problem
+        if self.gain is not None:
+            return LQRPlusRBFPolicy(self.grid, params, self.gain, prob.input_low,
+                                    prob.input_high, prob.actions)
         return MonotoneRBFPolicy(self.grid, params, prob.input_low, prob.input_high,
                                  prob.actions)
+
+    def _fit_targets(self, targets: np.ndarray) -> np.ndarray:
+        """What the QP of eq. (12) fits: the targets, less the LQR part if any."""
+        if self.gain is None:
+            return targets
+        return targets - self._fit.samples @ self.gain.T
 
     def _init_policy(self, rng: np.random.Generator) -> None:
         prob = self.problem
@@ -130,7 +148,7 @@ class MonotoneOnlineLSPI(OnlineLearner):
         return self._fit.samples            # the improvement samples of eq. (12)
 
     def _seed_policy(self, theta0: np.ndarray, samples: np.ndarray, design: LQRDesign) -> None:
-        params, ok = self._fit.fit(design.policy(samples, self.problem),
+        params, ok = self._fit.fit(self._fit_targets(design.policy(samples, self.problem)),
                                    self.policy.parameters)
         if not ok:
             why = self._fit.stats.messages[-1] if self._fit.stats.messages else "unknown"
@@ -140,7 +158,7 @@ class MonotoneOnlineLSPI(OnlineLearner):
     def improve(self, theta: np.ndarray, policy: Policy) -> np.ndarray:
         params = policy.parameters
         q = self.basis.q_values(self._fit.phi, theta)
-        targets = self.problem.actions[np.argmax(q, axis=1)]       # eq. (12) targets
+        targets = self._fit_targets(self.problem.actions[np.argmax(q, axis=1)])  # eq. (12)
         self._last_fit = (targets, params)
         return self._fit.fit(targets, params)[0]
 

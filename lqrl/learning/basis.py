@@ -36,6 +36,11 @@ class RBFGrid:
         Grid sizes ``(N_1, ..., N_D)``, each at least 2.
     widths : array_like, shape (D,), optional
         RBF widths ``b_d``; default the grid steps.
+    periodic : sequence of bool, optional
+        Per dimension: True for a periodic state (an angle on ``[low, high)``).
+        Its ``N_d`` centres are spread evenly round the circle (``low + i
+        (high - low) / N_d``, none at ``high``, which is ``low``) and the
+        distance to a centre is taken the short way round.
     """
 
     def __init__(
@@ -44,20 +49,32 @@ class RBFGrid:
         high: Sequence[float] | np.ndarray,
         sizes: Sequence[int],
         widths: Sequence[float] | np.ndarray | None = None,
+        periodic: Sequence[bool] | None = None,
     ) -> None:
         self.low, self.high = as_bounds("RBF grid bounds", low, high, names=("low", "high"))
         self.sizes = check_sizes("sizes", sizes, self.low.size)
-        self.centers_1d = [np.linspace(lo, hi, n) for lo, hi, n in
-                           zip(self.low, self.high, self.sizes)]
-        steps = (self.high - self.low) / (np.asarray(self.sizes) - 1)
+        if periodic is None:
+            periodic = (False,) * self.low.size
+        if len(periodic) != self.low.size or not all(
+                isinstance(v, (bool, np.bool_)) for v in periodic):
+            raise fail("periodic", f"{self.low.size} booleans (one per dimension)", periodic)
+        self.periodic = tuple(bool(v) for v in periodic)
+        n_arr = np.asarray(self.sizes)
+        self.periods = np.where(self.periodic, self.high - self.low, 0.0)
+        self.centers_1d = [lo + (hi - lo) * np.arange(n) / n if per else np.linspace(lo, hi, n)
+                           for lo, hi, n, per in zip(self.low, self.high, self.sizes,
+                                                     self.periodic)]
+        steps = (self.high - self.low) / np.where(self.periodic, n_arr, n_arr - 1)
         if widths is None:
             self.widths = steps
         else:
             self.widths = as_matrix("widths", widths, (self.low.size,))
             if np.any(self.widths <= 0):
                 raise fail("widths", "positive RBF widths", self.widths)
-        for arr in (self.low, self.high, self.widths, *self.centers_1d):
+        for arr in (self.low, self.high, self.widths, self.periods, *self.centers_1d):
             arr.setflags(write=False)
+        self._any_periodic = any(self.periodic)
+        self._period_all = np.repeat(self.periods, self.sizes)
         # flat layout of all 1-D centres, for the single-state fast path
         self._dim_of = np.repeat(np.arange(self.ndim), self.sizes)
         self._c_all = np.concatenate(self.centers_1d)
@@ -85,16 +102,20 @@ class RBFGrid:
         """Per-dimension normalized 1-D RBF values, a list of (M, N_d) arrays."""
         out = []
         for d in range(self.ndim):
-            e = ((x[:, d, None] - self.centers_1d[d]) / self.widths[d]) ** 2
+            diff = x[:, d, None] - self.centers_1d[d]
+            if self.periodic[d]:
+                diff = diff - self.periods[d] * np.floor(diff / self.periods[d] + 0.5)
+            e = (diff / self.widths[d]) ** 2
             g = np.exp(e.min(axis=1, keepdims=True) - e)  # shift: no underflow far away
             out.append(g / g.sum(axis=1, keepdims=True))
         return out
 
-    def kernel_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(centers, inv_widths, offsets)``: every 1-D centre and inverse width,
-        the centres of dimension ``d`` at ``offsets[d]:offsets[d + 1]`` (the
-        layout :func:`lqrl.learning.kernels.rbf_vector` reads)."""
-        return self._c_all, self._iw_all, self._offsets
+    def kernel_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(centers, inv_widths, offsets, periods)``: every 1-D centre and inverse
+        width, the centres of dimension ``d`` at ``offsets[d]:offsets[d + 1]``, and
+        each dimension's period (0 if not periodic) -- the layout
+        :func:`lqrl.learning.kernels.rbf_vector` reads."""
+        return self._c_all, self._iw_all, self._offsets, self.periods
 
     def augment(self, params: np.ndarray) -> np.ndarray:
         """``params`` (P, N) as the grid tensor (P + 1, N_1, ..., N_D) that
@@ -123,6 +144,9 @@ class RBFGrid:
         ndarray, shape (P,)
         """
         e = x[self._dim_of] - self._c_all
+        if self._any_periodic:
+            per = self._period_all
+            e = np.where(per > 0, e - per * np.floor(e / np.where(per > 0, per, 1.0) + 0.5), e)
         e *= self._iw_all
         e *= e
         np.negative(e, out=e)

@@ -55,6 +55,11 @@ class LSPIConfig(ConfigDict):
         :mod:`lqrl.control.seeding`).
     init_weight : float
         Weight ``λ`` of the LQR Q-function prior in LSTD-Q (``init="lqr"`` only).
+    policy : {"rbf", "lqr+rbf"}
+        The monotone learner's policy: RBFs alone (the paper's), or the
+        discounted LQR gain plus a learned monotone RBF correction
+        (:class:`lqrl.policies.LQRPlusRBFPolicy`; with a zero correction it is
+        the saturated LQR). Algorithm 2 only.
     """
 
     sizes: tuple[int, ...] = (9, 9)
@@ -71,6 +76,7 @@ class LSPIConfig(ConfigDict):
     compiled: bool = True
     init: str = "zero"
     init_weight: float = 1.0
+    policy: str = "rbf"
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "sizes", check_sizes("sizes", self.sizes))
@@ -98,6 +104,8 @@ class LSPIConfig(ConfigDict):
         if self.init not in ("zero", "lqr"):
             raise fail("init", "'zero' or 'lqr'", self.init)
         check_positive("init_weight", self.init_weight)
+        if self.policy not in ("rbf", "lqr+rbf"):
+            raise fail("policy", "'rbf' or 'lqr+rbf'", self.policy)
 
 
 def exploration_schedule(config: LSPIConfig, dt: float) -> tuple[float, float]:

@@ -8,7 +8,13 @@ dominates that cost. :func:`run_segment` does those steps in compiled code, for 
 
 * ``GREEDY``: ``argmax_a φᵀ(x) θ_a``, ties to the first action (Algorithm 1);
 * ``MONOTONE``: ``φᵀ(x) ϑ_j`` per input, saturated to the input box, then the
-  nearest discrete action, ties to the first (Algorithm 2, lines 5 and 7).
+  nearest discrete action, ties to the first (Algorithm 2, lines 5 and 7);
+* ``LQR_PLUS``: as ``MONOTONE`` with ``L_j x + φᵀ(x) ϑ_j`` (an LQR gain plus a
+  learned RBF correction).
+
+Periodic state dimensions (``periods[d] > 0``) measure the distance to a
+centre the short way round the circle, as :class:`lqrl.learning.basis.RBFGrid`
+does.
 
 The RBF vector is formed as :meth:`lqrl.learning.basis.RBFGrid.__call__` does (per
 dimension shifted, normalized Gaussians, then their Kronecker product in C
@@ -39,35 +45,45 @@ os.environ.setdefault("NUMBA_CACHE_DIR", os.path.join(platformdirs.user_cache_di
 import numba
 import numpy as np
 
-__all__ = ["GREEDY", "MONOTONE", "features", "rbf_vector", "run_segment"]
+__all__ = ["GREEDY", "LQR_PLUS", "MONOTONE", "features", "rbf_vector", "run_segment"]
 
 GREEDY = 0
 MONOTONE = 1
+LQR_PLUS = 2
 
 
 @numba.njit(cache=True, nogil=True)
 def rbf_vector(x: np.ndarray, centers: np.ndarray, inv_widths: np.ndarray,
-               offsets: np.ndarray, out: np.ndarray) -> None:  # pragma: no cover - compiled
+               offsets: np.ndarray, periods: np.ndarray,
+               out: np.ndarray) -> None:  # pragma: no cover - compiled
     """Normalized RBF values of one state into ``out`` (N,).
 
     ``centers``/``inv_widths`` hold all 1-D centres and inverse widths, the
-    centres of dimension ``d`` at ``offsets[d]:offsets[d + 1]``.
+    centres of dimension ``d`` at ``offsets[d]:offsets[d + 1]``; ``periods[d]``
+    is the period of a periodic dimension, 0 for the others.
     """
     out[0] = 1.0
     length = 1
     for d in range(offsets.size - 1):
         lo, hi = offsets[d], offsets[d + 1]
         nd = hi - lo
+        period = periods[d]
         emin = np.inf
         for i in range(lo, hi):
-            e = (x[d] - centers[i]) * inv_widths[i]
+            diff = x[d] - centers[i]
+            if period > 0.0:
+                diff -= period * np.floor(diff / period + 0.5)
+            e = diff * inv_widths[i]
             e = e * e
             if e < emin:
                 emin = e
         g = np.empty(nd)
         total = 0.0
         for i in range(nd):
-            e = (x[d] - centers[lo + i]) * inv_widths[lo + i]
+            diff = x[d] - centers[lo + i]
+            if period > 0.0:
+                diff -= period * np.floor(diff / period + 0.5)
+            e = diff * inv_widths[lo + i]
             g[i] = np.exp(emin - e * e)
             total += g[i]
         for i in range(nd):
@@ -80,10 +96,10 @@ def rbf_vector(x: np.ndarray, centers: np.ndarray, inv_widths: np.ndarray,
 
 
 @numba.njit(cache=True, nogil=True)
-def _policy_action(phi: np.ndarray, kind: int, params: np.ndarray, actions: np.ndarray,
-                   u_low: np.ndarray, u_high: np.ndarray,
-                   u: np.ndarray) -> int:  # pragma: no cover - compiled
-    """Discrete action index of the policy at RBF values ``phi``."""
+def _policy_action(phi: np.ndarray, x: np.ndarray, kind: int, params: np.ndarray,
+                   gain: np.ndarray, actions: np.ndarray, u_low: np.ndarray,
+                   u_high: np.ndarray, u: np.ndarray) -> int:  # pragma: no cover - compiled
+    """Discrete action index of the policy at the state ``x`` with RBF values ``phi``."""
     if kind == GREEDY:
         best, arg = -np.inf, 0
         for a in range(params.shape[0]):
@@ -97,6 +113,11 @@ def _policy_action(phi: np.ndarray, kind: int, params: np.ndarray, actions: np.n
         v = 0.0
         for i in range(phi.size):
             v += params[j, i] * phi[i]
+        if kind == LQR_PLUS:
+            lx = 0.0
+            for d in range(x.size):
+                lx += gain[j, d] * x[d]
+            v = lx + v
         u[j] = min(max(v, u_low[j]), u_high[j])
     best, arg = np.inf, 0
     for a in range(actions.shape[0]):
@@ -113,7 +134,8 @@ def _policy_action(phi: np.ndarray, kind: int, params: np.ndarray, actions: np.n
 def run_segment(x0: np.ndarray, A: np.ndarray, B: np.ndarray, x_low: np.ndarray,
                 x_high: np.ndarray, actions: np.ndarray, explore: np.ndarray,
                 random_actions: np.ndarray, centers: np.ndarray, inv_widths: np.ndarray,
-                offsets: np.ndarray, kind: int, params: np.ndarray, u_low: np.ndarray,
+                offsets: np.ndarray, periods: np.ndarray, kind: int, params: np.ndarray,
+                gain: np.ndarray, u_low: np.ndarray,
                 u_high: np.ndarray, xs: np.ndarray, aa: np.ndarray, xn: np.ndarray,
                 phi: np.ndarray, phi_next: np.ndarray,
                 a_next: np.ndarray) -> None:  # pragma: no cover - compiled
@@ -128,14 +150,14 @@ def run_segment(x0: np.ndarray, A: np.ndarray, B: np.ndarray, x_low: np.ndarray,
     n, m = B.shape
     u = np.empty(m)
     x = x0.copy()
-    rbf_vector(x, centers, inv_widths, offsets, phi[0])
+    rbf_vector(x, centers, inv_widths, offsets, periods, phi[0])
     for k in range(aa.size):
         if explore[k]:
             a = random_actions[k]
         elif k > 0:
             a = a_next[k - 1]          # the policy at this state: computed one step ago
         else:
-            a = _policy_action(phi[0], kind, params, actions, u_low, u_high, u)
+            a = _policy_action(phi[0], x, kind, params, gain, actions, u_low, u_high, u)
         for d in range(n):
             xs[k, d] = x[d]
         for d in range(n):
@@ -148,21 +170,24 @@ def run_segment(x0: np.ndarray, A: np.ndarray, B: np.ndarray, x_low: np.ndarray,
         for d in range(n):
             x[d] = xn[k, d]
         aa[k] = a
-        rbf_vector(x, centers, inv_widths, offsets, phi_next[k])
-        a_next[k] = _policy_action(phi_next[k], kind, params, actions, u_low, u_high, u)
+        rbf_vector(x, centers, inv_widths, offsets, periods, phi_next[k])
+        a_next[k] = _policy_action(phi_next[k], x, kind, params, gain, actions, u_low, u_high,
+                                   u)
         if k + 1 < aa.size:
             phi[k + 1, :] = phi_next[k, :]
 
 
 @numba.njit(cache=True, nogil=True)
 def features(xs: np.ndarray, xn: np.ndarray, centers: np.ndarray, inv_widths: np.ndarray,
-             offsets: np.ndarray, kind: int, params: np.ndarray, actions: np.ndarray,
+             offsets: np.ndarray, periods: np.ndarray, kind: int, params: np.ndarray,
+             gain: np.ndarray, actions: np.ndarray,
              u_low: np.ndarray, u_high: np.ndarray, phi: np.ndarray, phi_next: np.ndarray,
              a_next: np.ndarray) -> None:  # pragma: no cover - compiled
     """``phi``, ``phi_next`` and ``a_next`` of logged transitions, as
     :func:`run_segment` computes them (the same functions: the same bits)."""
     u = np.empty(u_low.size)
     for k in range(xs.shape[0]):
-        rbf_vector(xs[k], centers, inv_widths, offsets, phi[k])
-        rbf_vector(xn[k], centers, inv_widths, offsets, phi_next[k])
-        a_next[k] = _policy_action(phi_next[k], kind, params, actions, u_low, u_high, u)
+        rbf_vector(xs[k], centers, inv_widths, offsets, periods, phi[k])
+        rbf_vector(xn[k], centers, inv_widths, offsets, periods, phi_next[k])
+        a_next[k] = _policy_action(phi_next[k], xn[k], kind, params, gain, actions, u_low,
+                                   u_high, u)

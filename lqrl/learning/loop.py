@@ -73,7 +73,8 @@ class OnlineLearner:
         self.plant = plant
         if plant is not None and abs(plant.dt - problem.dt) > 1e-12 * problem.dt:
             raise fail("plant", f"a plant with dt = {problem.dt} (the problem's)", f"dt={plant.dt}")
-        self.grid = RBFGrid(problem.state_low, problem.state_high, self.config.sizes)
+        self.grid = RBFGrid(problem.state_low, problem.state_high, self.config.sizes,
+                            periodic=problem.periodic)
         self.basis = StateActionBasis(self.grid, problem.actions)
 
     def run_size(self, duration: float = 600.0) -> RunSize:
@@ -413,7 +414,7 @@ class OnlineLearner:
         else:
             phi = self.grid(np.concatenate([block.x, block.x_next]))   # one evaluation
             phi_x, phi_next = phi[:len(block.x)], phi[len(block.x):]
-            a_next = policy.action_index_at_features(phi_next)
+            a_next = policy.action_index_at_features(phi_next, block.x_next)
         acc.add(phi_x, block.a, r, phi_next, a_next)
 
 

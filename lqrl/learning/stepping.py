@@ -90,14 +90,14 @@ class CompiledSteps:
     def __call__(self, policy: Policy, x: np.ndarray, explore: np.ndarray,
                  random_actions: np.ndarray) -> tuple[np.ndarray, Segment]:
         """Act from ``x`` for ``len(explore)`` steps; the last state and the segment."""
-        code, params = policy.compiled()
+        code, params, gain = policy.compiled()
         count, n, size = len(explore), self._n, self._size
         xs, xn = np.empty((count, n)), np.empty((count, n))
         aa, a_next = np.empty(count, dtype=np.int64), np.empty(count, dtype=np.int64)
         phi, phi_next = np.empty((count, size)), np.empty((count, size))
         self._kernels.run_segment(x, *self._linear, self._acts, explore, random_actions,
-                                  *self._rbf, code, params, self._lo, self._hi, xs, aa, xn,
-                                  phi, phi_next, a_next)
+                                  *self._rbf, code, params, gain, self._lo, self._hi, xs, aa,
+                                  xn, phi, phi_next, a_next)
         self._sync(xn[-1], count)
         return xn[-1].copy(), Segment(xs, aa, xn, (phi, phi_next, a_next))
 
@@ -105,13 +105,13 @@ class CompiledSteps:
                  x_next: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(φ(x), φ(x'), h(x'))`` of logged transitions, computed as the loop does
         (bit for bit: a resumed run continues with the same numbers)."""
-        code, params = policy.compiled()
+        code, params, gain = policy.compiled()
         count, size = len(x), self._size
         phi, phi_next = np.empty((count, size)), np.empty((count, size))
         a_next = np.empty(count, dtype=np.int64)
         self._kernels.features(np.ascontiguousarray(x, dtype=float),
                                np.ascontiguousarray(x_next, dtype=float), *self._rbf,
-                               code, params, self._acts, self._lo, self._hi, phi,
+                               code, params, gain, self._acts, self._lo, self._hi, phi,
                                phi_next, a_next)
         return phi, phi_next, a_next
 

@@ -1,7 +1,8 @@
 """Policies: one :class:`Policy` type per kind, and the monotonicity constraints.
 
 * :class:`GreedyQPolicy` -- greedy in a linear Q-function (Algorithm 1);
-* :class:`MonotoneRBFPolicy` -- an explicit RBF policy, saturated (Algorithm 2).
+* :class:`MonotoneRBFPolicy` -- an explicit RBF policy, saturated (Algorithm 2);
+* :class:`LQRPlusRBFPolicy` -- an LQR gain plus a learned monotone RBF correction.
 """
 
 from lqrl.policies.base import CompiledPolicy, Policy, RBFPolicy, nearest_action
@@ -13,8 +14,9 @@ from lqrl.policies.constraints import (
 )
 from lqrl.policies.files import load_policy, save_policy
 from lqrl.policies.greedy import GreedyQPolicy
+from lqrl.policies.lqr_plus import LQRPlusRBFPolicy
 from lqrl.policies.monotone import MonotoneRBFPolicy
 
-__all__ = ["CompiledPolicy", "GreedyQPolicy", "MonotoneRBFPolicy", "Policy", "RBFPolicy",
-           "check_delta", "constraint_count", "load_policy", "monotonicity_constraints",
-           "nearest_action", "region_mask", "save_policy"]
+__all__ = ["CompiledPolicy", "GreedyQPolicy", "LQRPlusRBFPolicy", "MonotoneRBFPolicy", "Policy",
+           "RBFPolicy", "check_delta", "constraint_count", "load_policy",
+           "monotonicity_constraints", "nearest_action", "region_mask", "save_policy"]

@@ -40,13 +40,18 @@ class CompiledPolicy(NamedTuple):
     Attributes
     ----------
     code : int
-        The kernel's policy code (``lqrl.learning.kernels.GREEDY`` or ``MONOTONE``).
+        The kernel's policy code (``lqrl.learning.kernels.GREEDY``, ``MONOTONE``
+        or ``LQR_PLUS``).
     params : ndarray, shape (P, N)
         C-contiguous parameters.
+    gain : ndarray, shape (m, n)
+        The linear state feedback added before saturation (``LQR_PLUS``; zeros
+        for the others).
     """
 
     code: int
     params: np.ndarray
+    gain: np.ndarray
 
 
 def nearest_action(u: np.ndarray, actions: np.ndarray) -> np.ndarray:
@@ -152,7 +157,8 @@ class Policy(ABC):
     def save(self, path: str | os.PathLike) -> Path:
         """Write the policy to ``path`` (``policy.npz`` format), atomically.
 
-        Keys: ``kind``, ``low``, ``high``, ``sizes``, ``widths`` (the RBF grid),
+        Keys: ``kind``, ``low``, ``high``, ``sizes``, ``widths`` (the RBF grid;
+        ``periodic``, one bool per state, only if a state is periodic),
         ``params`` (flat grid index in C order, ``i_1`` slowest), ``actions``
         (``(n_actions, ninputs)``, may be empty), ``input_low``, ``input_high``.
         """
@@ -196,7 +202,10 @@ class RBFPolicy(Policy):
 
     def _grid_arrays(self) -> dict[str, np.ndarray]:
         g = self.grid
-        return {"low": g.low, "high": g.high, "sizes": np.array(g.sizes), "widths": g.widths}
+        out = {"low": g.low, "high": g.high, "sizes": np.array(g.sizes), "widths": g.widths}
+        if any(g.periodic):              # optional key: files without it have none
+            out["periodic"] = np.array(g.periodic, dtype=bool)
+        return out
 
     @staticmethod
     def _grid_from(data: dict[str, np.ndarray], path: Path) -> RBFGrid:
@@ -204,7 +213,11 @@ class RBFPolicy(Policy):
         if sizes.ndim != 1 or not np.issubdtype(sizes.dtype, np.integer):
             raise ResultsError(f"{path}: sizes must be a vector of integers, got "
                                f"{sizes.dtype} array {sizes.tolist()}")
-        return RBFGrid(data["low"], data["high"], [int(s) for s in sizes], data["widths"])
+        periodic = None
+        if "periodic" in data:
+            periodic = tuple(bool(v) for v in np.asarray(data["periodic"]).reshape(-1))
+        return RBFGrid(data["low"], data["high"], [int(s) for s in sizes], data["widths"],
+                       periodic)
 
     def features(self, x: np.ndarray) -> np.ndarray:
         """Normalized RBF values of states ``x`` (M, n) -> (M, N)."""

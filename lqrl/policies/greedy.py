@@ -65,8 +65,9 @@ class GreedyQPolicy(RBFPolicy):
         """Greedy action indices for states ``x`` (M, n)."""
         return self.action_index_at_features(self.features(x))
 
-    def action_index_at_features(self, phi: np.ndarray) -> np.ndarray:
-        """Greedy action indices at RBF values ``phi`` (M, N)."""
+    def action_index_at_features(self, phi: np.ndarray,
+                                 x: np.ndarray | None = None) -> np.ndarray:
+        """Greedy action indices at RBF values ``phi`` (M, N) of the states ``x``."""
         return np.argmax(phi @ self.theta.T, axis=1)
 
     def act(self, x: np.ndarray) -> int:
@@ -91,7 +92,8 @@ class GreedyQPolicy(RBFPolicy):
     def compiled(self) -> CompiledPolicy:
         from lqrl.learning.kernels import GREEDY
 
-        return CompiledPolicy(GREEDY, np.ascontiguousarray(self.theta))
+        return CompiledPolicy(GREEDY, np.ascontiguousarray(self.theta),
+                              np.zeros((1, self.nstates)))
 
     def _to_arrays(self) -> dict[str, np.ndarray]:
         return {**self._grid_arrays(), "params": self.theta, "actions": self.basis.actions,

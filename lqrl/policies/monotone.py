@@ -82,15 +82,20 @@ class MonotoneRBFPolicy(RBFPolicy):
         """Index of the discrete action nearest to the saturated action."""
         return nearest_action(self(np.atleast_2d(x)), self._discrete())
 
-    def action_index_at_features(self, phi: np.ndarray) -> np.ndarray:
-        """Discrete action indices at RBF values ``phi`` (M, N)."""
+    def action_index_at_features(self, phi: np.ndarray,
+                                 x: np.ndarray | None = None) -> np.ndarray:
+        """Discrete action indices at RBF values ``phi`` (M, N) of the states ``x``."""
         return self.quantize(phi @ self.params.T)
 
-    def act(self, x: np.ndarray) -> int:
+    def _raw_one(self, x: np.ndarray) -> np.ndarray:
+        """Unsaturated output at one state (the per-step path)."""
         if self._tensor is None:
             self._discrete()
             self._tensor = self.grid.augment(self.params)
-        raw = self.grid.contract(x, self._tensor)
+        return self.grid.contract(x, self._tensor)
+
+    def act(self, x: np.ndarray) -> int:
+        raw = self._raw_one(x)
         if self._levels is None:
             return int(self.quantize(raw[None, :])[0])
         mids, order = self._levels
@@ -110,7 +115,8 @@ class MonotoneRBFPolicy(RBFPolicy):
             return None
         from lqrl.learning.kernels import MONOTONE
 
-        return CompiledPolicy(MONOTONE, np.ascontiguousarray(self.params))
+        return CompiledPolicy(MONOTONE, np.ascontiguousarray(self.params),
+                              np.zeros((self.ninputs, self.nstates)))
 
     def _to_arrays(self) -> dict[str, np.ndarray]:
         acts = np.empty((0, self.params.shape[0])) if self.actions is None else self.actions
