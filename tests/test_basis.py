@@ -131,3 +131,25 @@ def test_action_index_out_of_range(problem: lqrl.Problem) -> None:
                              problem.actions)
     with pytest.raises(lqrl.InvalidParameterError, match="action_index"):
         basis(np.zeros(2), 3)
+
+
+def test_periodic_dimension_wraps_round_the_circle() -> None:
+    from lqrl.learning import kernels
+
+    grid = RBFGrid([-np.pi, -5.0], [np.pi, 5.0], (8, 5), periodic=(True, False))
+    np.testing.assert_allclose(grid.centers_1d[0], -np.pi + 2 * np.pi * np.arange(8) / 8)
+    assert grid.widths[0] == pytest.approx(2 * np.pi / 8)     # the step round the circle
+    x = np.random.default_rng(0).uniform([-np.pi, -5], [np.pi, 5], (200, 2))
+    shifted = x + [2 * np.pi, 0.0]
+    np.testing.assert_allclose(grid(shifted), grid(x), atol=1e-12)
+    # continuous across the seam: just below +pi equals just above -pi
+    a, b = grid(np.array([np.pi - 1e-9, 1.0])), grid(np.array([-np.pi + 1e-9, 1.0]))
+    np.testing.assert_allclose(a, b, atol=1e-7)
+    tensor = grid.augment(np.eye(grid.size)[:3])
+    out = np.empty(grid.size)
+    for row in x[:20]:
+        np.testing.assert_allclose(grid.contract(row, tensor), grid(row)[:3], atol=1e-12)
+        kernels.rbf_vector(row, *grid.kernel_arrays(), out)
+        np.testing.assert_allclose(out, grid(row), atol=1e-12)
+    with pytest.raises(lqrl.InvalidParameterError, match="periodic"):
+        RBFGrid([0, 0], [1, 1], (3, 3), periodic=(True,))
