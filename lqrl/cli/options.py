@@ -50,9 +50,23 @@ def _parse_tuple(value: str) -> tuple[int, ...]:
             f"expected comma-separated integers such as 9,9, got {value!r}") from exc
 
 
+def _parse_box(value: str) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    try:
+        low, high = value.split(":")
+        return (tuple(float(v) for v in low.split(",")),
+                tuple(float(v) for v in high.split(",")))
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(
+            f"expected LOW1,LOW2,...:HIGH1,HIGH2,... such as -0.5,-3:0.5,3, got {value!r}"
+        ) from exc
+
+
 def _kind(hint: Any) -> Any:
     origin = typing.get_origin(hint)
     if origin is tuple:
+        inner = typing.get_args(hint)
+        if inner and typing.get_origin(inner[0]) is tuple:
+            return _parse_box
         return _parse_tuple
     if hint is bool:
         return bool

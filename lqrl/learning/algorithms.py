@@ -45,6 +45,9 @@ class OnlineLSPI(OnlineLearner):
         if self.config.policy != "rbf":
             raise fail("config.policy", "'rbf' for online LSPI (a greedy-Q policy; "
                        "'lqr+rbf' is a policy of MonotoneOnlineLSPI)", self.config.policy)
+        if self.config.region is not None:
+            raise fail("config.region", "None for online LSPI (regional monotonicity is "
+                       "Algorithm 2's)", self.config.region)
 
     def make_policy(self, params: np.ndarray) -> GreedyQPolicy:
         prob = self.problem
@@ -78,11 +81,11 @@ class MonotoneOnlineLSPI(OnlineLearner):
         ``(low, high)`` of a sub-box of the state space: monotonicity is then
         imposed only between RBF neighbours whose centres both lie inside it,
         widened by ``region_margin`` grid steps (regional monotonicity, the
-        paper's conclusion). Default: everywhere.
+        paper's conclusion). Default: ``config.region`` (everywhere if None).
     region_margin : float
         Grid steps by which the constrained set extends past ``region`` so that
         the policy is monotone inside the region itself (see
-        :func:`lqrl.policies.legacy.region_mask`); 3 by default, 0 constrains only the
+        :func:`lqrl.policies.region_mask`); 3 by default, 0 constrains only the
         centres inside the region.
 
     Notes
@@ -115,6 +118,8 @@ class MonotoneOnlineLSPI(OnlineLearner):
         self.solver_options = solver_options
         #: The LQR gain of an ``lqr+rbf`` policy (None for the paper's RBF policy).
         self.gain = discounted_lqr(problem).L if self.config.policy == "lqr+rbf" else None
+        if region is None and self.config.region is not None:
+            region, region_margin = self.config.region, self.config.region_margin
         self.inside = None if region is None else region_mask(self.grid, *region,
                                                               margin=region_margin)
 

@@ -60,6 +60,12 @@ class LSPIConfig(ConfigDict):
         discounted LQR gain plus a learned monotone RBF correction
         (:class:`lqrl.policies.LQRPlusRBFPolicy`; with a zero correction it is
         the saturated LQR). Algorithm 2 only.
+    region : ((float, ...), (float, ...)) or None
+        ``(low, high)`` of a sub-box where monotonicity is imposed (regional
+        monotonicity, e.g. a neighbourhood of the equilibrium where the
+        linearisation's LQR is a good prior); None: everywhere. Algorithm 2 only.
+    region_margin : float
+        Grid steps by which the constrained set extends past ``region`` (3).
     """
 
     sizes: tuple[int, ...] = (9, 9)
@@ -77,6 +83,8 @@ class LSPIConfig(ConfigDict):
     init: str = "zero"
     init_weight: float = 1.0
     policy: str = "rbf"
+    region: tuple[tuple[float, ...], tuple[float, ...]] | None = None
+    region_margin: float = 3.0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "sizes", check_sizes("sizes", self.sizes))
@@ -106,6 +114,17 @@ class LSPIConfig(ConfigDict):
         check_positive("init_weight", self.init_weight)
         if self.policy not in ("rbf", "lqr+rbf"):
             raise fail("policy", "'rbf' or 'lqr+rbf'", self.policy)
+        if self.region is not None:
+            try:
+                lo, hi = (tuple(float(v) for v in side) for side in self.region)
+            except (TypeError, ValueError):
+                raise fail("region", "(low, high), two sequences of numbers",
+                           self.region) from None
+            if len(lo) != len(hi) or not all(a <= b for a, b in zip(lo, hi)):
+                raise fail("region", "low <= high, of equal lengths", self.region)
+            object.__setattr__(self, "region", (lo, hi))
+        if not (isinstance(self.region_margin, (int, float)) and self.region_margin >= 0):
+            raise fail("region_margin", "a number of grid steps >= 0", self.region_margin)
 
 
 def exploration_schedule(config: LSPIConfig, dt: float) -> tuple[float, float]:
