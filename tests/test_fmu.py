@@ -21,6 +21,7 @@ import pytest
 
 import lqrl
 from lqrl.cli import main
+from lqrl.learning.config import LSPIConfig
 from lqrl.plants.fmu import FMUPlant
 from lqrl.plants.fmu_build import build_fmu
 from lqrl.plants.spec import make_plant, parse_fmu_spec, resolve_spec
@@ -176,11 +177,15 @@ def test_passes_plant_conformance_check(fmu_path: Path, problem: lqrl.Problem,
 
 def test_learning_on_fmu_scores_like_linear_plant(fmu_path: Path,
                                                   problem: lqrl.Problem) -> None:
-    config = TrainConfig(duration=100.0, seed=7)
+    """A short run (the FMU steps equal the linear plant's to ~1e-14, so the learning
+    curves agree closely; the 600-s comparison is measured in docs/fmu.md)."""
+    config = TrainConfig(duration=6.0, seed=7, lspi=LSPIConfig(snapshot_interval=1.5,
+                                                                   compiled=False))
     linear = run_experiment(config, problem, problem.plant())
     with make_plant(f"fmu:{fmu_path}", problem) as plant:
         fmu = run_experiment(config, problem, plant)
-    assert abs(fmu.scores[-1] - linear.scores[-1]) <= 0.01 * abs(linear.scores[-1])
+    assert len(linear.scores) >= 4
+    np.testing.assert_allclose(fmu.scores, linear.scores, rtol=1e-6)
 
 
 # -- resources --------------------------------------------------------------------------
@@ -370,7 +375,7 @@ def test_cli_build_then_train_on_fmu(tmp_path: Path, capsys: pytest.CaptureFixtu
     monkeypatch.chdir(tmp_path)
     assert main(["fmu", "build", "--out", "tmp/x.fmu"]) == 0
     assert (tmp_path / "tmp" / "x.fmu").is_file()
-    assert main(["train", "--plant", "fmu:tmp/x.fmu", "--duration", "10",
+    assert main(["train", "--plant", "fmu:tmp/x.fmu", "--duration", "3",
                  "--out", "run"]) == 0
     assert (tmp_path / "run" / "run.json").is_file()
     capsys.readouterr()
