@@ -23,6 +23,7 @@ the integrator raises :class:`SolverFailure`.
 
 from __future__ import annotations
 
+import ctypes
 import functools
 import math
 import shutil
@@ -215,15 +216,30 @@ class _HeldInput:
 
 @functools.cache
 def _solver_class() -> type:
-    """fmpy's CVode wrapper whose right-hand side passes on the FMU's failure."""
+    """fmpy's CVode wrapper with a leaner right-hand side that passes on failures.
+
+    fmpy's own calls three FMU functions through Python wrappers and finds each
+    vector's data with two ctypes casts per call; this one caches the data
+    pointer of each of CVode's vectors (they keep their memory for the solver's
+    life) and lets the driver's ``rhs`` return the status for CVode (negative:
+    stop the integration).
+    """
     from fmpy.sundials import CVodeSolver
-    from fmpy.sundials.nvector_serial import NV_DATA_S
+    from fmpy.sundials.nvector_serial import N_VectorContent_Serial
 
     class Solver(CVodeSolver):  # type: ignore[misc]
+        rhs: Callable[[float, Any, Any, int], int]
+
         def f(self, t: float, y: Any, ydot: Any, user_data: Any) -> int:
-            self.set_time(t)
-            self.set_x(NV_DATA_S(y), self.nx)
-            return int(self.get_dx(NV_DATA_S(ydot), self.nx))
+            data = self.__dict__.setdefault("_data", {})
+            ky, kd = y.contents.content, ydot.contents.content
+            py = data.get(ky)
+            if py is None:
+                py = data[ky] = ctypes.cast(ky, N_VectorContent_Serial).contents.data
+            pd = data.get(kd)
+            if pd is None:
+                pd = data[kd] = ctypes.cast(kd, N_VectorContent_Serial).contents.data
+            return self.rhs(t, py, pd, self.nx)
 
     return Solver
 
@@ -246,10 +262,14 @@ class ME2Driver(_FMI2):
         #: stays, CVode goes on with its step size and order.
         self.restart = True
 
-    def _get_dx(self, dx: Any, nx: int) -> int:
-        """Derivatives for CVode; a failing FMU call is kept, reported after the step, and
-        stops the integration (a negative return value of the right-hand side)."""
-        status = self._raw_get_dx(self.c, dx, nx)
+    def _rhs(self, t: float, x: Any, dx: Any, nx: int) -> int:
+        """The right-hand side for CVode: time, states, derivatives. A failing
+        derivative call is kept, reported after the step, and stops the
+        integration (a negative return value)."""
+        c = self.c
+        self._raw_set_time(c, t)
+        self._raw_set_x(c, x, nx)
+        status = self._raw_get_dx(c, dx, nx)
         if status > _WARNING:
             self.callback_error = FMICallException(function="fmi2GetDerivatives",
                                                    status=status)
@@ -274,15 +294,19 @@ class ME2Driver(_FMI2):
         if self.solver is None:
             # the integrator calls these for every right-hand side: the library's
             # functions themselves (fmpy set their argument types), without fmpy's
-            # per-call wrapper; the derivative call's status is checked in _get_dx
+            # per-call wrapper; the derivative call's status is checked in _rhs
             fmu, dll, c = self.fmu, self.fmu.dll, self.c
             self._raw_get_dx = dll.fmi2GetDerivatives
-            self.solver = _solver_class()(
+            self._raw_set_x, self._raw_set_time = dll.fmi2SetContinuousStates, dll.fmi2SetTime
+            solver = _solver_class()(
                 nx=self.nx, nz=self.nz, get_x=fmu.getContinuousStates,
-                set_x=functools.partial(dll.fmi2SetContinuousStates, c), get_dx=self._get_dx,
-                get_z=fmu.getEventIndicators, get_nominals=fmu.getNominalsOfContinuousStates,
+                set_x=functools.partial(dll.fmi2SetContinuousStates, c),
+                get_dx=fmu.getDerivatives, get_z=fmu.getEventIndicators,
+                get_nominals=fmu.getNominalsOfContinuousStates,
                 set_time=functools.partial(dll.fmi2SetTime, c), input=_HeldInput(),
                 startTime=t, relativeTolerance=self.tolerance, maxNumSteps=100_000)
+            solver.rhs = self._rhs
+            self.solver = solver
 
     def get_states(self) -> Array[c_double]:
         """The continuous-state vector (a buffer owned by the driver)."""
