@@ -82,3 +82,40 @@ def test_score_on_model_only_and_a_linear_plant_of_the_model(problem: lqrl.Probl
     assert auto.scores_plant is None                      # the model itself: one score
     with pytest.raises(lqrl.InvalidParameterError, match="score_on"):
         TrainConfig(score_on="everywhere")
+
+
+class _OneAtATime:
+    """A plant that only steps one state at a time (no batch capability)."""
+
+    def __init__(self, inner: lqrl.Plant) -> None:
+        self._inner = inner
+        self.dt, self.state_bounds, self.input_bounds = (inner.dt, inner.state_bounds,
+                                                         inner.input_bounds)
+
+    def reset(self, x0: np.ndarray) -> np.ndarray:
+        return self._inner.reset(x0)
+
+    def step(self, u: np.ndarray) -> np.ndarray:
+        return self._inner.step(u)
+
+    def close(self) -> None:
+        self._inner.close()
+
+
+def test_batched_nonlinear_scoring_equals_one_state_at_a_time() -> None:
+    problem = lqrl.get_problem("pendulum_swingup")
+    plant = problem.plant()
+    rng = np.random.default_rng(5)
+    x = rng.uniform(problem.state_low, problem.state_high, (40, 2))
+    u = rng.uniform(problem.input_low, problem.input_high, (40, 1))
+    one = np.array([(plant.reset(a), plant.step(b))[1] for a, b in zip(x, u)])
+    np.testing.assert_allclose(plant.batch_step(x, u), one, rtol=0, atol=1e-12)
+    design = lqrl.discounted_lqr(problem)
+
+    def lqr(s: np.ndarray) -> np.ndarray:
+        return design.policy(s, problem)
+
+    states = problem.eval_states[::4]
+    batched = lqrl.score(problem, lqr, states)                 # the problem's own plant
+    single = lqrl.score(problem, lqr, states, plant=_OneAtATime(problem.plant()))
+    assert batched == pytest.approx(single, abs=1e-8)

@@ -19,6 +19,7 @@ import numpy as np
 from lqrl._validation import as_matrix, check_positive, fail
 from lqrl.errors import InvalidParameterError
 from lqrl.plants.base import Plant
+from lqrl.plants.capabilities import SupportsBatchSteps
 from lqrl.problems.problem import Problem
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -43,16 +44,25 @@ def _initial_states(problem: Problem, x0: np.ndarray | None) -> np.ndarray:
 
 
 def discounted_returns(problem: Problem, x0: np.ndarray,
-                        act: Callable[[np.ndarray], np.ndarray], steps: int) -> np.ndarray:
-    """Returns of states ``x0`` (..., n) under the batched policy ``act`` (..., n) -> (..., m)."""
+                       act: Callable[[np.ndarray], np.ndarray], steps: int,
+                       plant: SupportsBatchSteps | None = None) -> np.ndarray:
+    """Returns of states ``x0`` (..., n) under the batched policy ``act`` (..., n) -> (..., m).
+
+    The dynamics are the problem's linear model with state saturation, or the
+    ``plant``'s :meth:`~lqrl.plants.capabilities.SupportsBatchSteps.batch_step`.
+    """
     A, B = problem.A, problem.B
     x = np.array(x0, dtype=float)
     total = np.zeros(x.shape[:-1])
     disc = 1.0
-    for _ in range(steps):
+    for k in range(steps):
         u = act(x)
         total += disc * problem.reward(x, u)
-        x = np.clip(x @ A.T + u @ B.T, problem.state_low, problem.state_high)
+        if plant is None:
+            x = np.clip(x @ A.T + u @ B.T, problem.state_low, problem.state_high)
+        else:
+            x = plant.batch_step(x.reshape(-1, x.shape[-1]), u.reshape(-1, u.shape[-1]),
+                                 k * problem.dt).reshape(x.shape)
         disc *= problem.gamma
     return total
 
@@ -75,8 +85,10 @@ def score(problem: Problem, policy: Callable[[np.ndarray], np.ndarray],
         Truncation tolerance of the return (0.1).
     plant : Plant, optional
         Simulate this plant (an FMU, a nonlinear or a user plant) instead of
-        the problem's own dynamics; one initial state after the other, each
-        starting with ``plant.reset``. The plant is not closed. Without it, a
+        the problem's own dynamics: all initial states in one batch if it
+        supports :class:`~lqrl.plants.capabilities.SupportsBatchSteps`, else one
+        after the other, each starting with ``plant.reset``. The plant is not
+        closed. Without it, a
         problem whose plant is its linear model (``problem.plant_is_model``)
         is simulated in one batch, any other on a new instance of
         ``problem.plant()``.
@@ -98,6 +110,8 @@ def score(problem: Problem, policy: Callable[[np.ndarray], np.ndarray],
     if plant is None and problem.plant_is_model:
         return float(np.mean(discounted_returns(problem, states, act, steps)))
     with _plant_for(problem, plant) as sim:
+        if isinstance(sim, SupportsBatchSteps):
+            return float(np.mean(discounted_returns(problem, states, act, steps, sim)))
         return float(np.mean(plant_returns(problem, sim, states, act, steps)))
 
 
@@ -116,12 +130,6 @@ def learning_curve(problem: Problem, result: LearningResult, x0: np.ndarray | No
     times, scores : ndarray, shape (S,)
     """
     states = _initial_states(problem, x0)
-    if plant is not None or not problem.plant_is_model:
-        with _plant_for(problem, plant) as sim:
-            scores = [score(problem, result.policy(i), states, tol, plant=sim)
-                      for i in _progress(range(len(result.times)), progress,
-                                         "scoring on the plant")]
-        return result.times.copy(), np.asarray(scores)
     params = result.params                          # (S, P, N)
     prototype = result.prototype
     x_init = np.broadcast_to(states, (params.shape[0], *states.shape))
@@ -129,8 +137,17 @@ def learning_curve(problem: Problem, result: LearningResult, x0: np.ndarray | No
     def act(x: np.ndarray) -> np.ndarray:
         return problem.saturate_input(prototype.stacked_inputs(params, x))
 
-    returns = discounted_returns(problem, x_init, act, horizon(problem, tol))
-    return result.times.copy(), returns.mean(axis=1)
+    if plant is None and problem.plant_is_model:
+        returns = discounted_returns(problem, x_init, act, horizon(problem, tol))
+        return result.times.copy(), returns.mean(axis=1)
+    with _plant_for(problem, plant) as sim:
+        if isinstance(sim, SupportsBatchSteps):       # every snapshot and state at once
+            returns = discounted_returns(problem, x_init, act, horizon(problem, tol), sim)
+            return result.times.copy(), returns.mean(axis=1)
+        scores = [score(problem, result.policy(i), states, tol, plant=sim)
+                  for i in _progress(range(len(result.times)), progress,
+                                     "scoring on the plant")]
+    return result.times.copy(), np.asarray(scores)
 
 
 @contextmanager

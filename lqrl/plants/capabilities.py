@@ -4,7 +4,10 @@ The learning loop steps any :class:`~lqrl.plants.base.Plant` through
 ``step()``. A plant that can also hand its dynamics to the compiled per-step
 loop (:mod:`lqrl.learning.kernels`) implements :class:`SupportsCompiledSteps`;
 the loop then makes the steps between two events in compiled code and tells
-the plant where they ended with :meth:`SupportsCompiledSteps.sync`.
+the plant where they ended with :meth:`SupportsCompiledSteps.sync`. A plant
+whose dynamics can be applied to many states at once, without touching its
+own state, implements :class:`SupportsBatchSteps`; the scorer then simulates
+every initial state (and every policy snapshot) in one batch.
 """
 
 from __future__ import annotations
@@ -13,7 +16,7 @@ from typing import NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 
-__all__ = ["LinearDynamics", "SupportsCompiledSteps"]
+__all__ = ["LinearDynamics", "SupportsBatchSteps", "SupportsCompiledSteps"]
 
 
 class LinearDynamics(NamedTuple):
@@ -36,4 +39,15 @@ class SupportsCompiledSteps(Protocol):
 
     def sync(self, x: np.ndarray, steps: int) -> None:
         """Take the state ``x`` reached by ``steps`` steps the compiled loop made."""
+        ...
+
+
+@runtime_checkable
+class SupportsBatchSteps(Protocol):
+    """A plant whose dynamics step many states at once (a pure function of them)."""
+
+    def batch_step(self, x: np.ndarray, u: np.ndarray, t: float = 0.0) -> np.ndarray:
+        """The next states of the rows of ``x`` (M, n) under the inputs ``u`` (M, m)
+        held over one sampling period from time ``t``, constrained to the state box
+        as :meth:`step` does; the plant's own state is not changed."""
         ...

@@ -137,6 +137,7 @@ class NonlinearPlant(BoxedPlant):
         self._periodic = check_periodic(periodic, n)
         self._wrap = np.array(self._periodic, dtype=bool)
         self._span = self._shi - self._slo
+        self._vectorised: bool | None = None   # whether updfcn takes columns of states
         if not isinstance(method, str) or method not in ("rk4", "solve_ivp", *IVP_METHODS):
             raise fail("method", f"'rk4', 'solve_ivp' or one of {list(IVP_METHODS)}", method)
         self._method = "RK45" if method == "solve_ivp" else method
@@ -227,6 +228,53 @@ class NonlinearPlant(BoxedPlant):
         self._x = self._constrain(x)
         self._k += 1
         return self._x.copy()
+
+    def batch_step(self, x: np.ndarray, u: np.ndarray, t: float = 0.0) -> np.ndarray:
+        """The next states of the rows of ``x`` (M, n) under ``u`` (M, m) from time ``t``.
+
+        Implements :class:`~lqrl.plants.capabilities.SupportsBatchSteps` (the
+        plant's own state is not changed). The update function is called once
+        on the whole batch, with states as columns (``x`` of shape (n, M)), if
+        it handles arrays so (checked on the first call against row-by-row
+        calls); else row by row. Inputs are not checked against the box.
+
+        Raises
+        ------
+        PlantError
+            If a next state is not finite.
+        """
+        xs = np.asarray(x, dtype=float).reshape(-1, self._slo.size)
+        us = np.asarray(u, dtype=float).reshape(xs.shape[0], -1)
+        if self._dtime or self._method == "rk4":
+            f = self._batch_f(t, xs, us)
+            out = (f(t, xs.T, us.T) if self._dtime
+                   else _rk4(f, t, xs.T, us.T, self._dt, self._substeps)).T
+        else:
+            out = np.array([self._advance(t, a, b) for a, b in zip(xs, us)])
+        if not np.all(np.isfinite(out)):
+            raise PlantError(f"NonlinearPlant.batch_step: non-finite next state of "
+                             f"{self._sys.name!r} at t={t:g}")
+        return self._constrain(out)
+
+    def _batch_f(self, t: float, xs: np.ndarray,
+                 us: np.ndarray) -> Callable[[float, np.ndarray, np.ndarray], np.ndarray]:
+        """The update function on columns of states: vectorised if it can be."""
+        def rows(s: float, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+            return np.column_stack([self._f(s, x[:, i], u[:, i]) for i in range(x.shape[1])])
+
+        if self._vectorised is None:
+            probe_x, probe_u = xs[:3].T, us[:3].T
+            try:
+                with np.errstate(all="ignore"):
+                    got = np.asarray(self._sys.updfcn(t, probe_x, probe_u, self._params),
+                                     dtype=float)
+                self._vectorised = bool(got.shape == probe_x.shape and np.allclose(
+                    got, rows(t, probe_x, probe_u), rtol=1e-12, atol=1e-12, equal_nan=True))
+            except Exception:  # the user's function may refuse arrays in any way
+                self._vectorised = False
+        if not self._vectorised:
+            return rows
+        return lambda s, x, u: np.asarray(self._sys.updfcn(s, x, u, self._params), dtype=float)
 
     # -- internals -----------------------------------------------------------------
     def _f(self, t: float, x: np.ndarray, u: np.ndarray) -> np.ndarray:

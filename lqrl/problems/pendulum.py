@@ -111,7 +111,7 @@ def pendulum_system(params: PendulumParameters | None = None) -> control.Nonline
     gain_j = p.K / (p.R * p.J)
 
     def rhs(t: float, x: np.ndarray, u: np.ndarray, params: dict) -> np.ndarray:
-        return np.array([x[1], mgl_j * math.sin(x[0]) - damp_j * x[1] + gain_j * u[0]])
+        return np.array([x[1], mgl_j * np.sin(x[0]) - damp_j * x[1] + gain_j * u[0]])
 
     return control.nlsys(rhs, None, states=["angle", "speed"], inputs=["voltage"],
                          outputs=["angle", "speed"], name="pendulum")
