@@ -30,7 +30,7 @@ import scipy.linalg as sl
 import scipy.sparse as sp
 from scipy.linalg import lapack
 
-__all__ = ["ActiveSetShortcut"]
+__all__ = ["ActiveSetShortcut", "DifferenceActiveSet"]
 
 #: Constraint matrices up to this many entries are kept dense.
 _DENSE_MAX = 100_000
@@ -134,3 +134,155 @@ class ActiveSetShortcut:
                          or (c_w @ x).min() < -scale):
             return None
         return x
+
+
+def _difference_rows(c: sp.csr_matrix) -> tuple[np.ndarray, np.ndarray] | None:
+    """``(i, j)`` with row ``k`` of ``c`` equal to ``s_k (e_i - e_j)``, ``s_k > 0``; None
+    if some row is not a difference of two entries."""
+    c = sp.csr_matrix(c)
+    c.sum_duplicates()
+    if c.shape[0] == 0 or not np.all(np.diff(c.indptr) == 2):
+        return None
+    cols = c.indices.reshape(-1, 2)
+    vals = c.data.reshape(-1, 2)
+    if not np.allclose(vals[:, 0], -vals[:, 1], rtol=0, atol=0):
+        return None
+    first_pos = vals[:, 0] > 0
+    i = np.where(first_pos, cols[:, 0], cols[:, 1])
+    j = np.where(first_pos, cols[:, 1], cols[:, 0])
+    return i, j
+
+
+class DifferenceActiveSet:
+    """Solve ``min ½ϑᵀHϑ + gᵀϑ s.t. Cϑ <= 0`` on a working set of difference constraints.
+
+    For constraints whose rows are differences ``s (e_i - e_j)`` (the
+    monotonicity constraints of eq. 12), ``C_W ϑ = 0`` says that ``ϑ`` is
+    constant on each connected component of the graph whose edges are the
+    rows of ``W``. The working-set QP is solved in the component values ``z``
+    (``ϑ = P z``, ``P`` the 0/1 membership matrix): ``PᵀHP z = -Pᵀg``, a
+    positive definite system even when the active rows are linearly dependent
+    (cycles: whole plateaus of equal parameters, common in a monotone fit of
+    bang-bang targets, where :class:`ActiveSetShortcut` gives up).
+
+    With cycles the multipliers are not unique, so they are not solved for:
+    a known nonnegative certificate ``λ₀`` (the solver's multipliers, or the
+    last accepted ones) is corrected on a spanning forest ``T`` of ``W``
+    (built from the rows with the largest ``λ₀`` first), where the
+    correction is unique: ``λ = λ₀ + δ_T`` with ``C_Wᵀλ = -(Hϑ + g)``. The
+    candidate is accepted only if it is primal feasible and ``λ >= 0``: then
+    the KKT conditions hold, and it is *the* optimum.
+
+    Parameters
+    ----------
+    hessian : ndarray, shape (n, n)
+        Positive definite ``H``.
+    constraints : scipy.sparse matrix, shape (nc, n)
+        ``C``; every row must be a difference ``s (e_i - e_j)``, ``s > 0``.
+    rtol : float
+        Relative tolerance of the feasibility and multiplier-sign checks.
+    """
+
+    def __init__(self, hessian: np.ndarray, constraints: sp.spmatrix,
+                 rtol: float = 1e-9) -> None:
+        self._h = np.asarray(hessian, dtype=float)
+        self._c = sp.csr_matrix(constraints)
+        pairs = _difference_rows(self._c)
+        if pairs is None:
+            raise ValueError("constraints: expected rows s (e_i - e_j), got other rows")
+        self._i, self._j = pairs
+        self.rtol = float(rtol)
+        self._active: np.ndarray | None = None
+        self._lam: np.ndarray | None = None
+        self._factors: tuple | None = None
+        self._stale = False
+
+    @property
+    def active(self) -> np.ndarray | None:
+        """Indices of the working-set rows (None before the first)."""
+        return self._active
+
+    def remember(self, x: np.ndarray, multipliers: np.ndarray, atol: float = 0.0) -> None:
+        """Take as working set the rows with ``C_k x >= -atol`` (primally active) and
+        the nonnegative part of ``multipliers`` on them as the certificate to correct."""
+        x = np.asarray(x, dtype=float).reshape(-1)
+        active = np.flatnonzero(self._c @ x >= -atol)
+        lam = np.maximum(np.asarray(multipliers, dtype=float).reshape(-1)[active], 0.0)
+        self._active, self._lam = active, lam
+        self._factors, self._stale = None, True   # formed by the next solve
+
+    def forget(self) -> None:
+        """Drop the working set."""
+        self._active, self._lam, self._factors, self._stale = None, None, None, False
+
+    def _factorize(self) -> None:
+        """Components, the reduced Hessian's Cholesky factor and the forest's correction map."""
+        from scipy.sparse import csgraph
+
+        self._stale = False
+        n = self._h.shape[0]
+        w = self._active
+        i, j = self._i[w], self._j[w]
+        graph = sp.coo_matrix((np.ones(w.size), (i, j)), shape=(n, n)).tocsr()
+        k, labels = csgraph.connected_components(graph, directed=False)
+        p = sp.csr_matrix((np.ones(n), (np.arange(n), labels)), shape=(n, k))
+        hp = np.asarray((p.T @ self._h.T).T)          # H P, (n, k)
+        chol, info = lapack.dpotrf(np.asarray(p.T @ hp), lower=1)
+        if info != 0:
+            return
+        order = np.argsort(-self._lam, kind="stable")  # large multipliers first
+        tree = order[_spanning_forest(i[order], j[order], n)]
+        c_t = self._c[w[tree]].toarray()              # (n - k, n), full row rank
+        if tree.size:
+            lt, info = lapack.dpotrf(c_t @ c_t.T, lower=1)
+            if info != 0:
+                return
+            m_t = lapack.dpotrs(lt, c_t, lower=1)[0]   # δ_T = M_T e for e in range(C_Tᵀ)
+        else:
+            m_t = np.zeros((0, n))
+        self._factors = (p, hp, chol, tree, m_t, self._c[w].T.tocsr())
+
+    def solve(self, g: np.ndarray) -> np.ndarray | None:
+        """The optimum for the linear term ``g`` if the working set is its active set
+        (None when a check fails or there is no working set)."""
+        if self._stale:
+            self._factorize()
+        if self._factors is None:
+            return None
+        p, hp, chol, tree, m_t, c_wt = self._factors
+        g = np.asarray(g, dtype=float).reshape(-1)
+        z = -lapack.dpotrs(chol, p.T @ g, lower=1)[0]
+        x = p @ z
+        scale = self.rtol * max(1.0, float(np.abs(x).max()))
+        if not np.all(np.isfinite(x)) or (self._c @ x).max(initial=0.0) > scale:
+            return None
+        r = -(hp @ z + g)
+        lam = self._lam.copy()
+        lam[tree] += m_t @ (r - c_wt @ lam)
+        gscale = self.rtol * max(1.0, float(np.abs(g).max()))
+        if lam.size and lam.min() < -gscale:
+            return None
+        if np.abs(c_wt @ lam - r).max(initial=0.0) > gscale:
+            return None
+        self._lam = lam
+        return x
+
+
+def _spanning_forest(i: np.ndarray, j: np.ndarray, n: int) -> np.ndarray:
+    """Indices of edges ``(i_k, j_k)`` forming a spanning forest, taken greedily in order
+    (union-find, Kruskal's rule on the given order)."""
+    parent = np.arange(n)
+
+    def root(a: int) -> int:
+        while parent[a] != a:
+            parent[a] = parent[parent[a]]
+            a = parent[a]
+        return a
+
+    keep = []
+    for k, (a, b) in enumerate(zip(i.tolist(), j.tolist())):
+        ra, rb = root(a), root(b)
+        if ra != rb:
+            parent[ra] = rb
+            keep.append(k)
+    return np.asarray(keep, dtype=np.int64)

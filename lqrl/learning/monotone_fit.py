@@ -28,11 +28,28 @@ import scipy.sparse as sp
 
 from lqrl._validation import as_matrix, fail
 from lqrl.errors import InvalidParameterError, SolverError
-from lqrl.learning.active_set import ActiveSetShortcut
+from lqrl.learning.active_set import ActiveSetShortcut, DifferenceActiveSet
 from lqrl.learning.basis import RBFGrid
 from lqrl.policies.legacy import _check_delta, monotonicity_constraints
 
-__all__ = ["DEFAULT_QP_SOLVER", "MonotonePolicyFit", "QPStats"]
+__all__ = ["DEFAULT_QP_SOLVER", "LARGE_FIT_SIZE", "MonotonePolicyFit", "QPStats"]
+
+#: Fits with more parameters than this (``ninputs · N``) use the large-fit path: the QP
+#: re-solved on a working set of difference constraints tolerant of plateaus
+#: (:class:`~lqrl.learning.active_set.DifferenceActiveSet`), the working set found by a
+#: warm-started OSQP solve when it changed, the configured solver only if that fails.
+#: Every accepted solution passes the QP's KKT conditions to ``rtol = 1e-9``. Below it
+#: (the DC motor's 81, the two-inertia drive's 125) nothing changes.
+LARGE_FIT_SIZE = 400
+
+#: OSQP settings of the large-fit path: it only has to find the active set (the rows
+#: within ``_ACTIVE_ATOL`` of zero, relative to ``max|ϑ|``) and multipliers close enough
+#: to be corrected to an exact certificate.
+_FINDER_OPTIONS: dict[str, Any] = {
+    "osqp": {"verbose": False, "eps_abs": 1e-8, "eps_rel": 1e-8, "max_iter": 20000,
+             "polish": False},
+    "error_on_fail": False}
+_ACTIVE_ATOL = 1e-6
 
 #: The CasADi conic plugin used unless another is asked for.
 DEFAULT_QP_SOLVER = "qpoases"
@@ -156,8 +173,14 @@ class MonotonePolicyFit:
         hessian = sp.kron(sp.identity(m), sp.csr_matrix(gram))
         self._h = _to_dm(hessian)
         self.constraints = monotonicity_constraints(grid.sizes, self.delta, inside)
+        self._large = None
+        if reuse_active_set and m * grid.size > LARGE_FIT_SIZE and self.constraints.shape[0]:
+            try:
+                self._large = _LargeFit(hessian.toarray(), self.constraints, self._h)
+            except ValueError:      # not all rows differences (cannot happen for eq. 12)
+                self._large = None
         self._shortcut = ActiveSetShortcut(hessian.toarray(), self.constraints) if (
-            reuse_active_set) else None
+            reuse_active_set and self._large is None) else None
         self._a = _to_dm(self.constraints) if self.constraints.shape[0] else casadi.DM(
             0, m * grid.size)
         opts = dict(_DEFAULT_OPTIONS.get(solver, {}) if solver_options is None else solver_options)
@@ -202,6 +225,8 @@ class MonotonePolicyFit:
             return None, "non-finite solution"
         if self._shortcut is not None:
             self._shortcut.remember(np.asarray(res["lam_a"], dtype=float))
+        if self._large is not None:
+            self._large.remember(x.reshape(-1), np.asarray(res["lam_a"], dtype=float))
         return x.reshape(-1), message
 
     @property
@@ -247,6 +272,12 @@ class MonotonePolicyFit:
                 self.stats.reused += 1
                 self.stats.solve_ms.append((time.perf_counter() - t0) * 1e3)
                 return x.reshape(self.ninputs, self.grid.size), True
+        if self._large is not None:
+            x = self._large.solve(g, x0)
+            if x is not None:
+                self.stats.reused += int(self._large.last_reused)
+                self.stats.solve_ms.append((time.perf_counter() - t0) * 1e3)
+                return x.reshape(self.ninputs, self.grid.size), True
         if self._needs_rebuild:
             self._build()
         x, message = self._solve(g, x0)
@@ -261,7 +292,56 @@ class MonotonePolicyFit:
         self._needs_rebuild = True
         if self._shortcut is not None:
             self._shortcut.forget()
+        if self._large is not None:
+            self._large.forget()
         self.stats.failures += 1
         if len(self.stats.messages) < 20:
             self.stats.messages.append(message)
         return np.array(previous, dtype=float, copy=True), False
+
+
+class _LargeFit:
+    """The large-fit path (see :data:`LARGE_FIT_SIZE`): working-set re-solve, then a
+    warm-started OSQP solve to find a new working set, each result KKT-verified."""
+
+    def __init__(self, hessian: np.ndarray, constraints: sp.spmatrix, h_dm: casadi.DM) -> None:
+        self.working = DifferenceActiveSet(hessian, constraints)
+        self._h = h_dm
+        self._a = _to_dm(constraints)
+        self._lam = np.zeros(constraints.shape[0])
+        self.last_reused = False
+        self._conic: casadi.Function | None = None
+
+    def remember(self, x: np.ndarray, lam: np.ndarray) -> None:
+        """Working set and certificate from an exact solver's solution."""
+        self._lam = lam.reshape(-1)
+        self.working.remember(x, self._lam, _ACTIVE_ATOL * max(1.0, float(np.abs(x).max())))
+
+    def forget(self) -> None:
+        self.working.forget()
+
+    def solve(self, g: np.ndarray, x0: np.ndarray) -> np.ndarray | None:
+        """The verified optimum, or None (then the configured solver is needed)."""
+        x = self.working.solve(g)
+        if x is not None:
+            self.last_reused = True
+            return x
+        self.last_reused = False
+        if self._conic is None:
+            self._conic = casadi.conic("monotone_fit_osqp", "osqp",
+                                       {"h": self._h.sparsity(), "a": self._a.sparsity()},
+                                       _FINDER_OPTIONS)
+        try:
+            res = self._conic(h=self._h, g=g, a=self._a, lba=-np.inf, uba=0.0, x0=x0,
+                              lam_a0=self._lam)
+        except RuntimeError:
+            return None
+        xo = np.asarray(res["x"], dtype=float).reshape(-1)
+        lam = np.asarray(res["lam_a"], dtype=float).reshape(-1)
+        if not (np.all(np.isfinite(xo)) and np.all(np.isfinite(lam))):
+            return None
+        self.working.remember(xo, lam, _ACTIVE_ATOL * max(1.0, float(np.abs(xo).max())))
+        x = self.working.solve(g)
+        if x is not None:
+            self._lam = lam
+        return x

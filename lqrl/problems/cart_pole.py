@@ -63,8 +63,8 @@ class CartPoleParameters:
         Cart mass (kg).
     m : float
         Pole mass (kg), concentrated at the rod's end.
-    l : float
-        Rod length (m).
+    length : float
+        Rod length ``l`` (m).
     b : float
         Viscous friction of the cart on the rail (N s/m).
     g : float
@@ -73,19 +73,19 @@ class CartPoleParameters:
 
     M: float = 1.0
     m: float = 0.1
-    l: float = 0.5
+    length: float = 0.5
     b: float = 0.1
     g: float = 9.8
 
     def __post_init__(self) -> None:
-        for name in ("M", "m", "l", "g"):
+        for name in ("M", "m", "length", "g"):
             check_positive(name, getattr(self, name))
         check_positive("b", self.b, allow_zero=True)
 
     @property
     def unstable_pole(self) -> float:
         """``sqrt((M + m) g / (M l))`` (1/s): the open-loop pole without friction."""
-        return float(np.sqrt((self.M + self.m) * self.g / (self.M * self.l)))
+        return float(np.sqrt((self.M + self.m) * self.g / (self.M * self.length)))
 
 
 def cart_pole_continuous(params: CartPoleParameters | None = None) -> control.StateSpace:
@@ -107,9 +107,9 @@ def cart_pole_continuous(params: CartPoleParameters | None = None) -> control.St
         [0.0, 1.0, 0.0, 0.0],
         [0.0, -p.b / p.M, -p.m * p.g / p.M, 0.0],
         [0.0, 0.0, 0.0, 1.0],
-        [0.0, p.b / (p.M * p.l), (p.M + p.m) * p.g / (p.M * p.l), 0.0],
+        [0.0, p.b / (p.M * p.length), (p.M + p.m) * p.g / (p.M * p.length), 0.0],
     ]
-    B = [[0.0], [1.0 / p.M], [0.0], [-1.0 / (p.M * p.l)]]
+    B = [[0.0], [1.0 / p.M], [0.0], [-1.0 / (p.M * p.length)]]
     names = ["position", "speed", "angle", "angular_speed"]
     return control.ss(A, B, np.eye(4), np.zeros((4, 1)), states=names, inputs=["force"],
                       outputs=names, name="cart_pole")

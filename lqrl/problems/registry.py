@@ -11,6 +11,8 @@ name              states  inputs  RBF grid    model
 dc_motor          2       1       9 × 9       the paper's DC motor
 two_inertia       3       1       5 × 5 × 5   motor, flexible shaft, load
 pendulum_swingup  2       1       11 × 11     pendulum swing-up (nonlinear plant)
+cart_pole         4       1       5⁴          linearised cart-pole, upright
+three_mass        6       1       4⁶          three carts on springs (scaling study)
 ================  ======  ======  ==========  =======================================
 """
 
@@ -24,9 +26,11 @@ from typing import Any
 
 from lqrl._validation import fail
 from lqrl.learning.config import LSPIConfig
+from lqrl.problems.cart_pole import cart_pole_problem
 from lqrl.problems.dc_motor import dc_motor_problem
 from lqrl.problems.pendulum import pendulum_swingup_problem
 from lqrl.problems.problem import Problem
+from lqrl.problems.three_mass import three_mass_problem
 from lqrl.problems.two_inertia import two_inertia_problem
 
 __all__ = ["DEFAULT_PROBLEM", "PROBLEMS", "ProblemEntry", "get_entry", "get_problem",
@@ -88,6 +92,12 @@ PROBLEMS: Mapping[str, ProblemEntry] = MappingProxyType({
     # whole box; an odd count puts a centre on the upright equilibrium
     "pendulum_swingup": ProblemEntry("pendulum_swingup", "Inverted pendulum swing-up",
                                      pendulum_swingup_problem, (11, 11)),
+    # 5^4 = 625 RBFs, 1,875 Q-function basis functions: a 600-s run fits 1 GiB
+    "cart_pole": ProblemEntry("cart_pole", "Cart-pole (linearised)", cart_pole_problem,
+                              (5, 5, 5, 5)),
+    # 4^6 = 4,096 RBFs, 12,288 Q-function basis functions (about 3 GiB): scaling study
+    "three_mass": ProblemEntry("three_mass", "Three-mass oscillator", three_mass_problem,
+                               (4, 4, 4, 4, 4, 4)),
 })
 
 

@@ -1,0 +1,199 @@
+"""Learner settings derived from a problem: :func:`config_for_problem`.
+
+The paper's settings (Sec. IV-B, :class:`~lqrl.learning.config.LSPIConfig`'s
+defaults) were tuned for the DC motor: a 9 × 9 grid, 1.5-s trials, ε from 1
+to 0.1 over the first 200 s of a 600-s run, N_s = 1000 improvement samples.
+For another plant each setting is scaled from the DC motor by the quantity
+it depends on, so that the DC motor gets exactly the paper's settings:
+
+* **trial length** ∝ the closed-loop settling time of the discounted LQR
+  (2 % of the slowest closed-loop pole): a trial must last long enough for a
+  good policy to bring the state near the equilibrium, which is where the
+  score is earned. ``1.5 s · t_s / t_s(DC motor)``, rounded up to 0.5 s and
+  clipped to ``[0.5 s, duration / 50]`` so that a run has at least 50 trials
+  (initial states spread over the box).
+* **exploration**: ε decays from 1 to 0.1 over ``duration / 3``, as in the
+  paper, stretched by ``sqrt(n / 243)`` (``n`` Q-function basis functions,
+  243 on the DC motor; more basis functions need more exploratory samples
+  before ``Γ`` is well determined) up to ``2 · duration / 3``, so that the
+  last third of a run always mostly exploits.
+* **grid sizes**: the registry's recommended sizes (9 × 9 for the DC motor),
+  or 9 per state, reduced one RBF per state at a time until the run's memory
+  estimate (:func:`~lqrl.learning.run_size.estimate_run_size`) is within
+  ``memory_budget`` and the LSTD-Q solves (``2n³/3`` flops each, one per
+  improvement) within ``time_budget`` at ``flops`` per second.
+* **improvement samples**: ``max(1000, 2 N)`` for ``N`` state RBFs (eq. 12
+  needs at least ``N``; twice as many keeps the fit well posed).
+
+:func:`score_state_grid` gives a score grid of tractable size for problems
+without one.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from lqrl._validation import check_positive, fail
+from lqrl.learning.config import LSPIConfig
+from lqrl.learning.run_size import estimate_run_size
+from lqrl.problems.problem import Problem, grid_states
+
+__all__ = ["config_for_problem", "score_state_grid", "settling_time"]
+
+#: The paper's settings, from which the others are scaled.
+_PAPER = LSPIConfig()
+_PAPER_DURATION = 600.0
+_PAPER_BASIS = 243          # 3 actions × 9 × 9 RBFs on the DC motor
+_MAX_PER_STATE = 9
+_MIN_PER_STATE = 3
+
+
+def settling_time(problem: Problem, tol: float = 0.02) -> float:
+    """Time (s) for the slowest closed-loop mode of the discounted LQR to decay to ``tol``.
+
+    Parameters
+    ----------
+    problem : Problem
+    tol : float
+        Remaining fraction (2 %).
+
+    Returns
+    -------
+    float
+        ``dt · ln(tol) / ln(max |λ_cl|)``; ``dt`` if the closed loop is deadbeat.
+    """
+    from lqrl.control.lqr import discounted_lqr
+
+    tol = check_positive("tol", tol)
+    radius = float(np.max(np.abs(discounted_lqr(problem).closed_loop_eigenvalues)))
+    if radius <= 0.0:
+        return problem.dt
+    if radius >= 1.0:
+        raise fail("problem", "a problem whose discounted LQR closed loop is stable",
+                   f"spectral radius {radius:.6g}")
+    return problem.dt * math.log(tol) / math.log(radius)
+
+
+def _paper_settling() -> float:
+    from lqrl.problems.dc_motor import dc_motor_problem
+
+    return settling_time(dc_motor_problem())
+
+
+def _registry_sizes(problem: Problem) -> tuple[int, ...] | None:
+    from lqrl.problems.registry import PROBLEMS
+
+    entry = PROBLEMS.get(problem.name)
+    if entry is None or len(entry.sizes) != problem.nstates:
+        return None
+    return tuple(entry.sizes)
+
+
+def config_for_problem(problem: Problem, *, duration: float = 600.0,
+                       memory_budget: int = 2**30, time_budget: float = 600.0,
+                       flops: float = 2e10, sizes: tuple[int, ...] | None = None,
+                       **overrides: Any) -> LSPIConfig:
+    """An :class:`~lqrl.learning.config.LSPIConfig` for ``problem`` (rules: module docstring).
+
+    Parameters
+    ----------
+    problem : Problem
+    duration : float
+        Simulated length of the run (s) the settings are for.
+    memory_budget : int
+        Bytes the run's arrays may take (1 GiB).
+    time_budget : float
+        Seconds the LSTD-Q solves of the run may take at ``flops``.
+    flops : float
+        Floating-point operations per second of one core (2e10 is a
+        conservative figure for LAPACK's LU on a current x86 core).
+    sizes : tuple of int, optional
+        Grid sizes to use instead of the derived ones.
+    **overrides
+        Any other field of :class:`~lqrl.learning.config.LSPIConfig`.
+
+    Returns
+    -------
+    LSPIConfig
+        For the DC motor with the defaults, exactly ``LSPIConfig()``.
+    """
+    if not isinstance(problem, Problem):
+        raise fail("problem", "an lqrl.Problem", type(problem).__name__)
+    duration = check_positive("duration", duration)
+    if isinstance(memory_budget, bool) or not isinstance(memory_budget, (int, np.integer)) \
+            or memory_budget <= 0:
+        raise fail("memory_budget", "a positive number of bytes", memory_budget)
+    time_budget = check_positive("time_budget", time_budget)
+    flops = check_positive("flops", flops)
+    n_improvements = duration / (problem.dt * _PAPER.k_theta)
+
+    def fits(s: tuple[int, ...]) -> bool:
+        n_rbf = int(np.prod(s))
+        size = estimate_run_size(s, problem.n_actions, problem.ninputs,
+                                 max(_PAPER.n_samples, 2 * n_rbf),
+                                 int(duration / _PAPER.snapshot_interval) + 2, True)
+        n = size.n_q_basis
+        return (size.bytes <= memory_budget
+                and n_improvements * 2.0 * n**3 / 3.0 / flops <= time_budget)
+
+    if sizes is None:
+        grid = list(_registry_sizes(problem) or (_MAX_PER_STATE,) * problem.nstates)
+        while not fits(tuple(grid)):
+            if max(grid) <= _MIN_PER_STATE:
+                raise fail("memory_budget", f"a budget for at least {_MIN_PER_STATE} RBFs per "
+                           "state", memory_budget)
+            i = int(np.argmax(grid))          # the largest first: a balanced grid
+            grid[i] -= 1
+        sizes = tuple(grid)
+    n_rbf = int(np.prod(sizes))
+    n_basis = problem.n_actions * n_rbf
+
+    ratio = settling_time(problem) / _paper_settling()
+    trial = math.ceil(round(_PAPER.trial_length * ratio / 0.5, 9)) * 0.5
+    trial = min(max(trial, 0.5), max(0.5, duration / 50.0))
+    stretch = min(2.0, max(1.0, math.sqrt(n_basis / _PAPER_BASIS)))
+    eps_time = _PAPER.epsilon_final_time * (duration / _PAPER_DURATION) * stretch
+    settings: dict[str, Any] = {
+        "sizes": tuple(sizes),
+        "trial_length": trial,
+        "epsilon_final_time": eps_time,
+        "n_samples": max(_PAPER.n_samples, 2 * n_rbf),
+    }
+    settings.update(overrides)
+    return LSPIConfig(**settings)
+
+
+def score_state_grid(problem: Problem, max_states: int = 729) -> np.ndarray:
+    """Score states of tractable size: the problem's own if small enough, else a grid.
+
+    The grid has ``{-h/2, 0, h/2}`` on every axis (``h`` the box's half-width
+    about its centre), i.e. ``3^D`` states, with axes reduced to their centre
+    value from the last state on until at most ``max_states`` remain.
+
+    Parameters
+    ----------
+    problem : Problem
+    max_states : int
+        Largest number of score states (729 = 3⁶).
+
+    Returns
+    -------
+    ndarray, shape (M, nstates)
+    """
+    if isinstance(max_states, bool) or not isinstance(max_states, (int, np.integer)) \
+            or max_states < 1:
+        raise fail("max_states", "a positive integer", max_states)
+    own = problem.eval_states
+    if own is not None and len(own) <= max_states:
+        return np.array(own)
+    centre = (problem.state_low + problem.state_high) / 2
+    half = (problem.state_high - problem.state_low) / 2
+    axes = [[c - h / 2, c, c + h / 2] for c, h in zip(centre, half)]
+    d = len(axes)
+    while math.prod(len(a) for a in axes) > max_states and d > 0:
+        d -= 1
+        axes[d] = [axes[d][1]]
+    return grid_states(axes)
