@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numbers
 from dataclasses import dataclass
+from typing import Any
 
 from lqrl._validation import check_int, check_positive, check_sizes, fail
 from lqrl.io.config_dict import ConfigDict
@@ -85,6 +86,15 @@ class LSPIConfig(ConfigDict):
     policy: str = "rbf"
     region: tuple[tuple[float, ...], tuple[float, ...]] | None = None
     region_margin: float = 3.0
+
+    @classmethod
+    def for_problem(cls, problem: Any, **options: Any) -> LSPIConfig:
+        """Settings derived from ``problem`` (trial length, exploration, grid, samples);
+        the paper's for the DC motor. See :func:`lqrl.learning.defaults.config_for_problem`
+        for the rules and the ``options``."""
+        from lqrl.learning.defaults import config_for_problem
+
+        return config_for_problem(problem, **options)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "sizes", check_sizes("sizes", self.sizes))
