@@ -9,6 +9,8 @@ snapshots and returns everything; :func:`write_run` writes ``curve.csv``,
 from __future__ import annotations
 
 import csv
+import functools
+import hashlib
 import io
 import json
 import os
@@ -33,8 +35,12 @@ from lqrl.plants.base import Plant
 from lqrl.plants.linear import LinearPlant
 from lqrl.problems.problem import Problem
 
-__all__ = ["ALGORITHMS", "ExperimentResult", "TrainConfig", "make_learner", "package_versions",
-           "run_experiment", "write_run"]
+__all__ = ["ALGORITHMS", "MAX_STEPS", "ExperimentResult", "TrainConfig", "check_duration",
+           "make_learner", "package_versions", "plant_identity", "run_experiment", "write_run"]
+
+#: Most sampling periods one run may last (a duration beyond it is refused before
+#: anything is allocated or written): 10^9 steps are 58 days at the DC motor's 5 ms.
+MAX_STEPS: int = 10**9
 
 #: Where :class:`TrainConfig` can score the snapshots.
 SCORE_ON: tuple[str, ...] = ("auto", "model", "plant", "both")
@@ -94,7 +100,7 @@ class TrainConfig(ConfigDict):
             raise fail("lspi", "an LSPIConfig", type(self.lspi).__name__)
         if self.algorithm not in ALGORITHMS:
             raise fail("algorithm", f"one of {list(ALGORITHMS)}", self.algorithm)
-        check_positive("duration", self.duration)
+        check_duration("duration", self.duration, self.problem)
         check_int("seed", self.seed, 0)
         if self.score_on not in SCORE_ON:
             raise fail("score_on", f"one of {list(SCORE_ON)}", self.score_on)
@@ -136,6 +142,63 @@ class ExperimentResult:
         """The last snapshot's score: on the model if scored there, else on the plant."""
         s = self.scores if self.scores is not None else self.scores_plant
         return float(s[-1])
+
+
+@functools.cache
+def _problem_dt(name: str) -> float | None:
+    """The sampling period of the registered problem ``name`` (None: not registered)."""
+    from lqrl.problems.registry import get_entry, problem_names  # the registry imports learners
+
+    return float(get_entry(name).problem().dt) if name in problem_names() else None
+
+
+def check_duration(name: str, duration: Any, problem: str | None = None,
+                   dt: float | None = None) -> float:
+    """A finite positive duration of at most :data:`MAX_STEPS` sampling periods.
+
+    ``dt`` is the sampling period, by default that of the registered problem
+    named ``problem`` (without either, only finiteness and sign are checked).
+    """
+    value = check_positive(name, duration)
+    if dt is None and isinstance(problem, str):
+        dt = _problem_dt(problem)
+    if dt is not None and value / dt > MAX_STEPS:
+        raise fail(name, f"at most {MAX_STEPS:.0e} sampling periods ({MAX_STEPS * dt:g} s "
+                   f"at dt = {dt:g} s)", duration)
+    return value
+
+
+def _file_sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def plant_identity(spec: str) -> dict[str, Any]:
+    """What identifies the plant of ``spec``: the spec itself with the FMU path made
+    absolute (every option and parameter included) and the SHA-256 of the FMU file
+    (None for ``linear``).
+
+    A run resumed or continued with another plant is refused by comparing these.
+
+    Raises
+    ------
+    InvalidParameterError
+        The FMU file cannot be read.
+    """
+    from lqrl.plants.spec import parse_fmu_spec, resolve_spec
+
+    spec = resolve_spec(spec)
+    if spec == "linear":
+        return {"spec": spec, "sha256": None}
+    path = Path(parse_fmu_spec(spec)[0])
+    try:
+        digest = _file_sha256(path)
+    except OSError as exc:
+        raise fail("plant", "a readable FMU file", f"{str(path)!r} ({exc.strerror})") from exc
+    return {"spec": spec, "sha256": digest}
 
 
 def make_learner(algorithm: str, problem: Problem, lspi: LSPIConfig,
@@ -252,9 +315,26 @@ def write_run(result: ExperimentResult, out: str | os.PathLike) -> Path:
     configuration, ``seed``, ``wall_time_s``, ``n_improvements`` and, for the
     monotone algorithm, the QP figures ``qp`` (``median_ms``, ``p99_ms``,
     ``max_ms``, ``failures``).
+
+    A ``run.json`` already in ``out`` is removed first, and if a write fails
+    (a full disk, a read-only folder) the files this call wrote are removed
+    again before the error propagates, so ``out`` never holds a ``run.json``
+    beside files of another run, nor a half-written file.
     """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    (out / "run.json").unlink(missing_ok=True)     # from here on, ``out`` is incomplete
+    written: list[Path] = []
+    try:
+        _write_files(result, out, written)
+    except BaseException:
+        for path in written:
+            path.unlink(missing_ok=True)
+        raise
+    return out
+
+
+def _write_files(result: ExperimentResult, out: Path, written: list[Path]) -> None:
     lr = result.learning
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
@@ -263,7 +343,9 @@ def write_run(result: ExperimentResult, out: str | os.PathLike) -> Path:
     w.writerow(["time_s", *columns])
     for i, t in enumerate(result.times):
         w.writerow([f"{t:.6g}", *(repr(float(v[i])) for v in columns.values())])
+    written.append(out / "curve.csv")
     atomic_write_text(out / "curve.csv", buf.getvalue())
+    written.append(out / "policy.npz")
     lr.policy(-1).save(out / "policy.npz")
     info: dict[str, Any] = {
         "config": result.config.to_dict(),
@@ -284,5 +366,5 @@ def write_run(result: ExperimentResult, out: str | os.PathLike) -> Path:
         info["qp"] = lr.qp
     if lr.delta_mon is not None:
         info["delta_mon"] = np.asarray(lr.delta_mon).tolist()
+    written.append(out / "run.json")
     atomic_write_text(out / "run.json", json.dumps(info, indent=2) + "\n")   # last: complete
-    return out

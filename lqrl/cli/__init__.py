@@ -14,6 +14,7 @@ import sys
 from collections.abc import Sequence
 from types import ModuleType
 
+from lqrl.cli.failures import report, sigterm_as_interrupt
 from lqrl.errors import LqrlError
 
 __all__ = ["main"]
@@ -52,13 +53,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``lqrl`` console script; returns the exit status."""
     args = build_parser().parse_args(argv)
     try:
-        return int(args.run(args) or 0)
-    except LqrlError as exc:
-        print(f"lqrl {args.command}: error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print(f"lqrl {args.command}: interrupted", file=sys.stderr)
-        return 130
+        with sigterm_as_interrupt():
+            return int(args.run(args) or 0)
+    except (LqrlError, OSError, KeyboardInterrupt) as exc:
+        # the statuses are in lqrl.cli.failures: bad input 2, a failed run 1, Ctrl-C 130,
+        # SIGTERM 143
+        return report(args.command, exc)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -10,7 +10,7 @@ from lqrl.cli.options import add_config_options, config_from_args
 from lqrl.learning.config import LSPIConfig
 from lqrl.problems.registry import DEFAULT_PROBLEM, get_entry, problem_names
 from lqrl.reproduction import ReproduceConfig, reproduce
-from lqrl.reproduction.config import DEFAULT_VARIANTS, VARIANTS
+from lqrl.reproduction.config import DEFAULT_VARIANTS, MAX_RUNS, VARIANTS
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -24,7 +24,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "report.md into --out. Every finished run is saved at once in OUT/runs/, so "
         "--resume continues an interrupted reproduction.")
     p.add_argument("--runs", type=int, default=20,
-                   help="independent runs per variant (default 20)")
+                   help=f"independent runs per variant (default 20, at most {MAX_RUNS})")
     p.add_argument("--variants", default=",".join(DEFAULT_VARIANTS), metavar="LIST",
                    help="comma-separated learner variants to run, from "
                    f"{', '.join(VARIANTS)}; always run and reported in that order "
@@ -41,6 +41,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    '(needs pip install "lqrl[dask]")')
     p.add_argument("--scheduler-timeout", type=float, default=5.0, metavar="SECONDS",
                    help="seconds to wait for the Dask scheduler (default 5)")
+    p.add_argument("--worker-timeout", type=float, default=60.0, metavar="SECONDS",
+                   help="seconds to wait for the Dask cluster to have a worker, with progress "
+                   "on stderr (default 60)")
     p.add_argument("--plant", default="linear",
                    help="system to learn on: 'linear' (default) or 'fmu:PATH'")
     p.add_argument("--problem", choices=problem_names(), default=DEFAULT_PROBLEM,
@@ -62,7 +65,8 @@ def run(args: argparse.Namespace) -> int:
                              plant=args.plant, variants=args.variants, problem=args.problem,
                              lspi=lspi)
     result = reproduce(config, args.out, workers=args.workers, scheduler=args.scheduler,
-                       scheduler_timeout=args.scheduler_timeout, resume=args.resume)
+                       scheduler_timeout=args.scheduler_timeout,
+                       worker_timeout=args.worker_timeout, resume=args.resume)
     s = result.summary
     for alg, entry in s["algorithms"].items():
         f = entry["final_score"]

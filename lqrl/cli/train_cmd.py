@@ -4,18 +4,32 @@ problem's recommended RBF grid)."""
 from __future__ import annotations
 
 import argparse
+import contextlib
+import os
 import sys
+import tempfile
 from pathlib import Path
 
 from tqdm import tqdm
 
 from lqrl._validation import fail
+from lqrl.cli.failures import RunFailedError
 from lqrl.cli.options import add_config_options, config_from_args
-from lqrl.io.checkpoint import load_state
+from lqrl.errors import InvalidParameterError, ResultsError
+from lqrl.io.checkpoint import LearnerState, load_state
 from lqrl.learning.config import LSPIConfig
-from lqrl.plants.spec import make_plant
+from lqrl.plants.spec import make_plant, resolve_spec
 from lqrl.problems.registry import DEFAULT_PROBLEM, get_entry, problem_names
-from lqrl.training import ALGORITHMS, SCORE_ON, TrainConfig, make_learner, run_experiment, write_run
+from lqrl.training import (
+    ALGORITHMS,
+    SCORE_ON,
+    ExperimentResult,
+    TrainConfig,
+    make_learner,
+    plant_identity,
+    run_experiment,
+    write_run,
+)
 
 CHECKPOINT = "checkpoint.npz"
 
@@ -57,19 +71,80 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(run=run)
 
 
+def _resume_settings(folder: Path) -> tuple[LearnerState, TrainConfig, float | None]:
+    """The checkpoint in ``folder``, its configuration and checkpoint interval, refusing
+    a stale checkpoint (older than a finished run beside it) and a changed plant."""
+    path = folder / CHECKPOINT
+    resume = load_state(path)
+    finished = folder / "run.json"
+    if finished.is_file() and finished.stat().st_mtime_ns >= path.stat().st_mtime_ns:
+        raise ResultsError(f"resume: expected a checkpoint newer than the finished run beside "
+                           f"it, got {str(path)!r}, older than {str(finished)!r} (resuming "
+                           "would replace that run; delete the checkpoint)")
+    settings = resume.meta.get("config")
+    if not isinstance(settings, dict):
+        raise ResultsError(f"checkpoint: meta.config in {str(path)!r}: expected the run's "
+                           f"configuration, got {settings!r}")
+    try:
+        config = TrainConfig.from_dict(settings)
+    except (InvalidParameterError, TypeError) as exc:
+        raise ResultsError(f"checkpoint: meta.config in {str(path)!r}: expected a valid "
+                           f"configuration, got one where {exc}") from exc
+    stored = resume.meta.get("plant")
+    if isinstance(stored, dict) and stored.get("spec") == config.plant:
+        now = plant_identity(config.plant)
+        if now["sha256"] != stored.get("sha256"):
+            raise ResultsError(f"resume: expected the plant the run was checkpointed with, got "
+                               f"another file at {config.plant!r} (sha256 {now['sha256']}, "
+                               f"checkpoint {stored.get('sha256')})")
+    every = resume.meta.get("checkpoint_every")
+    return resume, config, every
+
+
+def check_writable(out: Path) -> None:
+    """Create ``out`` and a probe file in it (then delete it), before any learning."""
+    probe = out / f".lqrl-probe.{os.getpid()}"
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as exc:
+        with contextlib.suppress(OSError):
+            probe.unlink(missing_ok=True)
+        raise fail("out", "a writable directory", f"{str(out)!r} ({exc.strerror})") from exc
+
+
+def _save(result: ExperimentResult, out: Path) -> Path:
+    """:func:`write_run` into ``out``; if that fails, into a new temporary folder, and
+    raise an error saying where the results are."""
+    try:
+        return write_run(result, out)
+    except OSError as exc:
+        reason = f"{exc.strerror or exc}"
+        try:
+            rescue = write_run(result, tempfile.mkdtemp(prefix="lqrl-train-"))
+        except OSError as again:
+            raise RunFailedError(f"out: could not write the results into {str(out)!r} "
+                                 f"({reason}) nor into a temporary folder ({again.strerror}); "
+                                 "they are lost") from exc
+        raise RunFailedError(f"out: could not write the results into {str(out)!r} ({reason}); "
+                             f"they were written to {str(rescue)!r} instead") from exc
+
+
 def run(args: argparse.Namespace) -> int:
     """Execute ``lqrl train``."""
     resume = None
     if args.resume is not None:
-        resume = load_state(Path(args.resume) / CHECKPOINT)
-        config = TrainConfig.from_dict(resume.meta["config"])
-        out, every = Path(args.resume), resume.meta.get("checkpoint_every")
+        out = Path(args.resume)
+        resume, config, every = _resume_settings(out)
     else:
         pace = 1.0 if args.realtime and args.pace is None else args.pace
         lspi = config_from_args(get_entry(args.problem).recommended_config(), args)
+        # the FMU path made absolute: a checkpoint resumes the same from any folder
         config = TrainConfig(algorithm=args.algorithm, duration=args.duration, seed=args.seed,
                              lspi=lspi, asynchronous=args.asynchronous, pace=pace,
-                             problem=args.problem, plant=args.plant, score_on=args.score_on)
+                             problem=args.problem, plant=resolve_spec(args.plant),
+                             score_on=args.score_on)
         out, every = Path(args.out), args.checkpoint_every
     problem = get_entry(config.problem).problem()
     learner = make_learner(config.algorithm, problem, config.lspi)
@@ -78,13 +153,14 @@ def run(args: argparse.Namespace) -> int:
                          checkpoint_every=every, resume=resume)
     size = learner.run_size(config.duration)
     # "linear" is the problem's own plant: the learner makes (and closes) it
+    identity = plant_identity(config.plant) if every is not None else None
     plant = None if config.plant == "linear" else make_plant(config.plant, problem)
     try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
+        check_writable(out)
+    except InvalidParameterError:
         if plant is not None:
             plant.close()
-        raise fail("out", "a writable directory", f"{str(out)!r}: {exc}") from exc
+        raise
     print(f"{config.problem}, {config.algorithm}: {size.describe()}", file=sys.stderr)
     bar = tqdm(total=round(config.duration), unit="sim-s", desc=f"train {config.algorithm}",
                disable=None, leave=False)
@@ -96,13 +172,14 @@ def run(args: argparse.Namespace) -> int:
         result = run_experiment(
             config, problem, plant, callback=progress,
             checkpoint=out / CHECKPOINT if every is not None else None,
-            checkpoint_every=every, resume=resume, meta={"checkpoint_every": every},
+            checkpoint_every=every, resume=resume,
+            meta={"checkpoint_every": every, "plant": identity},
             progress=sys.stderr.isatty())
     finally:
         bar.close()
         if plant is not None:
             plant.close()
-    out = write_run(result, out)
+    out = _save(result, out)
     # the run is complete: a checkpoint of it would only let --resume replace it later
     (out / CHECKPOINT).unlink(missing_ok=True)
     lr = result.learning

@@ -31,19 +31,25 @@ variants run alongside it, nor even on ``runs``.
 
 from __future__ import annotations
 
+import functools
 import json
 from collections.abc import Sequence
 from dataclasses import dataclass, field, fields, replace
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from lqrl._validation import check_int, fail
 from lqrl.learning.loop import LSPIConfig
-from lqrl.training import TrainConfig
+from lqrl.training import TrainConfig, plant_identity
 
-__all__ = ["DEFAULT_VARIANTS", "FORMAT_VERSION", "VARIANTS", "ReproduceConfig",
+__all__ = ["DEFAULT_VARIANTS", "FORMAT_VERSION", "MAX_RUNS", "VARIANTS", "ReproduceConfig",
            "parse_variants", "run_seeds", "variant_algorithm"]
+
+#: Most runs per variant a reproduction accepts (refused before anything is
+#: allocated or written; the paper has 20).
+MAX_RUNS: int = 10_000
 
 #: Version of the on-disk layout (``config.json``, ``runs/*.json``, ``summary.json``).
 FORMAT_VERSION: int = 1
@@ -162,6 +168,8 @@ class ReproduceConfig:
     def __post_init__(self) -> None:
         object.__setattr__(self, "variants", parse_variants(self.variants))
         check_int("runs", self.runs, 1)
+        if self.runs > MAX_RUNS:
+            raise fail("runs", f"an integer <= {MAX_RUNS}", self.runs)
         if not isinstance(self.plant, str) or not self.plant:
             raise fail("plant", "'linear' or 'fmu:PATH'", self.plant)
         if not isinstance(self.lspi, LSPIConfig):
@@ -197,8 +205,12 @@ class ReproduceConfig:
         return self.runs * len(self.variants)
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain-JSON form, as stored in ``config.json``."""
-        return {
+        """Plain-JSON form, as stored in ``config.json``.
+
+        With an FMU plant it also holds ``plant_sha256``, the SHA-256 of the FMU
+        file, so resuming with another file at the same path is refused.
+        """
+        out = {
             "format": FORMAT_VERSION,
             "lqrl_version": _lqrl_version(),
             "variants": list(self.variants),
@@ -210,6 +222,9 @@ class ReproduceConfig:
             "eval_tol": self.eval_tol,
             "lspi": self.lspi.to_dict(),
         }
+        if self.plant != "linear":
+            out["plant_sha256"] = _fmu_sha256(self.plant)
+        return out
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> ReproduceConfig:
@@ -237,6 +252,27 @@ class ReproduceConfig:
             if a != b:
                 out.append(f"{key}: here {a!r}, on disk {b!r}")
         return out
+
+
+def _fmu_sha256(spec: str) -> str | None:
+    """SHA-256 of the FMU file of ``spec`` (None if it cannot be read)."""
+    from lqrl.plants.spec import parse_fmu_spec
+
+    try:
+        path = Path(parse_fmu_spec(spec)[0])
+        st = path.stat()
+    except (OSError, ValueError):
+        return None
+    return _hash_file(str(path), st.st_mtime_ns, st.st_size)
+
+
+@functools.lru_cache(maxsize=16)
+def _hash_file(path: str, mtime_ns: int, size: int) -> str | None:
+    """Cached by modification time and size: ``to_dict`` runs once per task."""
+    try:
+        return plant_identity(f"fmu:{path}")["sha256"]
+    except ValueError:
+        return None
 
 
 def _upgrade(data: dict[str, Any]) -> dict[str, Any]:

@@ -21,7 +21,7 @@ from typing import Any
 
 from tqdm import tqdm
 
-from lqrl._validation import fail
+from lqrl._validation import check_positive, fail
 from lqrl.errors import ResultsError
 from lqrl.plants.spec import make_plant, resolve_spec
 from lqrl.problems.registry import get_problem
@@ -74,8 +74,8 @@ def _check_plant(spec: str, problem: str) -> None:
 
 def reproduce(config: ReproduceConfig | None = None, out: str | os.PathLike = "results", *,
               workers: int | None = None, scheduler: str | None = None,
-              scheduler_timeout: float = 5.0, executor: Executor | None = None,
-              resume: bool = False, progress: bool = True,
+              scheduler_timeout: float = 5.0, worker_timeout: float = 60.0,
+              executor: Executor | None = None, resume: bool = False, progress: bool = True,
               on_run: Callable[[dict[str, Any]], None] | None = None) -> ReproductionResult:
     """Run every variant of ``config`` ``config.runs`` times and write the outputs into ``out``.
 
@@ -92,6 +92,9 @@ def reproduce(config: ReproduceConfig | None = None, out: str | os.PathLike = "r
         Address of a Dask scheduler, ``tcp://HOST:PORT``, to run on its cluster.
     scheduler_timeout : float
         Seconds to wait for the scheduler (5).
+    worker_timeout : float
+        Seconds to wait for the Dask cluster to have at least one worker (60);
+        progress is printed meanwhile, and the call fails after it.
     executor : concurrent.futures.Executor, optional
         Use this executor instead (it is not shut down); excludes ``workers``
         and ``scheduler``.
@@ -124,10 +127,16 @@ def reproduce(config: ReproduceConfig | None = None, out: str | os.PathLike = "r
     if executor is not None and (workers is not None or scheduler is not None):
         raise fail("executor", "no workers or scheduler alongside an executor",
                    f"workers={workers}, scheduler={scheduler}")
+    if not isinstance(out, (str, os.PathLike)) or not str(os.fspath(out)).strip():
+        raise fail("out", "a directory for the results (the current folder is never used "
+                   "implicitly)", out)
+    check_positive("scheduler_timeout", scheduler_timeout)
+    check_positive("worker_timeout", worker_timeout)
     store = ResultsStore(out)
     store.check(config, resume)
     _check_plant(config.plant, config.problem)
     done = store.completed(config) if resume else set()
+    store.load_runs(config, done)      # every kept record is checked before anything is written
     seeds = run_seeds(config.seed, config.runs, config.variants)
     pending = [RunTask.make(config, alg, i, seeds[(alg, i)])
                for alg in config.variants for i in range(config.runs)
@@ -136,7 +145,8 @@ def reproduce(config: ReproduceConfig | None = None, out: str | os.PathLike = "r
         opened = _given(executor)
     elif pending:
         opened = open_executor(workers, scheduler, scheduler_timeout=scheduler_timeout,
-                               plant=config.plant, max_tasks=len(pending))
+                               worker_timeout=worker_timeout, plant=config.plant,
+                               max_tasks=len(pending))
     else:
         opened = nullcontext((None, {"executor": None, "workers": 0}))
     version = config.to_dict()["lqrl_version"]

@@ -12,8 +12,14 @@ on a remote Dask worker.
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
 import multiprocessing
 import os
+import signal
+import sys
+import threading
+import time
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
 from contextlib import contextmanager
@@ -23,10 +29,10 @@ from typing import Any
 import numpy as np
 
 from lqrl._validation import check_int, check_positive, fail
-from lqrl.errors import DependencyError, InvalidParameterError
+from lqrl.errors import DependencyError, InvalidParameterError, LqrlError
 from lqrl.reproduction.config import FORMAT_VERSION, ReproduceConfig
 
-__all__ = ["RunTask", "default_workers", "execute", "open_executor", "run_one"]
+__all__ = ["ClusterError", "RunTask", "default_workers", "execute", "open_executor", "run_one"]
 
 #: Install command printed when Dask is missing.
 DASK_INSTALL = 'pip install "lqrl[dask]"'
@@ -160,6 +166,48 @@ def _single_threaded_children() -> Iterator[None]:
             os.environ.pop(name, None)
 
 
+def _die_with_parent(parent: int) -> None:
+    """Pool initializer: end this worker when the process that started it ends.
+
+    On Linux the kernel delivers SIGKILL when the parent dies
+    (``prctl(PR_SET_PDEATHSIG)``); elsewhere a daemon thread polls the parent
+    id. Ctrl-C is left to the parent, which stops its workers itself (no
+    traceback from every worker).
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    armed = False
+    if sys.platform.startswith("linux"):
+        try:
+            libc = ctypes.CDLL(None, use_errno=True)
+            armed = libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0) == 0
+        except (OSError, AttributeError):  # pragma: no cover - no prctl
+            armed = False
+    if os.getppid() != parent:      # the parent died before the guard was armed
+        os._exit(1)
+    if not armed:  # pragma: no cover - not Linux
+        def watch() -> None:
+            while os.getppid() == parent:
+                time.sleep(0.5)
+            os._exit(1)
+
+        threading.Thread(target=watch, name="lqrl-parent-watchdog", daemon=True).start()
+
+
+#: ``PR_SET_PDEATHSIG`` of ``<linux/prctl.h>``.
+_PR_SET_PDEATHSIG = 1
+
+
+def _stop_workers(pool: ProcessPoolExecutor) -> None:
+    """Terminate the pool's worker processes now (after an error or interrupt)."""
+    terminate = getattr(pool, "terminate_workers", None)    # Python >= 3.14
+    if terminate is not None:  # pragma: no cover - newer Python
+        terminate()
+        return
+    for proc in list((getattr(pool, "_processes", None) or {}).values()):
+        with contextlib.suppress(OSError, ValueError, AttributeError):
+            proc.terminate()
+
+
 @contextmanager
 def _local_pool(workers: int, isolate: bool) -> Iterator[tuple[Executor, dict[str, Any]]]:
     # "spawn" everywhere: the same behaviour on Linux, macOS and Windows, and no
@@ -168,42 +216,120 @@ def _local_pool(workers: int, isolate: bool) -> Iterator[tuple[Executor, dict[st
     with _single_threaded_children():
         pool = ProcessPoolExecutor(max_workers=workers,
                                    mp_context=multiprocessing.get_context("spawn"),
-                                   max_tasks_per_child=1 if isolate else None)
+                                   max_tasks_per_child=1 if isolate else None,
+                                   initializer=_die_with_parent, initargs=(os.getpid(),))
         try:
             yield pool, {"executor": "local process pool", "workers": workers}
+        except BaseException:
+            _stop_workers(pool)     # runs in progress are lost either way; do not wait
+            raise
         finally:
             pool.shutdown(wait=True, cancel_futures=True)
 
 
+class ClusterError(LqrlError, RuntimeError):
+    """The Dask cluster failed while computing runs (lost scheduler, no workers)."""
+
+
+def _check_address(address: str) -> None:
+    from distributed.comm.addressing import parse_address
+
+    try:
+        parse_address(address, strict=True)
+    except (ValueError, TypeError) as exc:
+        raise fail("scheduler", "an address such as tcp://HOST:PORT", address) from exc
+
+
 @contextmanager
-def _dask(address: str, timeout: float) -> Iterator[tuple[Executor, dict[str, Any]]]:
+def _quiet_dask() -> Iterator[None]:
+    """Keep Dask's own logging and the destructor of a half-built client off the
+    terminal: every failure is reported once, by lqrl, in one line."""
+    import gc
+    import logging
+
+    loggers = [logging.getLogger(n) for n in ("distributed", "tornado", "asyncio")]
+    levels = [lg.level for lg in loggers]
+    hook = sys.unraisablehook
+    for lg in loggers:
+        lg.setLevel(logging.CRITICAL)
+    sys.unraisablehook = lambda unraisable: None
+    try:
+        yield
+    finally:
+        gc.collect()                 # a failed Client's __del__ runs here, silenced
+        sys.unraisablehook = hook
+        for lg, level in zip(loggers, levels):
+            lg.setLevel(level)
+
+
+def _wait_for_workers(client: Any, address: str, timeout: float) -> int:
+    """Wait until the cluster has a worker; print progress; the number of workers."""
+    deadline = time.monotonic() + timeout
+    n = len(client.scheduler_info().get("workers", {}))
+    if n:
+        return n
+    print(f"reproduce: waiting up to {timeout:g} s for a Dask worker at {address}",
+          file=sys.stderr, flush=True)
+    while True:
+        left = deadline - time.monotonic()
+        if left <= 0:
+            raise ClusterError(f"scheduler: expected at least one Dask worker at {address}, "
+                               f"got none within {timeout:g} s (--worker-timeout); start "
+                               f"one with: dask worker {address}")
+        try:
+            client.wait_for_workers(1, timeout=min(left, 10.0))
+        except (TimeoutError, OSError):
+            pass
+        n = len(client.scheduler_info().get("workers", {}))
+        if n:
+            return n
+        print(f"reproduce: still no Dask worker at {address}, "
+              f"{max(0.0, deadline - time.monotonic()):.0f} s left", file=sys.stderr, flush=True)
+
+
+@contextmanager
+def _dask(address: str, timeout: float,
+          worker_timeout: float = 60.0) -> Iterator[tuple[Executor, dict[str, Any]]]:
     try:
         from distributed import Client
     except ImportError as exc:
         raise DependencyError(
             f"scheduler: Dask is needed for --scheduler {address}; install it with "
             f"{DASK_INSTALL}") from exc
-    try:
-        client = Client(address, timeout=timeout, set_as_default=False)
-    except (OSError, ValueError, TimeoutError) as exc:
-        msg = " ".join(str(exc).split())
-        raise InvalidParameterError(
-            f"scheduler: expected a reachable Dask scheduler, got {address!r} "
-            f"(no connection within {timeout:g} s: {msg})") from exc
-    try:
-        n = len(client.scheduler_info().get("workers", {}))
-        executor = client.get_executor(pure=False)
+    _check_address(address)
+    with _quiet_dask():
         try:
-            yield executor, {"executor": "dask.distributed", "scheduler": address, "workers": n}
+            client = Client(address, timeout=timeout, set_as_default=False)
+        except (OSError, ValueError, TimeoutError) as exc:
+            msg = " ".join(str(exc).split())
+            raise InvalidParameterError(
+                f"scheduler: expected a reachable Dask scheduler, got {address!r} "
+                f"(no connection within {timeout:g} s: {msg})") from None
+        try:
+            n = _wait_for_workers(client, address, worker_timeout)
+            executor = client.get_executor(pure=False)
+            try:
+                yield executor, {"executor": "dask.distributed", "scheduler": address,
+                                 "workers": n}
+            except (LqrlError, KeyboardInterrupt, GeneratorExit):
+                raise
+            except Exception as exc:       # the cluster, not a run, failed: one line
+                msg = " ".join(str(exc).split()) or type(exc).__name__
+                raise ClusterError(f"scheduler: the Dask cluster at {address} failed while "
+                                   f"computing runs ({type(exc).__name__}: {msg}); finished "
+                                   "runs are kept, continue with --resume") from None
+            finally:
+                with contextlib.suppress(Exception):
+                    executor.shutdown(wait=False)
         finally:
-            executor.shutdown(wait=False)
-    finally:
-        client.close()
+            with contextlib.suppress(Exception):
+                client.close(timeout=min(timeout, 5.0))
 
 
 @contextmanager
 def open_executor(workers: int | None = None, scheduler: str | None = None, *,
-                  scheduler_timeout: float = 5.0, plant: str = "linear",
+                  scheduler_timeout: float = 5.0, worker_timeout: float = 60.0,
+                  plant: str = "linear",
                   max_tasks: int | None = None) -> Iterator[tuple[Executor, dict[str, Any]]]:
     """The executor that computes the runs, and a description of it.
 
@@ -217,6 +343,9 @@ def open_executor(workers: int | None = None, scheduler: str | None = None, *,
         to its cluster through :meth:`distributed.Client.get_executor`.
     scheduler_timeout : float
         Seconds to wait for the scheduler before giving up (5).
+    worker_timeout : float
+        Seconds to wait for the cluster to have a worker (60), printing
+        progress; then :class:`ClusterError`.
     plant : str
         Plant specification; FMU plants get one fresh process per run.
     max_tasks : int, optional
@@ -234,6 +363,8 @@ def open_executor(workers: int | None = None, scheduler: str | None = None, *,
         ``scheduler`` given but Dask is not installed.
     InvalidParameterError
         Bad ``workers``, or the scheduler does not answer within the timeout.
+    ClusterError
+        No Dask worker within ``worker_timeout``, or the cluster failed meanwhile.
     """
     if scheduler is not None:
         if workers is not None:
@@ -242,7 +373,8 @@ def open_executor(workers: int | None = None, scheduler: str | None = None, *,
         if not isinstance(scheduler, str) or not scheduler:
             raise fail("scheduler", "an address such as tcp://HOST:PORT", scheduler)
         timeout = check_positive("scheduler_timeout", scheduler_timeout)
-        with _dask(scheduler, timeout) as pair:
+        wait = check_positive("worker_timeout", worker_timeout)
+        with _dask(scheduler, timeout, wait) as pair:
             yield pair
         return
     n = default_workers() if workers is None else check_int("workers", workers, 1)

@@ -13,16 +13,26 @@ Every file is written atomically (a temporary file in the same directory, then
 
 from __future__ import annotations
 
+import itertools
 import json
+import math
 import os
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from lqrl.errors import ResultsError
 from lqrl.io.atomic import atomic_write_text
 from lqrl.reproduction.config import ReproduceConfig
 
-__all__ = ["ResultsStore"]
+__all__ = ["OWN_NAMES", "ResultsStore"]
+
+#: Every name a results directory may hold besides hidden temporary files: a
+#: non-empty folder holding anything else is someone else's and is refused.
+OWN_NAMES: frozenset[str] = frozenset({
+    "config.json", "runs", "curves.csv", "summary.json", "fig1.png", "fig1.pdf", "fig2.png",
+    "fig2.pdf", "report.md"})
 
 
 def _dumps(data: Any) -> str:
@@ -68,6 +78,14 @@ class ResultsStore:
         if self.root.exists() and not self.root.is_dir():
             raise ResultsError(f"out: expected a directory, got the file {str(self.root)!r}")
         has_config = self.config_path.is_file()
+        foreign = sorted(p.name for p in self.root.iterdir()
+                         if p.name not in OWN_NAMES and not p.name.startswith(".")
+                         ) if self.root.is_dir() else []
+        if foreign:
+            shown = ", ".join(foreign[:3]) + (", ..." if len(foreign) > 3 else "")
+            raise ResultsError(f"out: expected an empty directory or an lqrl results "
+                               f"directory, got {str(self.root)!r} holding other files "
+                               f"({shown}); choose another --out")
         if not resume:
             n = len(self._run_files())
             if has_config or n:
@@ -126,6 +144,7 @@ class ResultsStore:
         if not isinstance(rec, dict) or (missing := sorted(need - rec.keys())):
             raise ResultsError(f"{path}: expected a run record, missing keys "
                                f"{missing if isinstance(rec, dict) else sorted(need)}")
+        _check_record(rec, path)
         if rec["algorithm"] != algorithm or rec["run"] != run:
             raise ResultsError(f"{path}: expected run {algorithm} {run}, got "
                                f"{rec['algorithm']} {rec['run']}")
@@ -135,15 +154,78 @@ class ResultsStore:
                                f"{rec['lqrl_version']} (install the same lqrl on every worker)")
         return rec
 
-    def load_runs(self, config: ReproduceConfig) -> dict[str, list[dict[str, Any]]]:
-        """Every run record of ``config``, per variant (canonical order), in run order."""
-        return {a: [self.load_run(config, a, i) for i in range(config.runs)]
-                for a in config.variants}
+    def load_runs(self, config: ReproduceConfig,
+                  keys: set[tuple[str, int]] | None = None) -> dict[str, list[dict[str, Any]]]:
+        """Every run record of ``config`` (or only those of ``keys``), per variant (canonical
+        order), in run order; the records of a variant must share their snapshot times."""
+        out: dict[str, list[dict[str, Any]]] = {}
+        for a in config.variants:
+            runs = [i for i in range(config.runs) if keys is None or (a, i) in keys]
+            out[a] = [self.load_run(config, a, i) for i in runs]
+            for rec in out[a][1:]:
+                if rec["times"] != out[a][0]["times"]:
+                    raise ResultsError(
+                        f"{self.run_path(a, rec['run'])}: expected the snapshot times of "
+                        f"{self.run_path(a, out[a][0]['run']).name} ({len(out[a][0]['times'])} "
+                        f"snapshots), got {len(rec['times'])} other ones")
+        return out
 
     @staticmethod
     def _read_json(path: Path) -> Any:
         try:
-            return json.loads(path.read_text(encoding="utf-8"))
+            return json.loads(path.read_text(encoding="utf-8"), parse_constant=_no_constant)
         except (OSError, ValueError) as exc:
             raise ResultsError(f"{path}: expected a JSON file, got an unreadable one: "
                                f"{exc}") from exc
+
+
+def _no_constant(name: str) -> Any:
+    raise ValueError(f"{name} is not a number JSON allows (lqrl never writes it)")
+
+
+def _number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _count(v: Any) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool) and v >= 0
+
+
+def _numbers(v: Any) -> bool:
+    return isinstance(v, list) and all(_number(x) for x in v)
+
+
+def _check_record(rec: dict[str, Any], path: Path) -> None:
+    """Types, lengths and finiteness of a run record's fields."""
+    def bad(name: str, expected: str, got: Any) -> ResultsError:
+        text = repr(got)
+        return ResultsError(f"{path}: {name}: expected {expected}, got "
+                            f"{text if len(text) <= 60 else text[:57] + '...'}")
+
+    if not isinstance(rec["algorithm"], str):
+        raise bad("algorithm", "a variant name", rec["algorithm"])
+    for name in ("run", "n_improvements", "qp_failures"):
+        if not _count(rec[name]):
+            raise bad(name, "an integer >= 0", rec[name])
+    times = rec["times"]
+    if not _numbers(times) or not times or any(b <= a for a, b in itertools.pairwise(times)):
+        raise bad("times", "increasing finite snapshot times", times)
+    for name in ("scores", "scores_plant"):
+        if name not in rec:
+            continue
+        v = rec[name]
+        if not _numbers(v):
+            raise bad(name, "a list of finite numbers", v)
+        if len(v) != len(times):
+            raise bad(name, f"one score per snapshot ({len(times)})", f"{len(v)} scores")
+    if not _numbers(rec["qp_solve_ms"]):
+        raise bad("qp_solve_ms", "a list of finite numbers", rec["qp_solve_ms"])
+    try:
+        params = np.asarray(rec["final_params"], dtype=float)
+    except (TypeError, ValueError):
+        params = np.full(1, np.nan)
+    if not params.size or not np.all(np.isfinite(params)) or isinstance(rec["final_params"],
+                                                                         (str, bool)):
+        raise bad("final_params", "the policy parameters (finite numbers)", rec["final_params"])
+    if not _number(rec["wall_time_s"]) or rec["wall_time_s"] < 0:
+        raise bad("wall_time_s", "a finite number >= 0", rec["wall_time_s"])
