@@ -13,8 +13,8 @@ import scipy.sparse as sp
 
 from lqrl import LSPIConfig
 from lqrl.errors import InvalidParameterError
-from lqrl.learning import active_set
-from lqrl.learning.active_set import ActiveSetShortcut
+from lqrl.learning import active_set, monotone_fit
+from lqrl.learning.active_set import ActiveSetShortcut, DifferenceActiveSet
 from lqrl.learning.basis import RBFGrid
 from lqrl.learning.monotone_fit import MonotonePolicyFit
 
@@ -114,3 +114,68 @@ def test_large_constraint_matrices_stay_sparse_and_give_the_same_fit(
         prev_s, _ = sparse.fit(t, prev_s)
         np.testing.assert_allclose(prev_s, prev_d, rtol=0, atol=1e-9)
     assert sparse.stats.reused == dense.stats.reused > 0
+
+
+# -- the plateau-tolerant working set of large fits (DifferenceActiveSet) -------------
+
+def test_difference_working_set_solves_a_plateau_with_dependent_rows() -> None:
+    """x0 <= x1, x1 <= x2, x0 <= x2: a cycle of rows (dependent) on one plateau."""
+    rows = sp.csr_matrix([[1.0, -1.0, 0.0], [0.0, 1.0, -1.0], [1.0, 0.0, -1.0]])
+    work = DifferenceActiveSet(np.eye(3), rows)
+    g = np.array([-3.0, -2.0, -1.0])      # unconstrained optimum (3, 2, 1): all violated
+    # the optimum: all equal to the mean 2 (projection onto the diagonal)
+    work.remember(np.array([2.0, 2.0, 2.0]), np.array([1.0, 0.0, 1.0]))
+    np.testing.assert_allclose(work.solve(g), [2.0, 2.0, 2.0], atol=1e-12)
+    # a linear term whose optimum leaves the plateau is refused (negative multiplier)
+    work.remember(np.array([2.0, 2.0, 2.0]), np.array([1.0, 0.0, 1.0]))
+    assert work.solve(np.array([-1.0, -2.0, -3.0])) is None
+
+
+def test_difference_working_set_refuses_other_rows() -> None:
+    with pytest.raises(InvalidParameterError, match="constraints"):
+        DifferenceActiveSet(np.eye(2), sp.csr_matrix([[1.0, 1.0]]))
+
+
+def _grid_sequence(seed: int, n: int) -> tuple[RBFGrid, np.ndarray, list[np.ndarray]]:
+    """Bang-bang targets on a 3-D grid (plateaus), flipped in a few samples at a time."""
+    rng = np.random.default_rng(seed)
+    grid = RBFGrid([-1.0, -1.0, -1.0], [1.0, 1.0, 1.0], (4, 4, 4))
+    samples = rng.uniform(grid.low, grid.high, (300, 3))
+    levels = np.array([-10.0, 0.0, 10.0])
+    base = np.digitize(samples @ [3.0, 2.0, 1.0], [-0.5, 0.5])
+    targets = []
+    for _ in range(n):
+        base = base.copy()
+        flip = rng.choice(len(base), 4, replace=False)
+        base[flip] = rng.integers(3, size=4)
+        targets.append(levels[base][:, None])
+    return grid, samples, targets
+
+
+def test_large_fit_path_equals_qpoases(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The large-fit path (forced on a 64-RBF grid) gives qpOASES' solutions to 1e-6.
+
+    1e-6 (relative to the 10-V action range: 1e-7) is qpOASES' own accuracy here:
+    the working-set solutions pass the KKT conditions to 1e-9."""
+    monkeypatch.setattr(monotone_fit, "LARGE_FIT_SIZE", 0)
+    grid, samples, targets = _grid_sequence(0, 25)
+    delta = np.array([[1, 1, 1]])
+    large = MonotonePolicyFit(grid, delta, samples)
+    plain = MonotonePolicyFit(grid, delta, samples, reuse_active_set=False)
+    assert large._large is not None and plain._large is None
+    prev_l = prev_p = np.zeros((1, grid.size))
+    for t in targets:
+        prev_l, ok_l = large.fit(t, prev_l)
+        prev_p, ok_p = plain.fit(t, prev_p)
+        assert ok_l and ok_p
+        assert np.max(large.constraints @ prev_l.ravel()) <= 1e-8
+        np.testing.assert_allclose(prev_l, prev_p, rtol=0, atol=1e-6)
+    assert large.stats.failures == 0
+    assert large.stats.reused > 0          # the working set carried over at least once
+
+
+def test_small_fits_keep_the_exact_path() -> None:
+    grid, samples, _ = _sequence(0, 1)
+    fit = MonotonePolicyFit(grid, np.array([[-1, -1]]), samples)
+    assert grid.size <= monotone_fit.LARGE_FIT_SIZE
+    assert fit._large is None and fit._shortcut is not None

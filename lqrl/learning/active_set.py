@@ -30,6 +30,8 @@ import scipy.linalg as sl
 import scipy.sparse as sp
 from scipy.linalg import lapack
 
+from lqrl._validation import fail
+
 __all__ = ["ActiveSetShortcut", "DifferenceActiveSet"]
 
 #: Constraint matrices up to this many entries are kept dense.
@@ -189,7 +191,8 @@ class DifferenceActiveSet:
         self._c = sp.csr_matrix(constraints)
         pairs = _difference_rows(self._c)
         if pairs is None:
-            raise ValueError("constraints: expected rows s (e_i - e_j), got other rows")
+            raise fail("constraints", "rows s (e_i - e_j) with s > 0 (difference constraints)",
+                       "a row with other entries")
         self._i, self._j = pairs
         self.rtol = float(rtol)
         self._active: np.ndarray | None = None

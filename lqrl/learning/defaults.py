@@ -143,8 +143,8 @@ def config_for_problem(problem: Problem, *, duration: float = 600.0,
         grid = list(_registry_sizes(problem) or (_MAX_PER_STATE,) * problem.nstates)
         while not fits(tuple(grid)):
             if max(grid) <= _MIN_PER_STATE:
-                raise fail("memory_budget", f"a budget for at least {_MIN_PER_STATE} RBFs per "
-                           "state", memory_budget)
+                raise fail("memory_budget", f"a memory and time budget for at least "
+                           f"{_MIN_PER_STATE} RBFs per state", memory_budget)
             i = int(np.argmax(grid))          # the largest first: a balanced grid
             grid[i] -= 1
         sizes = tuple(grid)

@@ -177,7 +177,7 @@ class MonotonePolicyFit:
         if reuse_active_set and m * grid.size > LARGE_FIT_SIZE and self.constraints.shape[0]:
             try:
                 self._large = _LargeFit(hessian.toarray(), self.constraints, self._h)
-            except ValueError:      # not all rows differences (cannot happen for eq. 12)
+            except InvalidParameterError:    # rows not all differences (not eq. 12's)
                 self._large = None
         self._shortcut = ActiveSetShortcut(hessian.toarray(), self.constraints) if (
             reuse_active_set and self._large is None) else None
