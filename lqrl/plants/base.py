@@ -72,6 +72,7 @@ class BoxedPlant:
         self._dt = check_positive("dt", dt)
         self._slo, self._shi = as_bounds("state bounds", state_low, state_high, nstates)
         self._ilo, self._ihi = as_bounds("input bounds", input_low, input_high, ninputs)
+        self._ilo_l, self._ihi_l = self._ilo.tolist(), self._ihi.tolist()
 
     @property
     def dt(self) -> float:
@@ -98,6 +99,23 @@ class BoxedPlant:
             raise fail("x0", f"a finite state inside [{self._slo.tolist()}, "
                        f"{self._shi.tolist()}]", x)
         return x
+
+    def _checked_u(self, u: np.ndarray) -> np.ndarray:
+        """``u`` as a float vector, refused unless of the input count and in the box.
+
+        An input outside the box is an error, not clipped: saturating the
+        action is the policy's job. NaN fails the box test too.
+        """
+        u = np.asarray(u, dtype=float)
+        if u.shape != self._ilo.shape:
+            u = u.reshape(-1) if u.size == self._ilo.size else u
+            if u.shape != self._ilo.shape:
+                raise InvalidParameterError(
+                    f"u: expected shape {self._ilo.shape}, got shape {u.shape}")
+        # Python floats: cheaper than three ufuncs for a few inputs
+        if not all(lo <= v <= hi for v, lo, hi in zip(u.tolist(), self._ilo_l, self._ihi_l)):
+            raise fail("u", f"an input inside [{self._ilo_l}, {self._ihi_l}]", u)
+        return u
 
     def close(self) -> None:
         """Free resources (nothing here)."""

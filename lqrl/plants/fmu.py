@@ -36,7 +36,7 @@ import numpy as np
 from fmpy.fmi1 import FMICallException
 
 from lqrl._validation import fail
-from lqrl.errors import InvalidParameterError, PlantError
+from lqrl.errors import PlantError
 from lqrl.plants.base import BoxedPlant
 from lqrl.plants.fmu_drivers import FATAL, ME2Driver, SolverFailure, open_driver
 from lqrl.plants.fmu_model import (
@@ -169,7 +169,6 @@ class FMUPlant(BoxedPlant):
     ) -> None:
         super().__init__(dt, state_low, state_high, input_low, input_high)
         self._slo_list, self._shi_list = self._slo.tolist(), self._shi.tolist()
-        self._ilo_list, self._ihi_list = self._ilo.tolist(), self._ihi.tolist()
         n, m = self._slo.size, self._ilo.size
         inputs, states = _names("input_names", input_names), _names("state_names", state_names)
         hidden = _names("hidden_states", hidden_states)
@@ -311,14 +310,8 @@ class FMUPlant(BoxedPlant):
 
     def step(self, u: np.ndarray) -> np.ndarray:
         """Apply ``u`` for one sampling period and return the saturated next state."""
-        u = np.asarray(u, dtype=float).reshape(-1)
-        if u.shape != self._ilo.shape:
-            raise InvalidParameterError(f"u: expected shape {self._ilo.shape}, got shape {u.shape}")
-        # plain-float loops: for a handful of values they are several times faster than numpy
+        u = self._checked_u(u)
         values = u.tolist()
-        for value, low, high in zip(values, self._ilo_list, self._ihi_list):
-            if not low <= value <= high:
-                raise fail("u", f"an input inside [{self._ilo_list}, {self._ihi_list}]", u)
         if self._actuate is not None:
             values = self._inputs(u)
         self._check_open()

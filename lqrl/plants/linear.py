@@ -8,7 +8,7 @@ import control
 import numpy as np
 
 from lqrl._validation import fail
-from lqrl.errors import InvalidParameterError, PlantError
+from lqrl.errors import PlantError
 from lqrl.plants.base import BoxedPlant
 from lqrl.plants.capabilities import LinearDynamics
 
@@ -52,7 +52,6 @@ class LinearPlant(BoxedPlant):
         super().__init__(float(system.dt), state_low, state_high, input_low, input_high, n, m)
         self._x = np.zeros(n)
         self._k = 0
-        self._ilo_l, self._ihi_l = self._ilo.tolist(), self._ihi.tolist()
         # |A x + B u| is bounded on the boxes; only if that bound could overflow does
         # a step need to check its result for inf/NaN
         xmax = np.maximum(np.abs(self._slo), np.abs(self._shi))
@@ -100,15 +99,7 @@ class LinearPlant(BoxedPlant):
 
     def step(self, u: np.ndarray) -> np.ndarray:
         """Apply ``u`` for one sampling period and return the saturated next state."""
-        u = np.asarray(u, dtype=float)
-        if u.shape != self._ilo.shape:
-            u = u.reshape(-1) if u.size == self._ilo.size else u
-            if u.shape != self._ilo.shape:
-                raise InvalidParameterError(
-                    f"u: expected shape {self._ilo.shape}, got shape {u.shape}")
-        # Python floats: cheaper than three ufuncs for a few inputs; NaN fails too
-        if not all(lo <= v <= hi for v, lo, hi in zip(u.tolist(), self._ilo_l, self._ihi_l)):
-            raise fail("u", f"an input inside [{self._ilo.tolist()}, {self._ihi.tolist()}]", u)
+        u = self._checked_u(u)
         x = self._A @ self._x
         x += self._B @ u
         if self._may_overflow and not np.isfinite(x).all():

@@ -144,7 +144,6 @@ class NonlinearPlant(BoxedPlant):
         self._substeps = check_int("substeps", substeps, 1)
         self._rtol = check_positive("rtol", rtol)
         self._atol = check_positive("atol", atol)
-        self._ilo_l, self._ihi_l = self._ilo.tolist(), self._ihi.tolist()
         self._x = np.zeros(n)
         self._k = 0
 
@@ -206,14 +205,7 @@ class NonlinearPlant(BoxedPlant):
             If the update function raises or returns a non-finite or wrongly
             shaped value, or the integrator fails.
         """
-        u = np.asarray(u, dtype=float)
-        if u.shape != self._ilo.shape:
-            u = u.reshape(-1) if u.size == self._ilo.size else u
-            if u.shape != self._ilo.shape:
-                raise InvalidParameterError(
-                    f"u: expected shape {self._ilo.shape}, got shape {u.shape}")
-        if not all(lo <= v <= hi for v, lo, hi in zip(u.tolist(), self._ilo_l, self._ihi_l)):
-            raise fail("u", f"an input inside [{self._ilo_l}, {self._ihi_l}]", u)
+        u = self._checked_u(u)
         t = self._k * self._dt
         try:
             x = self._advance(t, self._x, u)
