@@ -12,7 +12,6 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from lqrl._validation import fail
 from lqrl.cli.failures import RunFailedError
 from lqrl.cli.options import add_config_options, config_from_args
 from lqrl.errors import InvalidParameterError, ResultsError
@@ -111,7 +110,8 @@ def check_writable(out: Path) -> None:
     except OSError as exc:
         with contextlib.suppress(OSError):
             probe.unlink(missing_ok=True)
-        raise fail("out", "a writable directory", f"{str(out)!r} ({exc.strerror})") from exc
+        raise InvalidParameterError(f"out: expected a writable directory, got {str(out)!r} "
+                                    f"({exc.strerror})") from exc
 
 
 def _save(result: ExperimentResult, out: Path) -> Path:

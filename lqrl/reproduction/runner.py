@@ -22,6 +22,7 @@ import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
 from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
@@ -220,6 +221,11 @@ def _local_pool(workers: int, isolate: bool) -> Iterator[tuple[Executor, dict[st
                                    initializer=_die_with_parent, initargs=(os.getpid(),))
         try:
             yield pool, {"executor": "local process pool", "workers": workers}
+        except BrokenProcessPool as exc:
+            _stop_workers(pool)
+            raise ClusterError("workers: a worker process died while computing a run (killed, "
+                               "or out of memory); finished runs are kept, continue with "
+                               "--resume") from exc
         except BaseException:
             _stop_workers(pool)     # runs in progress are lost either way; do not wait
             raise
@@ -228,7 +234,8 @@ def _local_pool(workers: int, isolate: bool) -> Iterator[tuple[Executor, dict[st
 
 
 class ClusterError(LqrlError, RuntimeError):
-    """The Dask cluster failed while computing runs (lost scheduler, no workers)."""
+    """The executor failed while computing runs: a local worker process died, or the
+    Dask cluster has no worker or lost its scheduler (``lqrl reproduce`` exits 1)."""
 
 
 def _check_address(address: str) -> None:
