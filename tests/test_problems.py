@@ -23,7 +23,14 @@ import scipy.linalg
 import lqrl
 from lqrl.cli import main
 from lqrl.errors import InvalidParameterError, MonotonicityWarning
+from lqrl.problems.cart_pole import CartPoleParameters, cart_pole_continuous, cart_pole_problem
+from lqrl.problems.problem import grid_states
 from lqrl.problems.registry import DEFAULT_PROBLEM, PROBLEMS, get_entry, get_problem, problem_names
+from lqrl.problems.three_mass import (
+    ThreeMassParameters,
+    three_mass_continuous,
+    three_mass_problem,
+)
 from lqrl.problems.two_inertia import (
     TWO_INERTIA_X0,
     TwoInertiaParameters,
@@ -359,3 +366,133 @@ def test_cli_train_on_the_two_inertia_problem(tmp_path: Path, ti: lqrl.Problem,
     assert info["n_improvements"] == (round(3 / 0.005) - 1) // 100
     last = float((out / "curve.csv").read_text(encoding="utf-8").splitlines()[-1].split(",")[1])
     assert lqrl.score(ti, lqrl.load_policy(out / "policy.npz")) == pytest.approx(last, rel=1e-12)
+
+
+# -- the 4-state cart-pole and the 6-state three-mass oscillator --------------------------
+
+
+def _cart_pole_nonlinear(x: np.ndarray, force: float, p: CartPoleParameters) -> np.ndarray:
+    """Lagrange's equations of a point-mass pole on a cart with rail friction.
+
+    (M + m) p'' + m l (φ'' cos φ - φ'² sin φ) = F - b p',
+    l φ'' + p'' cos φ = g sin φ  (φ from the upright, positive along p).
+    """
+    _, v, phi, w = x
+    mass = np.array([[p.M + p.m, p.m * p.length * math.cos(phi)],
+                     [math.cos(phi), p.length]])
+    rhs = np.array([force - p.b * v + p.m * p.length * w**2 * math.sin(phi),
+                    p.g * math.sin(phi)])
+    acc = np.linalg.solve(mass, rhs)
+    return np.array([v, acc[0], w, acc[1]])
+
+
+def test_cart_pole_is_the_linearised_lagrangian() -> None:
+    p = CartPoleParameters()
+    sys = cart_pole_continuous(p)
+    h = 1e-6
+    jac = np.column_stack([(_cart_pole_nonlinear(h * e, 0.0, p)
+                            - _cart_pole_nonlinear(-h * e, 0.0, p)) / (2 * h)
+                           for e in np.eye(4)])
+    b = (_cart_pole_nonlinear(np.zeros(4), h, p) - _cart_pole_nonlinear(np.zeros(4), -h, p)) / (
+        2 * h)
+    np.testing.assert_allclose(sys.A, jac, atol=1e-6)
+    np.testing.assert_allclose(np.ravel(sys.B), b, atol=1e-6)
+    # one unstable real pole near sqrt((M + m) g / (M l)) (friction moves it a little)
+    unstable = np.linalg.eigvals(sys.A).real.max()
+    assert unstable == pytest.approx(p.unstable_pole, rel=0.05)
+
+
+def _three_mass_newton(p: ThreeMassParameters) -> tuple[np.ndarray, np.ndarray]:
+    """A, B from the force on each cart: wall-1, 1-2 and 2-3 spring-damper pairs."""
+    links = [(None, 0), (0, 1), (1, 2)]
+    A = np.zeros((6, 6))
+    A[:3, 3:] = np.eye(3)
+    for left, right in links:
+        for cart, sign in ((right, -1.0), (left, 1.0)):
+            if cart is None:
+                continue
+            # force on `cart` from the link: -k (x_right - x_left) on the right cart
+            for other, s2 in ((right, 1.0), (left, -1.0)):
+                if other is None:
+                    continue
+                A[3 + cart, other] += sign * s2 * p.k / p.m
+                A[3 + cart, 3 + other] += sign * s2 * p.c / p.m
+    B = np.zeros((6, 1))
+    B[3, 0] = 1.0 / p.m
+    return A, B
+
+
+def test_three_mass_matches_newtons_law() -> None:
+    p = ThreeMassParameters()
+    A, B = _three_mass_newton(p)
+    sys = three_mass_continuous(p)
+    np.testing.assert_allclose(sys.A, A, atol=1e-12)
+    np.testing.assert_allclose(sys.B, B, atol=1e-12)
+    # undamped modes: ω² = eigenvalues of K/m, all below the 10-ms Nyquist rate / 10
+    omega = np.sqrt(np.linalg.eigvalsh(p.stiffness_matrix() / p.m))
+    assert omega.max() * 0.01 < math.pi / 10
+
+
+@pytest.mark.parametrize("build, cont", [(cart_pole_problem, cart_pole_continuous),
+                                         (three_mass_problem, three_mass_continuous)])
+def test_new_problems_are_the_zoh_of_their_model(build: Callable[[], lqrl.Problem],
+                                                 cont: Callable[[], object]) -> None:
+    prob, sys = build(), cont()
+    n = prob.nstates
+    aug = np.zeros((n + 1, n + 1))
+    aug[:n, :n], aug[:n, n:] = sys.A, sys.B
+    phi = scipy.linalg.expm(aug * prob.dt)
+    np.testing.assert_allclose(prob.A, phi[:n, :n], atol=1e-12)
+    np.testing.assert_allclose(prob.B, phi[:n, n:], atol=1e-12)
+
+
+def _score_by_hand(prob: lqrl.Problem, act: Callable[[np.ndarray], np.ndarray]) -> float:
+    """The mean discounted return over the score grid, one state at a time, with the
+    box clipping of the plant and a horizon within 0.1 of the infinite sum."""
+    bound = max(float(x @ prob.Q @ x + u @ prob.R @ u)
+                for x in grid_states(list(zip(prob.state_low, prob.state_high)))
+                for u in grid_states(list(zip(prob.input_low, prob.input_high))))
+    steps = math.ceil(math.log(0.1 * (1 - prob.gamma) / bound) / math.log(prob.gamma))
+    total = 0.0
+    for x0 in prob.eval_states:
+        x, ret = np.array(x0, dtype=float), 0.0
+        for k in range(steps):
+            u = np.clip(act(x[None, :])[0], prob.input_low, prob.input_high)
+            ret -= prob.gamma**k * float(x @ prob.Q @ x + u @ prob.R @ u)
+            x = np.clip(prob.A @ x + prob.B @ u, prob.state_low, prob.state_high)
+        total += ret
+    return total / len(prob.eval_states)
+
+
+@pytest.mark.parametrize("build", [cart_pole_problem, three_mass_problem])
+def test_new_problems_reference_scores(build: Callable[[], lqrl.Problem]) -> None:
+    prob = build()
+    design = lqrl.discounted_lqr(prob)
+    assert design.delta_mon.shape == (1, prob.nstates)
+    assert np.all(design.delta_mon != 0)           # every state carries a direction
+    lqr = lambda x: design.policy(x, prob)          # noqa: E731
+    zero = lambda x: np.zeros((x.shape[0], 1))     # noqa: E731
+    s_lqr, s_zero = _score_by_hand(prob, lqr), _score_by_hand(prob, zero)
+    assert lqrl.score(prob, lqr) == pytest.approx(s_lqr, rel=1e-9)
+    assert lqrl.score(prob, zero) == pytest.approx(s_zero, rel=1e-9)
+    # the saturated LQR keeps its trajectories inside the box and beats doing nothing
+    assert np.all(_max_abs_state(prob, lqr, lqrl.horizon(prob)) <= prob.state_high)
+    assert s_lqr - s_zero >= 0.25 * abs(s_zero)
+    # and cannot beat the unconstrained discounted LQR value -x0^T S x0
+    x0 = prob.eval_states
+    assert s_lqr <= -float(np.mean(np.einsum("ij,jk,ik->i", x0, design.S, x0))) + 0.1
+
+
+def test_new_problems_are_registered_with_their_grids() -> None:
+    assert PROBLEMS["cart_pole"].sizes == (5, 5, 5, 5)
+    assert PROBLEMS["three_mass"].sizes == (4,) * 6
+    for name in ("cart_pole", "three_mass"):
+        prob = get_problem(name)
+        assert prob.name == name and len(PROBLEMS[name].sizes) == prob.nstates
+
+
+def test_new_problem_parameters_are_validated() -> None:
+    with pytest.raises(InvalidParameterError, match="length"):
+        CartPoleParameters(length=0.0)
+    with pytest.raises(InvalidParameterError, match="k"):
+        ThreeMassParameters(k=-1.0)

@@ -36,7 +36,7 @@ __all__ = [
 ]
 
 #: Half-widths of the state box: three positions (m), three speeds (m/s).
-STATE_HIGH: tuple[float, ...] = (0.5, 0.5, 0.5, 2.0, 2.0, 2.0)
+STATE_HIGH: tuple[float, ...] = (0.5, 0.5, 0.5, 4.0, 4.0, 4.0)
 
 #: The score's initial states: {-0.25, 0, 0.25} m for each position, at rest (27 states).
 THREE_MASS_X0: np.ndarray = grid_states(
@@ -122,7 +122,8 @@ def three_mass_problem(
 ) -> Problem:
     """The three-mass benchmark problem: bring the chain to rest.
 
-    State box ``[-0.5, 0.5]³ m × [-2, 2]³ m/s``, input ``[-10, 10]`` N,
+    State box ``[-0.5, 0.5]³ m × [-4, 4]³ m/s`` (from the score grid the saturated
+    LQR stays inside it), input ``[-10, 10]`` N,
     reward ``-x^T diag(10, 10, 10, 1, 1, 1) x - 0.001 u²``, ``γ = 0.98``,
     discrete actions ``{-10, 0, 10}`` and the score grid :data:`THREE_MASS_X0`.
 
