@@ -23,7 +23,7 @@ from lqrl.plants.capabilities import SupportsBatchSteps
 from lqrl.problems.problem import Problem
 
 if TYPE_CHECKING:  # pragma: no cover
-    from lqrl.learning.loop import LearningResult
+    from lqrl.learning.results import LearningResult
 
 __all__ = ["discounted_returns", "horizon", "learning_curve", "plant_returns", "rollout", "score"]
 

@@ -416,12 +416,3 @@ class OnlineLearner:
             phi_x, phi_next = phi[:len(block.x)], phi[len(block.x):]
             a_next = policy.action_index_at_features(phi_next, block.x_next)
         acc.add(phi_x, block.a, r, phi_next, a_next)
-
-
-def __getattr__(name: str) -> Any:
-    """The two algorithms live in :mod:`lqrl.learning.algorithms`; importable from here too."""
-    if name in ("OnlineLSPI", "MonotoneOnlineLSPI"):
-        from lqrl.learning import algorithms
-
-        return getattr(algorithms, name)
-    raise AttributeError(f"module 'lqrl.learning.loop' has no attribute {name!r}")

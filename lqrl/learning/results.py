@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
@@ -11,10 +11,64 @@ from lqrl.learning.basis import RBFGrid
 from lqrl.learning.config import LSPIConfig
 from lqrl.policies.base import Policy
 
-if TYPE_CHECKING:  # pragma: no cover
-    from lqrl.learning.asynchronous import TimingReport
+__all__ = ["LearningResult", "RunRecord", "TimingReport"]
 
-__all__ = ["LearningResult", "RunRecord"]
+
+@dataclass
+class TimingReport:
+    """Timing of an asynchronous or real-time run.
+
+    Attributes
+    ----------
+    improvement_lag_steps : ndarray of int
+        For each published improvement, the steps between the last transition
+        it used and the step at which the control loop first acted with it or
+        with a newer policy (``n_steps`` for one published after the last
+        step); one entry per improvement counted in ``n_improvements``.
+    deadline_misses : int
+        Steps whose work finished after the next sampling instant (paced runs only).
+    worst_step_latency_ms, p99_step_latency_ms : float
+        Time from a sampling instant to the end of that step's work (paced
+        runs only; NaN otherwise).
+    merged_blocks : int
+        Blocks that arrived while the worker was busy and were merged into a
+        later improvement.
+    """
+
+    improvement_lag_steps: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
+    deadline_misses: int = 0
+    worst_step_latency_ms: float = float("nan")
+    p99_step_latency_ms: float = float("nan")
+    merged_blocks: int = 0
+    paced: bool = False
+
+    def describe(self) -> str:
+        """One line for a terminal."""
+        d = self.to_dict()
+        text = f"{d['improvements_published']} improvements published"
+        if d["lag_steps_median"] is not None:
+            text += f", lag median {d['lag_steps_median']:g} steps (max {d['lag_steps_max']})"
+        if self.paced:
+            text += (f"; deadline misses {self.deadline_misses}, worst step latency "
+                     f"{self.worst_step_latency_ms:.2f} ms, p99 {self.p99_step_latency_ms:.2f} ms")
+        return text
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-JSON summary (None where a figure does not apply)."""
+        lag = self.improvement_lag_steps
+
+        def num(v: float) -> float | None:   # strict JSON has no NaN
+            return None if np.isnan(v) else float(v)
+
+        return {
+            "improvements_published": int(lag.size),
+            "lag_steps_median": float(np.median(lag)) if lag.size else None,
+            "lag_steps_max": int(lag.max()) if lag.size else None,
+            "deadline_misses": self.deadline_misses if self.paced else None,
+            "worst_step_latency_ms": num(self.worst_step_latency_ms),
+            "p99_step_latency_ms": num(self.p99_step_latency_ms),
+            "merged_blocks": self.merged_blocks,
+        }
 
 
 @dataclass

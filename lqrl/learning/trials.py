@@ -9,7 +9,7 @@ in every mode.
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple, Protocol
 
 import numpy as np
 
@@ -18,7 +18,11 @@ from lqrl.plants.base import Plant
 from lqrl.policies.base import Policy
 from lqrl.problems.problem import Problem
 
-__all__ = ["Published", "check_finite_transitions", "trial_draws"]
+if TYPE_CHECKING:  # pragma: no cover
+    from lqrl.learning.lstdq import LSTDQ
+    from lqrl.learning.stepping import Segment
+
+__all__ = ["Learner", "Published", "check_finite_transitions", "trial_draws"]
 
 
 class Published(NamedTuple):
@@ -69,3 +73,26 @@ def check_finite_transitions(next_states: np.ndarray | list[np.ndarray],
         raise PlantError(f"plant returned the non-finite state {arr[i].tolist()} at step {k}; "
                          "the run stops and keeps its data so far in the error's "
                          "partial_result")
+
+
+class Learner(Protocol):
+    """What an executor of the loop uses of a learner
+    (:class:`lqrl.learning.loop.OnlineLearner`)."""
+
+    problem: Problem
+    config: Any
+
+    @property
+    def current(self) -> Published: ...
+
+    @property
+    def policy(self) -> Policy: ...
+
+    def start(self, rng: np.random.Generator) -> LSTDQ: ...
+
+    def accumulate(self, acc: LSTDQ, block: Segment, policy: Policy,
+                   last_step: int) -> None: ...
+
+    def improve(self, theta: np.ndarray, policy: Policy) -> np.ndarray: ...
+
+    def publish(self, params: np.ndarray, last_step: int = -1) -> None: ...
