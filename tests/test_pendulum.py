@@ -14,7 +14,12 @@ from scipy.linalg import expm
 import lqrl
 from lqrl.plants.checks import plant_violations
 from lqrl.plants.nonlinear import NonlinearPlant
-from lqrl.problems.pendulum import PendulumParameters, pendulum_swingup_problem, pendulum_system
+from lqrl.problems.pendulum import (
+    PendulumParameters,
+    energy_swingup_policy,
+    pendulum_swingup_problem,
+    pendulum_system,
+)
 from lqrl.problems.registry import get_entry, get_problem
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "nonlinear.md"
@@ -180,3 +185,43 @@ def test_own_system_builds_like_the_registry() -> None:
         gamma=0.98, state_low=[-math.pi, -15 * math.pi], state_high=[math.pi, 15 * math.pi],
         input_low=[-3], input_high=[3], actions=[-3, 0, 3], periodic=[True, False])
     assert p.A[1, 0] > pendulum_swingup_problem().A[1, 0]   # more gravity, faster fall
+
+
+# -- the energy swing-up reference policy ------------------------------------------
+
+def _energy(x: np.ndarray) -> float:
+    # kinetic plus potential energy, 0 upright at rest, written out from the physics
+    return 0.5 * J * x[1] ** 2 + M * G * ELL * (math.cos(x[0]) - 1.0)
+
+
+def test_energy_swingup_reaches_and_stays_upright(problem: lqrl.Problem) -> None:
+    policy = energy_swingup_policy(problem)
+    steps = round(6.0 / problem.dt)
+    xs = _closed_loop(problem, lambda x: policy(x)[0], [-math.pi, 0.0], steps)
+    near = np.abs(xs[:, 0]) < 0.3
+    first = int(np.argmax(near))
+    assert near[first] and first * problem.dt <= 5.0        # reached within 5 s
+    assert np.all(near[first:])                             # and stays for the rest of 6 s
+    assert abs(_energy(xs[-1])) < 1e-6 * M * G * ELL        # at rest upright
+
+
+def test_energy_swingup_pumps_with_the_motion(problem: lqrl.Problem) -> None:
+    policy = energy_swingup_policy(problem, gain=1e6)
+    rng = np.random.default_rng(1)
+    x = np.column_stack([rng.uniform(-math.pi, -0.6, 200), rng.uniform(-20, 20, 200)])
+    x = x[np.abs(x[:, 1]) > 1e-3]
+    u = policy(x)[:, 0]
+    e = np.array([_energy(s) for s in x])
+    # below the upright's energy: full voltage with the motion; above it: against it
+    np.testing.assert_array_equal(u, np.where(e < 0, 3.0, -3.0) * np.sign(x[:, 1]))
+    near = np.array([[0.1, 0.5], [-0.2, -1.0]])
+    np.testing.assert_allclose(policy(near), np.clip(near @ lqrl.discounted_lqr(problem).L.T,
+                                                     -3, 3))
+
+
+@pytest.mark.parametrize(("kwargs", "name"), [({"gain": 0.0}, "gain"),
+                                             ({"catch_angle": -1.0}, "catch_angle"),
+                                             ({"catch_angle": 4.0}, "catch_angle")])
+def test_energy_swingup_rejects_bad_settings(kwargs: dict, name: str) -> None:
+    with pytest.raises(lqrl.InvalidParameterError, match=name):
+        energy_swingup_policy(**kwargs)

@@ -22,15 +22,17 @@ integrates the nonlinear equation with RK4). See ``docs/nonlinear.md``.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import control
 import numpy as np
 
-from lqrl._validation import check_positive
+from lqrl._validation import check_positive, fail
 from lqrl.problems.problem import Problem, grid_states
 
-__all__ = ["PENDULUM_X0", "PendulumParameters", "pendulum_swingup_problem", "pendulum_system"]
+__all__ = ["PENDULUM_X0", "PendulumParameters", "energy_swingup_policy", "pendulum_swingup_problem",
+           "pendulum_system"]
 
 #: Maximal angular speed (rad/s): the speed state is saturated to ±15π.
 MAX_SPEED: float = 15 * math.pi
@@ -156,3 +158,70 @@ def pendulum_swingup_problem(
         periodic=(True, False), method="rk4", substeps=1,
         name="pendulum_swingup", eval_states=PENDULUM_X0,
     )
+
+
+def energy_swingup_policy(
+    problem: Problem | None = None,
+    params: PendulumParameters | None = None,
+    *,
+    gain: float = 1000.0,
+    catch_angle: float = 0.5,
+) -> Callable[[np.ndarray], np.ndarray]:
+    """A hand-written reference swing-up: energy pumping, then the saturated LQR.
+
+    With the energy ``E = J α̇²/2 + m g l (cos α - 1)`` (0 upright at rest,
+    ``-2 m g l`` hanging at rest), away from the upright the voltage is
+
+    .. math::
+
+        u = \\operatorname{sat}\\bigl(k\\,(E_{ref} - E)\\,\\operatorname{sign}(\\dot α)\\bigr),
+        \\quad E_{ref} = 0,
+
+    which pushes with the motion while the energy is short of the upright's
+    and against it once above (``sign(0)`` is taken as +1, so the pendulum at
+    rest hanging down is kicked off). Inside ``|α| < catch_angle`` it is the
+    saturated discounted LQR of the upright linearisation, ``sat(L x)``.
+    Nothing is learned; it is the baseline a learned swing-up is compared to.
+
+    Parameters
+    ----------
+    problem : Problem, optional
+        The swing-up problem whose LQR gain and input box are used; default
+        :func:`pendulum_swingup_problem` with ``params``.
+    params : PendulumParameters, optional
+        Physical parameters for the energy; the benchmark's by default.
+    gain : float
+        Energy gain ``k`` (V/J); large values make the pump bang-bang.
+    catch_angle : float
+        Half-width (rad) of the angle band around the upright where the LQR acts.
+
+    Returns
+    -------
+    callable
+        ``policy(x)`` for states of shape (M, 2) (or (2,)), returning inputs of
+        shape (M, 1).
+    """
+    from lqrl.control.lqr import discounted_lqr
+
+    p = params or PendulumParameters()
+    k = check_positive("gain", gain)
+    catch = check_positive("catch_angle", catch_angle)
+    if catch > math.pi:
+        raise fail("catch_angle", "an angle in (0, π]", catch_angle)
+    prob = problem if problem is not None else pendulum_swingup_problem(p)
+    if prob.nstates != 2 or prob.ninputs != 1:
+        raise fail("problem", "a pendulum problem with 2 states and 1 input",
+                   f"{prob.nstates} states, {prob.ninputs} inputs")
+    L = discounted_lqr(prob).L
+    lo, hi = float(prob.input_low[0]), float(prob.input_high[0])
+
+    def policy(x: np.ndarray) -> np.ndarray:
+        xs = np.atleast_2d(np.asarray(x, dtype=float))
+        angle, speed = xs[:, 0], xs[:, 1]
+        energy = 0.5 * p.J * speed**2 + p.gravity_torque * (np.cos(angle) - 1.0)
+        direction = np.where(speed >= 0.0, 1.0, -1.0)
+        pump = np.clip(k * (0.0 - energy) * direction, lo, hi)
+        catch_u = np.clip(xs @ L.T, lo, hi)[:, 0]
+        return np.where(np.abs(angle) < catch, catch_u, pump)[:, None]
+
+    return policy
