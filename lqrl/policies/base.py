@@ -184,8 +184,12 @@ class Policy(ABC):
         except (ValueError, TypeError) as exc:   # InvalidParameterError is a ValueError
             raise ResultsError(f"{p}: not a valid {kind} policy: {exc}") from exc
 
-    def export(self, format: str, out: str | os.PathLike, **options: Any) -> Path:
-        """Export the policy as a controller (see :func:`lqrl.export.export_policy`)."""
+    def export(self, format: str, out: str | os.PathLike, **options: Any) -> list[Path]:
+        """Export the policy as a controller: C source, an FMU or a CasADi function.
+
+        See :func:`lqrl.export.export_policy` for the formats and ``options``;
+        returns the files written.
+        """
         from lqrl.export import export_policy
 
         return export_policy(self, format, out, **options)
