@@ -276,13 +276,18 @@ def test_monotone_beats_plain_online_lspi(
 
 
 def test_registry_names_and_entries() -> None:
-    assert problem_names() == ("dc_motor", "two_inertia") == tuple(PROBLEMS)
+    assert problem_names() == tuple(PROBLEMS)
+    assert problem_names()[:2] == ("dc_motor", "two_inertia")
+    assert {"cart_pole", "three_mass"} <= set(PROBLEMS)
     assert DEFAULT_PROBLEM == "dc_motor"
+    scaling = {"cart_pole", "three_mass"}      # the scaling studies' larger grids
     for name, entry in PROBLEMS.items():
         problem = get_problem(name)
         assert entry.name == name == problem.name
         config = entry.recommended_config()
         assert len(config.sizes) == problem.nstates
+        if name in scaling:
+            continue
         # Fits a 2-core machine: at most ~1000 Q basis functions, enough QP samples.
         assert problem.n_actions * math.prod(config.sizes) <= 1000
         assert config.n_samples >= math.prod(config.sizes)
@@ -300,7 +305,7 @@ def test_unknown_problem_names_list_the_registered_ones(name: object) -> None:
     with pytest.raises(InvalidParameterError) as info:
         get_problem(name)  # type: ignore[arg-type]
     msg = str(info.value)
-    assert msg.startswith("problem: expected one of ['dc_motor', 'two_inertia'], got ")
+    assert msg.startswith(f"problem: expected one of {list(PROBLEMS)}, got ")
     assert "\n" not in msg
 
 
