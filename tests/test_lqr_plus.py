@@ -62,3 +62,39 @@ def test_file_round_trip_and_refusals(problem: lqrl.Problem, design: lqrl.LQRDes
         lqrl.OnlineLSPI(problem, lqrl.LSPIConfig(policy="lqr+rbf"))
     with pytest.raises(lqrl.InvalidParameterError, match="policy"):
         lqrl.LSPIConfig(policy="lqr")
+
+
+def test_exports_of_an_lqr_plus_policy_on_a_periodic_grid(design: lqrl.LQRDesign,
+                                                          tmp_path: Path) -> None:
+    import ctypes
+    import shutil
+    import subprocess
+
+    import casadi
+
+    gcc = shutil.which("gcc")
+    if gcc is None:
+        pytest.skip("no C compiler (gcc) on this machine")
+    grid = RBFGrid([-np.pi, -50.0], [np.pi, 50.0], (7, 5), periodic=(True, False))
+    rng = np.random.default_rng(8)
+    policy = LQRPlusRBFPolicy(grid, rng.normal(0, 3, (1, grid.size)), design.L, [-10.0],
+                              [10.0], [[-10.0], [0.0], [10.0]])
+    x = rng.uniform([-3 * np.pi, -150.0], [3 * np.pi, 150.0], (2000, 2))
+    want = policy(x)[:, 0]
+    files = policy.export("c", tmp_path / "c")
+    lib = tmp_path / "policy.so"
+    src = next(f for f in files if f.suffix == ".c")
+    subprocess.run([gcc, "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2",
+                    "-shared", "-fPIC", str(src), "-o", str(lib), "-lm"], check=True)
+    fn = ctypes.CDLL(str(lib)).lqrl_policy
+    out = ctypes.c_double()
+    got = []
+    for row in x:
+        fn((ctypes.c_double * 2)(*row), ctypes.byref(out))
+        got.append(out.value)
+    np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
+    saved = next(f for f in policy.export("casadi", tmp_path / "p.casadi")
+                 if f.suffix == ".casadi")
+    cas = casadi.Function.load(str(saved))
+    np.testing.assert_allclose([float(cas(row)) for row in x[:300]], want[:300], rtol=1e-12,
+                               atol=1e-12)

@@ -28,7 +28,7 @@ KNOWN_UNITS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     "two_inertia": (("rad", "rad/s", "rad/s"), ("V",)),
 }
 
-_KINDS = ("greedy-q", "monotone-rbf")
+_KINDS = ("greedy-q", "monotone-rbf", "lqr-plus-rbf")
 _DEFAULT_LABEL = re.compile(r"^[xu]\[\d+\]$")
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_.]*$")
 
@@ -40,7 +40,7 @@ class PolicySpec:
     Attributes
     ----------
     kind : str
-        ``"greedy-q"`` or ``"monotone-rbf"``.
+        ``"greedy-q"``, ``"monotone-rbf"`` or ``"lqr-plus-rbf"``.
     centers : list of ndarray
         The 1-D RBF centres per state dimension.
     widths : ndarray, shape (D,)
@@ -63,6 +63,11 @@ class PolicySpec:
         The lqrl version that wrote the export.
     sha256 : str
         :func:`policy_hash` of the policy.
+    gain : ndarray, shape (ninputs, D)
+        The state feedback ``L`` added before saturation (``lqr-plus-rbf``;
+        zeros otherwise).
+    periods : ndarray, shape (D,)
+        The period of each periodic state dimension, 0 for the others.
     """
 
     kind: str
@@ -82,6 +87,14 @@ class PolicySpec:
     dt: float | None
     version: str
     sha256: str
+    gain: np.ndarray | None = None
+    periods: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        if self.gain is None:
+            object.__setattr__(self, "gain", np.zeros((self.ninputs, self.nstates)))
+        if self.periods is None:
+            object.__setattr__(self, "periods", np.zeros(self.nstates))
 
     @property
     def nstates(self) -> int:
@@ -116,7 +129,7 @@ class PolicySpec:
 
 def _grid_arrays(policy: Any) -> tuple[Any, np.ndarray, np.ndarray | None, str]:
     kind = getattr(policy, "kind", None)
-    if kind == "monotone-rbf":
+    if kind in ("monotone-rbf", "lqr-plus-rbf"):
         return policy.grid, np.asarray(policy.params, dtype=float), (
             None if policy.actions is None else np.asarray(policy.actions, dtype=float)), kind
     if kind == "greedy-q":
@@ -139,8 +152,12 @@ def policy_hash(policy: Any) -> str:
     arrays = [grid.low, grid.high, np.asarray(grid.sizes, dtype="<i8"), grid.widths, params]
     if actions is not None:
         arrays.append(actions)
-    if kind == "monotone-rbf":
+    if kind != "greedy-q":
         arrays += [policy.input_low, policy.input_high]
+    if kind == "lqr-plus-rbf":
+        arrays.append(policy.gain)
+    if any(getattr(grid, "periodic", ())):
+        arrays.append(np.asarray(grid.periods, dtype=float))
     for arr in arrays:
         a = np.ascontiguousarray(arr)
         h.update(str(a.shape).encode())
@@ -194,7 +211,7 @@ def describe(policy: Any, problem: Any = None, *, state_names: Sequence[str] | N
 
     grid, params, actions, kind = _grid_arrays(policy)
     n = int(grid.ndim)
-    if kind == "monotone-rbf":
+    if kind != "greedy-q":
         ilo = np.asarray(policy.input_low, dtype=float)
         ihi = np.asarray(policy.input_high, dtype=float)
     elif problem is not None:
@@ -225,4 +242,6 @@ def describe(policy: Any, problem: Any = None, *, state_names: Sequence[str] | N
         input_names=_names("input_names", input_names, ilabels, m, "u"),
         state_units=_units("state_units", state_units, known[0], n),
         input_units=_units("input_units", input_units, known[1], m),
-        problem=name, dt=dt, version=__version__, sha256=policy_hash(policy))
+        problem=name, dt=dt, version=__version__, sha256=policy_hash(policy),
+        gain=(np.asarray(policy.gain, dtype=float) if kind == "lqr-plus-rbf" else None),
+        periods=np.asarray(getattr(grid, "periods", np.zeros(n)), dtype=float))

@@ -131,6 +131,9 @@ static const double CENTERS[NCENTERS] = {{
 static const double WIDTHS[NDIM] = {{
 {_array(spec.widths)}
 }};
+static const double PERIODS[NDIM] = {{ /* 0: not periodic */
+{_array(spec.periods)}
+}};
 
 /* Parameters, one row per {'discrete action (theta)' if greedy else 'input (vartheta)'},
    flat RBF index in C order (first state dimension slowest). */
@@ -139,6 +142,12 @@ static const double PARAMS[NROWS][NRBF] = {{
     parts.append(",\n".join("    {\n" + _array(row, indent="        ") + "\n    }"
                             for row in spec.params))
     parts.append("\n};\n")
+    if not greedy:
+        parts.append("\n/* The state feedback added before saturation (L x + phi^T vartheta). */\n"
+                     "static const double GAIN[LQRL_NINPUTS][NDIM] = {\n")
+        parts.append(",\n".join("    { " + ", ".join(_num(v) for v in row) + " }"
+                                for row in spec.gain))
+        parts.append("\n};\n")
     if greedy:
         assert spec.actions is not None
         parts.append("\n/* The discrete actions. */\n"
@@ -155,7 +164,9 @@ static void rbf_factors(const double *x, double *f) {
         double *fd = f + OFFSETS[d];
         double emin = 0.0, sum = 0.0;
         for (i = 0; i < SIZES[d]; ++i) {
-            double e = (x[d] - c[i]) / WIDTHS[d];
+            double diff = x[d] - c[i], e;
+            if (PERIODS[d] > 0.0) diff -= PERIODS[d] * floor(diff / PERIODS[d] + 0.5);
+            e = diff / WIDTHS[d];
             e = e * e;
             fd[i] = e;
             if (i == 0 || e < emin) emin = e;
@@ -204,7 +215,10 @@ void lqrl_policy(const double *x, double *u) {
 """)
     else:
         parts.append("""    for (j = 0; j < LQRL_NINPUTS; ++j) {
-        double v = out[j];
+        double lx = 0.0, v;
+        int d;
+        for (d = 0; d < NDIM; ++d) lx += GAIN[j][d] * x[d];
+        v = lx + out[j];
         if (v < lqrl_input_low[j]) v = lqrl_input_low[j];
         if (v > lqrl_input_high[j]) v = lqrl_input_high[j];
         u[j] = v;

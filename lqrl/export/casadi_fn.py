@@ -41,7 +41,11 @@ def policy_function(spec: PolicySpec) -> Any:
     x = ca.SX.sym("x", spec.nstates)
     phi = None
     for d, (c, w) in enumerate(zip(spec.centers, spec.widths)):
-        e = (x[d] - ca.DM(c)) / float(w)
+        diff = x[d] - ca.DM(c)
+        period = float(spec.periods[d])
+        if period > 0:                       # the short way round the circle
+            diff = diff - period * ca.floor(diff / period + 0.5)
+        e = diff / float(w)
         e = e * e
         g = ca.exp(ca.mmin(e) - e)
         f = g / ca.sum1(g)
@@ -55,6 +59,7 @@ def policy_function(spec: PolicySpec) -> Any:
             u = ca.if_else(better, ca.DM(spec.actions[a]), u)
             best = ca.if_else(better, out[a], best)
     else:
+        out = ca.mtimes(ca.DM(spec.gain), x) + out
         u = ca.fmin(ca.fmax(out, ca.DM(spec.input_low)), ca.DM(spec.input_high))
     return ca.Function(FUNCTION_NAME, [x], [u], ["x"], ["u"], {"cse": True})
 
