@@ -144,7 +144,7 @@ def run_async(learner: OnlineLearner, plant: Plant, rng: np.random.Generator, n_
     """The control loop of an asynchronous run, paced at ``pace`` × real time if given.
 
     Draws its randomness exactly like the synchronous loop
-    (:meth:`lqrl.learning.loop.OnlineLearner._run`, via
+    (:class:`lqrl.learning.executors.Synchronous`, via
     :func:`lqrl.learning.trials.trial_draws`).
     """
     cfg, prob = learner.config, learner.problem

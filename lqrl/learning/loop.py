@@ -1,17 +1,14 @@
-"""The interaction loop of online LSPI, shared by Algorithms 1 and 2.
+"""The learner of online LSPI, shared by Algorithms 1 and 2.
 
-:class:`OnlineLearner` runs ε-greedy exploration with an exponential schedule,
-trials of fixed length from uniformly random initial states, LSTD-Q
-accumulation of every transition, and a policy improvement every ``K_θ``
-transitions; the two algorithms (:mod:`lqrl.learning.algorithms`) differ only in the
-policy: greedy in ``Q̂`` (Algorithm 1, line 11) or a monotone RBF policy fitted
-by a QP (Algorithm 2, line 11).
-
-Within a block of ``K_θ`` transitions the policy does not change, so the
-``Γ``/``z`` updates of line 7-8 of the block are accumulated in one batch just
-before the block's improvement; this gives the same ``Γ`` as updating after
-every transition (up to floating-point summation order), since ``Γ`` is only
-read when it is solved.
+:class:`OnlineLearner` holds what a run learns with -- the RBF grid, the
+state-action basis, the current :class:`~lqrl.policies.Policy` -- and the
+operations the loop's executors (:mod:`lqrl.learning.executors`) call: the
+start of a run, the LSTD-Q accumulation of a block of transitions (lines
+7-8), the improvement (line 11), publishing a policy, and the capture and
+restore of checkpoints. :meth:`OnlineLearner.learn` checks a run and hands it
+to an executor. The two algorithms (:mod:`lqrl.learning.algorithms`) differ
+only in the policy: greedy in ``Q̂`` (Algorithm 1) or a monotone RBF policy
+fitted by a QP (Algorithm 2).
 """
 
 from __future__ import annotations
@@ -28,9 +25,9 @@ from lqrl.control.lqr import LQRDesign, discounted_lqr
 from lqrl.control.seeding import lqr_q_parameters
 from lqrl.errors import PlantError
 from lqrl.io.checkpoint import LearnerState
-from lqrl.learning.asynchronous import run_async
 from lqrl.learning.basis import RBFGrid, StateActionBasis
 from lqrl.learning.config import LSPIConfig, exploration_schedule
+from lqrl.learning.executors import Asynchronous, Executor, RunHooks, RunPlan, Synchronous
 from lqrl.learning.lstdq import LSTDQ
 from lqrl.learning.results import LearningResult, RunRecord
 from lqrl.learning.run_size import RunSize, check_fits, estimate_run_size
@@ -42,18 +39,6 @@ from lqrl.problems.problem import Problem
 
 __all__ = ["LSPIConfig", "LearningResult", "OnlineLearner", "Published", "RunRecord",
            "check_finite_transitions", "exploration_schedule", "trial_draws"]
-
-
-def _block(segments: list[Segment], n: int) -> Segment:
-    """Consecutive segments as one; features only if every segment has them."""
-    if not segments:
-        return Segment(np.empty((0, n)), np.empty(0, dtype=np.int64), np.empty((0, n)))
-    if len(segments) == 1:
-        return segments[0]
-    feats = None
-    if all(seg.features is not None for seg in segments):
-        feats = tuple(np.concatenate([seg.features[i] for seg in segments]) for i in range(3))
-    return Segment(*(np.concatenate([seg[i] for seg in segments]) for i in range(3)), feats)
 
 
 class OnlineLearner:
@@ -146,10 +131,11 @@ class OnlineLearner:
     # -- the loop -----------------------------------------------------------------
     def learn(self, duration: float = 600.0, seed: int | np.random.Generator | None = 0,
               callback: Callable[[int, int], None] | None = None, *,
-              asynchronous: bool = False, pace: float | None = None,
+              executor: Executor | None = None,
               checkpoint: Callable[[LearnerState], None] | None = None,
               checkpoint_every: float | None = None,
-              resume: LearnerState | None = None) -> LearningResult:
+              resume: LearnerState | None = None,
+              asynchronous: bool = False, pace: float | None = None) -> LearningResult:
         """Run the learner for ``duration`` seconds of simulated time.
 
         Parameters
@@ -162,15 +148,11 @@ class OnlineLearner:
         callback : callable, optional
             Called as ``callback(steps_done, n_steps)`` at every snapshot, e.g.
             to drive a progress bar.
-        asynchronous : bool
-            Improve the policy on a worker thread while the control loop keeps
-            acting with the last available policy (see :mod:`lqrl.learning.asynchronous`);
-            not bit-for-bit reproducible, since it depends on thread timing.
-        pace : float, optional
-            Pace the loop at ``pace`` × real time (1.0: one step per sampling
-            period of wall-clock time, as on a real plant); implies
-            ``asynchronous``. The result's ``timing`` reports deadline misses
-            and step latencies.
+        executor : Executor, optional
+            How the steps are made (:mod:`lqrl.learning.executors`): the
+            paper's synchronous loop (default) or
+            :class:`~lqrl.learning.executors.Asynchronous` improvement on a
+            worker thread, optionally paced at a multiple of real time.
         checkpoint : callable, optional
             Called with the run's :class:`~lqrl.io.checkpoint.LearnerState` at the
             first trial start after every ``checkpoint_every`` seconds of
@@ -181,15 +163,20 @@ class OnlineLearner:
             Continue the run saved in this state (same problem, configuration
             and ``duration``; ``seed`` is then ignored, the state holds the
             generator). The result equals that of the uninterrupted run.
+        asynchronous, pace : bool, float
+            Shorthands for ``executor=Asynchronous(pace)`` (``pace`` implies
+            ``asynchronous``).
 
         Returns
         -------
         LearningResult
         """
         cfg, prob = self.config, self.problem
-        n_steps, trial, snap_every, every = self.validate_run(
-            duration, asynchronous=asynchronous, pace=pace, checkpoint=checkpoint,
-            checkpoint_every=checkpoint_every, resume=resume, callback=callback)
+        executor = self._executor(executor, asynchronous, pace)
+        plan = self.validate_run(duration, executor=executor, checkpoint=checkpoint,
+                                 checkpoint_every=checkpoint_every, resume=resume,
+                                 callback=callback)
+        n_steps, snap_every = plan.n_steps, plan.snap_every
         rng = check_seed("seed", seed)
         seed_value = int(seed) if isinstance(seed, (int, np.integer)) else None
         plant = self.plant if self.plant is not None else prob.plant()
@@ -208,14 +195,10 @@ class OnlineLearner:
                 prototype=self.policy,
                 **self._extras())
 
+        hooks = RunHooks(progress=callback, checkpoint=checkpoint)
         try:
             with threadpool_limits(limits=1, user_api="blas"):
-                if asynchronous or pace is not None:
-                    timing = run_async(self, plant, rng, n_steps, trial, snap_every, callback,
-                                       pace, record)
-                else:
-                    self._run(plant, rng, n_steps, trial, snap_every, callback, record,
-                              checkpoint, every, resume)
+                timing = executor.run(self, plant, rng, plan, record, hooks, resume)
         except PlantError as exc:            # keep what was learned until the failure
             if record.snaps:
                 exc.partial_result = result(record.steps_done)
@@ -227,10 +210,11 @@ class OnlineLearner:
             record.snapshot(n_steps * prob.dt, self.policy.parameters)
         return result(n_steps)
 
-    def validate_run(self, duration: float, *, asynchronous: bool = False,
-                     pace: float | None = None, checkpoint: Callable | None = None,
+    def validate_run(self, duration: float, *, executor: Executor | None = None,
+                     asynchronous: bool = False, pace: float | None = None,
+                     checkpoint: Callable | None = None,
                      checkpoint_every: float | None = None, resume: LearnerState | None = None,
-                     callback: Callable | None = None) -> tuple[int, int, int, int | None]:
+                     callback: Callable | None = None) -> RunPlan:
         """Check the arguments of :meth:`learn` without running anything.
 
         Lets a caller refuse a bad run before it writes anything; :meth:`learn`
@@ -238,14 +222,14 @@ class OnlineLearner:
 
         Returns
         -------
-        n_steps, trial, snap_every, checkpoint_steps
-            Steps of the run, of a trial, between snapshots and between
-            checkpoints (None without checkpoints).
+        RunPlan
+            ``(n_steps, trial, snap_every, checkpoint_every)``: steps of the run,
+            of a trial, between snapshots and between checkpoints (None
+            without checkpoints).
         """
         cfg, dt = self.config, self.problem.dt
+        executor = self._executor(executor, asynchronous, pace)
         duration = check_positive("duration", duration)
-        if pace is not None:
-            check_positive("pace", pace)
         if callback is not None and not callable(callback):
             raise fail("callback", "a callable callback(steps_done, n_steps)", callback)
         n_steps = round(duration / dt)
@@ -262,7 +246,7 @@ class OnlineLearner:
         check_fits(self.run_size(duration), cfg.sizes, duration=duration)
         every = None
         if checkpoint is not None or checkpoint_every is not None or resume is not None:
-            if asynchronous or pace is not None:
+            if not executor.reproducible:
                 raise fail("asynchronous", "a synchronous run for checkpoints and resume "
                            "(an asynchronous run depends on thread timing)", True)
         if checkpoint is not None and not callable(checkpoint):
@@ -286,72 +270,28 @@ class OnlineLearner:
             if not 0 < resume.next_step < n_steps or resume.next_step % trial:
                 raise fail("resume", f"a checkpoint at a trial start before step {n_steps}",
                            f"next_step={resume.next_step}")
-        return n_steps, trial, snap_every, every
+        return RunPlan(n_steps, trial, snap_every, every)
 
-    def _run(self, plant: Plant, rng: np.random.Generator, n_steps: int, trial: int,
-             snap_every: int, callback: Callable[[int, int], None] | None,
-             record: RunRecord, checkpoint: Callable[[LearnerState], None] | None = None,
-             every: int | None = None, resume: LearnerState | None = None) -> None:
-        """The loop of Algorithms 1/2; snapshots and improvements go to ``record``.
-
-        Random draws, in this order: the learner's own (the improvement samples
-        of Algorithm 2), then per trial the initial state
-        (``rng.uniform(low, high)``), ``trial`` uniform numbers for the ε-tests
-        and ``trial`` exploratory action indices (``rng.integers``).
-        """
-        cfg, prob = self.config, self.problem
-        dt = prob.dt
-        eps0, decay = exploration_schedule(cfg, dt)
-        k_theta = cfg.k_theta
-        n = prob.nstates
-        pending: list[Segment] = []          # the transitions since the last improvement
-        if resume is None:
-            acc = self.start(rng)
-            steps = self._stepper(plant)
-            record.snapshot(0.0, self.policy.parameters)
-            first = 0
-        else:
-            acc = self._restore(resume, rng, record)
-            steps = self._stepper(plant)
-            pending = self._restore_pending(resume, steps)
-            first = resume.next_step
-        for start in range(first, n_steps, trial):
-            if checkpoint is not None and every and start > first and (
-                    start // every > (start - trial) // every):
-                checkpoint(self._capture(rng, acc, _block(pending, n), start, record))
-            x, random_actions, explore = trial_draws(rng, plant, prob, start, trial, eps0,
-                                                     decay)       # line 3, per trial
-            end = min(start + trial, n_steps)
-            k = start
-            while k < end:
-                # act until the next improvement (k = (l+1) K_theta, line 9) or snapshot
-                improve_at = max(-(-k // k_theta), 1) * k_theta
-                stop = min(end, improve_at + 1, (k // snap_every + 1) * snap_every)
-                i, j = k - start, stop - start
-                try:
-                    x, segment = steps(self.policy, x, explore[i:j], random_actions[i:j])  # l. 5-6
-                except PlantError as exc:
-                    record.steps_done = k + getattr(exc, "steps_in_segment", 0)
-                    raise
-                pending.append(segment)
-                k = stop
-                if k - 1 == improve_at:
-                    record.steps_done = k - 1     # as counted if lines 7-8 find a bad state
-                    policy = self.policy
-                    self.accumulate(acc, _block(pending, n), policy, k - 1)   # lines 7-8
-                    pending = []
-                    self.publish(self.improve(acc.solve(), policy))   # lines 10-11
-                    record.n_improvements += 1
-                record.steps_done = k
-                if k % snap_every == 0:
-                    record.snapshot(k * dt, self.policy.parameters)
-                    if callback is not None:
-                        callback(k, n_steps)
-        check_finite_transitions(_block(pending, n).x_next,
-                                 n_steps - 1)   # the tail after the last improvement
+    @staticmethod
+    def _executor(executor: Executor | None, asynchronous: bool,
+                  pace: float | None) -> Executor:
+        """The executor of a run, from ``executor`` or its shorthands."""
+        if executor is not None:
+            if not isinstance(executor, Executor):
+                raise fail("executor", "an lqrl.learning.executors.Executor",
+                           type(executor).__name__)
+            if asynchronous or pace is not None:
+                raise fail("asynchronous/pace", "not given together with an executor",
+                           (asynchronous, pace))
+            return executor
+        if not isinstance(asynchronous, bool):
+            raise fail("asynchronous", "True or False", asynchronous)
+        if asynchronous or pace is not None:
+            return Asynchronous(pace)
+        return Synchronous()
 
     # -- checkpoints -----------------------------------------------------------------
-    def _capture(self, rng: np.random.Generator, acc: LSTDQ, pending: Segment, start: int,
+    def capture(self, rng: np.random.Generator, acc: LSTDQ, pending: Segment, start: int,
                  record: RunRecord) -> LearnerState:
         """The full state at the start of the trial beginning at step ``start``."""
         return LearnerState(
@@ -363,14 +303,15 @@ class OnlineLearner:
             snaps=np.stack(record.snaps), n_improvements=record.n_improvements,
             steps_done=record.steps_done, extras=self._capture_extras())
 
-    def _stepper(self, plant: Plant) -> PythonSteps | CompiledSteps:
+    def stepper(self, plant: Plant) -> PythonSteps | CompiledSteps:
+        """The steps of a run on ``plant``: compiled where plant and policy allow."""
         prob = self.problem
         return make_stepper(plant, self.policy, self.grid, prob.actions, prob.input_low,
                             prob.input_high, self.config.compiled)
 
-    def _restore(self, state: LearnerState, rng: np.random.Generator,
+    def restore(self, state: LearnerState, rng: np.random.Generator,
                  record: RunRecord) -> LSTDQ:
-        """Undo :meth:`_capture`: the generator, the accumulator, the policy, the record."""
+        """Undo :meth:`capture`: the generator, the accumulator, the policy, the record."""
         rng.bit_generator.state = state.rng_state
         acc = LSTDQ(self.basis, self.problem.gamma, self.config.regularization)
         if state.gamma_matrix.shape != acc.Gamma.shape:
@@ -386,7 +327,7 @@ class OnlineLearner:
         record.n_improvements, record.steps_done = state.n_improvements, state.steps_done
         return acc
 
-    def _restore_pending(self, state: LearnerState,
+    def restore_pending(self, state: LearnerState,
                          steps: PythonSteps | CompiledSteps) -> list[Segment]:
         """The checkpoint's pending block, its LSTD-Q features recomputed by ``steps``
         as its loop computed them (so the resumed run adds the same numbers to ``Γ``)."""
