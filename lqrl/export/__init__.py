@@ -4,13 +4,13 @@
 ``Policy.export`` call it); :func:`cosimulate` (in :mod:`lqrl.export.cosim`)
 runs an exported controller FMU in closed loop with a plant.
 
-=========  ==========================================  ==============================
-format     writes                                      see
-=========  ==========================================  ==============================
-``c``      ``lqrl_policy.c`` + ``lqrl_policy.h``       :mod:`lqrl.export.c_code`
-``fmu``    an FMI 2.0 co-simulation ``.fmu``           :mod:`lqrl.export.controller_fmu`
-``casadi`` a ``.casadi`` file (``Function.save``)      :mod:`lqrl.export.casadi_fn`
-=========  ==========================================  ==============================
+==========  ==========================================  ==============================
+format      writes                                      see
+==========  ==========================================  ==============================
+``c``       ``lqrl_policy.c`` + ``lqrl_policy.h``       :mod:`lqrl.export.c_code`
+``fmu``     an FMI 2.0 co-simulation ``.fmu``           :mod:`lqrl.export.controller_fmu`
+``casadi``  a ``.casadi`` file (``Function.save``)      :mod:`lqrl.export.casadi_fn`
+==========  ==========================================  ==============================
 
 Every export records the lqrl version, the policy's parameter hash
 (:func:`policy_hash`), the problem's name when one is given, and the state

@@ -120,7 +120,7 @@ class Policy(ABC):
 
         Parameters
         ----------
-        params : ndarray, shape (S, *parameters.shape)
+        params : ndarray, shape ``(S, *parameters.shape)``
         x : ndarray, shape (S, M, n)
             States, one batch per snapshot.
 
