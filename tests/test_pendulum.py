@@ -21,6 +21,7 @@ from lqrl.problems.pendulum import (
     pendulum_system,
 )
 from lqrl.problems.registry import get_entry, get_problem
+from lqrl.training import ExperimentResult, TrainConfig, run_experiment
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "nonlinear.md"
 
@@ -225,3 +226,44 @@ def test_energy_swingup_pumps_with_the_motion(problem: lqrl.Problem) -> None:
 def test_energy_swingup_rejects_bad_settings(kwargs: dict, name: str) -> None:
     with pytest.raises(lqrl.InvalidParameterError, match=name):
         energy_swingup_policy(**kwargs)
+
+
+# -- a short learning run on the nonlinear plant ---------------------------------
+
+@pytest.fixture(scope="module")
+def short_run(problem: lqrl.Problem) -> ExperimentResult:
+    lspi = lqrl.LSPIConfig(sizes=(11, 11), trial_length=3.0, epsilon_final_time=100.0,
+                           policy="lqr+rbf", snapshot_interval=3.0)
+    config = TrainConfig(algorithm="monotone", duration=6.0, lspi=lspi,
+                         problem="pendulum_swingup", score_on="plant")
+    with problem.plant() as plant:
+        return run_experiment(config, problem, plant, seed=0)
+
+
+def test_lqr_plus_learning_starts_at_the_saturated_lqr(problem: lqrl.Problem, gain: np.ndarray,
+                                                      short_run: ExperimentResult) -> None:
+    # the first snapshot (correction 0) is the saturated LQR: its score, simulated here
+    # state by state, equals the learning curve's first point
+    horizon = _horizon(problem)
+    expected = np.mean([_discounted_return(problem, lambda x: np.clip(gain @ x, -3, 3), x0,
+                                           horizon) for x0 in problem.eval_states])
+    assert short_run.times[0] == 0.0
+    assert short_run.scores_plant[0] == pytest.approx(expected, rel=1e-9)
+
+
+def test_short_lqr_plus_learning_run_stays_bounded(problem: lqrl.Problem,
+                                                  short_run: ExperimentResult) -> None:
+    g, horizon = problem.gamma, _horizon(problem)
+    zero = np.mean([_discounted_return(problem, lambda x: np.zeros(1), x0, horizon)
+                    for x0 in problem.eval_states])
+    scores = short_run.scores_plant
+    assert len(scores) == 3 and np.all(np.isfinite(scores))
+    # no return can be worse than the reward bound every step, nor better than 0
+    assert np.all(scores >= -problem.reward_bound() / (1 - g)) and np.all(scores < 0)
+    # starting from the LQR, a few improvements must not end worse than doing nothing
+    assert scores[-1] > zero
+    # the learned policy still catches the pendulum near the upright: from 0.3 rad it
+    # stays within 0.3 rad and comes to rest (a learned offset may shift the rest angle)
+    policy = short_run.learning.policy()
+    xs = _closed_loop(problem, lambda x: policy(x[None, :])[0], [0.3, 0.0], 400)
+    assert np.all(np.abs(xs[:, 0]) <= 0.3 + 1e-12) and abs(xs[-1, 1]) < 1e-2
