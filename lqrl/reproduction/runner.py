@@ -254,7 +254,9 @@ def _quiet_dask() -> Iterator[None]:
     import gc
     import logging
 
-    loggers = [logging.getLogger(n) for n in ("distributed", "tornado", "asyncio")]
+    names = [n for n in list(logging.root.manager.loggerDict)
+             if n.split(".")[0] in ("distributed", "tornado", "asyncio")]
+    loggers = [logging.getLogger(n) for n in {"distributed", "tornado", "asyncio", *names}]
     levels = [lg.level for lg in loggers]
     hook = sys.unraisablehook
     for lg in loggers:
@@ -287,11 +289,21 @@ def _wait_for_workers(client: Any, address: str, timeout: float) -> int:
             client.wait_for_workers(1, timeout=min(left, 10.0))
         except (TimeoutError, OSError):
             pass
+        except Exception as exc:     # the client closed: the scheduler went away
+            raise _lost(address, exc) from None
+        if client.status in ("closing", "closed"):
+            raise _lost(address, None)
         n = len(client.scheduler_info().get("workers", {}))
         if n:
             return n
         print(f"reproduce: still no Dask worker at {address}, "
               f"{max(0.0, deadline - time.monotonic()):.0f} s left", file=sys.stderr, flush=True)
+
+
+def _lost(address: str, exc: BaseException | None) -> ClusterError:
+    why = "" if exc is None else f" ({type(exc).__name__}: {' '.join(str(exc).split())})"
+    return ClusterError(f"scheduler: the Dask scheduler at {address} went away{why}; finished "
+                        "runs are kept, continue with --resume")
 
 
 @contextmanager
