@@ -61,7 +61,8 @@ def estimate_run_size(sizes: tuple[int, ...], n_actions: int, ninputs: int, n_sa
     if monotone:
         p = ninputs * N
         total += n_samples * N * _F8 * 2      # Φ at the samples and a temporary
-        total += p * p * _F8 * 2              # the QP Hessian (numpy and CasADi copies)
+        total += p * p * _F8 * 4              # the QP Hessian (numpy and CasADi copies), and
+        #                                       the active-set shortcut's H^-1 and projector
         total += 2 * sum((s - 1) * N // s for s in sizes) * ninputs * 3 * _F8  # constraints
     return RunSize(N, n, p, int(total), int(snapshots))
 

@@ -19,6 +19,7 @@ three_mass        6       1       4⁶          three carts on springs (scaling 
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from types import MappingProxyType
@@ -66,12 +67,14 @@ class ProblemEntry:
         return self.build()
 
     def recommended_config(self, **overrides: Any) -> LSPIConfig:
-        """The paper's :class:`~lqrl.learning.loop.LSPIConfig` with this problem's grid sizes.
+        """The paper's :class:`~lqrl.learning.config.LSPIConfig` with this problem's grid
+        sizes (and twice as many improvement samples as RBFs where the paper's 1,000
+        would be fewer).
 
         Parameters
         ----------
         **overrides
-            Any other :class:`~lqrl.learning.loop.LSPIConfig` field, e.g. ``n_samples=500``.
+            Any other :class:`~lqrl.learning.config.LSPIConfig` field, e.g. ``n_samples=500``.
 
         Returns
         -------
@@ -81,7 +84,9 @@ class ProblemEntry:
         unknown = sorted(set(overrides) - known)
         if unknown:
             raise fail("overrides", f"LSPIConfig fields ({sorted(known)})", unknown)
-        return LSPIConfig(**{"sizes": self.sizes, **overrides})
+        n_rbf = math.prod(self.sizes)      # eq. (12) needs more samples than RBFs
+        samples = LSPIConfig().n_samples if n_rbf < LSPIConfig().n_samples else 2 * n_rbf
+        return LSPIConfig(**{"sizes": self.sizes, "n_samples": samples, **overrides})
 
 
 PROBLEMS: Mapping[str, ProblemEntry] = MappingProxyType({
