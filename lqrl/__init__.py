@@ -33,8 +33,15 @@ from lqrl.evaluation.scoring import horizon, learning_curve, rollout, score
 from lqrl.learning.algorithms import MonotoneOnlineLSPI, OnlineLSPI
 from lqrl.learning.config import LSPIConfig
 from lqrl.learning.results import LearningResult
-from lqrl.plants import LinearPlant, Plant, check_plant
-from lqrl.policies import GreedyQPolicy, MonotoneRBFPolicy, Policy, load_policy, save_policy
+from lqrl.plants import LinearPlant, NonlinearPlant, Plant, check_plant
+from lqrl.policies import (
+    GreedyQPolicy,
+    LQRPlusRBFPolicy,
+    MonotoneRBFPolicy,
+    Policy,
+    load_policy,
+    save_policy,
+)
 from lqrl.problems import Problem, get_problem, problem_names
 from lqrl.problems.dc_motor import dc_motor_problem
 from lqrl.reproduction import ReproduceConfig, reproduce
@@ -49,6 +56,7 @@ __all__ = [
     "GreedyQPolicy",
     "InvalidParameterError",
     "LQRDesign",
+    "LQRPlusRBFPolicy",
     "LSPIConfig",
     "LearningResult",
     "LinearPlant",
@@ -57,6 +65,7 @@ __all__ = [
     "MonotoneOnlineLSPI",
     "MonotoneRBFPolicy",
     "MonotonicityWarning",
+    "NonlinearPlant",
     "OnlineLSPI",
     "Plant",
     "PlantError",
