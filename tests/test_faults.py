@@ -168,6 +168,21 @@ def test_reproduce_killed_with_sigkill_leaves_no_orphan_and_resumes(
     _assert_resumes_to(reference, out)
 
 
+def test_busy_workers_die_with_a_killed_main_process(tmp_path: Path) -> None:
+    """Runs of hours: a worker that outlived its parent would still be computing."""
+    proc = subprocess.Popen([sys.executable, "-m", "lqrl", "reproduce", "--runs", "2",
+                             "--duration", "20000", "--variants", VARIANT, "--workers", "2",
+                             "--out", str(tmp_path / "long")],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    _wait_until(lambda: proc.poll() is not None or len(_workers(proc.pid)) == 2, "2 workers")
+    assert proc.poll() is None
+    below = _descendants(proc.pid)
+    proc.kill()
+    proc.wait()
+    _assert_all_gone(below)
+    assert list((tmp_path / "long" / "runs").iterdir()) == []
+
+
 @pytest.mark.parametrize("seed", [12])
 def test_reproduce_terminated_exits_143_with_one_line_and_resumes(
         reference: Path, tmp_path: Path, seed: int) -> None:
