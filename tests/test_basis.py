@@ -140,7 +140,7 @@ def test_periodic_dimension_wraps_round_the_circle() -> None:
     np.testing.assert_allclose(grid.centers_1d[0], -np.pi + 2 * np.pi * np.arange(8) / 8)
     assert grid.widths[0] == pytest.approx(2 * np.pi / 8)     # the step round the circle
     x = np.random.default_rng(0).uniform([-np.pi, -5], [np.pi, 5], (200, 2))
-    shifted = x + [2 * np.pi, 0.0]
+    shifted = x + np.array([2 * np.pi, 0.0])
     np.testing.assert_allclose(grid(shifted), grid(x), atol=1e-12)
     # continuous across the seam: just below +pi equals just above -pi
     a, b = grid(np.array([np.pi - 1e-9, 1.0])), grid(np.array([-np.pi + 1e-9, 1.0]))
