@@ -8,6 +8,7 @@ snapshots and returns everything; :func:`write_run` writes ``curve.csv``,
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import functools
 import hashlib
@@ -36,7 +37,8 @@ from lqrl.plants.linear import LinearPlant
 from lqrl.problems.problem import Problem
 
 __all__ = ["ALGORITHMS", "MAX_STEPS", "ExperimentResult", "TrainConfig", "check_duration",
-           "make_learner", "package_versions", "plant_identity", "run_experiment", "write_run"]
+           "make_learner", "package_versions", "plant_identity", "remove_stale_temporaries",
+           "run_experiment", "write_run"]
 
 #: Most sampling periods one run may last (a duration beyond it is refused before
 #: anything is allocated or written): 10^9 steps are 58 days at the DC motor's 5 ms.
@@ -199,6 +201,36 @@ def plant_identity(spec: str) -> dict[str, Any]:
     except OSError as exc:
         raise fail("plant", "a readable FMU file", f"{str(path)!r} ({exc.strerror})") from exc
     return {"spec": spec, "sha256": digest}
+
+
+def remove_stale_temporaries(folder: str | os.PathLike) -> list[Path]:
+    """Delete the hidden temporary files (``.NAME.PID.tmp``, :mod:`lqrl.io.atomic`) that a
+    process killed while writing left in ``folder``; returns them.
+
+    Only files of processes that no longer exist are removed: a file of a live
+    process may be a write in progress.
+    """
+    removed = []
+    for path in Path(folder).glob(".*.tmp"):
+        pid = path.name[:-len(".tmp")].rpartition(".")[2]
+        if not pid.isdigit() or _alive(int(pid)):
+            continue
+        with contextlib.suppress(OSError):
+            path.unlink()
+            removed.append(path)
+    return removed
+
+
+def _alive(pid: int) -> bool:
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OSError):
+        return True
+    return True
 
 
 def make_learner(algorithm: str, problem: Problem, lspi: LSPIConfig,

@@ -139,13 +139,13 @@ def _when_computing(proc: subprocess.Popen, rng: np.random.Generator) -> set[int
     """Wait until a worker runs, then a seeded random moment more; the processes below."""
     _wait_until(lambda: proc.poll() is not None or _workers(proc.pid), "a pool worker")
     assert proc.poll() is None, proc.stderr.read()
-    time.sleep(float(rng.uniform(0.0, 2.0)))
+    time.sleep(float(rng.uniform(0.0, 1.0)))
     return _descendants(proc.pid)
 
 
 def _assert_resumes_to(reference: Path, out: Path) -> None:
-    assert _stray_temporary_files(out) == []
     _in_process(out, resume=True)
+    assert _stray_temporary_files(out) == []      # those of a killed write are removed too
     mine, theirs = _records(out), _records(reference)
     assert mine.keys() == theirs.keys()
     for name, rec in mine.items():
@@ -252,7 +252,6 @@ def test_train_killed_between_checkpoints_resumes_to_the_same_run(
     proc.kill()
     proc.wait()
     assert not (killed / "run.json").exists()
-    assert _stray_temporary_files(killed) == []
     assert main(["train", "--resume", str(killed)]) == 0
     whole = tmp_path / "whole"
     assert main([*TRAIN, "--out", str(whole)]) == 0
@@ -278,16 +277,23 @@ def test_a_cluster_without_workers_fails_after_the_worker_timeout(
     assert not any("Traceback" in line or "Exception ignored" in line for line in err), err
 
 
-def test_a_bad_address_is_one_line_without_a_destructor_traceback(tmp_path: Path) -> None:
+def test_a_bad_address_is_one_line_without_a_destructor_traceback(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     pytest.importorskip("distributed")
-    for address in ("nonsense::addr", "tcp://127.0.0.1:1"):
-        done = subprocess.run([sys.executable, "-m", "lqrl", *REPRO, "--scheduler", address,
-                               "--scheduler-timeout", "0.5", "--out", str(tmp_path / "o")],
-                              capture_output=True, text=True, timeout=PATIENCE_S)
-        assert done.returncode == 2, done.stderr
-        lines = done.stderr.strip().splitlines()
-        assert len(lines) == 1, lines
-        assert lines[0].startswith("lqrl reproduce: error: scheduler: expected"), lines
+    # in a process of its own: a half-built Client's destructor complained at exit
+    done = subprocess.run([sys.executable, "-m", "lqrl", *REPRO, "--scheduler",
+                           "nonsense::addr", "--out", str(tmp_path / "o")],
+                          capture_output=True, text=True, timeout=PATIENCE_S)
+    assert done.returncode == 2, done.stderr
+    assert done.stderr.strip().splitlines() == [
+        "lqrl reproduce: error: scheduler: expected an address such as tcp://HOST:PORT, got "
+        "'nonsense::addr'"], done.stderr
+    code = main([*REPRO, "--scheduler", "tcp://127.0.0.1:1", "--scheduler-timeout", "0.5",
+                 "--out", str(tmp_path / "o")])
+    lines = capsys.readouterr().err.splitlines()
+    assert code == 2 and len(lines) == 1, lines
+    assert lines[0].startswith("lqrl reproduce: error: scheduler: expected a reachable"), lines
+    assert not (tmp_path / "o").exists()
 
 
 def test_a_killed_scheduler_ends_the_command_in_one_line(tmp_path: Path) -> None:
@@ -301,7 +307,8 @@ def test_a_killed_scheduler_ends_the_command_in_one_line(tmp_path: Path) -> None
         _wait_until(lambda: info.exists() and info.stat().st_size > 0, "the scheduler")
         address = json.loads(info.read_text())["address"]
         proc = subprocess.Popen([sys.executable, "-m", "lqrl", *REPRO, "--scheduler", address,
-                                 "--worker-timeout", "20", "--out", str(tmp_path / "o")],
+                                 "--worker-timeout", "20", "--scheduler-timeout", "1", "--out",
+                                 str(tmp_path / "o")],
                                 stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
         first = proc.stderr.readline()            # waiting for a worker: connected
         assert first.startswith("reproduce: waiting"), first

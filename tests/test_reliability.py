@@ -388,3 +388,23 @@ def test_documented_reliability_row(row: list[str], tmp_path: Path,
     assert len(lines) == 1, lines
     assert matches(message, lines[0]), f"\ndocumented: {message}\nactual:     {lines[0]}"
 
+
+
+# -- temporary files of a killed write ------------------------------------------------------
+def test_temporary_files_of_dead_processes_are_removed_on_resume(
+        tmp_path: Path, state: LearnerState, capsys: pytest.CaptureFixture[str]) -> None:
+    import subprocess
+    import sys
+
+    child = subprocess.Popen([sys.executable, "-c", "pass"])
+    child.wait()                              # reaped: its pid names no process now
+    stale = tmp_path / f".checkpoint.npz.{child.pid}.tmp"
+    stale.write_bytes(b"half a checkpoint")
+    live = tmp_path / f".curve.csv.{os.getpid()}.tmp"    # a write in progress: kept
+    live.write_bytes(b"")
+    assert lqrl.training.remove_stale_temporaries(tmp_path) == [stale]
+    assert not stale.exists() and live.exists()
+    stale.write_bytes(b"again")
+    save_state(state, tmp_path / "checkpoint.npz")
+    code, _ = _cli(capsys, "train", "--resume", str(tmp_path))
+    assert code == 0 and not stale.exists()

@@ -26,6 +26,7 @@ from lqrl.training import (
     TrainConfig,
     make_learner,
     plant_identity,
+    remove_stale_temporaries,
     run_experiment,
     write_run,
 )
@@ -74,6 +75,7 @@ def _resume_settings(folder: Path) -> tuple[LearnerState, TrainConfig, float | N
     """The checkpoint in ``folder``, its configuration and checkpoint interval, refusing
     a stale checkpoint (older than a finished run beside it) and a changed plant."""
     path = folder / CHECKPOINT
+    remove_stale_temporaries(folder)        # of the killed run
     resume = load_state(path)
     finished = folder / "run.json"
     if finished.is_file() and finished.stat().st_mtime_ns >= path.stat().st_mtime_ns:
@@ -107,6 +109,7 @@ def check_writable(out: Path) -> None:
         out.mkdir(parents=True, exist_ok=True)
         probe.write_bytes(b"")
         probe.unlink()
+        remove_stale_temporaries(out)
     except OSError as exc:
         with contextlib.suppress(OSError):
             probe.unlink(missing_ok=True)

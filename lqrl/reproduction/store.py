@@ -25,6 +25,7 @@ import numpy as np
 from lqrl.errors import ResultsError
 from lqrl.io.atomic import atomic_write_text
 from lqrl.reproduction.config import ReproduceConfig
+from lqrl.training import remove_stale_temporaries
 
 __all__ = ["OWN_NAMES", "ResultsStore"]
 
@@ -111,8 +112,11 @@ class ResultsStore:
                                f"configuration; differing settings: {'; '.join(diff)}{hint}")
 
     def write_config(self, config: ReproduceConfig) -> None:
-        """Create the directory and write ``config.json``."""
+        """Create the directory and write ``config.json``; remove the temporary files a
+        killed reproduction left."""
         self.runs_dir.mkdir(parents=True, exist_ok=True)
+        for folder in (self.root, self.runs_dir):
+            remove_stale_temporaries(folder)
         atomic_write_text(self.config_path, _dumps(config.to_dict()))
 
     # -- runs ---------------------------------------------------------------------
