@@ -20,6 +20,7 @@ from typing import Any
 from lqrl import _compat
 from lqrl.control.lqr import LQRDesign, discounted_lqr, monotonicity_from_gain
 from lqrl.errors import (
+    ClusterError,
     DependencyError,
     InvalidParameterError,
     LqrlError,
@@ -27,6 +28,7 @@ from lqrl.errors import (
     MonotonicityWarning,
     PlantError,
     ResultsError,
+    RunFailedError,
     SolverError,
 )
 from lqrl.evaluation.scoring import horizon, learning_curve, rollout, score
@@ -52,6 +54,7 @@ _compat.install()
 __version__ = "0.2.0"
 
 __all__ = [
+    "ClusterError",
     "DependencyError",
     "GreedyQPolicy",
     "InvalidParameterError",
@@ -73,6 +76,7 @@ __all__ = [
     "Problem",
     "ReproduceConfig",
     "ResultsError",
+    "RunFailedError",
     "SolverError",
     "TrainConfig",
     "__version__",

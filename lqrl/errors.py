@@ -8,6 +8,7 @@ for callers that do not know lqrl.
 from __future__ import annotations
 
 __all__ = [
+    "ClusterError",
     "DependencyError",
     "InvalidParameterError",
     "LqrlError",
@@ -15,6 +16,7 @@ __all__ = [
     "MonotonicityWarning",
     "PlantError",
     "ResultsError",
+    "RunFailedError",
     "SolverError",
 ]
 
@@ -44,6 +46,15 @@ class DependencyError(LqrlError, ImportError):
 
 class ResultsError(LqrlError, ValueError):
     """Results on disk are missing, corrupt, or belong to another configuration."""
+
+
+class RunFailedError(LqrlError, RuntimeError):
+    """A run could not be completed or saved although its input was valid (exit 1)."""
+
+
+class ClusterError(LqrlError, RuntimeError):
+    """The executor failed while computing runs: a local worker process died, or the
+    Dask cluster has no worker or lost its scheduler (``lqrl reproduce`` exits 1)."""
 
 
 class LqrlWarning(UserWarning):

@@ -24,7 +24,7 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from typing import Any
 
-from lqrl.errors import LqrlError
+from lqrl.errors import LqrlError, RunFailedError
 
 __all__ = ["EXIT_BAD_INPUT", "EXIT_FAILED", "EXIT_INTERRUPTED", "EXIT_TERMINATED",
            "RunFailedError", "Terminated", "exit_status", "sigterm_as_interrupt"]
@@ -33,10 +33,6 @@ EXIT_FAILED = 1
 EXIT_BAD_INPUT = 2
 EXIT_INTERRUPTED = 130
 EXIT_TERMINATED = 128 + signal.SIGTERM
-
-
-class RunFailedError(LqrlError, RuntimeError):
-    """A run could not be completed or saved although its input was valid (exit 1)."""
 
 
 class Terminated(KeyboardInterrupt):

@@ -49,6 +49,11 @@ class OnlineLSPI(OnlineLearner):
             raise fail("config.region", "None for online LSPI (regional monotonicity is "
                        "Algorithm 2's)", self.config.region)
 
+    @property
+    def param_shape(self) -> tuple[int, int]:
+        """``(n_actions, N)``: θ, one row per discrete action."""
+        return (self.basis.n_actions, self.grid.size)
+
     def make_policy(self, params: np.ndarray) -> GreedyQPolicy:
         prob = self.problem
         return GreedyQPolicy(self.basis, params, prob.input_low, prob.input_high)
@@ -123,6 +128,11 @@ class MonotoneOnlineLSPI(OnlineLearner):
         self.inside = None if region is None else region_mask(self.grid, *region,
                                                               margin=region_margin)
 
+    @property
+    def param_shape(self) -> tuple[int, int]:
+        """``(ninputs, N)``: ϑ, one row per input."""
+        return (self.problem.ninputs, self.grid.size)
+
     def make_policy(self, params: np.ndarray) -> MonotoneRBFPolicy:
         prob = self.problem
         if self.gain is not None:
@@ -179,6 +189,10 @@ class MonotoneOnlineLSPI(OnlineLearner):
         return out
 
     def _restore_extras(self, extras: dict[str, Any]) -> None:
+        want = (self.config.n_samples, self.problem.nstates)
+        if np.shape(extras.get("samples")) != want:
+            raise fail("resume", f"a checkpoint with improvement samples of shape {want}",
+                       f"shape {np.shape(extras.get('samples'))}")
         self._fit = self._make_fit(extras["samples"])
         if "last_targets" in extras:     # the same active set as before the interruption
             self._fit.fit(extras["last_targets"], extras["last_previous"])

@@ -89,6 +89,11 @@ class OnlineLearner:
         return self._current.policy
 
     # -- what the two algorithms define ------------------------------------------------
+    @property
+    def param_shape(self) -> tuple[int, int]:
+        """Shape of the policy parameters."""
+        raise NotImplementedError
+
     def make_policy(self, params: np.ndarray) -> Policy:
         """The learner's kind of :class:`~lqrl.policies.Policy` with parameters ``params``."""
         raise NotImplementedError
@@ -311,7 +316,20 @@ class OnlineLearner:
 
     def restore(self, state: LearnerState, rng: np.random.Generator,
                  record: RunRecord) -> LSTDQ:
-        """Undo :meth:`capture`: the generator, the accumulator, the policy, the record."""
+        """Undo :meth:`capture`: the generator, the accumulator, the policy, the record.
+
+        The checkpoint's arrays must fit this learner (names the field that does not).
+        """
+        n, n_act = self.problem.nstates, self.problem.n_actions
+        if len(state.pending_a) and (np.shape(state.pending_x)[1:] != (n,)
+                                     or int(np.max(state.pending_a)) >= n_act
+                                     or int(np.min(state.pending_a)) < 0):
+            raise fail("resume", f"pending transitions of {n} states and action indices in "
+                       f"[0, {n_act})", f"shape {np.shape(state.pending_x)}, actions "
+                       f"{int(np.min(state.pending_a))}..{int(np.max(state.pending_a))}")
+        if not -1 <= state.params_last_step < state.next_step:
+            raise fail("resume", f"params_last_step in [-1, {state.next_step})",
+                       state.params_last_step)
         rng.bit_generator.state = state.rng_state
         acc = LSTDQ(self.basis, self.problem.gamma, self.config.regularization)
         if state.gamma_matrix.shape != acc.Gamma.shape:
@@ -321,7 +339,11 @@ class OnlineLearner:
         acc.z[...] = state.z
         acc.n_transitions = state.n_transitions
         self._restore_extras(state.extras)
-        self.publish(np.array(state.params, dtype=float), state.params_last_step)
+        params = np.array(state.params, dtype=float)
+        if params.shape != self.param_shape:
+            raise fail("resume", f"a checkpoint with parameters of shape {self.param_shape}",
+                       f"shape {params.shape}")
+        self.publish(params, state.params_last_step)
         record.times[:] = state.times
         record.snaps[:] = list(state.snaps)
         record.n_improvements, record.steps_done = state.n_improvements, state.steps_done

@@ -137,6 +137,8 @@ class Problem:
             ev = grid_states([np.linspace(lo, hi, 5) for lo, hi in zip(slo, shi)])
         else:
             ev = self.check_states("eval_states", self.eval_states)
+            if ev.shape[0] == 0:
+                raise fail("eval_states", "at least one state (one per row)", ev)
         ev.setflags(write=False)
         setter(self, "eval_states", ev)
 

@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from lqrl._validation import check_int, check_positive, fail
-from lqrl.errors import DependencyError, InvalidParameterError, LqrlError
+from lqrl.errors import ClusterError, DependencyError, InvalidParameterError, LqrlError
 from lqrl.reproduction.config import FORMAT_VERSION, ReproduceConfig
 
 __all__ = ["ClusterError", "RunTask", "default_workers", "execute", "open_executor", "run_one"]
@@ -231,11 +231,6 @@ def _local_pool(workers: int, isolate: bool) -> Iterator[tuple[Executor, dict[st
             raise
         finally:
             pool.shutdown(wait=True, cancel_futures=True)
-
-
-class ClusterError(LqrlError, RuntimeError):
-    """The executor failed while computing runs: a local worker process died, or the
-    Dask cluster has no worker or lost its scheduler (``lqrl reproduce`` exits 1)."""
 
 
 def _check_address(address: str) -> None:
