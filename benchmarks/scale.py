@@ -11,6 +11,7 @@ scores. Results are merged into ``benchmarks/scale.json`` (one entry per case).
     python benchmarks/scale.py --case cart_pole:online --case cart_pole:monotone_lqr
     python benchmarks/scale.py --case three_mass:estimate
 
+The record has wall and CPU time (``time.process_time``; the host may be shared).
 One core: set ``OMP_NUM_THREADS=1`` (and the BLAS equivalents) before running,
 as ``benchmarks/run.py`` does.
 """
@@ -77,14 +78,18 @@ def run_case(case: str, duration: float, seed: int) -> dict[str, Any]:
         return out
     learner = (MonotoneOnlineLSPI if monotone else OnlineLSPI)(prob, cfg)
     solves = _timed_solves()
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     result = learner.learn(duration, seed=seed)
     out["wall_s"] = time.perf_counter() - t0
+    out["cpu_s"] = time.process_time() - c0
     out["lstdq_solve_s"] = float(np.sum(solves)) / 1e3
     out["lstdq_solve_median_ms"] = float(np.median(solves)) if solves else None
     if monotone:
         out["qp"] = learner._fit.stats.summary()
         out["qp_total_s"] = float(np.sum(learner._fit.stats.solve_ms)) / 1e3
+        large = getattr(learner._fit, "_large", None)
+        if large is not None:
+            out["qp_plateau_finder_solves"] = large.finder_solves
     out["peak_rss_bytes"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
     try:
         out["initial_score"] = lqrl.score(prob, result.policy(0))

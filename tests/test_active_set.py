@@ -172,6 +172,7 @@ def test_large_fit_path_equals_qpoases(monkeypatch: pytest.MonkeyPatch) -> None:
         np.testing.assert_allclose(prev_l, prev_p, rtol=0, atol=1e-6)
     assert large.stats.failures == 0
     assert large.stats.reused > 0          # the working set carried over at least once
+    assert large._large.finder_solves > 0  # and the plateau finder found a new one
 
 
 def test_small_fits_keep_the_exact_path() -> None:
@@ -179,3 +180,44 @@ def test_small_fits_keep_the_exact_path() -> None:
     fit = MonotonePolicyFit(grid, np.array([[-1, -1]]), samples)
     assert grid.size <= monotone_fit.LARGE_FIT_SIZE
     assert fit._large is None and fit._shortcut is not None
+
+
+def test_plateau_finder_reaches_qpoases_optimum_from_the_previous_solution(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """PlateauActiveSet, started at each previous optimum, returns qpOASES' optimum of
+    the next QP (to qpOASES' 1e-6, see above) with nonnegative multipliers that satisfy
+    stationarity to the flow's integer scaling (2⁻²⁰ of the largest residual entry)."""
+    monkeypatch.setattr(monotone_fit, "LARGE_FIT_SIZE", 10**9)
+    grid, samples, targets = _grid_sequence(1, 15)
+    delta = np.array([[1, 1, 1]])
+    plain = MonotonePolicyFit(grid, delta, samples, reuse_active_set=False)
+    phi = plain.phi
+    h = 2.0 * phi.T @ phi
+    c = sp.csr_matrix(plain.constraints)
+    finder = active_set.PlateauActiveSet(h, c)
+    prev = np.zeros(grid.size)
+    for t in targets:
+        exact, ok = plain.fit(t, prev.reshape(1, -1))
+        assert ok
+        g = -2.0 * phi.T @ t[:, 0]
+        found = finder.solve(g, prev, 1e-9)
+        assert found is not None
+        x, lam = found
+        np.testing.assert_allclose(x, exact.ravel(), rtol=0, atol=1e-6)
+        assert lam.min() >= 0.0 and np.max(c @ x) <= 1e-9
+        r = h @ x + g
+        assert np.abs(r + c.T @ lam).max() <= 1e-4 * max(1.0, np.abs(r).max())
+        prev = exact.ravel()
+
+
+def test_plateau_finder_refuses_an_infeasible_start() -> None:
+    finder = active_set.PlateauActiveSet(np.eye(2), sp.csr_matrix([[1.0, -1.0]]))
+    assert finder.solve(np.zeros(2), np.array([1.0, 0.0])) is None
+    x, lam = finder.solve(np.array([-1.0, 1.0]), np.zeros(2))    # optimum x0 = x1 = 0
+    np.testing.assert_allclose(x, [0.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(lam, [1.0], rtol=1e-5)           # stationarity: -1 + λ = 0
+
+
+def test_plateau_finder_refuses_other_rows() -> None:
+    with pytest.raises(InvalidParameterError, match="constraints"):
+        active_set.PlateauActiveSet(np.eye(2), sp.csr_matrix([[1.0, 1.0]]))

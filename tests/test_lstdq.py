@@ -175,3 +175,42 @@ def test_add_does_not_hold_every_row_in_every_action_block_at_once() -> None:
         tracemalloc.stop()
     full_w = m * basis.size * 8
     assert peak < 0.9 * full_w, f"peak {peak / 2**20:.0f} MiB, w alone {full_w / 2**20:.0f} MiB"
+
+
+def test_iterative_solve_equals_a_fresh_lu_solve(problem: lqrl.Problem,
+                                                 monkeypatch: pytest.MonkeyPatch) -> None:
+    """The large-problem path (forced on 3 x 49 unknowns) over blocks of 40 transitions:
+    each θ has relative residual ‖Γθ - z‖/‖z‖ <= ITERATIVE_RTOL on the current Γ and
+    equals numpy's LU solve to 1e-8 (relative to max|θ|); GMRES is accepted for most
+    blocks, so the check is not only of the fresh factorizations."""
+    from lqrl.learning import lstdq
+
+    monkeypatch.setattr(lstdq, "ITERATIVE_SIZE", 0)
+    basis = StateActionBasis(RBFGrid(problem.state_low, problem.state_high, (7, 7)),
+                             problem.actions)
+    acc = LSTDQ(basis, problem.gamma, regularization=1e-3)
+    x, a, _, r, x_next = _transitions(problem, 2000, seed=21)
+    a_next = np.random.default_rng(22).integers(problem.n_actions, size=2000)
+    phi, phi_next = basis.grid(x), basis.grid(x_next)
+    for start in range(0, 2000, 40):
+        part = slice(start, start + 40)
+        acc.add(phi[part], a[part], r[part], phi_next[part], a_next[part])
+        theta = acc.solve()
+        z = acc.z
+        assert np.linalg.norm(acc.Gamma @ theta - z) <= lstdq.ITERATIVE_RTOL * np.linalg.norm(z)
+        exact = np.linalg.solve(acc.Gamma, z)
+        np.testing.assert_allclose(theta, exact, rtol=0, atol=1e-8 * np.abs(exact).max())
+    counts = acc.solve_counts
+    assert counts["iterative"] + counts["factored"] == 50
+    assert counts["iterative"] > counts["factored"]
+
+
+def test_small_problems_keep_the_direct_solve(problem: lqrl.Problem) -> None:
+    basis = StateActionBasis(RBFGrid(problem.state_low, problem.state_high, (9, 9)),
+                             problem.actions)
+    x, a, _, r, x_next = _transitions(problem, 500, seed=23)
+    acc = LSTDQ(basis, problem.gamma, regularization=1e-3)
+    acc.add(basis.grid(x), a, r, basis.grid(x_next), (a + 1) % 3)
+    acc.solve()
+    assert basis.size <= 1000
+    assert acc.solve_counts == {"iterative": 0, "factored": 0, "iterations": 0}

@@ -29,10 +29,11 @@ import numpy as np
 import scipy.linalg as sl
 import scipy.sparse as sp
 from scipy.linalg import lapack
+from scipy.sparse.linalg import splu
 
 from lqrl._validation import fail
 
-__all__ = ["ActiveSetShortcut", "DifferenceActiveSet"]
+__all__ = ["ActiveSetShortcut", "DifferenceActiveSet", "PlateauActiveSet"]
 
 #: Constraint matrices up to this many entries are kept dense.
 _DENSE_MAX = 100_000
@@ -235,14 +236,17 @@ class DifferenceActiveSet:
             return
         order = np.argsort(-self._lam, kind="stable")  # large multipliers first
         tree = order[_spanning_forest(i[order], j[order], n)]
-        c_t = self._c[w[tree]].toarray()              # (n - k, n), full row rank
+        c_t = self._c[w[tree]].tocsc()                # (n - k, n), full row rank
         if tree.size:
-            lt, info = lapack.dpotrf(c_t @ c_t.T, lower=1)
-            if info != 0:
+            # δ_T = (C_T C_Tᵀ)⁻¹ C_T e for e in range(C_Tᵀ); C_T C_Tᵀ is sparse (a forest's
+            # edge Laplacian), so a sparse LU instead of a dense Cholesky of (n - k)²
+            try:
+                lu = splu(sp.csc_matrix(c_t @ c_t.T))
+            except RuntimeError:                        # exactly singular: not a forest
                 return
-            m_t = lapack.dpotrs(lt, c_t, lower=1)[0]   # δ_T = M_T e for e in range(C_Tᵀ)
+            m_t = (lu, c_t.tocsr())
         else:
-            m_t = np.zeros((0, n))
+            m_t = None
         self._factors = (p, hp, chol, tree, m_t, self._c[w].T.tocsr())
 
     def solve(self, g: np.ndarray) -> np.ndarray | None:
@@ -261,7 +265,8 @@ class DifferenceActiveSet:
             return None
         r = -(hp @ z + g)
         lam = self._lam.copy()
-        lam[tree] += m_t @ (r - c_wt @ lam)
+        if m_t is not None:
+            lam[tree] += m_t[0].solve(m_t[1] @ (r - c_wt @ lam))
         gscale = self.rtol * max(1.0, float(np.abs(g).max()))
         if lam.size and lam.min() < -gscale:
             return None
@@ -289,3 +294,138 @@ def _spanning_forest(i: np.ndarray, j: np.ndarray, n: int) -> np.ndarray:
             parent[ra] = rb
             keep.append(k)
     return np.asarray(keep, dtype=np.int64)
+
+
+class PlateauActiveSet:
+    """Primal active-set method for ``min ½ϑᵀHϑ + gᵀϑ s.t. Cϑ <= 0``, difference rows.
+
+    A warm-started working-set finder for :class:`DifferenceActiveSet`: from a
+    feasible point (the previous improvement's solution: the constraints do
+    not change between improvements) it iterates in the space of plateaus
+    (connected components of the working set), so each step costs a Cholesky
+    factorization of the reduced Hessian ``PᵀHP`` (one row and column per
+    plateau) and a sparse solve for the multipliers on a spanning forest.
+    A step towards the working-set optimum stops at the first blocking
+    constraint, which joins the working set; at the optimum of a working set
+    whose forest multipliers are not all nonnegative, the rows crossing the
+    cut of the most negative forest row (with that row's orientation) leave
+    it, splitting a plateau. Nothing here is trusted: the result goes to
+    :class:`DifferenceActiveSet`, which accepts it only if the KKT conditions hold.
+
+    Parameters
+    ----------
+    hessian : ndarray, shape (n, n)
+        Positive definite ``H``.
+    constraints : scipy.sparse matrix, shape (nc, n)
+        Rows ``s (e_i - e_j)``, ``s > 0``.
+    max_iterations : int
+        Steps before giving up (then :meth:`solve` returns None).
+    """
+
+    def __init__(self, hessian: np.ndarray, constraints: sp.spmatrix,
+                 max_iterations: int = 200) -> None:
+        self._h = np.asarray(hessian, dtype=float)
+        self._c = sp.csr_matrix(constraints)
+        pairs = _difference_rows(self._c)
+        if pairs is None:
+            raise fail("constraints", "rows s (e_i - e_j) with s > 0 (difference constraints)",
+                       "a row with other entries")
+        self._i, self._j = pairs
+        self._s = np.asarray(abs(self._c).max(axis=1).todense()).reshape(-1)
+        self.max_iterations = int(max_iterations)
+        #: Steps taken by the last :meth:`solve`.
+        self.iterations = 0
+
+    def solve(self, g: np.ndarray, x0: np.ndarray,
+              atol: float = 0.0) -> tuple[np.ndarray, np.ndarray] | None:
+        """Optimum candidate and multipliers ``(ϑ, λ)`` from the feasible start ``x0``.
+
+        ``atol`` is the tolerance below which a row counts as active at ``x0``.
+        Returns None if ``x0`` is infeasible or the iteration limit is reached.
+        """
+        from scipy.sparse import csgraph
+
+        g = np.asarray(g, dtype=float).reshape(-1)
+        x = np.asarray(x0, dtype=float).reshape(-1).copy()
+        n, nc = x.size, self._c.shape[0]
+        cx = self._c @ x
+        scale = max(1.0, float(np.abs(x).max()))
+        if cx.max(initial=0.0) > max(atol, 1e-9 * scale):
+            return None
+        work = cx >= -atol
+        for it in range(1, self.max_iterations + 1):
+            self.iterations = it
+            w = np.flatnonzero(work)
+            graph = sp.coo_matrix((np.ones(w.size), (self._i[w], self._j[w])), shape=(n, n))
+            k, labels = csgraph.connected_components(graph, directed=False)
+            p = sp.csr_matrix((np.ones(n), (labels, np.arange(n))), shape=(k, n))   # Pᵀ
+            hr = np.asarray(p @ np.asarray(p @ self._h).T)    # Pᵀ H P (H symmetric)
+            chol, info = lapack.dpotrf(hr, lower=1)
+            if info != 0:
+                return None
+            gr = np.bincount(labels, weights=g, minlength=k)
+            z = -lapack.dpotrs(chol, gr, lower=1)[0]
+            xw = z[labels]
+            d = xw - x
+            cd = self._c @ d
+            cx = self._c @ x
+            grow = (~work) & (cd > 1e-14 * max(1.0, float(np.abs(d).max())))
+            if grow.any():
+                steps = -cx[grow] / cd[grow]
+                alpha = float(max(0.0, steps.min()))
+                if alpha < 1.0:
+                    x = x + alpha * d
+                    block = np.flatnonzero(grow)[steps <= alpha * (1 + 1e-12) + 1e-15]
+                    work[block] = True
+                    continue
+            x = xw
+            lam, enter = self._closure(w, x, g)
+            if enter is None:
+                full = np.zeros(nc)
+                full[w] = lam
+                return x, full
+            work[enter] = False
+        return None
+
+    def _closure(self, w: np.ndarray, x: np.ndarray,
+                 g: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        """Multipliers of the working rows, or the rows to drop.
+
+        With ``r = -(Hϑ + g)``, the multipliers are a flow on the working rows
+        (row ``k``: ``ϑ_i <= ϑ_j``, an edge ``i → j``) with net outflow ``r`` at
+        each node. A maximum flow from ``r⁺`` to ``r⁻`` (capacities scaled to
+        integers) either carries all of ``Σ r⁺`` — the flow is then the
+        multipliers — or its minimum cut is the upper set ``S`` of largest
+        ``Σ_S r``, which the objective wants raised: the working rows entering
+        ``S`` are returned to be dropped (``None`` when there are none).
+        """
+        from scipy.sparse.csgraph import breadth_first_order, maximum_flow
+
+        n = x.size
+        r = -(self._h @ x + g)
+        top = float(np.abs(r).max(initial=0.0))
+        if w.size == 0 or top == 0.0:
+            return np.zeros(w.size), None
+        unit = 2.0**20 / top          # maximum_flow's capacities are int32
+        cap = np.rint(r * unit).astype(np.int32)
+        big = np.int32(2**30)
+        src, snk = n, n + 1
+        pos, neg = np.flatnonzero(cap > 0), np.flatnonzero(cap < 0)
+        tails = np.concatenate([self._i[w], np.full(pos.size, src), neg])
+        heads = np.concatenate([self._j[w], pos, np.full(neg.size, snk)])
+        caps = np.concatenate([np.full(w.size, big), cap[pos], -cap[neg]])
+        graph = sp.csr_matrix((caps, (tails, heads)), shape=(n + 2, n + 2), dtype=np.int32)
+        res = maximum_flow(graph, src, snk)
+        flow = res.flow.tocsr()
+        total = int(cap[pos].sum(dtype=np.int64))
+        if total - res.flow_value <= max(1, w.size):     # rounding of the capacities
+            f = np.asarray(flow[self._i[w], self._j[w]]).reshape(-1)
+            return np.maximum(f, 0) / unit / self._s[w], None
+        residual = (graph - flow).tocsr()
+        residual.data[residual.data < 0] = 0
+        residual.eliminate_zeros()
+        reach = np.zeros(n + 2, dtype=bool)
+        reach[breadth_first_order(residual, src, directed=True,
+                                  return_predecessors=False)] = True
+        enter = (~reach[self._i[w]]) & reach[self._j[w]]
+        return np.zeros(w.size), w[enter] if enter.any() else None

@@ -4,6 +4,20 @@
 ``φ(x, a)`` is zero outside block ``a``, a transition touches only the rows of
 its own action's block; :meth:`LSTDQ.add` accumulates a batch of transitions
 with one matrix product per action.
+
+Above :data:`ITERATIVE_SIZE` unknowns (e.g. the cart-pole's 1,875) a solve
+does not factor ``Γ`` afresh: between two solves ``Γ`` changes by the outer
+products of one block of transitions, a low-rank update, so the LU factors of
+an earlier ``Γ`` make a preconditioner under which GMRES converges in a few
+iterations (a matrix-vector product and a pair of triangular solves each,
+``O(n²)`` instead of ``O(n³)``). The solution is accepted only if its residual
+``‖Γθ - z‖`` is below :data:`ITERATIVE_RTOL` ``· ‖z‖`` measured on the current
+``Γ``; otherwise, when GMRES needs more than :data:`ITERATIVE_MAXITER`
+iterations, and after a solve that needed more than half as many (the factors
+have become a poor preconditioner), ``Γ`` is factored afresh and the factors
+kept for the next solves.
+Smaller problems (the DC motor's 243, the two-inertia drive's 375) always
+take the direct LU solve.
 """
 
 from __future__ import annotations
@@ -13,13 +27,23 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.linalg import lapack
+from scipy.sparse.linalg import LinearOperator, gmres
 
 from lqrl._validation import as_matrix, check_gamma, check_int, check_positive, fail
 from lqrl.errors import InvalidParameterError
 from lqrl.learning.basis import StateActionBasis
 from lqrl.policies.legacy import GreedyQPolicy
 
-__all__ = ["LSTDQ", "OfflineLSPIResult", "action_indices", "offline_lspi"]
+__all__ = ["ITERATIVE_MAXITER", "ITERATIVE_RTOL", "ITERATIVE_SIZE", "LSTDQ",
+           "OfflineLSPIResult", "action_indices", "offline_lspi"]
+
+#: Problems with more Q-function basis functions than this solve ``Γθ = z`` by GMRES
+#: preconditioned with the LU factors of an earlier ``Γ`` (see the module docstring).
+ITERATIVE_SIZE = 1000
+#: Relative residual ``‖Γθ - z‖ / ‖z‖`` an iterative solution must reach to be accepted.
+ITERATIVE_RTOL = 1e-10
+#: GMRES iterations after which ``Γ`` is factored afresh instead.
+ITERATIVE_MAXITER = 40
 
 #: Entries of the work array of one LSTDQ.add pass (16 MiB); longer batches go in pieces.
 _W_BUDGET = 2**21
@@ -66,6 +90,12 @@ class LSTDQ:
         self.n_transitions = 0
         self._lu = np.empty((n, n), order="F")    # LAPACK's work copy of Γ
         self._untried = set(range(basis.n_actions))   # actions add() has not seen yet
+        self._factors: tuple[np.ndarray, np.ndarray] | None = None   # LU of an earlier Γ
+        self._theta: np.ndarray | None = None          # the last iterative solution
+        self._last_iterations = 0     # GMRES iterations of the last solve (many: refactor)
+        #: Solves of the iterative path: ``"iterative"`` (GMRES accepted), ``"factored"``
+        #: (``Γ`` factored afresh) and ``"iterations"`` (GMRES iterations in all).
+        self.solve_counts = {"iterative": 0, "factored": 0, "iterations": 0}
 
     def add(self, phi: np.ndarray, a: np.ndarray, r: np.ndarray, phi_next: np.ndarray,
             a_next: np.ndarray) -> None:
@@ -127,6 +157,8 @@ class LSTDQ:
         """
         untried = self._untried_blocks()
         if not untried:
+            if self.z.size > ITERATIVE_SIZE:
+                return self._iterative_solve()
             return self._lu_solve(self.Gamma, self.z, self._lu)
         nb = self.basis.grid.size
         idx_u = np.concatenate([np.arange(u * nb, (u + 1) * nb) for u in untried])
@@ -153,6 +185,44 @@ class LSTDQ:
             if np.count_nonzero(rows) != np.count_nonzero(diag) or not np.all(diag != 0):
                 self._untried.discard(act)
         return sorted(self._untried)
+
+    def _iterative_solve(self) -> np.ndarray:
+        """``Γθ = z`` by preconditioned GMRES, or a fresh LU when that does not converge."""
+        gamma, z = self.Gamma, self.z
+        znorm = float(np.linalg.norm(z))
+        if znorm == 0.0:
+            return np.zeros_like(z)
+        tol = ITERATIVE_RTOL * znorm
+        if (self._factors is not None and self._theta is not None
+                and self._last_iterations <= ITERATIVE_MAXITER // 2):
+            lu, piv = self._factors
+            n = z.size
+            op = LinearOperator((n, n), matvec=lambda v: gamma @ v, dtype=float)
+            pre = LinearOperator((n, n), matvec=lambda v: lapack.dgetrs(lu, piv, v)[0],
+                                 dtype=float)
+            count = [0]
+
+            def callback(_: object) -> None:
+                count[0] += 1
+
+            theta, _ = gmres(op, z, x0=self._theta, rtol=0.5 * ITERATIVE_RTOL, atol=0.0,
+                             restart=ITERATIVE_MAXITER, maxiter=1, M=pre,
+                             callback=callback, callback_type="pr_norm")
+            self.solve_counts["iterations"] += count[0]
+            self._last_iterations = count[0]
+            if np.all(np.isfinite(theta)) and np.linalg.norm(gamma @ theta - z) <= tol:
+                self.solve_counts["iterative"] += 1
+                self._theta = theta
+                return theta
+        self.solve_counts["factored"] += 1
+        lu, piv, info = lapack.dgetrf(np.array(gamma, order="F"), overwrite_a=1)
+        if info == 0:
+            theta, info = lapack.dgetrs(lu, piv, z)
+            if info == 0 and np.all(np.isfinite(theta)):
+                self._factors, self._theta, self._last_iterations = (lu, piv), theta, 0
+                return theta
+        self._factors, self._theta = None, None
+        return np.linalg.lstsq(gamma, z, rcond=None)[0]
 
     @staticmethod
     def _lu_solve(gamma: np.ndarray, z: np.ndarray, buffer: np.ndarray) -> np.ndarray:

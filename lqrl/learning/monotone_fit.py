@@ -28,7 +28,7 @@ import scipy.sparse as sp
 
 from lqrl._validation import as_matrix, fail
 from lqrl.errors import InvalidParameterError, SolverError
-from lqrl.learning.active_set import ActiveSetShortcut, DifferenceActiveSet
+from lqrl.learning.active_set import ActiveSetShortcut, DifferenceActiveSet, PlateauActiveSet
 from lqrl.learning.basis import RBFGrid
 from lqrl.policies.legacy import _check_delta, monotonicity_constraints
 
@@ -36,8 +36,10 @@ __all__ = ["DEFAULT_QP_SOLVER", "LARGE_FIT_SIZE", "MonotonePolicyFit", "QPStats"
 
 #: Fits with more parameters than this (``ninputs · N``) use the large-fit path: the QP
 #: re-solved on a working set of difference constraints tolerant of plateaus
-#: (:class:`~lqrl.learning.active_set.DifferenceActiveSet`), the working set found by a
-#: warm-started OSQP solve when it changed, the configured solver only if that fails.
+#: (:class:`~lqrl.learning.active_set.DifferenceActiveSet`), the working set found when it
+#: changed by a primal active-set method on plateaus started from the previous solution
+#: (:class:`~lqrl.learning.active_set.PlateauActiveSet`), then by a warm-started OSQP
+#: solve, the configured solver only if both fail.
 #: Every accepted solution passes the QP's KKT conditions to ``rtol = 1e-9``. Below it
 #: (the DC motor's 81, the two-inertia drive's 125) nothing changes.
 LARGE_FIT_SIZE = 400
@@ -306,6 +308,8 @@ class _LargeFit:
 
     def __init__(self, hessian: np.ndarray, constraints: sp.spmatrix, h_dm: casadi.DM) -> None:
         self.working = DifferenceActiveSet(hessian, constraints)
+        self.finder = PlateauActiveSet(hessian, constraints)
+        self.finder_solves = 0      # QPs solved by the plateau finder (no OSQP call)
         self._h = h_dm
         self._a = _to_dm(constraints)
         self._lam = np.zeros(constraints.shape[0])
@@ -327,6 +331,14 @@ class _LargeFit:
             self.last_reused = True
             return x
         self.last_reused = False
+        found = self.finder.solve(g, x0, _ACTIVE_ATOL * max(1.0, float(np.abs(x0).max())))
+        if found is not None:
+            xf, lam = found
+            self.working.remember(xf, lam, _ACTIVE_ATOL * max(1.0, float(np.abs(xf).max())))
+            x = self.working.solve(g)
+            if x is not None:
+                self.finder_solves += 1
+                return x
         if self._conic is None:
             self._conic = casadi.conic("monotone_fit_osqp", "osqp",
                                        {"h": self._h.sparsity(), "a": self._a.sparsity()},
