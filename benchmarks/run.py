@@ -1,4 +1,4 @@
-"""Benchmark lqrl against the speed targets of issue 5.
+"""Benchmark lqrl against its speed targets for the paper's experiment.
 
 Usage::
 
@@ -59,7 +59,7 @@ ROWS = ("monotone", "online", "plugins", "reproduce")
 #: CasADi conic plugins tried by the replay, the reference (qpOASES) first.
 PLUGINS = ("qpoases", "osqp", "proxqp", "qrqp", "hpipm", "highs", "daqp", *VARIANTS)
 
-#: Paper figure, target and description of every row (issue 5).
+#: Paper figure, target and description of every row.
 FIGURES: dict[str, dict[str, Any]] = {
     "monotone_600s": {
         "figure": "one 600-s monotone run (120,000 steps, 1,200 improvements, one core)",
@@ -426,7 +426,7 @@ def reproduce_available() -> tuple[bool, str, list[str]]:
     except (OSError, subprocess.TimeoutExpired) as exc:
         return False, f"could not run `lqrl reproduce --help`: {exc}", []
     if proc.returncode != 0:
-        return False, "`lqrl reproduce` does not exist yet (issue 3)", []
+        return False, "`lqrl reproduce` is not available", []
     missing = [f for f in ("--runs", "--duration", "--workers", "--out") if f not in proc.stdout]
     if missing:
         return False, f"`lqrl reproduce` lacks the option(s) {missing}", []
@@ -514,7 +514,7 @@ def fmt(s: dict[str, float], unit: str, digits: int = 3) -> str:
 
 def table(results: dict[str, Any]) -> str:
     """The figure table as GitHub markdown."""
-    rows = [("paper figure", "paper (MATLAB)", "numpy loop (issue 5)", "target",
+    rows = [("paper figure", "paper (MATLAB)", "numpy loop", "target",
              "measured median [min, max]", "met?")]
     for key in ("monotone_600s", "online_600s"):
         if key in results:
@@ -588,8 +588,8 @@ def _clean(obj: Any) -> Any:
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
     """Command-line arguments."""
-    p = argparse.ArgumentParser(description="Measure lqrl against the speed targets of "
-                                "issue 5 and print a table (details on stderr).")
+    p = argparse.ArgumentParser(description="Measure lqrl against its speed targets "
+                                "and print a table (details on stderr).")
     p.add_argument("--quick", action="store_true",
                    help="30-s runs, one repeat, a 1×2×10-s reproduction: about a minute; 600-s "
                         "figures are scaled estimates")

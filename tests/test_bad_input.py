@@ -1,5 +1,5 @@
 """Bad input gets a clear error from lqrl's hierarchy naming the parameter, the
-expected and the received value (issue 2, "What bad input gets")."""
+expected and the received value."""
 
 from __future__ import annotations
 

@@ -79,7 +79,7 @@ def claims(summary: dict[str, Any]) -> list[tuple[str, bool | None]]:
     """The paper's qualitative claims, checked on this run (``None``: not decidable).
 
     Only the claims about the variants that were run are listed; with
-    ``monotone-lqr-init`` also the expectation of the LQR seed (issue 6):
+    ``monotone-lqr-init`` also the expectation of the LQR seed:
     its first snapshot's mean within 1 % of the saturated-LQR score, and its
     mean curve never more than 2 % below that score.
     """
