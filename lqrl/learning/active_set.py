@@ -379,7 +379,7 @@ class PlateauActiveSet:
                     work[block] = True
                     continue
             x = xw
-            lam, enter = self._closure(w, x, g)
+            lam, enter = self._closure(w, x, g, labels)
             if enter is None:
                 full = np.zeros(nc)
                 full[w] = lam
@@ -387,8 +387,8 @@ class PlateauActiveSet:
             work[enter] = False
         return None
 
-    def _closure(self, w: np.ndarray, x: np.ndarray,
-                 g: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+    def _closure(self, w: np.ndarray, x: np.ndarray, g: np.ndarray,
+                 labels: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
         """Multipliers of the working rows, or the rows to drop.
 
         With ``r = -(Hϑ + g)``, the multipliers are a flow on the working rows
@@ -407,7 +407,7 @@ class PlateauActiveSet:
         if w.size == 0 or top == 0.0:
             return np.zeros(w.size), None
         unit = 2.0**20 / top          # maximum_flow's capacities are int32
-        cap = np.rint(r * unit).astype(np.int32)
+        cap = _balanced_round(r * unit, labels)
         big = np.int32(2**30)
         src, snk = n, n + 1
         pos, neg = np.flatnonzero(cap > 0), np.flatnonzero(cap < 0)
@@ -418,7 +418,7 @@ class PlateauActiveSet:
         res = maximum_flow(graph, src, snk)
         flow = res.flow.tocsr()
         total = int(cap[pos].sum(dtype=np.int64))
-        if total - res.flow_value <= max(1, w.size):     # rounding of the capacities
+        if res.flow_value == total:
             f = np.asarray(flow[self._i[w], self._j[w]]).reshape(-1)
             return np.maximum(f, 0) / unit / self._s[w], None
         residual = (graph - flow).tocsr()
@@ -429,3 +429,20 @@ class PlateauActiveSet:
                                   return_predecessors=False)] = True
         enter = (~reach[self._i[w]]) & reach[self._j[w]]
         return np.zeros(w.size), w[enter] if enter.any() else None
+
+
+def _balanced_round(values: np.ndarray, labels: np.ndarray) -> np.ndarray:
+    """``values`` rounded to int32 so that the sum over each label is its sum rounded
+    (largest-remainder rounding within each label)."""
+    low = np.floor(values)
+    frac = values - low
+    k = int(labels.max()) + 1
+    need = np.rint(np.bincount(labels, weights=values, minlength=k)
+                   - np.bincount(labels, weights=low, minlength=k)).astype(np.int64)
+    order = np.lexsort((-frac, labels))                  # by label, largest remainder first
+    sorted_labels = labels[order]
+    starts = np.searchsorted(sorted_labels, np.arange(k))
+    rank = np.arange(values.size) - starts[sorted_labels]
+    up = np.zeros(values.size, dtype=bool)
+    up[order] = rank < need[sorted_labels]
+    return (low + up).astype(np.int32)
