@@ -4,7 +4,7 @@ Usage::
 
     python benchmarks/nonlinear_study.py [--quick] [--runs N] [--workers W]
         [--pendulum-duration S] [--motor-duration S] [--only pendulum|motor]
-        [--out FILE.json] [--figures DIR]
+        [--out FILE.json] [--figures DIR] [--replot]
 
 Two studies, each a set of learner variants run with seeds from
 ``numpy.random.SeedSequence(0).spawn(runs)`` (the same seeds for every
@@ -27,8 +27,8 @@ variant) in a ``ProcessPoolExecutor``:
 Prints the tables, writes every curve and figure to the JSON file (default
 ``benchmarks/nonlinear_study.json``) and the figures
 ``nonlinear_pendulum.png`` and ``nonlinear_motor.png`` (default
-``docs/figures``). ``--quick`` runs 2 seeds of short runs (a smoke test; its
-figures mean nothing).
+``docs/figures``); ``--replot`` only redraws them from the JSON. ``--quick``
+runs 2 seeds of short runs (a smoke test; its figures mean nothing).
 """
 
 from __future__ import annotations
@@ -298,32 +298,59 @@ def _run_study(study: str, variants: dict[str, tuple[str, lqrl.LSPIConfig]], dur
 
 
 def _plot(path: Path, title: str, grouped: dict[str, list[dict[str, Any]]],
-          references: dict[str, float], key: str = "scores") -> None:
+          references: dict[str, float], zoom: tuple[float, float] | None = None,
+          key: str = "scores") -> None:
+    """Mean learning curves with 95 % t bands and reference lines; with ``zoom``, a second
+    panel restricted to that score range."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(7, 4.2))
-    for name, runs in grouped.items():
-        t = np.asarray(runs[0]["times"])
-        c = np.array([r[key] for r in runs])
-        m = c.mean(axis=0)
-        half = (stats.t.ppf(0.975, len(c) - 1) * c.std(axis=0, ddof=1) / math.sqrt(len(c))
-                if len(c) > 1 else np.zeros_like(m))
-        (line,) = ax.plot(t, m, label=f"{name} (n={len(c)})")
-        ax.fill_between(t, m - half, m + half, color=line.get_color(), alpha=0.2)
-    for i, (name, value) in enumerate(references.items()):
-        ax.axhline(value, ls="--", lw=1, color=f"C{i + len(grouped)}", label=name)
-    ax.set_xlabel("simulated learning time (s)")
-    ax.set_ylabel("score (mean discounted return)")
-    ax.set_title(title)
-    ax.legend(fontsize=8, loc="lower right")
-    ax.grid(alpha=0.3)
+    panels = 2 if zoom else 1
+    fig, axes = plt.subplots(1, panels, figsize=(6.5 * panels, 4.2), squeeze=False)
+    for j, ax in enumerate(axes[0]):
+        for name, runs in grouped.items():
+            t = np.asarray(runs[0]["times"])
+            c = np.array([r[key] for r in runs])
+            m = c.mean(axis=0)
+            half = (stats.t.ppf(0.975, len(c) - 1) * c.std(axis=0, ddof=1) / math.sqrt(len(c))
+                    if len(c) > 1 else np.zeros_like(m))
+            (line,) = ax.plot(t, m, label=f"{name} (n={len(c)})")
+            ax.fill_between(t, m - half, m + half, color=line.get_color(), alpha=0.2)
+        for i, (name, value) in enumerate(references.items()):
+            ax.axhline(value, ls="--", lw=1, color=f"C{i + len(grouped)}", label=name)
+        ax.set_xlabel("simulated learning time (s)")
+        ax.set_ylabel("score (mean discounted return)")
+        ax.grid(alpha=0.3)
+        if j == 1 and zoom:
+            ax.set_ylim(*zoom)
+            ax.set_title("zoom")
+        else:
+            ax.set_title(title)
+            ax.legend(fontsize=8, loc="lower right")
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=120)
     plt.close(fig)
+
+
+def plot_pendulum(record: dict[str, Any], figures: Path) -> None:
+    """``nonlinear_pendulum.png`` from the pendulum study's record."""
+    refs = record["references"]
+    grouped = {n: v["runs"] for n, v in record["variants"].items()}
+    _plot(figures / "nonlinear_pendulum.png", "Pendulum swing-up, scored on the nonlinear plant",
+          grouped, {"saturated LQR": refs["saturated_lqr"]["grid"],
+                    "energy swing-up": refs["energy_swingup"]["grid"]}, zoom=(-1700.0, -1500.0))
+
+
+def plot_motor(record: dict[str, Any], figures: Path) -> None:
+    """``nonlinear_motor.png`` from the motor study's record."""
+    refs = record["references"]
+    grouped = {n: v["runs"] for n, v in record["variants"].items()}
+    _plot(figures / "nonlinear_motor.png", "DC motor: nominal model, mismatched plant",
+          grouped, {"nominal LQR": refs["nominal_lqr"], "true-model LQR": refs["true_model_lqr"]},
+          zoom=(refs["nominal_lqr"] - 3.0, refs["true_model_lqr"] + 1.0))
 
 
 def _command() -> str:
@@ -362,9 +389,7 @@ def pendulum_study(runs: int, duration: float, workers: int, figures: Path) -> d
         out["time_differences"] = time_differences(grouped)
         for pair, d in out["time_differences"].items():
             print(f"time to 5 % / 1 %, {pair}: {d}")
-    _plot(figures / "nonlinear_pendulum.png", "Pendulum swing-up, scored on the nonlinear plant",
-          grouped, {"saturated LQR": refs["saturated_lqr"]["grid"],
-                    "energy swing-up": refs["energy_swingup"]["grid"]})
+    plot_pendulum(out, figures)
     return out
 
 
@@ -395,9 +420,7 @@ def motor_study(runs: int, duration: float, workers: int, figures: Path) -> dict
                                  "gap_closed_fraction": closed, "runs": rs}
         print(f"motor {name:10s} {_fmt(s)}  ends below nominal {below}/{len(rs)}  "
               f"gap closed {closed:.2f}")
-    _plot(figures / "nonlinear_motor.png", "DC motor: nominal model, mismatched plant (J×5, "
-          "Coulomb 5 mN·m)", grouped, {"nominal LQR": refs["nominal_lqr"],
-                                       "true-model LQR": refs["true_model_lqr"]})
+    plot_motor(out, figures)
     return out
 
 
@@ -409,9 +432,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--pendulum-duration", type=float, default=300.0)
     ap.add_argument("--motor-duration", type=float, default=200.0)
     ap.add_argument("--only", choices=("pendulum", "motor"))
+    ap.add_argument("--replot", action="store_true",
+                    help="only redraw the figures from the JSON file")
     ap.add_argument("--out", type=Path, default=HERE / "nonlinear_study.json")
     ap.add_argument("--figures", type=Path, default=HERE.parent / "docs" / "figures")
     args = ap.parse_args(argv)
+    if args.replot:
+        old = json.loads(args.out.read_text(encoding="utf-8"))
+        if "pendulum" in old:
+            plot_pendulum(old["pendulum"], args.figures)
+        if "motor" in old:
+            plot_motor(old["motor"], args.figures)
+        return 0
     if args.quick:
         args.runs, args.pendulum_duration, args.motor_duration = 2, 12.0, 12.0
     given = argv if argv is not None else sys.argv[1:]
