@@ -16,7 +16,9 @@ linearisation does not do. The model is a python-control
 :class:`~control.NonlinearIOSystem`; the problem is built by
 :meth:`~lqrl.problems.problem.Problem.from_nonlinear` (the LQR design uses the
 zero-order-hold discretisation of the upright linearisation, the plant
-integrates the nonlinear equation with RK4). See ``docs/nonlinear.md``.
+integrates the nonlinear equation with RK4).
+:func:`energy_swingup_policy` is a hand-written swing-up (energy pumping,
+LQR catch) to compare learned policies with. See ``docs/nonlinear.md``.
 """
 
 from __future__ import annotations
