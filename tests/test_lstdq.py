@@ -179,10 +179,10 @@ def test_add_does_not_hold_every_row_in_every_action_block_at_once() -> None:
 
 def test_iterative_solve_equals_a_fresh_lu_solve(problem: lqrl.Problem,
                                                  monkeypatch: pytest.MonkeyPatch) -> None:
-    """The large-problem path (forced on 3 x 49 unknowns) over blocks of 50 transitions:
+    """The large-problem path (forced on 3 x 49 unknowns) over blocks of 20 transitions:
     each θ has relative residual ‖Γθ - z‖/‖z‖ <= ITERATIVE_RTOL on the current Γ and
-    equals numpy's LU solve to 1e-8 (relative to max|θ|); GMRES is accepted for several
-    blocks, so the check is not only of the fresh factorizations."""
+    equals numpy's LU solve to 1e-8 (relative to max|θ|); the Woodbury update is
+    accepted for most blocks, so the check is not only of the fresh inverses."""
     from lqrl.learning import lstdq
 
     monkeypatch.setattr(lstdq, "ITERATIVE_SIZE", 0)
@@ -192,8 +192,8 @@ def test_iterative_solve_equals_a_fresh_lu_solve(problem: lqrl.Problem,
     x, a, _, r, x_next = _transitions(problem, 1000, seed=21)
     a_next = np.random.default_rng(22).integers(problem.n_actions, size=1000)
     phi, phi_next = basis.grid(x), basis.grid(x_next)
-    for start in range(0, 1000, 50):
-        part = slice(start, start + 50)
+    for start in range(0, 1000, 20):         # 20 < 147 / 4: updated, not re-inverted
+        part = slice(start, start + 20)
         acc.add(phi[part], a[part], r[part], phi_next[part], a_next[part])
         theta = acc.solve()
         z = acc.z
@@ -201,8 +201,8 @@ def test_iterative_solve_equals_a_fresh_lu_solve(problem: lqrl.Problem,
         exact = np.linalg.solve(acc.Gamma, z)
         np.testing.assert_allclose(theta, exact, rtol=0, atol=1e-8 * np.abs(exact).max())
     counts = acc.solve_counts
-    assert counts["iterative"] + counts["factored"] == 20
-    assert counts["iterative"] >= 5
+    assert counts["updated"] + counts["factored"] == 50
+    assert counts["updated"] > counts["factored"]
 
 
 def test_small_problems_keep_the_direct_solve(problem: lqrl.Problem) -> None:
@@ -213,4 +213,4 @@ def test_small_problems_keep_the_direct_solve(problem: lqrl.Problem) -> None:
     acc.add(basis.grid(x), a, r, basis.grid(x_next), (a + 1) % 3)
     acc.solve()
     assert basis.size <= 1000
-    assert acc.solve_counts == {"iterative": 0, "factored": 0, "iterations": 0}
+    assert acc.solve_counts == {"updated": 0, "factored": 0}

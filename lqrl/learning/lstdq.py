@@ -6,18 +6,18 @@ its own action's block; :meth:`LSTDQ.add` accumulates a batch of transitions
 with one matrix product per action.
 
 Above :data:`ITERATIVE_SIZE` unknowns (e.g. the cart-pole's 1,875) a solve
-does not factor ``Γ`` afresh: between two solves ``Γ`` changes by the outer
-products of one block of transitions, a low-rank update, so the LU factors of
-an earlier ``Γ`` make a preconditioner under which GMRES converges in a few
-iterations (a matrix-vector product and a pair of triangular solves each,
-``O(n²)`` instead of ``O(n³)``). The solution is accepted only if its residual
-``‖Γθ - z‖`` is below :data:`ITERATIVE_RTOL` ``· ‖z‖`` measured on the current
-``Γ``; otherwise, when GMRES needs more than :data:`ITERATIVE_MAXITER`
-iterations, and after a solve that needed more than half as many (the factors
-have become a poor preconditioner), ``Γ`` is factored afresh and the factors
-kept for the next solves.
-Smaller problems (the DC motor's 243, the two-inertia drive's 375) always
-take the direct LU solve.
+does not factor ``Γ`` afresh: between two solves ``Γ`` changes by ``U Vᵀ``,
+the outer products of the new transitions (column ``k`` of ``U`` is ``φ(x_k)``
+in its action's block, of ``V`` the row of eq. 6), so :class:`LSTDQ` keeps
+``G = Γ⁻¹`` and updates it with the Woodbury identity
+``G ← G - G U (I + Vᵀ G U)⁻¹ Vᵀ G`` (``O(n² k)`` for ``k`` new transitions,
+the products with ``U`` over one action block each), then ``θ = G z`` with one
+step of iterative refinement. The solution is accepted only if its residual
+``‖Γθ - z‖`` is below :data:`ITERATIVE_RTOL` ``· ‖z‖`` on the current ``Γ``;
+otherwise, every :data:`REFACTOR_EVERY` solves (to bound the drift of ``G``),
+and when more than ``n / 4`` transitions arrived since the last solve, ``G``
+is computed afresh from an LU factorization of ``Γ``. Smaller problems (the
+DC motor's 243, the two-inertia drive's 375) always take the direct LU solve.
 """
 
 from __future__ import annotations
@@ -27,23 +27,22 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.linalg import lapack
-from scipy.sparse.linalg import LinearOperator, gmres
 
 from lqrl._validation import as_matrix, check_gamma, check_int, check_positive, fail
 from lqrl.errors import InvalidParameterError
 from lqrl.learning.basis import StateActionBasis
 from lqrl.policies.legacy import GreedyQPolicy
 
-__all__ = ["ITERATIVE_MAXITER", "ITERATIVE_RTOL", "ITERATIVE_SIZE", "LSTDQ",
+__all__ = ["ITERATIVE_RTOL", "ITERATIVE_SIZE", "LSTDQ", "REFACTOR_EVERY",
            "OfflineLSPIResult", "action_indices", "offline_lspi"]
 
-#: Problems with more Q-function basis functions than this solve ``Γθ = z`` by GMRES
-#: preconditioned with the LU factors of an earlier ``Γ`` (see the module docstring).
+#: Problems with more Q-function basis functions than this keep ``Γ⁻¹`` and update it
+#: with the Woodbury identity (see the module docstring).
 ITERATIVE_SIZE = 1000
-#: Relative residual ``‖Γθ - z‖ / ‖z‖`` an iterative solution must reach to be accepted.
+#: Relative residual ``‖Γθ - z‖ / ‖z‖`` an updated solution must reach to be accepted.
 ITERATIVE_RTOL = 1e-10
-#: GMRES iterations after which ``Γ`` is factored afresh instead.
-ITERATIVE_MAXITER = 40
+#: Solves after which ``Γ⁻¹`` is computed afresh even if the residuals stay small.
+REFACTOR_EVERY = 50
 
 #: Entries of the work array of one LSTDQ.add pass (16 MiB); longer batches go in pieces.
 _W_BUDGET = 2**21
@@ -90,12 +89,13 @@ class LSTDQ:
         self.n_transitions = 0
         self._lu = np.empty((n, n), order="F")    # LAPACK's work copy of Γ
         self._untried = set(range(basis.n_actions))   # actions add() has not seen yet
-        self._factors: tuple[np.ndarray, np.ndarray] | None = None   # LU of an earlier Γ
-        self._theta: np.ndarray | None = None          # the last iterative solution
-        self._last_iterations = 0     # GMRES iterations of the last solve (many: refactor)
-        #: Solves of the iterative path: ``"iterative"`` (GMRES accepted), ``"factored"``
-        #: (``Γ`` factored afresh) and ``"iterations"`` (GMRES iterations in all).
-        self.solve_counts = {"iterative": 0, "factored": 0, "iterations": 0}
+        self._inverse: np.ndarray | None = None       # Γ⁻¹ of the last large solve
+        self._pending: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []   # (a, φ, V row)
+        self._pending_rows = 0
+        self._since_refactor = 0
+        #: Solves of the large-problem path: ``"updated"`` (Woodbury update accepted) and
+        #: ``"factored"`` (``Γ⁻¹`` computed afresh).
+        self.solve_counts = {"updated": 0, "factored": 0}
 
     def add(self, phi: np.ndarray, a: np.ndarray, r: np.ndarray, phi_next: np.ndarray,
             a_next: np.ndarray) -> None:
@@ -134,6 +134,12 @@ class LSTDQ:
         w[np.arange(m), a_next[order]] -= self.gamma * phi_next[order]
         w = w.reshape(m, -1)
         r_all = r[order]
+        if self._inverse is not None:
+            self._pending_rows += m
+            if self._pending_rows > na * nb // 4:    # cheaper to invert afresh
+                self._inverse, self._pending = None, []
+            else:
+                self._pending.append((a[order], p_all, w))
         start = 0
         for act, count in enumerate(counts.tolist()):
             if count:
@@ -187,42 +193,54 @@ class LSTDQ:
         return sorted(self._untried)
 
     def _iterative_solve(self) -> np.ndarray:
-        """``Γθ = z`` by preconditioned GMRES, or a fresh LU when that does not converge."""
+        """``Γθ = z`` from ``Γ⁻¹`` updated by the pending transitions, or a fresh inverse."""
         gamma, z = self.Gamma, self.z
-        znorm = float(np.linalg.norm(z))
-        if znorm == 0.0:
-            return np.zeros_like(z)
-        tol = ITERATIVE_RTOL * znorm
-        if (self._factors is not None and self._theta is not None
-                and self._last_iterations <= ITERATIVE_MAXITER // 2):
-            lu, piv = self._factors
-            n = z.size
-            op = LinearOperator((n, n), matvec=lambda v: gamma @ v, dtype=float)
-            pre = LinearOperator((n, n), matvec=lambda v: lapack.dgetrs(lu, piv, v)[0],
-                                 dtype=float)
-            count = [0]
-
-            def callback(_: object) -> None:
-                count[0] += 1
-
-            theta, _ = gmres(op, z, x0=self._theta, rtol=0.5 * ITERATIVE_RTOL, atol=0.0,
-                             restart=ITERATIVE_MAXITER, maxiter=1, M=pre,
-                             callback=callback, callback_type="pr_norm")
-            self.solve_counts["iterations"] += count[0]
-            self._last_iterations = count[0]
-            if np.all(np.isfinite(theta)) and np.linalg.norm(gamma @ theta - z) <= tol:
-                self.solve_counts["iterative"] += 1
-                self._theta = theta
+        tol = ITERATIVE_RTOL * float(np.linalg.norm(z))
+        pending, self._pending, self._pending_rows = self._pending, [], 0
+        if self._inverse is not None and self._since_refactor < REFACTOR_EVERY:
+            inv = self._inverse
+            if pending:
+                inv = self._woodbury(inv, pending)
+            theta = self._refined(inv, gamma, z)
+            if theta is not None and np.linalg.norm(gamma @ theta - z) <= tol:
+                self._inverse = inv
+                self._since_refactor += 1
+                self.solve_counts["updated"] += 1
                 return theta
         self.solve_counts["factored"] += 1
+        self._inverse, self._since_refactor = None, 0
         lu, piv, info = lapack.dgetrf(np.array(gamma, order="F"), overwrite_a=1)
         if info == 0:
-            theta, info = lapack.dgetrs(lu, piv, z)
-            if info == 0 and np.all(np.isfinite(theta)):
-                self._factors, self._theta, self._last_iterations = (lu, piv), theta, 0
-                return theta
-        self._factors, self._theta = None, None
+            inv, info = lapack.dgetri(lu, piv)
+            if info == 0 and np.all(np.isfinite(inv)):
+                theta = self._refined(inv, gamma, z)
+                if theta is not None:
+                    self._inverse = inv
+                    return theta
         return np.linalg.lstsq(gamma, z, rcond=None)[0]
+
+    @staticmethod
+    def _refined(inv: np.ndarray, gamma: np.ndarray, z: np.ndarray) -> np.ndarray | None:
+        """``θ = Γ⁻¹ z`` with one step of iterative refinement (None if not finite)."""
+        theta = inv @ z
+        theta += inv @ (z - gamma @ theta)
+        return theta if np.all(np.isfinite(theta)) else None
+
+    def _woodbury(self, inv: np.ndarray,
+                  pending: list[tuple[np.ndarray, np.ndarray, np.ndarray]]) -> np.ndarray:
+        """``(Γ + U Vᵀ)⁻¹`` from ``Γ⁻¹``; ``U`` is block-sparse (one action block a column)."""
+        nb = self.basis.grid.size
+        acts = np.concatenate([p[0] for p in pending])
+        phis = np.concatenate([p[1] for p in pending])
+        v = np.concatenate([p[2] for p in pending])          # Vᵀ, (k, n)
+        gu = np.empty((inv.shape[0], acts.size))            # Γ⁻¹ U
+        for act in np.unique(acts).tolist():
+            cols = np.flatnonzero(acts == act)
+            gu[:, cols] = inv[:, act * nb:(act + 1) * nb] @ phis[cols].T
+        cap = v @ gu
+        cap[np.diag_indices_from(cap)] += 1.0               # I + Vᵀ Γ⁻¹ U
+        vg = v @ inv
+        return inv - gu @ np.linalg.solve(cap, vg)
 
     @staticmethod
     def _lu_solve(gamma: np.ndarray, z: np.ndarray, buffer: np.ndarray) -> np.ndarray:
