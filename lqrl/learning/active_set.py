@@ -304,13 +304,14 @@ class PlateauActiveSet:
     not change between improvements) it iterates in the space of plateaus
     (connected components of the working set), so each step costs a Cholesky
     factorization of the reduced Hessian ``PᵀHP`` (one row and column per
-    plateau) and a sparse solve for the multipliers on a spanning forest.
-    A step towards the working-set optimum stops at the first blocking
-    constraint, which joins the working set; at the optimum of a working set
-    whose forest multipliers are not all nonnegative, the rows crossing the
-    cut of the most negative forest row (with that row's orientation) leave
-    it, splitting a plateau. Nothing here is trusted: the result goes to
-    :class:`DifferenceActiveSet`, which accepts it only if the KKT conditions hold.
+    plateau). A step towards the working-set optimum stops at the first
+    blocking constraints, which join the working set. At a working set's
+    optimum the multipliers are a flow on the working rows; a maximum flow
+    either gives them (the KKT point is found) or its minimum cut is the upper
+    set whose raising lowers the objective most, and the working rows entering
+    it leave (see :meth:`_closure`). Nothing here is trusted: the result goes
+    to :class:`DifferenceActiveSet`, which accepts it only if the KKT
+    conditions hold.
 
     Parameters
     ----------
