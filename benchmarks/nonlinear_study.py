@@ -22,7 +22,8 @@ variant) in a ``ProcessPoolExecutor``:
     The paper's DC motor problem (nominal model) learned and scored on a
     mismatched plant: inertia × 5 and Coulomb friction ``τ_c tanh(ω/ω_s)``;
     nominal LQR, true-model LQR, LQR-plus-learning (with and without the LQR
-    Q-function prior, ``init="lqr"``) and the monotone learner.
+    Q-function prior, ``init="lqr"``, and with five discrete actions) and the
+    monotone learner.
 
 Prints the tables, writes every curve and figure to the JSON file (default
 ``benchmarks/nonlinear_study.json``) and the figures
@@ -97,8 +98,14 @@ def motor_variants(duration: float) -> dict[str, tuple[str, lqrl.LSPIConfig]]:
         "lqr_plus": ("monotone", lqrl.LSPIConfig(**base, policy="lqr+rbf")),
         "lqr_plus_lqr_init": ("monotone", lqrl.LSPIConfig(**base, policy="lqr+rbf",
                                                            init="lqr")),
+        "lqr_plus_5_actions": ("monotone", lqrl.LSPIConfig(**base, policy="lqr+rbf")),
         "monotone": ("monotone", lqrl.LSPIConfig(**base)),
     }
+
+
+#: Motor variants whose Q-function uses other discrete actions than {-10, 0, 10} V
+#: (finer levels let it represent smaller corrections of the LQR).
+MOTOR_ACTIONS: dict[str, tuple[float, ...]] = {"lqr_plus_5_actions": (-10.0, -5.0, 0.0, 5.0, 10.0)}
 
 
 def mismatched_motor_system(params: DCMotorParameters | None = None) -> control.NonlinearIOSystem:
@@ -161,7 +168,8 @@ def _run_one(task: tuple[str, str, str, dict[str, Any], float, np.random.SeedSeq
         problem = lqrl.get_problem("pendulum_swingup")
         plant = problem.plant()
     else:
-        problem = dc_motor_problem()
+        problem = (dc_motor_problem(actions=MOTOR_ACTIONS[name]) if name in MOTOR_ACTIONS
+                   else dc_motor_problem())
         plant = mismatched_motor_plant(problem)
     t0 = time.perf_counter()
     res = run_experiment(TrainConfig(algorithm=algorithm, duration=duration, lspi=lspi,
@@ -353,8 +361,16 @@ def plot_motor(record: dict[str, Any], figures: Path) -> None:
           zoom=(refs["nominal_lqr"] - 3.0, refs["true_model_lqr"] + 1.0))
 
 
-def _command() -> str:
-    return " ".join(["python benchmarks/nonlinear_study.py", *sys.argv[1:]])
+def _command(argv: list[str] | None = None) -> str:
+    """The command line, without the output paths (nothing machine-specific in the JSON)."""
+    args, kept = list(sys.argv[1:] if argv is None else argv), []
+    while args:
+        arg = args.pop(0)
+        if arg in ("--out", "--figures"):
+            args = args[1:]
+        elif not arg.startswith(("--out=", "--figures=")):
+            kept.append(arg)
+    return " ".join(["python benchmarks/nonlinear_study.py", *kept])
 
 
 def _fmt(summary: dict[str, Any]) -> str:
@@ -446,9 +462,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if args.quick:
         args.runs, args.pendulum_duration, args.motor_duration = 2, 12.0, 12.0
-    given = argv if argv is not None else sys.argv[1:]
-    record: dict[str, Any] = {"command": " ".join(["python benchmarks/nonlinear_study.py",
-                                                   *given]),
+    record: dict[str, Any] = {"command": _command(argv),
                               "runs": args.runs, "seeds": "numpy.random.SeedSequence(0).spawn",
                               "machine": {"cpus": os.cpu_count(),
                                           "python": platform.python_version()},
