@@ -43,8 +43,8 @@ def test_fmu_build_refuses_bad_outputs_before_compiling(tmp_path: Path) -> None:
         build_fmu(tmp_path / "dir.fmu")
     with pytest.raises(lqrl.InvalidParameterError, match="is a file"):
         build_fmu(tmp_path / "afile" / "x.fmu")
-    with pytest.raises(lqrl.InvalidParameterError, match="does not exist"):
-        build_fmu(tmp_path / "missing" / "x.fmu")
+    with pytest.raises(lqrl.InvalidParameterError, match="is a file"):
+        build_fmu(tmp_path / "afile" / "deeper" / "x.fmu")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["afile", "dir.fmu"]
 
 

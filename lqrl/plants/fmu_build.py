@@ -96,13 +96,13 @@ def build_fmu(out: str | os.PathLike[str] = DEFAULT_FMU_NAME,
         raise fail("out", "a file name ending in .fmu", str(out))
     if target.is_dir():
         raise fail("out", "a file name ending in .fmu, not an existing directory", str(out))
-    if target.parent.exists() and not target.parent.is_dir():
-        raise fail("out", f"a path inside a directory ({target.parent} is a file)", str(out))
-    if not target.parent.is_dir():
-        raise fail("out", f"a path in an existing directory ({target.parent} does not exist)",
-                   str(out))
-    if not os.access(target.parent, os.W_OK):
-        raise fail("out", "a path in a writable directory", str(out))
+    for folder in (target.parent, *target.parent.parents):   # created if missing
+        if folder.exists():
+            if not folder.is_dir():
+                raise fail("out", f"a path inside a directory ({folder} is a file)", str(out))
+            if not os.access(folder, os.W_OK):
+                raise fail("out", "a path in a writable directory", str(out))
+            break
     cmake = shutil.which("cmake")
     if cmake is None:
         raise DependencyError("building the FMU needs CMake >= 3.15 on the PATH; install it "
