@@ -18,6 +18,10 @@ same seeds for each:
 ``early_stop``
     The toolbox's stopping rule: once an improvement changes θ by at most
     0.01 (2-norm), the policy is kept fixed for the rest of the run.
+``default_spawned``
+    lqrl as it is, seed ``s`` replaced by the stream ``lqrl reproduce --seed 0``
+    gives its online run ``s``: ``SeedSequence(0).spawn(2)[1].spawn(N)[s]``
+    (so its first 20 runs are the reproduction's; unpaired with the others).
 
 Both variants are defined in this script only (a patched trial draw, a
 subclass); they draw the same random numbers in the same order as the
@@ -64,7 +68,7 @@ HERE = Path(__file__).resolve().parent
 DURATION = 600.0
 THRESHOLD = -245.0
 TIMES = (100.0, 300.0, 600.0)
-VARIANTS = ("default", "step_epsilon", "early_stop")
+VARIANTS = ("default", "step_epsilon", "early_stop", "default_spawned")
 STOP_TOL = 0.01
 #: The authors' toolbox (ApproxRL under Octave, same settings): stuck runs of 20.
 TOOLBOX_STUCK, TOOLBOX_RUNS = 1, 20
@@ -121,8 +125,11 @@ def run_one(variant: str, seed: int) -> dict[str, Any]:
         if variant == "step_epsilon":
             _executors.trial_draws = step_trial_draws
         learner = EarlyStopLSPI(problem) if variant == "early_stop" else lqrl.OnlineLSPI(problem)
+        source: int | np.random.Generator = seed
+        if variant == "default_spawned":        # spawn key (1, s), as lqrl reproduce's
+            source = np.random.default_rng(np.random.SeedSequence(0, spawn_key=(1, seed)))
         t0 = time.perf_counter()
-        result = learner.learn(DURATION, seed=seed)
+        result = learner.learn(DURATION, seed=source)
         wall = time.perf_counter() - t0
     finally:
         _executors.trial_draws = original
@@ -134,7 +141,21 @@ def run_one(variant: str, seed: int) -> dict[str, Any]:
                                    lambda x: problem.saturate_input(final(x)),
                                    lqrl.horizon(problem))
     return {"variant": variant, "seed": seed, "times": times.tolist(), "scores": scores.tolist(),
-            "per_state": per_state.tolist(), "stopped_at": stopped_at, "wall_s": wall}
+            "per_state": per_state.tolist(), "pinned": pinned(problem, final).tolist(),
+            "stopped_at": stopped_at, "wall_s": wall}
+
+
+def pinned(problem: lqrl.Problem, policy: Policy) -> np.ndarray:
+    """Per X0 state, the fraction of the scoring horizon the angle spends on a bound
+    of the state box (the model saturates the state there)."""
+    x = np.array(problem.eval_states, dtype=float)
+    steps = lqrl.horizon(problem)
+    on_bound = np.zeros(len(x))
+    for _ in range(steps):
+        u = problem.saturate_input(policy(x))
+        x = np.clip(x @ problem.A.T + u @ problem.B.T, problem.state_low, problem.state_high)
+        on_bound += (x[:, 0] <= problem.state_low[0]) | (x[:, 0] >= problem.state_high[0])
+    return on_bound / steps
 
 
 # -- statistics ---------------------------------------------------------------------
@@ -187,6 +208,7 @@ def summarize(runs: list[dict[str, Any]], problem: lqrl.Problem,
             "stuck_seeds": [r["seed"] for r, v in zip(runs, s) if v < THRESHOLD]}
     loss = np.array([r["per_state"] for r in runs]) - lqr_per_state   # (runs, 45)
     stuck = scores[:, -1] < THRESHOLD
+    pin = np.array([r["pinned"] for r in runs])                   # (runs, 45)
     x0 = problem.eval_states
     rows, cols = np.unique(x0[:, 0]), np.unique(x0[:, 1])
 
@@ -199,7 +221,8 @@ def summarize(runs: list[dict[str, Any]], problem: lqrl.Problem,
                 "row_loss": [float(m[:, x0[:, 0] == v].mean()) for v in rows],
                 "col_x2": cols.tolist(),
                 "col_loss": [float(m[:, x0[:, 1] == v].mean()) for v in cols],
-                "per_state_loss": m.mean(axis=0).round(3).tolist()}
+                "per_state_loss": m.mean(axis=0).round(3).tolist(),
+                "row_pinned": [float(pin[mask][:, x0[:, 0] == v].mean()) for v in rows]}
 
     out["loss_vs_lqr"] = {"stuck": by(stuck), "not_stuck": by(~stuck)}
     out["final_scores"] = scores[:, -1].round(3).tolist()
@@ -244,6 +267,8 @@ def print_tables(summary: dict[str, Any]) -> None:
     for key, c in summary["paired_vs_default"].items():
         print(f"  {key:22s} stuck only in default: {c['only_first']:3d}, only in variant: "
               f"{c['only_second']:3d}, p = {c['p']:.3f}")
+    for key, c in summary.get("unpaired_vs_default", {}).items():
+        print(f"  {key:22s} Fisher (unpaired seeds) p = {c['fisher_p']:.3f}")
     for name, v in var.items():
         if "stopped" in v:
             s = v["stopped"]
@@ -265,6 +290,10 @@ def print_tables(summary: dict[str, Any]) -> None:
             cols = "  ".join(f"{x:+.1f}:{y:6.1f}" for x, y in zip(g["col_x2"], g["col_loss"]))
             print(f"  {name:13s} {group:9s} ({g['runs']:3d} runs) rows  {rows}")
             print(f"  {'':13s} {'':9s} {'':11s} cols  {cols}")
+            if "row_pinned" in g:
+                pins = "  ".join(f"{x:+.2f}:{y:7.2f}" for x, y in zip(g["row_x1"],
+                                                                    g["row_pinned"]))
+                print(f"  {'':13s} {'':9s} {'':11s} time on an angle bound, rows  {pins}")
 
 
 def plot(summary: dict[str, Any], figures: Path) -> None:
@@ -321,12 +350,17 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="6 seeds, nothing written by default")
     ap.add_argument("--seeds", type=int, default=100, help="seeds 0 .. N-1 (100)")
+    ap.add_argument("--seed-list", type=int, nargs="+", default=None,
+                    help="run these seeds instead of 0 .. N-1 (a diagnosis; nothing written "
+                         "by default)")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--variants", nargs="+", choices=VARIANTS, default=list(VARIANTS))
     ap.add_argument("--out", type=Path, default=None,
                     help="JSON file (default benchmarks/online_seeds.json, none with --quick)")
     ap.add_argument("--figures", type=Path, default=None,
                     help="figure folder (default docs/figures, none with --quick)")
+    ap.add_argument("--merge", action="store_true",
+                    help="add the variants run to those already in the JSON file")
     ap.add_argument("--from-json", type=Path, default=None,
                     help="print and plot a JSON file written before, without running")
     args = ap.parse_args(argv)
@@ -336,17 +370,19 @@ def main(argv: list[str] | None = None) -> int:
         if args.figures is not None:
             plot(summary, args.figures)
         return 0
-    n = 6 if args.quick else args.seeds
+    seeds = args.seed_list or list(range(6 if args.quick else args.seeds))
+    n = len(seeds)
     if n < 2:
-        ap.error(f"--seeds: expected at least 2, got {n}")
-    out = args.out or (None if args.quick else HERE / "online_seeds.json")
-    figures = args.figures or (None if args.quick else HERE.parent / "docs" / "figures")
+        ap.error(f"--seeds: expected at least 2 seeds, got {n}")
+    scratch = args.quick or args.seed_list is not None
+    out = args.out or (None if scratch else HERE / "online_seeds.json")
+    figures = args.figures or (None if scratch else HERE.parent / "docs" / "figures")
 
     problem = lqrl.dc_motor_problem()
     lqr = lqrl.discounted_lqr(problem)
     lqr_per_state = discounted_returns(problem, problem.eval_states,
                                        lambda x: lqr.policy(x, problem), lqrl.horizon(problem))
-    jobs = [(v, s) for v in args.variants for s in range(n)]
+    jobs = [(v, s) for v in args.variants for s in seeds]
     t0 = time.perf_counter()
     runs: dict[str, list[dict[str, Any]]] = {v: [] for v in args.variants}
     with ProcessPoolExecutor(args.workers) as pool:
@@ -356,9 +392,9 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"  {i + 1}/{len(jobs)} runs, {time.perf_counter() - t0:.0f} s",
                       file=sys.stderr)
     summary: dict[str, Any] = {
-        "command": "python benchmarks/online_seeds.py" + (" --quick" if args.quick else
-                                                            f" --seeds {n}"),
-        "duration_s": DURATION, "threshold": THRESHOLD, "seeds": list(range(n)),
+        "command": "python benchmarks/online_seeds.py " + " ".join(
+            sys.argv[1:] if argv is None else argv),
+        "duration_s": DURATION, "threshold": THRESHOLD, "seeds": seeds,
         "toolbox": {"stuck": TOOLBOX_STUCK, "runs": TOOLBOX_RUNS},
         "lqr_score": float(np.mean(lqr_per_state)),
         "lqr_per_state": lqr_per_state.round(3).tolist(),
@@ -368,16 +404,30 @@ def main(argv: list[str] | None = None) -> int:
         "platform": {"python": platform.python_version(), "numpy": np.__version__,
                      "lqrl": lqrl.__version__, "workers": args.workers}}
     summary["paired_vs_default"] = {}
-    if "default" in runs:
+    if args.merge and out is not None and out.exists():
+        old = json.loads(out.read_text())
+        old["variants"].update(summary["variants"])
+        old["wall_time_s"] = old.get("wall_time_s", 0.0) + summary["wall_time_s"]
+        old["commands"] = [*old.get("commands", [old["command"]]), summary["command"]]
+        summary = old
+    elif "default" in runs:
         base = {t: np.array(summary["variants"]["default"]["at"][f"{t:g}"]["stuck_seeds"])
                 for t in TIMES}
         for v in args.variants:
-            if v == "default":
+            if v in ("default", "default_spawned"):
                 continue
             for t in TIMES:
-                a = np.isin(np.arange(n), base[t])
-                b = np.isin(np.arange(n), summary["variants"][v]["at"][f"{t:g}"]["stuck_seeds"])
+                a = np.isin(sorted(seeds), base[t])
+                b = np.isin(sorted(seeds), summary["variants"][v]["at"][f"{t:g}"]["stuck_seeds"])
                 summary["paired_vs_default"][f"{v} at {t:g} s"] = mcnemar_exact(a, b)
+    var = summary["variants"]
+    if "default" in var and "default_spawned" in var:
+        for t in TIMES:
+            a, b = var["default"]["at"][f"{t:g}"], var["default_spawned"]["at"][f"{t:g}"]
+            table = [[a["stuck"], var["default"]["runs"] - a["stuck"]],
+                     [b["stuck"], var["default_spawned"]["runs"] - b["stuck"]]]
+            summary.setdefault("unpaired_vs_default", {})[f"default_spawned at {t:g} s"] = {
+                "fisher_p": float(stats.fisher_exact(table).pvalue)}
     print_tables(summary)
     print(f"\nsaturated LQR: {summary['lqr_score']:.1f}; wall time "
           f"{summary['wall_time_s']:.0f} s")
