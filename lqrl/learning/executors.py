@@ -37,7 +37,7 @@ from lqrl.learning.trials import check_finite_transitions, trial_draws
 
 if TYPE_CHECKING:  # pragma: no cover
     from lqrl.io.checkpoint import LearnerState
-    from lqrl.learning.loop import OnlineLearner
+    from lqrl.learning.trials import Learner as OnlineLearner
     from lqrl.plants.base import Plant
 
 __all__ = ["Asynchronous", "Executor", "RunHooks", "RunPlan", "Synchronous"]
