@@ -314,13 +314,11 @@ def run_experiment(config: TrainConfig, problem: Problem | None = None,
 def score_targets(config: TrainConfig, problem: Problem,
                   plant: Plant | None) -> tuple[bool, bool]:
     """``(on the model, on the plant)`` for ``config.score_on`` and the plant learned on
-    (None: the problem's own plant)."""
+    (None: the problem's own plant, which is then what "plant" scores are on)."""
     differs = plant is not None and not (isinstance(plant, LinearPlant)
                                          and plant.is_model_of(problem))
     if config.score_on == "auto":
         return True, differs
-    if config.score_on in ("plant", "both") and plant is None:
-        raise fail("score_on", "'model' or 'auto' when no plant is given", config.score_on)
     return config.score_on in ("model", "both"), config.score_on in ("plant", "both")
 
 

@@ -82,6 +82,10 @@ def test_score_on_model_only_and_a_linear_plant_of_the_model(problem: lqrl.Probl
     assert auto.scores_plant is None                      # the model itself: one score
     with pytest.raises(lqrl.InvalidParameterError, match="score_on"):
         TrainConfig(score_on="everywhere")
+    # asked for plant scores without a plant: the problem's own plant, i.e. the model here
+    own = run_experiment(TrainConfig(algorithm="online", duration=5.0, seed=0,
+                                     score_on="both"), problem)
+    np.testing.assert_allclose(own.scores_plant, own.scores, rtol=0, atol=1e-9)
 
 
 class _OneAtATime:
