@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import pkgutil
+import signal
 import sys
 from collections.abc import Sequence
 from types import ModuleType
@@ -55,6 +57,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         with sigterm_as_interrupt():
             return int(args.run(args) or 0)
+    except BrokenPipeError:
+        # the reader of our output went away (``lqrl lqr | head``): not an error of ours;
+        # point stdout at /dev/null so Python's exit flush does not complain again
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 128 + signal.SIGPIPE
     except (LqrlError, OSError, KeyboardInterrupt) as exc:
         # the statuses are in lqrl.cli.failures: bad input 2, a failed run 1, Ctrl-C 130,
         # SIGTERM 143
