@@ -31,7 +31,7 @@ from scipy.linalg import lapack
 from lqrl._validation import as_matrix, check_gamma, check_int, check_positive, fail
 from lqrl.errors import InvalidParameterError
 from lqrl.learning.basis import StateActionBasis
-from lqrl.policies.legacy import GreedyQPolicy
+from lqrl.policies.greedy import GreedyQPolicy
 
 __all__ = ["ITERATIVE_RTOL", "ITERATIVE_SIZE", "LSTDQ", "REFACTOR_EVERY",
            "OfflineLSPIResult", "action_indices", "offline_lspi"]

@@ -30,7 +30,7 @@ from lqrl._validation import as_matrix, fail
 from lqrl.errors import InvalidParameterError, SolverError
 from lqrl.learning.active_set import ActiveSetShortcut, DifferenceActiveSet, PlateauActiveSet
 from lqrl.learning.basis import RBFGrid
-from lqrl.policies.legacy import _check_delta, monotonicity_constraints
+from lqrl.policies.constraints import check_delta, monotonicity_constraints
 
 __all__ = ["DEFAULT_QP_SOLVER", "LARGE_FIT_SIZE", "MonotonePolicyFit", "QPStats"]
 
@@ -143,7 +143,7 @@ class MonotonePolicyFit:
         Options passed to :func:`casadi.conic`, replacing lqrl's defaults.
     inside : ndarray of bool, shape ``grid.sizes``, optional
         Impose monotonicity only between neighbours whose centres are both
-        inside (see :func:`lqrl.policies.legacy.monotonicity_constraints`).
+        inside (see :func:`lqrl.policies.monotonicity_constraints`).
     reuse_active_set : bool
         Re-solve each QP on the previous solution's active set first and call
         the solver only if that candidate is not optimal (see
@@ -157,7 +157,7 @@ class MonotonePolicyFit:
         if not isinstance(reuse_active_set, (bool, np.bool_)):
             raise fail("reuse_active_set", "True or False", reuse_active_set)
         self.grid = grid
-        self.delta = _check_delta(delta, grid.ndim)
+        self.delta = check_delta(delta, grid.ndim)
         self.samples = as_matrix("samples", samples, (None, grid.ndim))
         if self.samples.shape[0] < grid.size:
             raise fail("samples", f"at least {grid.size} state samples (one per RBF)",
