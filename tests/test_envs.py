@@ -23,7 +23,12 @@ def test_check_env(env_id: str) -> None:
 
     env = gymnasium.make(env_id)
     try:
-        check_env(env.unwrapped, skip_render_check=True)
+        check_env(env.unwrapped, skip_render_check=True)   # raises on a broken contract
+        problem = env.unwrapped.problem
+        np.testing.assert_array_equal(env.observation_space.low, problem.state_low)
+        np.testing.assert_array_equal(env.observation_space.high, problem.state_high)
+        obs, _ = env.reset(seed=0)
+        assert env.observation_space.contains(obs)
     finally:
         env.close()
 

@@ -53,7 +53,7 @@ def make_policies(problem: lqrl.Problem, sizes: tuple[int, ...], seed: int) -> d
     return {"monotone": mono, "greedy": greedy}
 
 
-def test_states(problem: lqrl.Problem, seed: int, count: int = N_STATES) -> np.ndarray:
+def sample_states(problem: lqrl.Problem, seed: int, count: int = N_STATES) -> np.ndarray:
     """States inside the box and up to 3 half-widths outside it, and a few far away."""
     rng = np.random.default_rng(seed)
     mid = (problem.state_low + problem.state_high) / 2
@@ -62,8 +62,6 @@ def test_states(problem: lqrl.Problem, seed: int, count: int = N_STATES) -> np.n
     x[:50] = mid + half * rng.uniform(-100.0, 100.0, (50, problem.nstates))
     return x
 
-
-test_states.__test__ = False  # type: ignore[attr-defined]
 
 CASES = [("dc_motor", "monotone"), ("dc_motor", "greedy"), ("three_state", "monotone"),
          ("three_state", "greedy")]
@@ -121,7 +119,7 @@ def assert_policy_equal(got: np.ndarray, want: np.ndarray, policy) -> None:
 def test_c_export_equals_policy(c_libraries, problems, policies, pname, kind) -> None:
     problem, policy = problems[pname], policies[pname][kind]
     lib, _ = c_libraries[pname, kind]
-    x = test_states(problem, seed=11)
+    x = sample_states(problem, seed=11)
     assert_policy_equal(call_c(lib, x, problem.ninputs), policy(x), policy)
 
 
@@ -150,7 +148,7 @@ def test_greedy_ties_go_to_the_first_action(tmp_path, problems) -> None:
     grid = RBFGrid(problem.state_low, problem.state_high, (3, 3, 3))
     policy = lqrl.GreedyQPolicy(StateActionBasis(grid, problem.actions),
                                 np.zeros((problem.n_actions, grid.size)))
-    x = test_states(problem, seed=3, count=200)
+    x = sample_states(problem, seed=3, count=200)
     fn = casadi.Function.load(str(export_policy(policy, "casadi", tmp_path / "p.casadi")[0]))
     np.testing.assert_array_equal(np.array(fn.map(len(x))(x.T)).T,
                                   np.tile(problem.actions[0], (len(x), 1)))
@@ -163,7 +161,7 @@ def test_casadi_export_equals_policy(tmp_path, problems, policies, pname, kind) 
     problem, policy = problems[pname], policies[pname][kind]
     path, info = export_policy(policy, "casadi", tmp_path / "policy.casadi", problem=problem)
     fn = casadi.Function.load(str(path))
-    x = test_states(problem, seed=5, count=2000)
+    x = sample_states(problem, seed=5, count=2000)
     assert_policy_equal(np.array(fn.map(len(x))(x.T)).T, policy(x), policy)
     assert policy_hash(policy) in info.read_text()
 
@@ -226,7 +224,7 @@ def test_controller_fmu_equals_policy(tmp_path, controller_fmus, problems, polic
         fmu.setupExperiment(startTime=0.0)
         fmu.enterInitializationMode()
         fmu.exitInitializationMode()
-        x = test_states(problem, seed=13, count=1000)
+        x = sample_states(problem, seed=13, count=1000)
         got = np.empty((len(x), problem.ninputs))
         for k, xk in enumerate(x):
             fmu.setReal([v.valueReference for v in ins], list(xk))
