@@ -19,14 +19,9 @@ from typing import Any
 import numpy as np
 
 from lqrl._validation import fail
+from lqrl.problems.registry import UNITS
 
-__all__ = ["KNOWN_UNITS", "PolicySpec", "describe", "policy_hash"]
-
-#: Units of the registry problems' states and inputs (SI).
-KNOWN_UNITS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
-    "dc_motor": (("rad", "rad/s"), ("V",)),
-    "two_inertia": (("rad", "rad/s", "rad/s"), ("V",)),
-}
+__all__ = ["PolicySpec", "describe", "policy_hash"]
 
 _KINDS = ("greedy-q", "monotone-rbf", "lqr-plus-rbf")
 _DEFAULT_LABEL = re.compile(r"^[xu]\[\d+\]$")
@@ -199,7 +194,7 @@ def describe(policy: Any, problem: Any = None, *, state_names: Sequence[str] | N
     Names default to the problem's state and input labels (python-control's
     ``state_labels`` / ``input_labels``) unless these are python-control's
     defaults, else ``x1..xn`` and ``u1..um``. Units default to
-    :data:`KNOWN_UNITS` for registry problems, else empty.
+    :data:`lqrl.problems.registry.UNITS` for registry problems, else empty.
 
     Raises
     ------
@@ -232,7 +227,7 @@ def describe(policy: Any, problem: Any = None, *, state_names: Sequence[str] | N
         ilabels = list(problem.system.input_labels)
         slo, shi = np.asarray(problem.state_low), np.asarray(problem.state_high)
         name, dt = str(problem.name), float(problem.dt)
-    known = KNOWN_UNITS.get(name or "", (None, None))
+    known = UNITS.get(name or "", (None, None))
     return PolicySpec(
         kind=kind, centers=[np.asarray(c, dtype=float) for c in grid.centers_1d],
         widths=np.asarray(grid.widths, dtype=float), params=params, actions=actions,

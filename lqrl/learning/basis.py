@@ -73,8 +73,10 @@ class RBFGrid:
                 raise fail("widths", "positive RBF widths", self.widths)
         for arr in (self.low, self.high, self.widths, self.periods, *self.centers_1d):
             arr.setflags(write=False)
-        self._any_periodic = any(self.periodic)
-        self._period_all = np.repeat(self.periods, self.sizes)
+        # the flat entries of periodic dimensions and their periods (contract's wrap)
+        per_all = np.repeat(self.periods, self.sizes)
+        self._wrap_at = np.flatnonzero(per_all > 0)
+        self._wrap_period = per_all[self._wrap_at]
         # flat layout of all 1-D centres, for the single-state fast path
         self._dim_of = np.repeat(np.arange(self.ndim), self.sizes)
         self._c_all = np.concatenate(self.centers_1d)
@@ -144,9 +146,9 @@ class RBFGrid:
         ndarray, shape (P,)
         """
         e = x[self._dim_of] - self._c_all
-        if self._any_periodic:
-            per = self._period_all
-            e = np.where(per > 0, e - per * np.floor(e / np.where(per > 0, per, 1.0) + 0.5), e)
+        if self._wrap_at.size:
+            w, per = self._wrap_at, self._wrap_period
+            e[w] -= per * np.floor(e[w] / per + 0.5)
         e *= self._iw_all
         e *= e
         np.negative(e, out=e)

@@ -68,23 +68,19 @@ def rbf_vector(x: np.ndarray, centers: np.ndarray, inv_widths: np.ndarray,
         lo, hi = offsets[d], offsets[d + 1]
         nd = hi - lo
         period = periods[d]
+        g = np.empty(nd)                        # the squared exponents, then the factors
         emin = np.inf
-        for i in range(lo, hi):
-            diff = x[d] - centers[i]
-            if period > 0.0:
-                diff -= period * np.floor(diff / period + 0.5)
-            e = diff * inv_widths[i]
-            e = e * e
-            if e < emin:
-                emin = e
-        g = np.empty(nd)
-        total = 0.0
         for i in range(nd):
             diff = x[d] - centers[lo + i]
             if period > 0.0:
                 diff -= period * np.floor(diff / period + 0.5)
             e = diff * inv_widths[lo + i]
-            g[i] = np.exp(emin - e * e)
+            g[i] = e * e
+            if g[i] < emin:
+                emin = g[i]
+        total = 0.0
+        for i in range(nd):
+            g[i] = np.exp(emin - g[i])
             total += g[i]
         for i in range(nd):
             g[i] /= total

@@ -21,7 +21,6 @@ from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 
-from lqrl._validation import fail
 from lqrl.errors import ResultsError
 from lqrl.io.atomic import atomic_write_bytes
 from lqrl.io.npz import read_npz
@@ -131,7 +130,19 @@ class Policy(ABC):
         """
 
     def compiled(self) -> CompiledPolicy | None:
-        """The form the compiled per-step loop runs, or None (then Python steps)."""
+        """The form the compiled per-step loop runs, or None (then Python steps).
+
+        Made once per policy (policies are immutable); the loop asks for it at
+        every segment.
+        """
+        try:
+            return self._compiled_form
+        except AttributeError:
+            self._compiled_form: CompiledPolicy | None = self._compile()
+            return self._compiled_form
+
+    def _compile(self) -> CompiledPolicy | None:
+        """The compiled form (subclasses with a kernel kind override this)."""
         return None
 
     def describe(self) -> str:
@@ -231,7 +242,3 @@ class RBFPolicy(Policy):
         s = x.shape[0]
         return self.grid(x.reshape(-1, x.shape[-1])).reshape(s, -1, self.grid.size)
 
-    @staticmethod
-    def _check_bounds_pair(low: np.ndarray, high: np.ndarray) -> None:
-        if np.any(low > high):
-            raise fail("input bounds", "input_low <= input_high", (low, high))

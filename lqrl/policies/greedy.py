@@ -89,7 +89,7 @@ class GreedyQPolicy(RBFPolicy):
         """``Q̂(x, a)`` for states ``x`` (M, n) and every action, shape (M, n_actions)."""
         return self.features(x) @ self.theta.T
 
-    def compiled(self) -> CompiledPolicy:
+    def _compile(self) -> CompiledPolicy:
         from lqrl.learning.kernels import GREEDY
 
         return CompiledPolicy(GREEDY, np.ascontiguousarray(self.theta),

@@ -69,7 +69,7 @@ class LQRPlusRBFPolicy(MonotoneRBFPolicy):
         raw = np.einsum("smn,spn->smp", phi, params) + x @ self.gain.T
         return np.clip(raw, self.input_low, self.input_high)
 
-    def compiled(self) -> CompiledPolicy | None:
+    def _compile(self) -> CompiledPolicy | None:
         if self.actions is None:
             return None
         from lqrl.learning.kernels import LQR_PLUS

@@ -110,7 +110,7 @@ class MonotoneRBFPolicy(RBFPolicy):
         return np.clip(np.einsum("smn,spn->smp", phi, params), self.input_low,
                        self.input_high)
 
-    def compiled(self) -> CompiledPolicy | None:
+    def _compile(self) -> CompiledPolicy | None:
         if self.actions is None:
             return None
         from lqrl.learning.kernels import MONOTONE

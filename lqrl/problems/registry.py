@@ -34,8 +34,16 @@ from lqrl.problems.problem import Problem
 from lqrl.problems.three_mass import three_mass_problem
 from lqrl.problems.two_inertia import two_inertia_problem
 
-__all__ = ["DEFAULT_PROBLEM", "PROBLEMS", "ProblemEntry", "get_entry", "get_problem",
-           "problem_names"]
+__all__ = [
+    "DEFAULT_PROBLEM",
+    "PROBLEMS",
+    "UNITS",
+    "ProblemEntry",
+    "axis_labels",
+    "get_entry",
+    "get_problem",
+    "problem_names",
+]
 
 #: The problem used when none is named: the paper's.
 DEFAULT_PROBLEM: str = "dc_motor"
@@ -87,6 +95,34 @@ class ProblemEntry:
         n_rbf = math.prod(self.sizes)      # eq. (12) needs more samples than RBFs
         samples = LSPIConfig().n_samples if n_rbf < LSPIConfig().n_samples else 2 * n_rbf
         return LSPIConfig(**{"sizes": self.sizes, "n_samples": samples, **overrides})
+
+
+#: SI units of the registry problems' states and inputs (for figures and exports).
+UNITS: Mapping[str, tuple[tuple[str, ...], tuple[str, ...]]] = MappingProxyType({
+    "dc_motor": (("rad", "rad/s"), ("V",)),
+    "two_inertia": (("rad", "rad/s", "rad/s"), ("V",)),
+    "pendulum_swingup": (("rad", "rad/s"), ("V",)),
+    "cart_pole": (("m", "m/s", "rad", "rad/s"), ("N",)),
+    "three_mass": (("m", "m", "m", "m/s", "m/s", "m/s"), ("N",)),
+})
+
+
+def axis_labels(problem: Problem) -> tuple[list[str], list[str]]:
+    """``"NAME xI [UNIT]"`` per state and ``"NAME u [UNIT]"`` per input of ``problem``,
+    from its system's labels and :data:`UNITS` (no unit for problems not listed)."""
+    units = UNITS.get(problem.name, ((), ()))
+    sys = problem.system
+
+    def label(names: list[str], unit: tuple[str, ...], symbol: str, count: int) -> list[str]:
+        out = []
+        for i, name in enumerate(names):
+            sym = symbol if count == 1 and symbol == "u" else f"{symbol}{i + 1}"
+            text = f"{name} {sym}" if not name.startswith(f"{symbol}[") else sym
+            out.append(f"{text} [{unit[i]}]" if i < len(unit) else text)
+        return out
+
+    return (label(list(sys.state_labels), units[0], "x", problem.nstates),
+            label(list(sys.input_labels), units[1], "u", problem.ninputs))
 
 
 PROBLEMS: Mapping[str, ProblemEntry] = MappingProxyType({

@@ -26,7 +26,7 @@ from lqrl.io.atomic import atomic_write_text
 from lqrl.policies.base import Policy
 from lqrl.policies.greedy import GreedyQPolicy
 from lqrl.problems.problem import Problem
-from lqrl.problems.registry import get_problem
+from lqrl.problems.registry import axis_labels, get_problem
 from lqrl.reproduction.config import FORMAT_VERSION, VARIANTS, ReproduceConfig, variant_algorithm
 from lqrl.reproduction.report import render_report
 from lqrl.reproduction.stats import algorithm_summary, curve_band, curve_matrix
@@ -210,12 +210,11 @@ def write_outputs(out: str | os.PathLike, config: ReproduceConfig,
     fig1 = learning_curves_figure(times, bands, reference=reference, zoom=zoom)
     save_figure(fig1, out / "fig1")
     panels = _fig2_panels(problem, config, records, summary["fig2"]["runs"])
-    labels = ("angle x1 [rad]", "velocity x2 [rad/s]") if config.problem == "dc_motor" else (
-        "state x1", "state x2")
+    states, inputs = axis_labels(problem)
     fig2 = policy_trajectories_figure(
         panels, (float(problem.input_low.min()), float(problem.input_high.max())),
-        state_labels=labels, input_label="voltage u [V]" if config.problem == "dc_motor"
-        else "input u")
+        state_labels=(states[0], states[1]),
+        input_label=inputs[0] if problem.ninputs == 1 else "input u")
     save_figure(fig2, out / "fig2")
     atomic_write_text(out / "report.md", render_report(summary))
     return summary
