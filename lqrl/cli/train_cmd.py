@@ -17,7 +17,7 @@ from lqrl.cli.options import add_config_options, config_from_args
 from lqrl.errors import InvalidParameterError, ResultsError
 from lqrl.io.checkpoint import LearnerState, load_state
 from lqrl.learning.config import LSPIConfig
-from lqrl.plants.spec import make_plant, resolve_spec
+from lqrl.plants.spec import other_plant, resolve_spec
 from lqrl.problems.registry import DEFAULT_PROBLEM, get_entry, problem_names
 from lqrl.training import (
     ALGORITHMS,
@@ -155,9 +155,8 @@ def run(args: argparse.Namespace) -> int:
                          checkpoint=(lambda state: None) if every is not None else None,
                          checkpoint_every=every, resume=resume)
     size = learner.run_size(config.duration)
-    # "linear" is the problem's own plant: the learner makes (and closes) it
     identity = plant_identity(config.plant) if every is not None else None
-    plant = None if config.plant == "linear" else make_plant(config.plant, problem)
+    plant = other_plant(config.plant, problem)
     try:
         check_writable(out)
     except InvalidParameterError:

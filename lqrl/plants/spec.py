@@ -30,7 +30,7 @@ from lqrl.errors import DependencyError, InvalidParameterError
 from lqrl.plants.base import Plant
 from lqrl.problems.problem import Problem
 
-__all__ = ["SPEC_KEYS", "make_plant", "parse_fmu_spec", "resolve_spec"]
+__all__ = ["SPEC_KEYS", "make_plant", "other_plant", "parse_fmu_spec", "resolve_spec"]
 
 #: Options of an ``fmu:`` specification that take lists of names, and their keywords.
 _MAPPING = {"inputs": "input_names", "states": "state_names", "hidden": "hidden_states",
@@ -96,6 +96,16 @@ def resolve_spec(spec: str) -> str:
     path, _ = parse_fmu_spec(spec)
     query = spec[4 + len(path):]
     return f"fmu:{Path(path).expanduser().resolve()}{query}"
+
+
+def other_plant(spec: str, problem: Problem) -> Plant | None:
+    """The plant of ``spec`` if it is another system than ``problem``'s own, else None.
+
+    ``"linear"`` names the problem's own plant, which a learner makes (and
+    closes) itself and which is scored as the model; any other spec is opened
+    here, for the caller to pass on and close.
+    """
+    return None if spec == "linear" else make_plant(spec, problem)
 
 
 def make_plant(spec: str, problem: Problem) -> Plant:

@@ -99,14 +99,14 @@ def run_one(settings: dict[str, Any], algorithm: str, run: int, entropy: int,
         ``qp_failures`` and the worker's ``lqrl_version``.
     """
     from lqrl import __version__
-    from lqrl.plants.spec import make_plant
+    from lqrl.plants.spec import other_plant
     from lqrl.problems.registry import get_problem
     from lqrl.training import run_experiment
 
     config = ReproduceConfig.from_dict(settings)
     problem = get_problem(config.problem)
     seq = np.random.SeedSequence(entropy, spawn_key=tuple(spawn_key))
-    plant = None if config.plant == "linear" else make_plant(config.plant, problem)
+    plant = other_plant(config.plant, problem)
     try:
         result = run_experiment(config.train_config(algorithm), problem, plant, seed=seq)
     finally:
