@@ -123,3 +123,20 @@ def test_batched_nonlinear_scoring_equals_one_state_at_a_time() -> None:
     batched = lqrl.score(problem, lqr, states)                 # the problem's own plant
     single = lqrl.score(problem, lqr, states, plant=_OneAtATime(problem.plant()))
     assert batched == pytest.approx(single, abs=1e-8)
+
+
+def test_rollout_follows_the_problem_s_own_plant() -> None:
+    problem = lqrl.get_problem("pendulum_swingup")
+
+    def zero(x: np.ndarray) -> np.ndarray:
+        return np.zeros((len(x), 1))
+
+    # hanging down at rest is an equilibrium of the pendulum, not of its upright model
+    traj = lqrl.rollout(problem, zero, [-np.pi, 0.0], 2.0)
+    assert np.all(np.abs(np.abs(traj["x"][:, 0]) - np.pi) < 1e-9)
+    assert np.all(np.abs(traj["x"][:, 1]) < 1e-9)
+    plant = problem.plant()
+    given = lqrl.rollout(problem, zero, [-3.0, 1.0], 1.0, plant=plant)
+    plant.reset(np.array([-3.0, 1.0]))
+    manual = [plant.step(np.zeros(1)) for _ in range(200)]
+    np.testing.assert_allclose(given["x"][1:], manual, rtol=0, atol=1e-12)

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from contextlib import ExitStack, contextmanager
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -197,19 +197,32 @@ def plant_returns(problem: Problem, plant: Plant, x0: np.ndarray,
 
 
 def rollout(problem: Problem, policy: Callable[[np.ndarray], np.ndarray], x0: np.ndarray,
-            duration: float) -> dict[str, np.ndarray]:
+            duration: float, plant: Plant | None = None) -> dict[str, np.ndarray]:
     """Controlled trajectory from one initial state.
+
+    Simulated like :func:`score`: on the problem's linear model, on ``plant`` if
+    given, else on a new instance of the problem's own plant where that is not
+    its model.
 
     Returns a dict with ``t`` (K+1,), ``x`` (K+1, n), ``u`` (K, m) and ``r`` (K,).
     """
     x = as_matrix("x0", np.ravel(x0), (problem.nstates,))
     steps = int(round(check_positive("duration", duration) / problem.dt))
     xs, us, rs = [x], [], []
-    for _ in range(steps):
-        u = problem.saturate_input(np.reshape(policy(x[None, :]), (problem.ninputs,)))
-        rs.append(problem.reward(x, u))
-        x = problem.saturate_state(problem.A @ x + problem.B @ u)
-        xs.append(x)
-        us.append(u)
+    with ExitStack() as stack:
+        sim = None
+        if plant is not None or not problem.plant_is_model:
+            sim = stack.enter_context(_plant_for(problem, plant))
+            x = np.asarray(sim.reset(x), dtype=float)
+            xs = [x]
+        for _ in range(steps):
+            u = problem.saturate_input(np.reshape(policy(x[None, :]), (problem.ninputs,)))
+            rs.append(problem.reward(x, u))
+            if sim is None:
+                x = problem.saturate_state(problem.A @ x + problem.B @ u)
+            else:
+                x = np.asarray(sim.step(u), dtype=float)
+            xs.append(x)
+            us.append(u)
     return {"t": np.arange(steps + 1) * problem.dt, "x": np.array(xs), "u": np.array(us),
             "r": np.array(rs)}

@@ -23,7 +23,7 @@ from lqrl._validation import check_int, check_positive, fail
 from lqrl.errors import InvalidParameterError, PlantError
 from lqrl.plants.base import BoxedPlant
 
-__all__ = ["IVP_METHODS", "NonlinearPlant", "check_periodic"]
+__all__ = ["IVP_METHODS", "NonlinearPlant", "check_periodic", "constrain"]
 
 #: The integration methods of :func:`scipy.integrate.solve_ivp` a plant accepts.
 IVP_METHODS: tuple[str, ...] = ("RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA")
@@ -53,6 +53,18 @@ def check_periodic(periodic: Any, n: int, name: str = "periodic") -> tuple[bool,
     if len(flags) != n or not all(isinstance(f, (bool, np.bool_)) for f in flags):
         raise fail(name, f"a sequence of {n} bools (one per state)", flags)
     return tuple(bool(f) for f in flags)
+
+
+def constrain(x: np.ndarray, low: np.ndarray, high: np.ndarray,
+              wrap: np.ndarray) -> np.ndarray:
+    """States ``x`` (..., n) with the ``wrap`` (bool, n) ones wrapped to ``[low, high)``
+    and the others saturated to ``[low, high]``."""
+    out = np.minimum(np.maximum(x, low), high)
+    if wrap.any():
+        w = low + np.mod(x - low, high - low)
+        w = np.where(w >= high, low, w)          # rounding of mod at the top
+        out = np.where(wrap, w, out)
+    return out
 
 
 def _state_names(sys: control.NonlinearIOSystem) -> list[str]:
@@ -292,12 +304,7 @@ class NonlinearPlant(BoxedPlant):
 
     def _constrain(self, x: np.ndarray) -> np.ndarray:
         """Wrap the periodic states to ``[low, high)``, saturate the others."""
-        out = np.minimum(np.maximum(x, self._slo), self._shi)
-        if self._wrap.any():
-            w = self._slo + np.mod(x - self._slo, self._span)
-            w = np.where(w >= self._shi, self._slo, w)  # rounding of mod at the top
-            out = np.where(self._wrap, w, out)
-        return out
+        return constrain(x, self._slo, self._shi, self._wrap)
 
 
 def _rk4(f: Callable[[float, np.ndarray, np.ndarray], np.ndarray], t: float, x: np.ndarray,

@@ -232,15 +232,10 @@ class Problem:
     def constrain_state(self, x: np.ndarray) -> np.ndarray:
         """Wrap the periodic states to ``[low, high)`` and clip the others to the box
         (what the problem's plant does after every step)."""
-        x = np.asarray(x, dtype=float)
-        out = np.clip(x, self.state_low, self.state_high)
-        wrap = np.array(self.periodic, dtype=bool)
-        if wrap.any():
-            span = self.state_high - self.state_low
-            w = self.state_low + np.mod(x - self.state_low, span)
-            w = np.where(w >= self.state_high, self.state_low, w)
-            out = np.where(wrap, w, out)
-        return out
+        from lqrl.plants.nonlinear import constrain
+
+        return constrain(np.asarray(x, dtype=float), self.state_low, self.state_high,
+                         np.array(self.periodic, dtype=bool))
 
     @property
     def plant_is_model(self) -> bool:
