@@ -156,6 +156,38 @@ def _difference_rows(c: sp.csr_matrix) -> tuple[np.ndarray, np.ndarray] | None:
     return i, j
 
 
+def _unique_pairs(i: np.ndarray, j: np.ndarray, n: int) -> bool:
+    """Whether no two rows join the same two entries (in either order)."""
+    keys = np.minimum(i, j).astype(np.int64) * n + np.maximum(i, j)
+    return np.unique(keys).size == keys.size
+
+
+def _reduced_hessian(h: np.ndarray, labels: np.ndarray,
+                     k: int) -> tuple[np.ndarray, np.ndarray]:
+    """``H P`` (n, k) and ``PᵀHP`` (k, k) for the membership matrix ``P`` of ``labels``
+    (``H`` symmetric); ``Pᵀ`` is built directly in CSR form."""
+    n = labels.size
+    order = np.argsort(labels, kind="stable")
+    counts = np.bincount(labels, minlength=k)
+    indptr = np.concatenate([[0], np.cumsum(counts)])
+    pt = sp.csr_matrix((np.ones(n), order, indptr), shape=(k, n))
+    pth = pt @ h                                      # Pᵀ H, (k, n)
+    return pth.T, pt @ pth.T
+
+
+def _forest_in_order(i: np.ndarray, j: np.ndarray, n: int, unique: bool) -> np.ndarray:
+    """Indices of edges ``(i_k, j_k)`` forming a spanning forest, taken greedily in the
+    given order: Kruskal's rule, as a minimum spanning tree with the positions as
+    weights when no two edges join the same pair (else union-find in Python)."""
+    from scipy.sparse.csgraph import minimum_spanning_tree
+
+    if not unique or i.size == 0:
+        return _spanning_forest(i, j, n)
+    rank = np.arange(1, i.size + 1, dtype=float)
+    tree = minimum_spanning_tree(sp.csr_matrix((rank, (i, j)), shape=(n, n)))
+    return np.sort(tree.data.astype(np.int64) - 1)
+
+
 class DifferenceActiveSet:
     """Solve ``min ½ϑᵀHϑ + gᵀϑ s.t. Cϑ <= 0`` on a working set of difference constraints.
 
@@ -195,6 +227,8 @@ class DifferenceActiveSet:
             raise fail("constraints", "rows s (e_i - e_j) with s > 0 (difference constraints)",
                        "a row with other entries")
         self._i, self._j = pairs
+        self._s = np.asarray(abs(self._c).max(axis=1).todense()).reshape(-1)
+        self._unique = _unique_pairs(self._i, self._j, self._h.shape[0])
         self.rtol = float(rtol)
         self._active: np.ndarray | None = None
         self._lam: np.ndarray | None = None
@@ -227,27 +261,37 @@ class DifferenceActiveSet:
         n = self._h.shape[0]
         w = self._active
         i, j = self._i[w], self._j[w]
-        graph = sp.coo_matrix((np.ones(w.size), (i, j)), shape=(n, n)).tocsr()
+        graph = sp.csr_matrix((np.ones(w.size), (i, j)), shape=(n, n))
         k, labels = csgraph.connected_components(graph, directed=False)
-        p = sp.csr_matrix((np.ones(n), (np.arange(n), labels)), shape=(n, k))
-        hp = np.asarray((p.T @ self._h.T).T)          # H P, (n, k)
-        chol, info = lapack.dpotrf(np.asarray(p.T @ hp), lower=1)
+        hp, hr = _reduced_hessian(self._h, labels, k)
+        chol, info = lapack.dpotrf(hr, lower=1)
         if info != 0:
             return
         order = np.argsort(-self._lam, kind="stable")  # large multipliers first
-        tree = order[_spanning_forest(i[order], j[order], n)]
-        c_t = self._c[w[tree]].tocsc()                # (n - k, n), full row rank
+        tree = order[_forest_in_order(i[order], j[order], n, self._unique)]
         if tree.size:
             # δ_T = (C_T C_Tᵀ)⁻¹ C_T e for e in range(C_Tᵀ); C_T C_Tᵀ is sparse (a forest's
             # edge Laplacian), so a sparse LU instead of a dense Cholesky of (n - k)²
+            c_t = self._c[w[tree]].tocsc()            # (n - k, n), full row rank
             try:
                 lu = splu(sp.csc_matrix(c_t @ c_t.T))
             except RuntimeError:                        # exactly singular: not a forest
                 return
-            m_t = (lu, c_t.tocsr())
+            m_t = lu
         else:
             m_t = None
-        self._factors = (p, hp, chol, tree, m_t, self._c[w].T.tocsr())
+        self._factors = (labels, k, hp, chol, tree, m_t)
+
+    def _rows_times(self, rows: np.ndarray, x: np.ndarray) -> np.ndarray:
+        """``C_rows x`` from the difference structure."""
+        return self._s[rows] * (x[self._i[rows]] - x[self._j[rows]])
+
+    def _transpose_times(self, rows: np.ndarray, lam: np.ndarray) -> np.ndarray:
+        """``C_rowsᵀ λ`` from the difference structure."""
+        n = self._h.shape[0]
+        v = self._s[rows] * lam
+        return (np.bincount(self._i[rows], weights=v, minlength=n)
+                - np.bincount(self._j[rows], weights=v, minlength=n))
 
     def solve(self, g: np.ndarray) -> np.ndarray | None:
         """The optimum for the linear term ``g`` if the working set is its active set
@@ -256,21 +300,24 @@ class DifferenceActiveSet:
             self._factorize()
         if self._factors is None:
             return None
-        p, hp, chol, tree, m_t, c_wt = self._factors
+        labels, k, hp, chol, tree, m_t = self._factors
+        w = self._active
         g = np.asarray(g, dtype=float).reshape(-1)
-        z = -lapack.dpotrs(chol, p.T @ g, lower=1)[0]
-        x = p @ z
+        z = -lapack.dpotrs(chol, np.bincount(labels, weights=g, minlength=k), lower=1)[0]
+        x = z[labels]
         scale = self.rtol * max(1.0, float(np.abs(x).max()))
-        if not np.all(np.isfinite(x)) or (self._c @ x).max(initial=0.0) > scale:
+        cx = self._s * (x[self._i] - x[self._j])
+        if not np.all(np.isfinite(x)) or cx.max(initial=0.0) > scale:
             return None
         r = -(hp @ z + g)
         lam = self._lam.copy()
         if m_t is not None:
-            lam[tree] += m_t[0].solve(m_t[1] @ (r - c_wt @ lam))
+            wt = w[tree]
+            lam[tree] += m_t.solve(self._rows_times(wt, r - self._transpose_times(w, lam)))
         gscale = self.rtol * max(1.0, float(np.abs(g).max()))
         if lam.size and lam.min() < -gscale:
             return None
-        if np.abs(c_wt @ lam - r).max(initial=0.0) > gscale:
+        if np.abs(self._transpose_times(w, lam) - r).max(initial=0.0) > gscale:
             return None
         self._lam = lam
         return x
@@ -357,10 +404,9 @@ class PlateauActiveSet:
         for it in range(1, self.max_iterations + 1):
             self.iterations = it
             w = np.flatnonzero(work)
-            graph = sp.coo_matrix((np.ones(w.size), (self._i[w], self._j[w])), shape=(n, n))
+            graph = sp.csr_matrix((np.ones(w.size), (self._i[w], self._j[w])), shape=(n, n))
             k, labels = csgraph.connected_components(graph, directed=False)
-            p = sp.csr_matrix((np.ones(n), (labels, np.arange(n))), shape=(k, n))   # Pᵀ
-            hr = np.asarray(p @ np.asarray(p @ self._h).T)    # Pᵀ H P (H symmetric)
+            _, hr = _reduced_hessian(self._h, labels, k)
             chol, info = lapack.dpotrf(hr, lower=1)
             if info != 0:
                 return None
@@ -368,8 +414,8 @@ class PlateauActiveSet:
             z = -lapack.dpotrs(chol, gr, lower=1)[0]
             xw = z[labels]
             d = xw - x
-            cd = self._c @ d
-            cx = self._c @ x
+            cd = self._s * (d[self._i] - d[self._j])
+            cx = self._s * (x[self._i] - x[self._j])
             grow = (~work) & (cd > 1e-14 * max(1.0, float(np.abs(d).max())))
             if grow.any():
                 steps = -cx[grow] / cd[grow]
