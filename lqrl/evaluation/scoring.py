@@ -19,8 +19,8 @@ import numpy as np
 from lqrl._validation import as_matrix, check_positive, fail
 from lqrl.errors import InvalidParameterError
 from lqrl.plants.base import Plant
-from lqrl.plants.capabilities import SupportsBatchSteps
-from lqrl.problems.problem import Problem
+from lqrl.plants.capabilities import LinearDynamics, SupportsBatchSteps, SupportsCompiledSteps
+from lqrl.problems.problem import Problem, grid_states
 
 if TYPE_CHECKING:  # pragma: no cover
     from lqrl.learning.results import LearningResult
@@ -120,10 +120,16 @@ def learning_curve(problem: Problem, result: LearningResult, x0: np.ndarray | No
                    progress: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """Scores of every policy snapshot of a learning run.
 
-    On the model, all snapshots are simulated together, as one batch of shape
-    (snapshots, initial states), each acting as its policy does
-    (:meth:`lqrl.policies.Policy.stacked_inputs`). With a ``plant``, each
-    snapshot is scored on it by :func:`score`.
+    All snapshots are simulated together, as one batch of shape (snapshots,
+    initial states), each acting as its policy does
+    (:meth:`lqrl.policies.Policy.stacked_inputs`). On linear dynamics -- the
+    problem's model (periodic states wrapped, as its plant does) or a plant
+    declaring :class:`~lqrl.plants.capabilities.SupportsCompiledSteps` -- and
+    for a policy with a compiled form, the batch runs in compiled code
+    (:func:`lqrl.evaluation.batch.compiled_returns`), with the same results.
+    On a plant that batch-steps
+    (:class:`~lqrl.plants.capabilities.SupportsBatchSteps`) the batch is
+    numpy's; on any other plant each snapshot is scored by :func:`score`.
 
     Returns
     -------
@@ -133,21 +139,59 @@ def learning_curve(problem: Problem, result: LearningResult, x0: np.ndarray | No
     params = result.params                          # (S, P, N)
     prototype = result.prototype
     x_init = np.broadcast_to(states, (params.shape[0], *states.shape))
+    steps = horizon(problem, tol)
 
     def act(x: np.ndarray) -> np.ndarray:
         return problem.saturate_input(prototype.stacked_inputs(params, x))
 
+    def compiled(dynamics: LinearDynamics | None, wrap: np.ndarray | None = None
+                 ) -> np.ndarray | None:
+        if dynamics is None or not _inside(states, dynamics):
+            return None
+        from lqrl.evaluation.batch import compiled_returns
+
+        returns = compiled_returns(problem, prototype, params, result.actions, states,
+                                   steps, dynamics, wrap)
+        return None if returns is None else returns.mean(axis=1)
+
+    if plant is None and problem.plant_factory is None:   # the model, periodic states wrapped
+        fast = compiled(LinearDynamics(problem.A, problem.B, problem.state_low,
+                                       problem.state_high), np.array(problem.periodic))
+        if fast is not None:
+            return result.times.copy(), fast
     if plant is None and problem.plant_is_model:
-        returns = discounted_returns(problem, x_init, act, horizon(problem, tol))
+        returns = discounted_returns(problem, x_init, act, steps)
         return result.times.copy(), returns.mean(axis=1)
     with _plant_for(problem, plant) as sim:
+        fast = compiled(_linear_dynamics(problem, sim))
+        if fast is not None:
+            return result.times.copy(), fast
         if isinstance(sim, SupportsBatchSteps):       # every snapshot and state at once
-            returns = discounted_returns(problem, x_init, act, horizon(problem, tol), sim)
+            returns = discounted_returns(problem, x_init, act, steps, sim)
             return result.times.copy(), returns.mean(axis=1)
         scores = [score(problem, result.policy(i), states, tol, plant=sim)
                   for i in _progress(range(len(result.times)), progress,
                                      "scoring on the plant")]
     return result.times.copy(), np.asarray(scores)
+
+
+def _linear_dynamics(problem: Problem, plant: Plant) -> LinearDynamics | None:
+    """The plant's :class:`LinearDynamics` for any input in the problem's input box (and
+    its discrete actions), if it declares them; else None."""
+    if not isinstance(plant, SupportsCompiledSteps):
+        return None
+    corners = grid_states(list(zip(problem.input_low, problem.input_high)))
+    dynamics = plant.compiled_dynamics(np.vstack([problem.actions, corners]))
+    n, m = problem.nstates, problem.ninputs
+    if dynamics is None or np.shape(dynamics.A) != (n, n) or np.shape(dynamics.B) != (n, m):
+        return None
+    return dynamics
+
+
+def _inside(states: np.ndarray, dynamics: LinearDynamics) -> bool:
+    """True if every initial state lies in the dynamics' state box (a plant's ``reset``
+    rejects the others, which the general path then reports)."""
+    return bool(np.all(states >= dynamics.state_low) and np.all(states <= dynamics.state_high))
 
 
 @contextmanager

@@ -1,0 +1,152 @@
+"""How long scoring a learning curve takes: the cart-pole 120 x 625 case and the DC motor.
+
+Builds the 4-state cart-pole with a 5⁴ RBF grid (625 state RBFs), a
+learning result of 120 seeded random snapshots for each kind of policy (the
+monotone RBF policy, 625 parameters per input, and the greedy Q policy,
+3 actions x 625), and 625 initial states (a 5⁴ grid over the state box).
+Times :func:`lqrl.evaluation.scoring.learning_curve` in CPU seconds
+(``time.process_time``, best of ``--repeat``), on one thread, and the same for
+the DC motor's learning curve of a reproduce-sized run (its own X0, 45
+states). Prints the figures and writes them to ``benchmarks/scoring.json``.
+
+Usage::
+
+    python benchmarks/scoring.py [--snapshots 120] [--repeat 3] [--general]
+
+``--general`` also times the general (numpy, step-by-step) path on the same
+data, forced by scoring on a plant without the compiled capability; it takes
+minutes on the cart-pole.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+for _name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
+              "NUMBA_NUM_THREADS"):
+    os.environ.setdefault(_name, "1")
+
+import numpy as np  # noqa: E402
+
+from lqrl.learning.basis import RBFGrid, StateActionBasis  # noqa: E402
+from lqrl.learning.config import LSPIConfig  # noqa: E402
+from lqrl.learning.results import LearningResult  # noqa: E402
+from lqrl.policies.base import Policy  # noqa: E402
+from lqrl.policies.greedy import GreedyQPolicy  # noqa: E402
+from lqrl.policies.monotone import MonotoneRBFPolicy  # noqa: E402
+from lqrl.problems.problem import Problem, grid_states  # noqa: E402
+from lqrl.problems.registry import PROBLEMS  # noqa: E402
+
+HERE = Path(__file__).resolve().parent
+
+
+def snapshots(problem: Problem, sizes: tuple[int, ...], kind: str, count: int,
+              seed: int = 0) -> LearningResult:
+    """A learning result of ``count`` seeded random snapshots of a ``kind`` policy.
+
+    Monotone: ``ϑ`` uniform on twice the input box (so some inputs saturate);
+    greedy: ``θ`` standard normal. The first snapshot is all zeros, as a run's is.
+    """
+    grid = RBFGrid(problem.state_low, problem.state_high, sizes)
+    rng = np.random.default_rng(seed)
+    proto: Policy
+    if kind == "monotone":
+        proto = MonotoneRBFPolicy(grid, np.zeros((problem.ninputs, grid.size)),
+                                  problem.input_low, problem.input_high, problem.actions)
+        span = problem.input_high - problem.input_low
+        params = rng.uniform(-span, span, (count, grid.size, problem.ninputs))
+        params = np.ascontiguousarray(params.transpose(0, 2, 1))
+    else:
+        proto = GreedyQPolicy(StateActionBasis(grid, problem.actions),
+                              np.zeros(problem.n_actions * grid.size),
+                              problem.input_low, problem.input_high)
+        params = rng.standard_normal((count, problem.n_actions, grid.size))
+    params[0] = 0.0
+    return LearningResult(kind, np.arange(count, dtype=float), params, grid,
+                          np.asarray(problem.actions), problem.input_low, problem.input_high,
+                          seed, 0.0, 0, 0, LSPIConfig(sizes=sizes), proto)
+
+
+class _Opaque:
+    """The problem's linear plant behind the bare Plant protocol plus batch steps
+    (no compiled capability): scoring on it takes the general path."""
+
+    def __init__(self, problem: Problem) -> None:
+        self._p = problem
+        self.dt = problem.dt
+
+    def batch_step(self, x: np.ndarray, u: np.ndarray, t: float = 0.0) -> np.ndarray:
+        return np.clip(x @ self._p.A.T + u @ self._p.B.T, self._p.state_low,
+                       self._p.state_high)
+
+    def reset(self, x0: np.ndarray) -> np.ndarray:  # pragma: no cover - not used
+        raise NotImplementedError
+
+    def step(self, u: np.ndarray) -> np.ndarray:  # pragma: no cover - not used
+        raise NotImplementedError
+
+    def close(self) -> None:
+        pass
+
+
+def cpu_time(fn: Any, repeat: int) -> tuple[float, Any]:
+    """Best CPU time of ``repeat`` calls of ``fn`` and its last value."""
+    best, out = np.inf, None
+    for _ in range(repeat):
+        t0 = time.process_time()
+        out = fn()
+        best = min(best, time.process_time() - t0)
+    return best, out
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--snapshots", type=int, default=120)
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--general", action="store_true",
+                    help="also time the general path (slow on the cart-pole)")
+    ap.add_argument("--out", type=Path, default=HERE / "scoring.json")
+    args = ap.parse_args(argv)
+
+    from lqrl.evaluation.scoring import horizon, learning_curve
+
+    report: dict[str, Any] = {"snapshots": args.snapshots, "repeat": args.repeat,
+                              "clock": "time.process_time, best of repeat", "cases": {}}
+    cp = PROBLEMS["cart_pole"].problem()
+    x0 = grid_states([np.linspace(lo, hi, 5) for lo, hi in zip(cp.state_low, cp.state_high)])
+    dc = PROBLEMS["dc_motor"].problem()
+    cases = [("cart_pole", cp, (5, 5, 5, 5), x0), ("dc_motor", dc, (9, 9), None)]
+    for name, problem, sizes, states in cases:
+        for kind in ("monotone", "greedy"):
+            result = snapshots(problem, sizes, kind, args.snapshots)
+            learning_curve(problem, result, x0=states[:2] if states is not None else None)
+            secs, (_, fast) = cpu_time(
+                lambda p=problem, r=result, s=states: learning_curve(p, r, x0=s), args.repeat)
+            m = len(problem.eval_states if states is None else states)
+            entry: dict[str, Any] = {"states": m, "horizon": horizon(problem),
+                                     "rbfs": int(np.prod(sizes)), "cpu_s": secs,
+                                     "mean_score": float(fast.mean())}
+            if args.general:
+                g_secs, (_, slow) = cpu_time(
+                    lambda p=problem, r=result, s=states: learning_curve(p, r, x0=s,
+                                                                         plant=_Opaque(p)), 1)
+                entry["general_cpu_s"] = g_secs
+                entry["max_rel_diff"] = float(np.max(np.abs(fast - slow) / np.abs(slow)))
+            report["cases"][f"{name}/{kind}"] = entry
+            print(f"{name:9s} {kind:8s} {args.snapshots} snapshots x {m} states, "
+                  f"K={entry['horizon']}: {secs:.3f} s CPU"
+                  + (f"  (general path {entry['general_cpu_s']:.3f} s, max rel diff "
+                     f"{entry['max_rel_diff']:.1e})" if args.general else ""), flush=True)
+    args.out.write_text(json.dumps(report, indent=2) + "\n")
+    print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,334 @@
+"""Compiled scoring: the rollouts of every snapshot from every initial state at once.
+
+:func:`lqrl.evaluation.scoring.learning_curve` simulates ``S`` policy
+snapshots from ``M`` initial states for ``K`` steps. On saturated (or, for
+periodic states, wrapped) linear dynamics ``x' = A x + B u`` and a policy with
+a compiled form (:meth:`lqrl.policies.Policy.compiled`), :func:`compiled_returns`
+makes those ``S · M`` rollouts in numba, one call per step over all of them,
+instead of one numpy pass per step that forms every RBF vector of every
+rollout in memory.
+
+Every operation is the one the numpy path makes, in the same order, so the
+returns are the numpy path's to the last bit on the machines the order was
+checked on: the RBF exponents are formed as
+:meth:`lqrl.learning.basis.RBFGrid.factors` forms them and exponentiated by
+numpy itself (its vectorised ``exp`` need not round as the C library's does),
+the 1-D normalizers are summed in numpy's pairwise order, the products
+``φᵀ(x) ϑ`` accumulate as :func:`numpy.einsum`'s two-lane, four-way unrolled
+loop does, and the model step and the reward follow the BLAS products and
+the ``einsum`` of :meth:`lqrl.problems.Problem.reward` (a fused multiply-add
+chain, then a row-by-row sum). Elsewhere they agree to rounding.
+
+Before it is trusted, the compiled policy's inputs at the initial states are
+checked against :meth:`lqrl.policies.Policy.stacked_inputs` for the first and
+the last snapshot; a policy whose compiled form says something else is scored
+by the numpy path.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from lqrl.learning import kernels  # first: it points numba's cache out of site-packages
+from lqrl.plants.capabilities import LinearDynamics
+from lqrl.policies.base import Policy, RBFPolicy
+from lqrl.problems.problem import Problem
+
+# isort: split
+import numba
+from numba import types
+from numba.extending import intrinsic
+
+__all__ = ["compiled_returns"]
+
+#: Rollouts of one snapshot processed together (the RBF vectors of a chunk stay in cache).
+CHUNK = 16
+#: Largest 1-D grid size whose normalizer sum the kernel reproduces (numpy's
+#: pairwise summation is a plain 8-way unrolled loop up to this length).
+MAX_AXIS = 128
+
+
+@intrinsic
+def _fma(typingctx, a, b, c):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
+    """``a * b + c`` rounded once (LLVM's ``llvm.fma``)."""
+    sig = types.float64(types.float64, types.float64, types.float64)
+
+    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+        from llvmlite import ir
+
+        d = ir.DoubleType()
+        fn = builder.module.declare_intrinsic("llvm.fma", [d], ir.FunctionType(d, [d, d, d]))
+        return builder.call(fn, args)
+
+    return sig, codegen
+
+
+@numba.njit(cache=True, nogil=True)
+def _exponents(x: np.ndarray, t0: int, t1: int, centers: np.ndarray, widths: np.ndarray,
+               offsets: np.ndarray, periods: np.ndarray,
+               g: np.ndarray) -> None:  # pragma: no cover - compiled
+    """``min_i e_i - e_i`` with ``e_i = ((x_d - c_i) / b_i)²`` into ``g[:, t0:t1]``, as
+    :meth:`RBFGrid.factors` forms the argument of its ``exp``."""
+    for d in range(offsets.size - 1):
+        lo, hi, per = offsets[d], offsets[d + 1], periods[d]
+        for t in range(t0, t1):
+            emin = np.inf
+            for i in range(lo, hi):
+                diff = x[t, d] - centers[i]
+                if per > 0.0:
+                    diff = diff - per * np.floor(diff / per + 0.5)
+                q = diff / widths[i]
+                q = q * q
+                g[i, t] = q
+                if q < emin:
+                    emin = q
+            for i in range(lo, hi):
+                g[i, t] = emin - g[i, t]
+
+
+@numba.njit(cache=True, nogil=True)
+def _normalize(g: np.ndarray, lo: int, hi: int, t0: int, t1: int,
+               r: np.ndarray) -> None:  # pragma: no cover - compiled
+    """Divide ``g[lo:hi, t]`` by its sum, summed in numpy's pairwise order (n <= 128)."""
+    n = hi - lo
+    for t in range(t0, t1):
+        if n < 8:
+            s = 0.0
+            for i in range(lo, hi):
+                s += g[i, t]
+        else:
+            for j in range(8):
+                r[j] = g[lo + j, t]
+            i = 8
+            while i < n - (n % 8):
+                for j in range(8):
+                    r[j] += g[lo + i + j, t]
+                i += 8
+            s = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
+            while i < n:
+                s += g[lo + i, t]
+                i += 1
+        s = 0.0 + s
+        for i in range(lo, hi):
+            g[i, t] = g[i, t] / s
+
+
+@numba.njit(cache=True, nogil=True)
+def _dot(phi: np.ndarray, w: np.ndarray, cnt: int, a0: np.ndarray, a1: np.ndarray,
+         out: np.ndarray) -> None:  # pragma: no cover - compiled
+    """``out[b] = φ[:, b] · w`` for ``b < cnt``, accumulated as ``numpy.einsum`` does:
+    two lanes (even, odd entries), four pairs per pass, multiply then add."""
+    n = w.size
+    for b in range(cnt):
+        a0[b] = 0.0
+        a1[b] = 0.0
+    i = 0
+    while i + 8 <= n:
+        w0, w1, w2, w3 = w[i], w[i + 1], w[i + 2], w[i + 3]
+        w4, w5, w6, w7 = w[i + 4], w[i + 5], w[i + 6], w[i + 7]
+        for b in range(cnt):
+            a0[b] = phi[i, b] * w0 + (phi[i + 2, b] * w2 + (phi[i + 4, b] * w4 + (
+                phi[i + 6, b] * w6 + a0[b])))
+            a1[b] = phi[i + 1, b] * w1 + (phi[i + 3, b] * w3 + (phi[i + 5, b] * w5 + (
+                phi[i + 7, b] * w7 + a1[b])))
+        i += 8
+    while i < n:
+        for b in range(cnt):
+            a0[b] = phi[i, b] * w[i] + a0[b]
+        if i + 1 < n:
+            for b in range(cnt):
+                a1[b] = phi[i + 1, b] * w[i + 1] + a1[b]
+        i += 2
+    for b in range(cnt):
+        out[b] = 0.0 + (a0[b] + a1[b])
+
+
+@numba.njit(cache=True, nogil=True)
+def _matvec(M: np.ndarray, row: int, v: np.ndarray, t: int) -> float:  # pragma: no cover
+    """``M[row] · v[t]`` as a BLAS product rounds it: a fused multiply-add chain."""
+    s = v[t, 0] * M[row, 0]
+    for e in range(1, M.shape[1]):
+        s = _fma(v[t, e], M[row, e], s)
+    return s
+
+
+@numba.njit(cache=True, nogil=True)
+def _step(g: np.ndarray, x: np.ndarray, u: np.ndarray, total: np.ndarray, disc: float,
+          M: int, code: int, params: np.ndarray, gain: np.ndarray, actions: np.ndarray,
+          p_low: np.ndarray, p_high: np.ndarray, u_low: np.ndarray, u_high: np.ndarray,
+          A: np.ndarray, B: np.ndarray, x_low: np.ndarray, x_high: np.ndarray,
+          wrap: np.ndarray, Q: np.ndarray, R: np.ndarray, centers: np.ndarray,
+          widths: np.ndarray, offsets: np.ndarray, periods: np.ndarray,
+          phi: np.ndarray) -> None:  # pragma: no cover - compiled
+    """One step of every rollout ``t`` (snapshot ``t // M``).
+
+    ``g`` holds ``exp`` of the exponents of the states ``x``; the step writes
+    the inputs to ``u``, adds ``disc · ρ(x, u)`` to ``total``, moves ``x`` on
+    and leaves the exponents of the new states in ``g``.
+    """
+    T, n = x.shape
+    P, N = params.shape[1], params.shape[2]
+    m = u.shape[1]
+    chunk = phi.shape[1]
+    r8 = np.empty(8)
+    a0, a1 = np.empty(chunk), np.empty(chunk)
+    val = np.empty((P, chunk))
+    xn = np.empty(n)
+    nd0 = offsets[1] - offsets[0]
+    for s in range(T // M):
+        for t0 in range(s * M, (s + 1) * M, chunk):
+            t1 = min(t0 + chunk, (s + 1) * M)
+            cnt = t1 - t0
+            # the normalized RBF vector of each rollout, as a column of phi
+            for d in range(offsets.size - 1):
+                _normalize(g, offsets[d], offsets[d + 1], t0, t1, r8)
+            for i in range(nd0):
+                for b in range(cnt):
+                    phi[i, b] = g[i, t0 + b]
+            length = nd0
+            for d in range(1, offsets.size - 1):
+                lo = offsets[d]
+                nd = offsets[d + 1] - lo
+                for i in range(length - 1, -1, -1):     # in place, backwards
+                    for j in range(nd - 1, -1, -1):
+                        for b in range(cnt):
+                            phi[i * nd + j, b] = phi[i, b] * g[lo + j, t0 + b]
+                length *= nd
+            for p in range(P):
+                _dot(phi[:N], params[s, p], cnt, a0, a1, val[p])
+            for b in range(cnt):
+                t = t0 + b
+                if code == kernels.GREEDY:
+                    best, arg = val[0, b], 0
+                    for p in range(1, P):
+                        if val[p, b] > best:
+                            best, arg = val[p, b], p
+                    for j in range(m):
+                        u[t, j] = min(max(actions[arg, j], u_low[j]), u_high[j])
+                else:
+                    for j in range(m):
+                        v = val[j, b]
+                        if code == kernels.LQR_PLUS:
+                            v = v + _matvec(gain, j, x, t)
+                        v = min(max(v, p_low[j]), p_high[j])
+                        u[t, j] = min(max(v, u_low[j]), u_high[j])
+                # the reward -xᵀQx - uᵀRu, summed row by row as einsum does
+                qx = 0.0
+                for i in range(n):
+                    acc = 0.0
+                    for j in range(n):
+                        acc += (x[t, i] * Q[i, j]) * x[t, j]
+                    qx = qx + acc
+                ru = 0.0
+                for i in range(m):
+                    acc = 0.0
+                    for j in range(m):
+                        acc += (u[t, i] * R[i, j]) * u[t, j]
+                    ru = ru + acc
+                total[t] = total[t] + disc * (-qx - ru)
+            for b in range(cnt):
+                t = t0 + b
+                for d in range(n):
+                    xn[d] = _matvec(A, d, x, t) + _matvec(B, d, u, t)
+                for d in range(n):
+                    v = xn[d]
+                    lo_d, hi_d = x_low[d], x_high[d]
+                    if wrap[d]:
+                        v = lo_d + (v - lo_d) % (hi_d - lo_d)
+                        if v >= hi_d:
+                            v = lo_d
+                    else:
+                        v = min(max(v, lo_d), hi_d)
+                    x[t, d] = v
+            _exponents(x, t0, t1, centers, widths, offsets, periods, g)
+
+
+def _layout(policy: RBFPolicy) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``(centers, widths, offsets, periods)`` of the policy's grid for the kernel."""
+    grid = policy.grid
+    sizes = np.asarray(grid.sizes, dtype=np.int64)
+    return (np.ascontiguousarray(np.concatenate(grid.centers_1d), dtype=float),
+            np.ascontiguousarray(np.repeat(grid.widths, sizes), dtype=float),
+            np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64),
+            np.ascontiguousarray(grid.periods, dtype=float))
+
+
+def compiled_returns(problem: Problem, prototype: Policy, params: np.ndarray,
+                     actions: np.ndarray, x0: np.ndarray, steps: int,
+                     dynamics: LinearDynamics,
+                     wrap: np.ndarray | None = None) -> np.ndarray | None:
+    """Discounted returns of every snapshot from every initial state, or None.
+
+    Parameters
+    ----------
+    problem : Problem
+        Reward, discount and input box (inputs are saturated to it).
+    prototype : Policy
+        The snapshots' kind and structure; its compiled form acts.
+    params : ndarray, shape (S, P, N)
+        The snapshots' parameters.
+    actions : ndarray, shape (n_actions, m)
+        The discrete actions of a greedy policy.
+    x0 : ndarray, shape (M, n)
+        Initial states (inside the dynamics' state box).
+    steps : int
+        Horizon ``K``.
+    dynamics : LinearDynamics
+        ``x' = A x + B u``, then clipped to the state box.
+    wrap : ndarray of bool, shape (n,), optional
+        States wrapped to ``[low, high)`` instead of clipped (periodic states).
+
+    Returns
+    -------
+    ndarray, shape (S, M), or None
+        None if the prototype has no compiled form, is not an RBF policy, has
+        a grid axis longer than :data:`MAX_AXIS`, or its compiled form does not
+        reproduce :meth:`~lqrl.policies.Policy.stacked_inputs`.
+    """
+    form = prototype.compiled()
+    if form is None or not isinstance(prototype, RBFPolicy) or params.ndim != 3 or (
+            max(prototype.grid.sizes) > MAX_AXIS):
+        return None
+    code, _, gain = form
+    if params.shape[1:] != form.params.shape:
+        return None
+    S, (M, n) = params.shape[0], x0.shape
+    m = problem.ninputs
+    centers, widths, offsets, periods = _layout(prototype)
+    x = np.ascontiguousarray(np.broadcast_to(x0, (S, M, n)).reshape(S * M, n), dtype=float)
+    g = np.empty((centers.size, S * M))
+    u = np.empty((S * M, m))
+    total = np.zeros(S * M)
+    phi = np.empty((params.shape[2], CHUNK))
+    if wrap is None:
+        wrap = np.zeros(n, dtype=np.bool_)
+    fixed = (M, int(code), np.ascontiguousarray(params, dtype=float),
+             np.ascontiguousarray(gain, dtype=float),
+             np.ascontiguousarray(actions, dtype=float).reshape(-1, m),
+             np.asarray(prototype.input_low, dtype=float),
+             np.asarray(prototype.input_high, dtype=float),
+             np.asarray(problem.input_low, dtype=float),
+             np.asarray(problem.input_high, dtype=float),
+             *(np.ascontiguousarray(a, dtype=float) for a in dynamics),
+             np.ascontiguousarray(wrap, dtype=np.bool_),
+             np.ascontiguousarray(problem.Q, dtype=float),
+             np.ascontiguousarray(problem.R, dtype=float),
+             centers, widths, offsets, periods, phi)
+    _exponents(x, 0, S * M, centers, widths, offsets, periods, g)
+    disc, gamma = 1.0, problem.gamma
+    for k in range(steps):
+        np.exp(g, out=g)
+        _step(g, x, u, total, disc, *fixed)
+        if k == 0 and not _agrees(problem, prototype, params, x0, u.reshape(S, M, m)):
+            return None
+        disc *= gamma
+    return total.reshape(S, M)
+
+
+def _agrees(problem: Problem, prototype: Policy, params: np.ndarray, x0: np.ndarray,
+            u: np.ndarray) -> bool:
+    """True if the kernel's first inputs are the policy's (first and last snapshot)."""
+    pick = [0, params.shape[0] - 1]
+    want = problem.saturate_input(prototype.stacked_inputs(
+        params[pick], np.broadcast_to(x0, (2, *x0.shape))))
+    return bool(np.allclose(u[pick], want, rtol=1e-9, atol=1e-12))
