@@ -25,6 +25,8 @@ a fixed working set.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 import scipy.linalg as sl
 import scipy.sparse as sp
@@ -33,7 +35,7 @@ from scipy.sparse.linalg import splu
 
 from lqrl._validation import fail
 
-__all__ = ["ActiveSetShortcut", "DifferenceActiveSet", "PlateauActiveSet"]
+__all__ = ["ActiveSetShortcut", "DifferenceActiveSet", "Partition", "PlateauActiveSet"]
 
 #: Constraint matrices up to this many entries are kept dense.
 _DENSE_MAX = 100_000
@@ -156,6 +158,18 @@ def _difference_rows(c: sp.csr_matrix) -> tuple[np.ndarray, np.ndarray] | None:
     return i, j
 
 
+class Partition(NamedTuple):
+    """Plateaus of a working set of difference rows, factorized: the rows, each
+    parameter's plateau ``labels`` (``k`` of them), ``H P`` and the lower Cholesky
+    factor of ``PᵀHP`` (``P`` the membership matrix)."""
+
+    rows: np.ndarray
+    labels: np.ndarray
+    k: int
+    hp: np.ndarray
+    chol: np.ndarray
+
+
 def _unique_pairs(i: np.ndarray, j: np.ndarray, n: int) -> bool:
     """Whether no two rows join the same two entries (in either order)."""
     keys = np.minimum(i, j).astype(np.int64) * n + np.maximum(i, j)
@@ -234,24 +248,38 @@ class DifferenceActiveSet:
         self._lam: np.ndarray | None = None
         self._factors: tuple | None = None
         self._stale = False
+        self._given: Partition | None = None
+        self._partition: Partition | None = None
 
     @property
     def active(self) -> np.ndarray | None:
         """Indices of the working-set rows (None before the first)."""
         return self._active
 
-    def remember(self, x: np.ndarray, multipliers: np.ndarray, atol: float = 0.0) -> None:
+    def remember(self, x: np.ndarray, multipliers: np.ndarray, atol: float = 0.0,
+                 partition: Partition | None = None) -> None:
         """Take as working set the rows with ``C_k x >= -atol`` (primally active) and
-        the nonnegative part of ``multipliers`` on them as the certificate to correct."""
+        the nonnegative part of ``multipliers`` on them as the certificate to correct.
+
+        ``partition`` (e.g. :attr:`PlateauActiveSet.partition`) is used instead of
+        factorizing again if its rows are exactly the new working set."""
         x = np.asarray(x, dtype=float).reshape(-1)
         active = np.flatnonzero(self._c @ x >= -atol)
         lam = np.maximum(np.asarray(multipliers, dtype=float).reshape(-1)[active], 0.0)
         self._active, self._lam = active, lam
         self._factors, self._stale = None, True   # formed by the next solve
+        self._given = partition if (partition is not None
+                                    and np.array_equal(partition.rows, active)) else None
 
     def forget(self) -> None:
         """Drop the working set."""
         self._active, self._lam, self._factors, self._stale = None, None, None, False
+        self._given = None
+
+    @property
+    def partition(self) -> Partition | None:
+        """The factorized plateaus of the working set (None before they are formed)."""
+        return self._partition if self._factors is not None else None
 
     def _factorize(self) -> None:
         """Components, the reduced Hessian's Cholesky factor and the forest's correction map."""
@@ -261,12 +289,18 @@ class DifferenceActiveSet:
         n = self._h.shape[0]
         w = self._active
         i, j = self._i[w], self._j[w]
-        graph = sp.csr_matrix((np.ones(w.size), (i, j)), shape=(n, n))
-        k, labels = csgraph.connected_components(graph, directed=False)
-        hp, hr = _reduced_hessian(self._h, labels, k)
-        chol, info = lapack.dpotrf(hr, lower=1)
-        if info != 0:
-            return
+        if self._given is not None:
+            k, labels, hp, chol = (self._given.k, self._given.labels, self._given.hp,
+                                   self._given.chol)
+        else:
+            graph = sp.csr_matrix((np.ones(w.size), (i, j)), shape=(n, n))
+            k, labels = csgraph.connected_components(graph, directed=False)
+            hp, hr = _reduced_hessian(self._h, labels, k)
+            chol, info = lapack.dpotrf(hr, lower=1)
+            if info != 0:
+                return
+        self._given = None
+        self._partition = Partition(w, labels, k, hp, chol)
         order = np.argsort(-self._lam, kind="stable")  # large multipliers first
         tree = order[_forest_in_order(i[order], j[order], n, self._unique)]
         if tree.size:
@@ -380,17 +414,24 @@ class PlateauActiveSet:
                        "a row with other entries")
         self._i, self._j = pairs
         self._s = np.asarray(abs(self._c).max(axis=1).todense()).reshape(-1)
+        self._unique = _unique_pairs(self._i, self._j, self._h.shape[0])
         self.max_iterations = int(max_iterations)
         #: Steps taken by the last :meth:`solve`.
         self.iterations = 0
+        #: Plateaus of the last solution's working set (None if the last solve failed).
+        self.partition: Partition | None = None
 
-    def solve(self, g: np.ndarray, x0: np.ndarray,
-              atol: float = 0.0) -> tuple[np.ndarray, np.ndarray] | None:
+    def solve(self, g: np.ndarray, x0: np.ndarray, atol: float = 0.0,
+              start: Partition | None = None) -> tuple[np.ndarray, np.ndarray] | None:
         """Optimum candidate and multipliers ``(ϑ, λ)`` from the feasible start ``x0``.
 
-        ``atol`` is the tolerance below which a row counts as active at ``x0``.
+        ``atol`` is the tolerance below which a row counts as active at ``x0``;
+        ``start`` (e.g. :attr:`DifferenceActiveSet.partition`) is used instead of the
+        first factorization if its rows are exactly those active at ``x0``. The final
+        working set's plateaus are left in :attr:`partition`.
         Returns None if ``x0`` is infeasible or the iteration limit is reached.
         """
+        self.partition = None
         from scipy.sparse import csgraph
 
         g = np.asarray(g, dtype=float).reshape(-1)
@@ -404,12 +445,16 @@ class PlateauActiveSet:
         for it in range(1, self.max_iterations + 1):
             self.iterations = it
             w = np.flatnonzero(work)
-            graph = sp.csr_matrix((np.ones(w.size), (self._i[w], self._j[w])), shape=(n, n))
-            k, labels = csgraph.connected_components(graph, directed=False)
-            _, hr = _reduced_hessian(self._h, labels, k)
-            chol, info = lapack.dpotrf(hr, lower=1)
-            if info != 0:
-                return None
+            if it == 1 and start is not None and np.array_equal(start.rows, w):
+                k, labels, hp, chol = start.k, start.labels, start.hp, start.chol
+            else:
+                graph = sp.csr_matrix((np.ones(w.size), (self._i[w], self._j[w])),
+                                      shape=(n, n))
+                k, labels = csgraph.connected_components(graph, directed=False)
+                hp, hr = _reduced_hessian(self._h, labels, k)
+                chol, info = lapack.dpotrf(hr, lower=1)
+                if info != 0:
+                    return None
             gr = np.bincount(labels, weights=g, minlength=k)
             z = -lapack.dpotrs(chol, gr, lower=1)[0]
             xw = z[labels]
@@ -430,6 +475,7 @@ class PlateauActiveSet:
             if enter is None:
                 full = np.zeros(nc)
                 full[w] = lam
+                self.partition = Partition(w, labels, k, hp, chol)
                 return x, full
             work[enter] = False
         return None
@@ -461,18 +507,58 @@ class PlateauActiveSet:
         tails = np.concatenate([self._i[w], np.full(pos.size, src), neg])
         heads = np.concatenate([self._j[w], pos, np.full(neg.size, snk)])
         caps = np.concatenate([np.full(w.size, big), cap[pos], -cap[neg]])
-        graph = sp.csr_matrix((caps, (tails, heads)), shape=(n + 2, n + 2), dtype=np.int32)
-        res = maximum_flow(graph, src, snk)
-        flow = res.flow.tocsr()
         total = int(cap[pos].sum(dtype=np.int64))
+        if not self._unique:      # arcs joining the same nodes: add them up in sparse form
+            return self._closure_sparse(w, tails, heads, caps, total, unit)
+        size = n + 2
+        perm = np.lexsort((heads, tails))
+        tails, heads, caps = tails[perm], heads[perm], caps[perm]
+        indptr = np.concatenate([[0], np.cumsum(np.bincount(tails, minlength=size))])
+        graph = sp.csr_matrix((caps.astype(np.int32), heads, indptr), shape=(size, size))
+        res = maximum_flow(graph, src, snk)
+        fm = res.flow.tocsr()
+        fkeys = np.repeat(np.arange(size, dtype=np.int64), np.diff(fm.indptr)) * size \
+            + fm.indices
+        fsort = np.argsort(fkeys)
+        akeys = tails.astype(np.int64) * size + heads
+        at = np.minimum(np.searchsorted(fkeys[fsort], akeys), fkeys.size - 1)
+        hit = fkeys[fsort][at] == akeys
+        f = np.where(hit, np.asarray(fm.data)[fsort][at], 0).astype(np.int64)   # per arc
+        if res.flow_value == total:
+            edge = np.empty(w.size, dtype=np.int64)
+            arc_of_edge = np.flatnonzero(perm < w.size)
+            edge[perm[arc_of_edge]] = arc_of_edge
+            return np.maximum(f[edge], 0) / unit / self._s[w], None
+        # the residual graph: forward arcs with spare capacity, reversed arcs with flow
+        spare, back = caps - f > 0, f > 0
+        rt = np.concatenate([tails[spare], heads[back]])
+        rh = np.concatenate([heads[spare], tails[back]])
+        residual = sp.csr_matrix((np.ones(rt.size), (rt, rh)), shape=(size, size))
+        reach = np.zeros(size, dtype=bool)
+        reach[breadth_first_order(residual, src, directed=True,
+                                  return_predecessors=False)] = True
+        enter = (~reach[self._i[w]]) & reach[self._j[w]]
+        return np.zeros(w.size), w[enter] if enter.any() else None
+
+    def _closure_sparse(self, w: np.ndarray, tails: np.ndarray, heads: np.ndarray,
+                        caps: np.ndarray, total: int,
+                        unit: float) -> tuple[np.ndarray, np.ndarray | None]:
+        """:meth:`_closure`'s flow and cut in scipy.sparse arithmetic, which adds up arcs
+        joining the same two nodes."""
+        from scipy.sparse.csgraph import breadth_first_order, maximum_flow
+
+        size = self._h.shape[0] + 2
+        graph = sp.csr_matrix((caps, (tails, heads)), shape=(size, size), dtype=np.int32)
+        res = maximum_flow(graph, size - 2, size - 1)
+        flow = res.flow.tocsr()
         if res.flow_value == total:
             f = np.asarray(flow[self._i[w], self._j[w]]).reshape(-1)
             return np.maximum(f, 0) / unit / self._s[w], None
         residual = (graph - flow).tocsr()
         residual.data[residual.data < 0] = 0
         residual.eliminate_zeros()
-        reach = np.zeros(n + 2, dtype=bool)
-        reach[breadth_first_order(residual, src, directed=True,
+        reach = np.zeros(size, dtype=bool)
+        reach[breadth_first_order(residual, size - 2, directed=True,
                                   return_predecessors=False)] = True
         enter = (~reach[self._i[w]]) & reach[self._j[w]]
         return np.zeros(w.size), w[enter] if enter.any() else None

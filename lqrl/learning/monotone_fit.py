@@ -331,10 +331,12 @@ class _LargeFit:
             self.last_reused = True
             return x
         self.last_reused = False
-        found = self.finder.solve(g, x0, _ACTIVE_ATOL * max(1.0, float(np.abs(x0).max())))
+        found = self.finder.solve(g, x0, _ACTIVE_ATOL * max(1.0, float(np.abs(x0).max())),
+                                  self.working.partition)
         if found is not None:
             xf, lam = found
-            self.working.remember(xf, lam, _ACTIVE_ATOL * max(1.0, float(np.abs(xf).max())))
+            self.working.remember(xf, lam, _ACTIVE_ATOL * max(1.0, float(np.abs(xf).max())),
+                                  self.finder.partition)
             x = self.working.solve(g)
             if x is not None:
                 self.finder_solves += 1
