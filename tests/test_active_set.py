@@ -221,3 +221,53 @@ def test_plateau_finder_refuses_an_infeasible_start() -> None:
 def test_plateau_finder_refuses_other_rows() -> None:
     with pytest.raises(InvalidParameterError, match="constraints"):
         active_set.PlateauActiveSet(np.eye(2), sp.csr_matrix([[1.0, 1.0]]))
+
+
+def _finder_case() -> tuple[np.ndarray, sp.csr_matrix, list[np.ndarray], np.ndarray]:
+    """Hessian, constraints, linear terms and a feasible start of the 3-D grid sequence."""
+    grid, samples, targets = _grid_sequence(2, 6)
+    fit = MonotonePolicyFit(grid, np.array([[1, 1, 1]]), samples, reuse_active_set=False)
+    phi = fit.phi
+    gs = [-2.0 * phi.T @ t[:, 0] for t in targets]
+    return 2.0 * phi.T @ phi, sp.csr_matrix(fit.constraints), gs, np.zeros(grid.size)
+
+
+def test_plateau_finder_flow_from_arrays_equals_the_sparse_form() -> None:
+    """The maximum flow's graph and cut built from arrays (rows joining distinct pairs)
+    give the same steps as the scipy.sparse form used when pairs repeat."""
+    h, c, gs, x0 = _finder_case()
+    fast = active_set.PlateauActiveSet(h, c)
+    slow = active_set.PlateauActiveSet(h, c)
+    assert fast._unique
+    slow._unique = False
+    steps = []
+    for g in gs:
+        xf, lf = fast.solve(g, x0, 1e-9)
+        xs, ls = slow.solve(g, x0, 1e-9)
+        assert fast.iterations == slow.iterations
+        steps.append(fast.iterations)
+        np.testing.assert_array_equal(xf, xs)
+        np.testing.assert_array_equal(lf, ls)
+        x0 = xf
+    assert max(steps) > 2                  # rows entered and left on the way
+
+
+def test_handed_over_plateaus_give_the_same_working_set_solution() -> None:
+    """A working set given the finder's factorized plateaus solves exactly as one that
+    factorizes them itself, and a partition whose rows differ is not used."""
+    h, c, gs, x0 = _finder_case()
+    finder = active_set.PlateauActiveSet(h, c)
+    for g in gs:
+        xf, lam = finder.solve(g, x0, 1e-9)
+        part = finder.partition
+        assert part is not None and part.k == int(part.labels.max()) + 1
+        given, fresh = DifferenceActiveSet(h, c), DifferenceActiveSet(h, c)
+        given.remember(xf, lam, 1e-9, part)
+        fresh.remember(xf, lam, 1e-9)
+        x_given, x_fresh = given.solve(g), fresh.solve(g)
+        assert x_fresh is not None
+        np.testing.assert_allclose(x_given, x_fresh, rtol=0, atol=1e-12)
+        other = part._replace(rows=part.rows[1:])          # not the working set: ignored
+        fresh.remember(xf, lam, 1e-9, other)
+        np.testing.assert_array_equal(fresh.solve(g), x_fresh)
+        x0 = xf
