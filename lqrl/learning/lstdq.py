@@ -8,16 +8,20 @@ with one matrix product per action.
 Above :data:`ITERATIVE_SIZE` unknowns (e.g. the cart-pole's 1,875) a solve
 does not factor ``Γ`` afresh: between two solves ``Γ`` changes by ``U Vᵀ``,
 the outer products of the new transitions (column ``k`` of ``U`` is ``φ(x_k)``
-in its action's block, of ``V`` the row of eq. 6), so :class:`LSTDQ` keeps
-``G = Γ⁻¹`` and updates it with the Woodbury identity
-``G ← G - G U (I + Vᵀ G U)⁻¹ Vᵀ G`` (``O(n² k)`` for ``k`` new transitions,
-the products with ``U`` over one action block each), then ``θ = G z`` with one
-step of iterative refinement. The solution is accepted only if its residual
-``‖Γθ - z‖`` is below :data:`ITERATIVE_RTOL` ``· ‖z‖`` on the current ``Γ``;
-otherwise, every :data:`REFACTOR_EVERY` solves (to bound the drift of ``G``),
-and when more than ``n / 4`` transitions arrived since the last solve, ``G``
-is computed afresh from an LU factorization of ``Γ``. Smaller problems (the
-DC motor's 243, the two-inertia drive's 375) always take the direct LU solve.
+in its action's block, of ``V`` the row of eq. 6, nonzero in the blocks of
+the action taken and the next action), so :class:`LSTDQ` keeps ``G = Γ⁻¹``
+and updates it with the Woodbury identity
+``G ← G - G U (I + Vᵀ G U)⁻¹ Vᵀ G`` (``O(n² k)`` for ``k`` new transitions:
+the products with ``U`` and ``Vᵀ`` over their nonzero blocks only, the
+rank-``k`` update of ``G`` one in-place GEMM), then ``θ = G z``, refined once
+if needed. The solution is accepted only if its residual ``‖Γθ - z‖`` is
+below :data:`ITERATIVE_RTOL` ``· ‖z‖`` on the current ``Γ``, which is
+accumulated exactly; otherwise, every :data:`REFACTOR_EVERY` solves (to bound
+the drift of ``G``), and when more than ``n / 4`` transitions arrived since
+the last solve, ``G`` is computed afresh from an LU factorization of ``Γ``.
+On these problems the accumulation, too, runs over the blocks each
+transition touches. Smaller problems (the DC motor's 243, the two-inertia
+drive's 375) always take the direct LU solve and one product per action.
 """
 
 from __future__ import annotations
@@ -26,7 +30,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import lapack
+from scipy.linalg import blas, lapack
 
 from lqrl._validation import as_matrix, check_gamma, check_int, check_positive, fail
 from lqrl.errors import InvalidParameterError
@@ -42,7 +46,7 @@ ITERATIVE_SIZE = 1000
 #: Relative residual ``‖Γθ - z‖ / ‖z‖`` an updated solution must reach to be accepted.
 ITERATIVE_RTOL = 1e-10
 #: Solves after which ``Γ⁻¹`` is computed afresh even if the residuals stay small.
-REFACTOR_EVERY = 50
+REFACTOR_EVERY = 250
 
 #: Entries of the work array of one LSTDQ.add pass (16 MiB); longer batches go in pieces.
 _W_BUDGET = 2**21
@@ -118,7 +122,8 @@ class LSTDQ:
         z = self.z.reshape(na, nb)
         # rows grouped by action (stable: the order within an action is kept); each row
         # of w is φ(x) in its action's block minus γ φ(x') in the next action's block,
-        # and each action's rows of Γ get one matrix product
+        # and each action's rows of Γ get one matrix product (one per touched block on
+        # large problems)
         m = len(a)
         chunk = max(256, _W_BUDGET // (na * nb))
         if m > chunk:                 # long batches (offline data) in pieces: bounded memory
@@ -140,13 +145,23 @@ class LSTDQ:
                 self._inverse, self._pending = None, []
             else:
                 self._pending.append((a[order], p_all, w))
+        # large problems: a row of w is nonzero in one or two blocks, so the product
+        # runs over the blocks each row touches (small ones: one product is faster)
+        blocks = ([slice(b * nb, (b + 1) * nb) for b in range(na)]
+                  if na * nb > ITERATIVE_SIZE else None)
         start = 0
         for act, count in enumerate(counts.tolist()):
             if count:
                 rows = slice(start, start + count)
                 start += count
                 p = p_all[rows]
-                G[act] += p.T @ w[rows]
+                if blocks is None:
+                    G[act] += p.T @ w[rows]
+                else:
+                    for cols in blocks:
+                        touch = np.flatnonzero(np.any(w[rows, cols] != 0.0, axis=1))
+                        if touch.size:
+                            G[act][:, cols] += p[touch].T @ w[rows][touch, cols]
                 z[act] += p.T @ r_all[rows]
         if self._untried:
             self._untried.difference_update(np.flatnonzero(counts).tolist())
@@ -201,8 +216,8 @@ class LSTDQ:
             inv = self._inverse
             if pending:
                 inv = self._woodbury(inv, pending)
-            theta = self._refined(inv, gamma, z)
-            if theta is not None and np.linalg.norm(gamma @ theta - z) <= tol:
+            theta = self._accepted(inv, gamma, z, tol)
+            if theta is not None:
                 self._inverse = inv
                 self._since_refactor += 1
                 self.solve_counts["updated"] += 1
@@ -213,34 +228,57 @@ class LSTDQ:
         if info == 0:     # getrs on the identity: 0.3 s at n = 1,875 against getri's 0.75 s
             inv, info = lapack.dgetrs(lu, piv, np.eye(z.size))
             if info == 0 and np.all(np.isfinite(inv)):
-                theta = self._refined(inv, gamma, z)
+                theta = self._accepted(inv, gamma, z, tol, strict=False)
                 if theta is not None:
-                    self._inverse = inv
+                    self._inverse = np.ascontiguousarray(inv)
                     return theta
         return np.linalg.lstsq(gamma, z, rcond=None)[0]
 
     @staticmethod
-    def _refined(inv: np.ndarray, gamma: np.ndarray, z: np.ndarray) -> np.ndarray | None:
-        """``θ = Γ⁻¹ z`` with one step of iterative refinement (None if not finite)."""
+    def _accepted(inv: np.ndarray, gamma: np.ndarray, z: np.ndarray, tol: float,
+                  strict: bool = True) -> np.ndarray | None:
+        """``θ = Γ⁻¹ z``, refined once if its residual exceeds ``tol``.
+
+        None if ``θ`` is not finite, or if ``strict`` and the refined residual
+        still exceeds ``tol``."""
         theta = inv @ z
-        theta += inv @ (z - gamma @ theta)
+        residual = z - gamma @ theta
+        if not np.linalg.norm(residual) <= tol:
+            theta += inv @ residual
+            residual = z - gamma @ theta
+            if strict and not np.linalg.norm(residual) <= tol:
+                return None
         return theta if np.all(np.isfinite(theta)) else None
 
     def _woodbury(self, inv: np.ndarray,
                   pending: list[tuple[np.ndarray, np.ndarray, np.ndarray]]) -> np.ndarray:
-        """``(Γ + U Vᵀ)⁻¹`` from ``Γ⁻¹``; ``U`` is block-sparse (one action block a column)."""
+        """``(Γ + U Vᵀ)⁻¹`` from ``Γ⁻¹``, in place.
+
+        ``U`` is block-sparse (column ``k`` is ``φ(x_k)`` in one action block),
+        and so is ``Vᵀ`` (row ``k`` is nonzero in at most two blocks, the action
+        taken and the next action), so both products with ``Γ⁻¹`` run over the
+        nonzero blocks only; the final rank-``k`` update is one in-place GEMM.
+        """
         nb = self.basis.grid.size
         acts = np.concatenate([p[0] for p in pending])
         phis = np.concatenate([p[1] for p in pending])
         v = np.concatenate([p[2] for p in pending])          # Vᵀ, (k, n)
         gu = np.empty((inv.shape[0], acts.size))            # Γ⁻¹ U
-        for act in np.unique(acts).tolist():
+        vg = np.zeros((acts.size, inv.shape[1]))            # Vᵀ Γ⁻¹
+        for act in range(self.basis.n_actions):
+            block = slice(act * nb, (act + 1) * nb)
             cols = np.flatnonzero(acts == act)
-            gu[:, cols] = inv[:, act * nb:(act + 1) * nb] @ phis[cols].T
+            if cols.size:
+                gu[:, cols] = inv[:, block] @ phis[cols].T
+            rows = np.flatnonzero(np.any(v[:, block] != 0.0, axis=1))
+            if rows.size:
+                vg[rows] += v[rows, block] @ inv[block]
         cap = v @ gu
         cap[np.diag_indices_from(cap)] += 1.0               # I + Vᵀ Γ⁻¹ U
-        vg = v @ inv
-        inv -= gu @ np.linalg.solve(cap, vg)   # in place: a refused update is recomputed
+        # Γ⁻¹ -= (Γ⁻¹ U) (cap⁻¹ Vᵀ Γ⁻¹), written as the transposed (Fortran-ordered)
+        # GEMM so that BLAS updates the C-ordered inverse in place
+        blas.dgemm(alpha=-1.0, a=np.linalg.solve(cap, vg), b=gu, trans_a=1, trans_b=1,
+                   beta=1.0, c=inv.T, overwrite_c=1)
         return inv
 
     @staticmethod
