@@ -214,3 +214,28 @@ def test_small_problems_keep_the_direct_solve(problem: lqrl.Problem) -> None:
     acc.solve()
     assert basis.size <= 1000
     assert acc.solve_counts == {"updated": 0, "factored": 0}
+
+
+@pytest.mark.parametrize("regularization,count", [(1e-3, 30), (0.0, 300)])
+def test_large_path_starts_from_the_diagonal_inverse(problem: lqrl.Problem,
+                                                     monkeypatch: pytest.MonkeyPatch,
+                                                     regularization: float,
+                                                     count: int) -> None:
+    """With a regularization the first solve of a large problem is a Woodbury update of
+    the exact inverse of the diagonal Γ (nothing factored), without one (Γ = 0 has no
+    inverse; enough transitions to make Γ regular) it factors; both equal numpy's solve."""
+    from lqrl.learning import lstdq
+
+    monkeypatch.setattr(lstdq, "ITERATIVE_SIZE", 0)
+    basis = StateActionBasis(RBFGrid(problem.state_low, problem.state_high, (7, 7)),
+                             problem.actions)
+    acc = LSTDQ(basis, problem.gamma, regularization=regularization)
+    x, a, _, r, x_next = _transitions(problem, count, seed=24)
+    a_next = np.random.default_rng(25).integers(problem.n_actions, size=count)
+    acc.add(basis.grid(x), a, r, basis.grid(x_next), a_next)
+    theta = acc.solve()
+    exact = np.linalg.solve(acc.Gamma, acc.z)
+    np.testing.assert_allclose(theta, exact, rtol=0, atol=1e-8 * np.abs(exact).max())
+    expected = {"updated": 1, "factored": 0} if regularization else {"updated": 0,
+                                                                     "factored": 1}
+    assert acc.solve_counts == expected

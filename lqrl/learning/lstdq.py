@@ -19,9 +19,12 @@ below :data:`ITERATIVE_RTOL` ``· ‖z‖`` on the current ``Γ``, which is
 accumulated exactly; otherwise, every :data:`REFACTOR_EVERY` solves (to bound
 the drift of ``G``), and when more than ``n / 4`` transitions arrived since
 the last solve, ``G`` is computed afresh from an LU factorization of ``Γ``.
-On these problems the accumulation, too, runs over the blocks each
-transition touches. Smaller problems (the DC motor's 243, the two-inertia
-drive's 375) always take the direct LU solve and one product per action.
+While ``Γ`` is still diagonal (before the first transition: the
+regularization and a diagonal prior) ``G`` is its exact inverse, so the
+first solve of a run is an update too. On these problems the accumulation,
+too, runs over the blocks each transition touches. Smaller problems (the DC
+motor's 243, the two-inertia drive's 375) always take the direct LU solve and
+one product per action.
 """
 
 from __future__ import annotations
@@ -91,7 +94,7 @@ class LSTDQ:
         self.Gamma = reg * np.eye(n)
         self.z = np.zeros(n)
         self.n_transitions = 0
-        self._lu = np.empty((n, n), order="F")    # LAPACK's work copy of Γ
+        self._lu: np.ndarray | None = None          # LAPACK's work copy of Γ (direct path)
         self._untried = set(range(basis.n_actions))   # actions add() has not seen yet
         self._inverse: np.ndarray | None = None       # Γ⁻¹ of the last large solve
         self._pending: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []   # (a, φ, V row)
@@ -139,6 +142,8 @@ class LSTDQ:
         w[np.arange(m), a_next[order]] -= self.gamma * phi_next[order]
         w = w.reshape(m, -1)
         r_all = r[order]
+        if self._inverse is None and self.n_transitions == 0 and na * nb > ITERATIVE_SIZE:
+            self._inverse = self._diagonal_inverse()
         if self._inverse is not None:
             self._pending_rows += m
             if self._pending_rows > na * nb // 4:    # cheaper to invert afresh
@@ -180,6 +185,8 @@ class LSTDQ:
         if not untried:
             if self.z.size > ITERATIVE_SIZE:
                 return self._iterative_solve()
+            if self._lu is None:
+                self._lu = np.empty(self.Gamma.shape, order="F")
             return self._lu_solve(self.Gamma, self.z, self._lu)
         nb = self.basis.grid.size
         idx_u = np.concatenate([np.arange(u * nb, (u + 1) * nb) for u in untried])
@@ -207,6 +214,16 @@ class LSTDQ:
                 self._untried.discard(act)
         return sorted(self._untried)
 
+    def _diagonal_inverse(self) -> np.ndarray | None:
+        """``Γ⁻¹`` while ``Γ`` is still diagonal (the regularization and a diagonal
+        prior), so that the first solves of a run are updates too; None otherwise."""
+        diag = self.Gamma.diagonal()
+        if not np.all(diag != 0.0) or np.count_nonzero(self.Gamma) != diag.size:
+            return None
+        inv = np.zeros_like(self.Gamma)
+        inv[np.diag_indices_from(inv)] = 1.0 / diag
+        return inv
+
     def _iterative_solve(self) -> np.ndarray:
         """``Γθ = z`` from ``Γ⁻¹`` updated by the pending transitions, or a fresh inverse."""
         gamma, z = self.Gamma, self.z
@@ -222,15 +239,23 @@ class LSTDQ:
                 self._since_refactor += 1
                 self.solve_counts["updated"] += 1
                 return theta
+            del inv                           # refused: freed before the fresh inverse
         self.solve_counts["factored"] += 1
         self._inverse, self._since_refactor = None, 0
-        lu, piv, info = lapack.dgetrf(np.array(gamma, order="F"), overwrite_a=1)
-        if info == 0:     # getrs on the identity: 0.3 s at n = 1,875 against getri's 0.75 s
-            inv, info = lapack.dgetrs(lu, piv, np.eye(z.size))
-            if info == 0 and np.all(np.isfinite(inv)):
+        # the LU of Γᵀ (the Fortran-ordered view of a C-ordered copy of Γ), then getrs on
+        # the identity (0.3 s at n = 1,875 against getri's 0.75 s), overwritten in place:
+        # (Γᵀ)⁻¹ in Fortran order is Γ⁻¹ in C order, so the run holds Γ, the LU and Γ⁻¹
+        # and nothing else of size n² (see lqrl.learning.run_size)
+        lu, piv, info = lapack.dgetrf(np.array(gamma).T, overwrite_a=1)
+        if info == 0:
+            eye = np.eye(z.size).T
+            inv_t, info = lapack.dgetrs(lu, piv, eye, overwrite_b=1)
+            del lu
+            if info == 0 and np.all(np.isfinite(inv_t)):
+                inv = inv_t.T
                 theta = self._accepted(inv, gamma, z, tol, strict=False)
                 if theta is not None:
-                    self._inverse = np.ascontiguousarray(inv)
+                    self._inverse = inv
                     return theta
         return np.linalg.lstsq(gamma, z, rcond=None)[0]
 

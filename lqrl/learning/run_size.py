@@ -56,8 +56,8 @@ def estimate_run_size(sizes: tuple[int, ...], n_actions: int, ninputs: int, n_sa
     N = int(np.prod(sizes, dtype=np.int64))
     n = n_actions * N
     total = 2 * n * n * _F8                   # Γ and the LU copy made by the solve
-    if n > ITERATIVE_SIZE:                    # the kept Γ⁻¹ and the Woodbury temporaries
-        total += 3 * n * n * _F8
+    if n > ITERATIVE_SIZE:                    # the kept Γ⁻¹ (updated in place)
+        total += n * n * _F8
     snapshots = n_snapshots * (ninputs if monotone else n_actions) * N * _F8
     total += snapshots
     p = 0
