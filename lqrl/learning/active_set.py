@@ -189,6 +189,21 @@ def _reduced_hessian(h: np.ndarray, labels: np.ndarray,
     return pth.T, pt @ pth.T
 
 
+def _csr_by_rows(data: np.ndarray, rows: np.ndarray, cols: np.ndarray,
+                 size: int) -> sp.csr_matrix:
+    """A square CSR matrix from entries already grouped by row (no duplicates)."""
+    indptr = np.zeros(size + 1, dtype=np.int64)
+    np.cumsum(np.bincount(rows, minlength=size), out=indptr[1:])
+    return sp.csr_matrix((data, cols, indptr), shape=(size, size))
+
+
+def _label_sum(a: np.ndarray, labels: np.ndarray, k: int) -> np.ndarray:
+    """Rows of ``a`` summed per label: ``Pᵀ a`` for the membership matrix ``P``."""
+    order = np.argsort(labels, kind="stable")
+    indptr = np.concatenate([[0], np.cumsum(np.bincount(labels, minlength=k))])
+    return sp.csr_matrix((np.ones(labels.size), order, indptr), shape=(k, labels.size)) @ a
+
+
 def _forest_in_order(i: np.ndarray, j: np.ndarray, n: int, unique: bool) -> np.ndarray:
     """Indices of edges ``(i_k, j_k)`` forming a spanning forest, taken greedily in the
     given order: Kruskal's rule, as a minimum spanning tree with the positions as
@@ -306,7 +321,11 @@ class DifferenceActiveSet:
         if tree.size:
             # δ_T = (C_T C_Tᵀ)⁻¹ C_T e for e in range(C_Tᵀ); C_T C_Tᵀ is sparse (a forest's
             # edge Laplacian), so a sparse LU instead of a dense Cholesky of (n - k)²
-            c_t = self._c[w[tree]].tocsc()            # (n - k, n), full row rank
+            wt = w[tree]                                # (n - k) rows, full row rank
+            m = wt.size
+            c_t = sp.csr_matrix((np.stack([self._s[wt], -self._s[wt]], axis=1).ravel(),
+                                 np.stack([self._i[wt], self._j[wt]], axis=1).ravel(),
+                                 np.arange(0, 2 * m + 1, 2)), shape=(m, n))
             try:
                 lu = splu(sp.csc_matrix(c_t @ c_t.T))
             except RuntimeError:                        # exactly singular: not a forest
@@ -442,11 +461,28 @@ class PlateauActiveSet:
         if cx.max(initial=0.0) > max(atol, 1e-9 * scale):
             return None
         work = cx >= -atol
+        block: np.ndarray | None = None       # rows that joined the working set last step
         for it in range(1, self.max_iterations + 1):
             self.iterations = it
             w = np.flatnonzero(work)
             if it == 1 and start is not None and np.array_equal(start.rows, w):
                 k, labels, hp, chol = start.k, start.labels, start.hp, start.chol
+                hr = None
+            elif block is not None:
+                # the blocking rows join plateaus: sum their rows and columns of PᵀHP
+                # and columns of HP instead of forming them again from H
+                a, b = labels[self._i[block]], labels[self._j[block]]
+                kk, cmap = csgraph.connected_components(
+                    sp.csr_matrix((np.ones(a.size), (a, b)), shape=(k, k)), directed=False)
+                mt = sp.csr_matrix((np.ones(k), cmap, np.arange(k + 1)), shape=(k, kk)).T
+                if hr is None:
+                    hr = np.asarray(_label_sum(hp, labels, k))
+                hp = np.asarray(mt @ hp.T).T
+                hr = np.asarray(mt @ np.asarray(mt @ hr).T)
+                labels, k = cmap[labels], kk
+                chol, info = lapack.dpotrf(hr, lower=1)
+                if info != 0:
+                    return None
             else:
                 graph = sp.csr_matrix((np.ones(w.size), (self._i[w], self._j[w])),
                                       shape=(n, n))
@@ -455,6 +491,7 @@ class PlateauActiveSet:
                 chol, info = lapack.dpotrf(hr, lower=1)
                 if info != 0:
                     return None
+            block = None
             gr = np.bincount(labels, weights=g, minlength=k)
             z = -lapack.dpotrs(chol, gr, lower=1)[0]
             xw = z[labels]
@@ -471,7 +508,7 @@ class PlateauActiveSet:
                     work[block] = True
                     continue
             x = xw
-            lam, enter = self._closure(w, x, g, labels)
+            lam, enter = self._closure(w, x, g, labels, hp @ z)
             if enter is None:
                 full = np.zeros(nc)
                 full[w] = lam
@@ -480,8 +517,8 @@ class PlateauActiveSet:
             work[enter] = False
         return None
 
-    def _closure(self, w: np.ndarray, x: np.ndarray, g: np.ndarray,
-                 labels: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+    def _closure(self, w: np.ndarray, x: np.ndarray, g: np.ndarray, labels: np.ndarray,
+                 hx: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray | None]:
         """Multipliers of the working rows, or the rows to drop.
 
         With ``r = -(Hϑ + g)``, the multipliers are a flow on the working rows
@@ -495,7 +532,7 @@ class PlateauActiveSet:
         from scipy.sparse.csgraph import breadth_first_order, maximum_flow
 
         n = x.size
-        r = -(self._h @ x + g)
+        r = -((self._h @ x if hx is None else hx) + g)
         top = float(np.abs(r).max(initial=0.0))
         if w.size == 0 or top == 0.0:
             return np.zeros(w.size), None
@@ -511,19 +548,17 @@ class PlateauActiveSet:
         if not self._unique:      # arcs joining the same nodes: add them up in sparse form
             return self._closure_sparse(w, tails, heads, caps, total, unit)
         size = n + 2
-        perm = np.lexsort((heads, tails))
+        perm = np.argsort(tails, kind="stable")
         tails, heads, caps = tails[perm], heads[perm], caps[perm]
-        indptr = np.concatenate([[0], np.cumsum(np.bincount(tails, minlength=size))])
-        graph = sp.csr_matrix((caps.astype(np.int32), heads, indptr), shape=(size, size))
+        graph = _csr_by_rows(caps.astype(np.int32), tails, heads, size)
         res = maximum_flow(graph, src, snk)
         fm = res.flow.tocsr()
+        fm.sort_indices()
         fkeys = np.repeat(np.arange(size, dtype=np.int64), np.diff(fm.indptr)) * size \
-            + fm.indices
-        fsort = np.argsort(fkeys)
+            + fm.indices                                  # ascending
         akeys = tails.astype(np.int64) * size + heads
-        at = np.minimum(np.searchsorted(fkeys[fsort], akeys), fkeys.size - 1)
-        hit = fkeys[fsort][at] == akeys
-        f = np.where(hit, np.asarray(fm.data)[fsort][at], 0).astype(np.int64)   # per arc
+        at = np.minimum(np.searchsorted(fkeys, akeys), fkeys.size - 1)
+        f = np.where(fkeys[at] == akeys, fm.data[at], 0).astype(np.int64)   # per arc
         if res.flow_value == total:
             edge = np.empty(w.size, dtype=np.int64)
             arc_of_edge = np.flatnonzero(perm < w.size)
@@ -533,7 +568,8 @@ class PlateauActiveSet:
         spare, back = caps - f > 0, f > 0
         rt = np.concatenate([tails[spare], heads[back]])
         rh = np.concatenate([heads[spare], tails[back]])
-        residual = sp.csr_matrix((np.ones(rt.size), (rt, rh)), shape=(size, size))
+        order = np.argsort(rt, kind="stable")
+        residual = _csr_by_rows(np.ones(rt.size), rt[order], rh[order], size)
         reach = np.zeros(size, dtype=bool)
         reach[breadth_first_order(residual, src, directed=True,
                                   return_predecessors=False)] = True
