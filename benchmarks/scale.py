@@ -85,17 +85,11 @@ def run_case(case: str, duration: float, seed: int) -> dict[str, Any]:
     out["lstdq_solve_s"] = float(np.sum(solves)) / 1e3
     out["lstdq_solve_median_ms"] = float(np.median(solves)) if solves else None
     if monotone:
-        out["qp"] = learner._fit.stats.summary()
-        out["qp_total_s"] = float(np.sum(learner._fit.stats.solve_ms)) / 1e3
-        large = getattr(learner._fit, "_large", None)
-        if large is not None:
-            out["qp_plateau_finder_solves"] = large.finder_solves
+        out["qp"] = result.qp
+        out["qp_total_s"] = float(np.sum(result.qp_solve_ms)) / 1e3
     out["peak_rss_bytes"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
-    try:
-        out["initial_score"] = lqrl.score(prob, result.policy(0))
-        out["final_score"] = lqrl.score(prob, result.policy())
-    except Exception as exc:  # the result API is being reworked: record, do not fail
-        out["score_error"] = f"{type(exc).__name__}: {exc}"
+    out["initial_score"] = lqrl.score(prob, result.policy(0))
+    out["final_score"] = lqrl.score(prob, result.policy())
     return out
 
 
