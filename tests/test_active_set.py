@@ -271,3 +271,23 @@ def test_handed_over_plateaus_give_the_same_working_set_solution() -> None:
         fresh.remember(xf, lam, 1e-9, other)
         np.testing.assert_array_equal(fresh.solve(g), x_fresh)
         x0 = xf
+
+
+def test_refined_multipliers_certify_stationarity_to_rounding() -> None:
+    """The second flow of PlateauActiveSet.refine turns the finder's rounded flow
+    (stationary to 2⁻²⁰ of the residual) into multipliers that are nonnegative and
+    stationary to 1e-9 relative, on the same working set."""
+    h, c, gs, x0 = _finder_case()
+    finder = active_set.PlateauActiveSet(h, c)
+    for g in gs:
+        x, lam = finder.solve(g, x0, 1e-9)
+        rows = finder.partition.rows
+        r = h @ x + g
+        before = np.abs(r + c.T @ lam).max()
+        refined = finder.refine(x, g, lam, rows)
+        assert refined is not None and refined.min() >= 0.0
+        assert np.all(refined[np.setdiff1d(np.arange(c.shape[0]), rows)] == 0.0)
+        after = np.abs(r + c.T @ refined).max()
+        assert after <= 1e-9 * max(1.0, np.abs(g).max())
+        assert after <= before
+        x0 = x

@@ -189,6 +189,24 @@ def _reduced_hessian(h: np.ndarray, labels: np.ndarray,
     return pth.T, pt @ pth.T
 
 
+def _arc_flows(tails: np.ndarray, heads: np.ndarray, caps: np.ndarray, src: int,
+               snk: int, size: int) -> tuple[int, np.ndarray]:
+    """Maximum flow value from ``src`` to ``snk`` and the net flow on each arc
+    ``tails[a] → heads[a]`` (capacity ``caps[a]``; no two arcs with the same ends)."""
+    from scipy.sparse.csgraph import maximum_flow
+
+    perm = np.argsort(tails, kind="stable")
+    graph = _csr_by_rows(caps[perm].astype(np.int32), tails[perm], heads[perm], size)
+    res = maximum_flow(graph, src, snk)
+    fm = res.flow.tocsr()
+    fm.sort_indices()
+    fkeys = np.repeat(np.arange(size, dtype=np.int64), np.diff(fm.indptr)) * size \
+        + fm.indices                                      # ascending
+    akeys = tails.astype(np.int64) * size + heads
+    at = np.minimum(np.searchsorted(fkeys, akeys), fkeys.size - 1)
+    return int(res.flow_value), np.where(fkeys[at] == akeys, fm.data[at], 0).astype(np.int64)
+
+
 def _csr_by_rows(data: np.ndarray, rows: np.ndarray, cols: np.ndarray,
                  size: int) -> sp.csr_matrix:
     """A square CSR matrix from entries already grouped by row (no duplicates)."""
@@ -517,6 +535,50 @@ class PlateauActiveSet:
             work[enter] = False
         return None
 
+    def refine(self, x: np.ndarray, g: np.ndarray, multipliers: np.ndarray,
+               rows: np.ndarray) -> np.ndarray | None:
+        """Multipliers of ``rows`` closer to an exact certificate than ``multipliers``.
+
+        :meth:`solve`'s multipliers are a flow rounded to 2⁻²⁰ of the largest
+        residual; an exact certificate then needs a correction of that size, which
+        may take a row whose multiplier is (nearly) zero negative. This routes the
+        remaining residual ``e = -(Hϑ + g) - C_Wᵀλ`` as a second flow, on arcs that
+        may raise each row's multiplier without bound or lower it to zero, so the
+        error drops to 2⁻²⁰ of ``e``. Returns the full-length multipliers, or None
+        if the flow cannot carry ``e`` (or rows join the same pair of entries).
+        """
+        from scipy.sparse import csgraph
+
+        if not self._unique:
+            return None
+        n = x.size
+        w = np.asarray(rows)
+        lam = np.maximum(np.asarray(multipliers, dtype=float).reshape(-1), 0.0)
+        sv = self._s[w] * lam[w]
+        e = -(self._h @ x + g) - (np.bincount(self._i[w], weights=sv, minlength=n)
+                                  - np.bincount(self._j[w], weights=sv, minlength=n))
+        top = float(np.abs(e).max(initial=0.0))
+        if w.size == 0 or top == 0.0:
+            return lam
+        graph = sp.csr_matrix((np.ones(w.size), (self._i[w], self._j[w])), shape=(n, n))
+        _, labels = csgraph.connected_components(graph, directed=False)
+        unit = 2.0**20 / top
+        cap = _balanced_round(e * unit, labels)
+        src, snk = n, n + 1
+        pos, neg = np.flatnonzero(cap > 0), np.flatnonzero(cap < 0)
+        down = np.minimum(np.floor(sv * unit), 2.0**30).astype(np.int64)
+        tails = np.concatenate([self._i[w], self._j[w], np.full(pos.size, src), neg])
+        heads = np.concatenate([self._j[w], self._i[w], pos, np.full(neg.size, snk)])
+        caps = np.concatenate([np.full(w.size, 2**30), down, cap[pos], -cap[neg]])
+        keep = caps > 0
+        value, f = _arc_flows(tails[keep], heads[keep], caps[keep], src, snk, n + 2)
+        if value != int(cap[pos].sum(dtype=np.int64)):
+            return None
+        # the forward arcs (all kept: capacity 2³⁰) carry the net change of each row
+        out = lam.copy()
+        out[w] = np.maximum(lam[w] + f[:w.size] / unit / self._s[w], 0.0)
+        return out
+
     def _closure(self, w: np.ndarray, x: np.ndarray, g: np.ndarray, labels: np.ndarray,
                  hx: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray | None]:
         """Multipliers of the working rows, or the rows to drop.
@@ -529,7 +591,7 @@ class PlateauActiveSet:
         ``Σ_S r``, which the objective wants raised: the working rows entering
         ``S`` are returned to be dropped (``None`` when there are none).
         """
-        from scipy.sparse.csgraph import breadth_first_order, maximum_flow
+        from scipy.sparse.csgraph import breadth_first_order
 
         n = x.size
         r = -((self._h @ x if hx is None else hx) + g)
@@ -547,23 +609,10 @@ class PlateauActiveSet:
         total = int(cap[pos].sum(dtype=np.int64))
         if not self._unique:      # arcs joining the same nodes: add them up in sparse form
             return self._closure_sparse(w, tails, heads, caps, total, unit)
+        value, f = _arc_flows(tails, heads, caps, src, snk, n + 2)
         size = n + 2
-        perm = np.argsort(tails, kind="stable")
-        tails, heads, caps = tails[perm], heads[perm], caps[perm]
-        graph = _csr_by_rows(caps.astype(np.int32), tails, heads, size)
-        res = maximum_flow(graph, src, snk)
-        fm = res.flow.tocsr()
-        fm.sort_indices()
-        fkeys = np.repeat(np.arange(size, dtype=np.int64), np.diff(fm.indptr)) * size \
-            + fm.indices                                  # ascending
-        akeys = tails.astype(np.int64) * size + heads
-        at = np.minimum(np.searchsorted(fkeys, akeys), fkeys.size - 1)
-        f = np.where(fkeys[at] == akeys, fm.data[at], 0).astype(np.int64)   # per arc
-        if res.flow_value == total:
-            edge = np.empty(w.size, dtype=np.int64)
-            arc_of_edge = np.flatnonzero(perm < w.size)
-            edge[perm[arc_of_edge]] = arc_of_edge
-            return np.maximum(f[edge], 0) / unit / self._s[w], None
+        if value == total:
+            return np.maximum(f[:w.size], 0) / unit / self._s[w], None
         # the residual graph: forward arcs with spare capacity, reversed arcs with flow
         spare, back = caps - f > 0, f > 0
         rt = np.concatenate([tails[spare], heads[back]])

@@ -338,6 +338,15 @@ class _LargeFit:
             self.working.remember(xf, lam, _ACTIVE_ATOL * max(1.0, float(np.abs(xf).max())),
                                   self.finder.partition)
             x = self.working.solve(g)
+            if x is None and self.working.active is not None:
+                # the flow's rounding left a correction of a zero multiplier negative:
+                # a second flow on the remaining residual makes the certificate exact
+                lam = self.finder.refine(xf, g, lam, self.working.active)
+                if lam is not None:
+                    self.working.remember(
+                        xf, lam, _ACTIVE_ATOL * max(1.0, float(np.abs(xf).max())),
+                        self.working.partition or self.finder.partition)
+                    x = self.working.solve(g)
             if x is not None:
                 self.finder_solves += 1
                 return x
