@@ -12,10 +12,12 @@ states). Prints the figures and writes them to ``benchmarks/scoring.json``.
 Usage::
 
     python benchmarks/scoring.py [--snapshots 120] [--repeat 3] [--general]
+                                 [--before OLD.json]
 
 ``--general`` also times the general (numpy, step-by-step) path on the same
 data, forced by scoring on a plant without the compiled capability; it takes
-minutes on the cart-pole.
+minutes on the cart-pole. ``--before`` copies the figures of an earlier run of
+this script (e.g. at the commit before the compiled scorer) into the report.
 """
 
 from __future__ import annotations
@@ -112,6 +114,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--general", action="store_true",
                     help="also time the general path (slow on the cart-pole)")
     ap.add_argument("--out", type=Path, default=HERE / "scoring.json")
+    ap.add_argument("--before", type=Path, default=None,
+                    help="a JSON report of this script from an earlier commit, to include")
     args = ap.parse_args(argv)
 
     from lqrl.evaluation.scoring import horizon, learning_curve
@@ -143,6 +147,8 @@ def main(argv: list[str] | None = None) -> int:
                   f"K={entry['horizon']}: {secs:.3f} s CPU"
                   + (f"  (general path {entry['general_cpu_s']:.3f} s, max rel diff "
                      f"{entry['max_rel_diff']:.1e})" if args.general else ""), flush=True)
+    if args.before is not None:
+        report["before"] = json.loads(args.before.read_text())
     args.out.write_text(json.dumps(report, indent=2) + "\n")
     print(f"wrote {args.out}")
     return 0

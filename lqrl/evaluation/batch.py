@@ -42,7 +42,7 @@ from numba.extending import intrinsic
 __all__ = ["compiled_returns"]
 
 #: Rollouts of one snapshot processed together (the RBF vectors of a chunk stay in cache).
-CHUNK = 16
+CHUNK = 64
 #: Largest 1-D grid size whose normalizer sum the kernel reproduces (numpy's
 #: pairwise summation is a plain 8-way unrolled loop up to this length).
 MAX_AXIS = 128
@@ -63,15 +63,15 @@ def _fma(typingctx, a, b, c):  # type: ignore[no-untyped-def]  # pragma: no cove
     return sig, codegen
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def _exponents(x: np.ndarray, t0: int, t1: int, centers: np.ndarray, widths: np.ndarray,
                offsets: np.ndarray, periods: np.ndarray,
                g: np.ndarray) -> None:  # pragma: no cover - compiled
-    """``min_i e_i - e_i`` with ``e_i = ((x_d - c_i) / b_i)²`` into ``g[:, t0:t1]``, as
+    """``min_i e_i - e_i`` with ``e_i = ((x_d - c_i) / b_i)²`` into ``g[t0:t1]``, as
     :meth:`RBFGrid.factors` forms the argument of its ``exp``."""
-    for d in range(offsets.size - 1):
-        lo, hi, per = offsets[d], offsets[d + 1], periods[d]
-        for t in range(t0, t1):
+    for t in range(t0, t1):
+        for d in range(offsets.size - 1):
+            lo, hi, per = offsets[d], offsets[d + 1], periods[d]
             emin = np.inf
             for i in range(lo, hi):
                 diff = x[t, d] - centers[i]
@@ -79,71 +79,103 @@ def _exponents(x: np.ndarray, t0: int, t1: int, centers: np.ndarray, widths: np.
                     diff = diff - per * np.floor(diff / per + 0.5)
                 q = diff / widths[i]
                 q = q * q
-                g[i, t] = q
+                g[t, i] = q
                 if q < emin:
                     emin = q
             for i in range(lo, hi):
-                g[i, t] = emin - g[i, t]
+                g[t, i] = emin - g[t, i]
 
 
-@numba.njit(cache=True, nogil=True)
-def _normalize(g: np.ndarray, lo: int, hi: int, t0: int, t1: int,
-               r: np.ndarray) -> None:  # pragma: no cover - compiled
-    """Divide ``g[lo:hi, t]`` by its sum, summed in numpy's pairwise order (n <= 128)."""
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _normalize(f: np.ndarray, lo: int, hi: int, cnt: int, r: np.ndarray,
+               total: np.ndarray) -> None:  # pragma: no cover - compiled
+    """Divide each column ``f[lo:hi, b]`` by its sum, summed in numpy's pairwise order
+    (a plain loop below 8 terms, 8 interleaved partial sums up to 128)."""
     n = hi - lo
-    for t in range(t0, t1):
-        if n < 8:
-            s = 0.0
-            for i in range(lo, hi):
-                s += g[i, t]
-        else:
-            for j in range(8):
-                r[j] = g[lo + j, t]
-            i = 8
-            while i < n - (n % 8):
-                for j in range(8):
-                    r[j] += g[lo + i + j, t]
-                i += 8
-            s = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
-            while i < n:
-                s += g[lo + i, t]
-                i += 1
-        s = 0.0 + s
+    if n < 8:
+        for b in range(CHUNK):
+            total[b] = 0.0
         for i in range(lo, hi):
-            g[i, t] = g[i, t] / s
+            for b in range(CHUNK):
+                total[b] += f[i, b]
+    else:
+        for j in range(8):
+            for b in range(CHUNK):
+                r[j, b] = f[lo + j, b]
+        i = 8
+        while i < n - (n % 8):
+            for j in range(8):
+                for b in range(CHUNK):
+                    r[j, b] += f[lo + i + j, b]
+            i += 8
+        for b in range(CHUNK):
+            total[b] = ((r[0, b] + r[1, b]) + (r[2, b] + r[3, b])) + (
+                (r[4, b] + r[5, b]) + (r[6, b] + r[7, b]))
+        while i < n:
+            for b in range(CHUNK):
+                total[b] += f[lo + i, b]
+            i += 1
+    for b in range(CHUNK):
+        total[b] = 0.0 + total[b]
+    for i in range(lo, hi):
+        for b in range(CHUNK):
+            f[i, b] = f[i, b] / total[b]
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def _dot(phi: np.ndarray, w: np.ndarray, cnt: int, a0: np.ndarray, a1: np.ndarray,
          out: np.ndarray) -> None:  # pragma: no cover - compiled
     """``out[b] = φ[:, b] · w`` for ``b < cnt``, accumulated as ``numpy.einsum`` does:
     two lanes (even, odd entries), four pairs per pass, multiply then add."""
     n = w.size
-    for b in range(cnt):
+    for b in range(CHUNK):
         a0[b] = 0.0
         a1[b] = 0.0
     i = 0
     while i + 8 <= n:
         w0, w1, w2, w3 = w[i], w[i + 1], w[i + 2], w[i + 3]
         w4, w5, w6, w7 = w[i + 4], w[i + 5], w[i + 6], w[i + 7]
-        for b in range(cnt):
+        for b in range(CHUNK):
             a0[b] = phi[i, b] * w0 + (phi[i + 2, b] * w2 + (phi[i + 4, b] * w4 + (
                 phi[i + 6, b] * w6 + a0[b])))
             a1[b] = phi[i + 1, b] * w1 + (phi[i + 3, b] * w3 + (phi[i + 5, b] * w5 + (
                 phi[i + 7, b] * w7 + a1[b])))
         i += 8
     while i < n:
-        for b in range(cnt):
+        for b in range(CHUNK):
             a0[b] = phi[i, b] * w[i] + a0[b]
         if i + 1 < n:
-            for b in range(cnt):
+            for b in range(CHUNK):
                 a1[b] = phi[i + 1, b] * w[i + 1] + a1[b]
         i += 2
-    for b in range(cnt):
+    for b in range(CHUNK):
         out[b] = 0.0 + (a0[b] + a1[b])
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _kron(f: np.ndarray, offsets: np.ndarray, cnt: int, one: np.ndarray,
+          two: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
+    """The normalized RBF vectors ``⊗_d f_d`` (C order) of the columns, in ``one`` or
+    ``two`` (returned): the running product times the next factor, as numpy forms it."""
+    src, dst = one, two
+    nd0 = offsets[1] - offsets[0]
+    for i in range(nd0):
+        for b in range(CHUNK):
+            src[i, b] = f[i, b]
+    length = nd0
+    for d in range(1, offsets.size - 1):
+        lo = offsets[d]
+        nd = offsets[d + 1] - lo
+        for i in range(length):
+            for j in range(nd):
+                for b in range(CHUNK):
+                    dst[i * nd + j, b] = src[i, b] * f[lo + j, b]
+        length *= nd
+        src, dst = dst, src
+    return src
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def _matvec(M: np.ndarray, row: int, v: np.ndarray, t: int) -> float:  # pragma: no cover
     """``M[row] · v[t]`` as a BLAS product rounds it: a fused multiply-add chain."""
     s = v[t, 0] * M[row, 0]
@@ -152,50 +184,45 @@ def _matvec(M: np.ndarray, row: int, v: np.ndarray, t: int) -> float:  # pragma:
     return s
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def _step(g: np.ndarray, x: np.ndarray, u: np.ndarray, total: np.ndarray, disc: float,
           M: int, code: int, params: np.ndarray, gain: np.ndarray, actions: np.ndarray,
           p_low: np.ndarray, p_high: np.ndarray, u_low: np.ndarray, u_high: np.ndarray,
           A: np.ndarray, B: np.ndarray, x_low: np.ndarray, x_high: np.ndarray,
           wrap: np.ndarray, Q: np.ndarray, R: np.ndarray, centers: np.ndarray,
           widths: np.ndarray, offsets: np.ndarray, periods: np.ndarray,
-          phi: np.ndarray) -> None:  # pragma: no cover - compiled
+          one: np.ndarray, two: np.ndarray) -> None:  # pragma: no cover - compiled
     """One step of every rollout ``t`` (snapshot ``t // M``).
 
-    ``g`` holds ``exp`` of the exponents of the states ``x``; the step writes
-    the inputs to ``u``, adds ``disc · ρ(x, u)`` to ``total``, moves ``x`` on
-    and leaves the exponents of the new states in ``g``.
+    ``g[t]`` holds ``exp`` of the exponents of the state ``x[t]``; the step
+    writes the inputs to ``u``, adds ``disc · ρ(x, u)`` to ``total``, moves
+    ``x`` on and leaves the exponents of the new states in ``g``.
     """
     T, n = x.shape
-    P, N = params.shape[1], params.shape[2]
+    P = params.shape[1]
     m = u.shape[1]
-    chunk = phi.shape[1]
-    r8 = np.empty(8)
+    chunk = CHUNK
+    G = g.shape[1]
+    f = np.empty((G, chunk))
+    r8 = np.empty((8, chunk))
     a0, a1 = np.empty(chunk), np.empty(chunk)
     val = np.empty((P, chunk))
     xn = np.empty(n)
-    nd0 = offsets[1] - offsets[0]
     for s in range(T // M):
         for t0 in range(s * M, (s + 1) * M, chunk):
             t1 = min(t0 + chunk, (s + 1) * M)
             cnt = t1 - t0
-            # the normalized RBF vector of each rollout, as a column of phi
+            for b in range(cnt):                 # the chunk's factors as columns
+                for i in range(G):
+                    f[i, b] = g[t0 + b, i]
+            for b in range(cnt, CHUNK):          # columns past the snapshot's states
+                for i in range(G):
+                    f[i, b] = 1.0
             for d in range(offsets.size - 1):
-                _normalize(g, offsets[d], offsets[d + 1], t0, t1, r8)
-            for i in range(nd0):
-                for b in range(cnt):
-                    phi[i, b] = g[i, t0 + b]
-            length = nd0
-            for d in range(1, offsets.size - 1):
-                lo = offsets[d]
-                nd = offsets[d + 1] - lo
-                for i in range(length - 1, -1, -1):     # in place, backwards
-                    for j in range(nd - 1, -1, -1):
-                        for b in range(cnt):
-                            phi[i * nd + j, b] = phi[i, b] * g[lo + j, t0 + b]
-                length *= nd
+                _normalize(f, offsets[d], offsets[d + 1], cnt, r8, a0)
+            phi = _kron(f, offsets, cnt, one, two)
             for p in range(P):
-                _dot(phi[:N], params[s, p], cnt, a0, a1, val[p])
+                _dot(phi, params[s, p], cnt, a0, a1, val[p])
             for b in range(cnt):
                 t = t0 + b
                 if code == kernels.GREEDY:
@@ -226,8 +253,6 @@ def _step(g: np.ndarray, x: np.ndarray, u: np.ndarray, total: np.ndarray, disc: 
                         acc += (u[t, i] * R[i, j]) * u[t, j]
                     ru = ru + acc
                 total[t] = total[t] + disc * (-qx - ru)
-            for b in range(cnt):
-                t = t0 + b
                 for d in range(n):
                     xn[d] = _matvec(A, d, x, t) + _matvec(B, d, u, t)
                 for d in range(n):
@@ -296,10 +321,10 @@ def compiled_returns(problem: Problem, prototype: Policy, params: np.ndarray,
     m = problem.ninputs
     centers, widths, offsets, periods = _layout(prototype)
     x = np.ascontiguousarray(np.broadcast_to(x0, (S, M, n)).reshape(S * M, n), dtype=float)
-    g = np.empty((centers.size, S * M))
+    g = np.empty((S * M, centers.size))
     u = np.empty((S * M, m))
     total = np.zeros(S * M)
-    phi = np.empty((params.shape[2], CHUNK))
+    one, two = np.empty((params.shape[2], CHUNK)), np.empty((params.shape[2], CHUNK))
     if wrap is None:
         wrap = np.zeros(n, dtype=np.bool_)
     fixed = (M, int(code), np.ascontiguousarray(params, dtype=float),
@@ -313,7 +338,7 @@ def compiled_returns(problem: Problem, prototype: Policy, params: np.ndarray,
              np.ascontiguousarray(wrap, dtype=np.bool_),
              np.ascontiguousarray(problem.Q, dtype=float),
              np.ascontiguousarray(problem.R, dtype=float),
-             centers, widths, offsets, periods, phi)
+             centers, widths, offsets, periods, one, two)
     _exponents(x, 0, S * M, centers, widths, offsets, periods, g)
     disc, gamma = 1.0, problem.gamma
     for k in range(steps):
