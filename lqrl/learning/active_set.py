@@ -25,7 +25,7 @@ a fixed working set.
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 import scipy.linalg as sl
@@ -336,21 +336,17 @@ class DifferenceActiveSet:
         self._partition = Partition(w, labels, k, hp, chol)
         order = np.argsort(-self._lam, kind="stable")  # large multipliers first
         tree = order[_forest_in_order(i[order], j[order], n, self._unique)]
-        if tree.size:
+        m_t: _SubtreeSums | Any | None = None
+        if tree.size and self._unique:
+            m_t = _SubtreeSums(self._i[w[tree]], self._j[w[tree]], self._s[w[tree]], labels)
+        elif tree.size:
             # δ_T = (C_T C_Tᵀ)⁻¹ C_T e for e in range(C_Tᵀ); C_T C_Tᵀ is sparse (a forest's
             # edge Laplacian), so a sparse LU instead of a dense Cholesky of (n - k)²
-            wt = w[tree]                                # (n - k) rows, full row rank
-            m = wt.size
-            c_t = sp.csr_matrix((np.stack([self._s[wt], -self._s[wt]], axis=1).ravel(),
-                                 np.stack([self._i[wt], self._j[wt]], axis=1).ravel(),
-                                 np.arange(0, 2 * m + 1, 2)), shape=(m, n))
+            c_t = self._c[w[tree]].tocsc()            # (n - k, n), full row rank
             try:
-                lu = splu(sp.csc_matrix(c_t @ c_t.T))
+                m_t = splu(sp.csc_matrix(c_t @ c_t.T))
             except RuntimeError:                        # exactly singular: not a forest
                 return
-            m_t = lu
-        else:
-            m_t = None
         self._factors = (labels, k, hp, chol, tree, m_t)
 
     def _rows_times(self, rows: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -384,7 +380,9 @@ class DifferenceActiveSet:
         lam = self._lam.copy()
         if m_t is not None:
             wt = w[tree]
-            lam[tree] += m_t.solve(self._rows_times(wt, r - self._transpose_times(w, lam)))
+            e = r - self._transpose_times(w, lam)
+            lam[tree] += m_t.solve(e if isinstance(m_t, _SubtreeSums)
+                                   else self._rows_times(wt, e))
         gscale = self.rtol * max(1.0, float(np.abs(g).max()))
         if lam.size and lam.min() < -gscale:
             return None
@@ -392,6 +390,52 @@ class DifferenceActiveSet:
             return None
         self._lam = lam
         return x
+
+
+class _SubtreeSums:
+    """Solve ``C_Tᵀ δ = e`` for the rows ``s_t (e_{i_t} - e_{j_t})`` of a spanning forest
+    ``T`` (``e`` summing to zero on each tree), by sums over subtrees.
+
+    In a tree rooted anywhere, the row joining a node to its parent is the only row
+    of ``T`` between the node's subtree and the rest, so ``±s_t δ_t`` is the sum of
+    ``e`` over that subtree: one pass from the leaves up, instead of a sparse LU of
+    the forest's edge Laplacian ``C_T C_Tᵀ``.
+    """
+
+    def __init__(self, i: np.ndarray, j: np.ndarray, s: np.ndarray,
+                 labels: np.ndarray) -> None:
+        from scipy.sparse.csgraph import breadth_first_order
+
+        n = labels.size
+        roots = np.unique(labels, return_index=True)[1]      # one node per tree
+        tails = np.concatenate([i, np.full(roots.size, n)])
+        heads = np.concatenate([j, roots])
+        graph = sp.csr_matrix((np.ones(tails.size), (tails, heads)), shape=(n + 1, n + 1))
+        order, pred = breadth_first_order(graph, n, directed=False, return_predecessors=True)
+        self._n = n
+        self._up = order[:0:-1].tolist()                     # leaves first, no virtual root
+        self._parent = pred.tolist()
+        child = order[1:]
+        child = child[pred[child] != n]
+        par = pred[child]
+        keys = np.minimum(i, j).astype(np.int64) * n + np.maximum(i, j)
+        sort = np.argsort(keys)
+        at = sort[np.searchsorted(keys[sort], np.minimum(child, par).astype(np.int64) * n
+                                  + np.maximum(child, par))]
+        self._child = child                                  # the node below row at[k]
+        self._row = at
+        self._scale = np.where(i[at] == child, 1.0, -1.0) / s[at]
+        self._m = i.size
+
+    def solve(self, e: np.ndarray) -> np.ndarray:
+        """``δ`` with ``C_Tᵀ δ = e`` (ordered like the forest's rows)."""
+        acc = np.append(e, 0.0).tolist()
+        parent = self._parent
+        for v in self._up:
+            acc[parent[v]] += acc[v]
+        delta = np.empty(self._m)
+        delta[self._row] = np.asarray(acc)[self._child] * self._scale
+        return delta
 
 
 def _spanning_forest(i: np.ndarray, j: np.ndarray, n: int) -> np.ndarray:
@@ -422,8 +466,10 @@ class PlateauActiveSet:
     not change between improvements) it iterates in the space of plateaus
     (connected components of the working set), so each step costs a Cholesky
     factorization of the reduced Hessian ``PᵀHP`` (one row and column per
-    plateau). A step towards the working-set optimum stops at the first
-    blocking constraints, which join the working set. At a working set's
+    plateau; a few dozen on a bang-bang fit of 625 parameters). A step towards
+    the working-set optimum stops at the first blocking constraints, which join
+    the working set and merge plateaus: the next ``PᵀHP`` sums rows and columns
+    of the last one instead of being formed from ``H``. At a working set's
     optimum the multipliers are a flow on the working rows; a maximum flow
     either gives them (the KKT point is found) or its minimum cut is the upper
     set whose raising lowers the objective most, and the working rows entering

@@ -38,8 +38,9 @@ __all__ = ["DEFAULT_QP_SOLVER", "LARGE_FIT_SIZE", "MonotonePolicyFit", "QPStats"
 #: re-solved on a working set of difference constraints tolerant of plateaus
 #: (:class:`~lqrl.learning.active_set.DifferenceActiveSet`), the working set found when it
 #: changed by a primal active-set method on plateaus started from the previous solution
-#: (:class:`~lqrl.learning.active_set.PlateauActiveSet`), then by a warm-started OSQP
-#: solve, the configured solver only if both fail.
+#: (:class:`~lqrl.learning.active_set.PlateauActiveSet`; its rounded flow certificate
+#: refined by a second flow when the working set's check needs it), then by a
+#: warm-started OSQP solve, the configured solver only if both fail.
 #: Every accepted solution passes the QP's KKT conditions to ``rtol = 1e-9``. Below it
 #: (the DC motor's 81, the two-inertia drive's 125) nothing changes.
 LARGE_FIT_SIZE = 400
@@ -303,8 +304,9 @@ class MonotonePolicyFit:
 
 
 class _LargeFit:
-    """The large-fit path (see :data:`LARGE_FIT_SIZE`): working-set re-solve, then a
-    warm-started OSQP solve to find a new working set, each result KKT-verified."""
+    """The large-fit path (see :data:`LARGE_FIT_SIZE`): working-set re-solve, then the
+    plateau finder (its factorized plateaus passed both ways), then a warm-started OSQP
+    solve to find a new working set, each result KKT-verified."""
 
     def __init__(self, hessian: np.ndarray, constraints: sp.spmatrix, h_dm: casadi.DM) -> None:
         self.working = DifferenceActiveSet(hessian, constraints)
