@@ -24,6 +24,24 @@ it depends on, so that the DC motor gets exactly the paper's settings:
   improvement) within ``time_budget`` at ``flops`` per second.
 * **improvement samples**: ``max(1000, 2 N)`` for ``N`` state RBFs (eq. 12
   needs at least ``N``; twice as many keeps the fit well posed).
+* **policy** (Algorithm 2): ``"lqr+rbf"``, the discounted LQR gain plus a
+  learned monotone RBF correction, when the plant is the problem's own linear
+  model (:attr:`~lqrl.problems.problem.Problem.plant_is_model`) and that model
+  is open-loop unstable (spectral radius of ``A`` above 1); otherwise the
+  paper's ``"rbf"``. Two reasons. From ``ϑ = 0`` an unstable plant leaves the
+  state box within a few of its time constants, so nearly all the samples of
+  a trial lie on the box's boundary. And the improvement operator of
+  Algorithm 2 (greedy targets among the discrete actions, fitted by a
+  monotone RBF policy) cannot hold a near-optimal policy of such a plant even
+  with exact Q-functions: on the cart-pole's 5⁴ RBFs, policy iteration with
+  it cycles between about 7 % and 20 % worse than the saturated LQR from the
+  zero and the LQR-fitted start alike, while with the LQR part it stays
+  within 0.1 % (``docs/problems.md``). On a linear model the LQR is the
+  optimal controller without the input and state limits, so only a
+  correction is left to learn; a plant that is not the model (a nonlinear
+  plant, periodic states) keeps the RBF policy, since the linearisation's
+  gain may be a poor prior away from its equilibrium. Online LSPI
+  (``algorithm="online"``) has no explicit policy and always gets ``"rbf"``.
 
 :func:`score_state_grid` gives a score grid of tractable size for problems
 without one.
@@ -41,7 +59,7 @@ from lqrl.learning.config import LSPIConfig
 from lqrl.learning.run_size import estimate_run_size
 from lqrl.problems.problem import Problem, grid_states
 
-__all__ = ["config_for_problem", "score_state_grid", "settling_time"]
+__all__ = ["config_for_problem", "default_policy", "score_state_grid", "settling_time"]
 
 #: The paper's settings, from which the others are scaled.
 _PAPER = LSPIConfig()
@@ -77,6 +95,30 @@ def settling_time(problem: Problem, tol: float = 0.02) -> float:
     return problem.dt * math.log(tol) / math.log(radius)
 
 
+def default_policy(problem: Problem, algorithm: str = "monotone") -> str:
+    """The policy kind :func:`config_for_problem` chooses (rule: module docstring).
+
+    Parameters
+    ----------
+    problem : Problem
+    algorithm : {"monotone", "online"}
+        Algorithm 2 or Algorithm 1 (which has no explicit policy: always ``"rbf"``).
+
+    Returns
+    -------
+    str
+        ``"lqr+rbf"`` for Algorithm 2 on a problem whose plant is its own linear
+        model and whose model is open-loop unstable, else ``"rbf"``.
+    """
+    if algorithm not in ("monotone", "online"):
+        raise fail("algorithm", "'monotone' or 'online'", algorithm)
+    if algorithm == "online" or not problem.plant_is_model:
+        return "rbf"
+    radius = float(np.max(np.abs(np.linalg.eigvals(problem.A))))
+    # an integrator (the DC motor's angle) is not unstable: a margin for rounding
+    return "lqr+rbf" if radius > 1.0 + 1e-9 else "rbf"
+
+
 def _paper_settling() -> float:
     from lqrl.problems.dc_motor import dc_motor_problem
 
@@ -95,7 +137,7 @@ def _registry_sizes(problem: Problem) -> tuple[int, ...] | None:
 def config_for_problem(problem: Problem, *, duration: float = 600.0,
                        memory_budget: int = 2**30, time_budget: float = 600.0,
                        flops: float = 2e10, sizes: tuple[int, ...] | None = None,
-                       **overrides: Any) -> LSPIConfig:
+                       algorithm: str = "monotone", **overrides: Any) -> LSPIConfig:
     """An :class:`~lqrl.learning.config.LSPIConfig` for ``problem`` (rules: module docstring).
 
     Parameters
@@ -112,6 +154,10 @@ def config_for_problem(problem: Problem, *, duration: float = 600.0,
         conservative figure for LAPACK's LU on a current x86 core).
     sizes : tuple of int, optional
         Grid sizes to use instead of the derived ones.
+    algorithm : {"monotone", "online"}
+        The learner the settings are for: Algorithm 2
+        (:class:`~lqrl.learning.algorithms.MonotoneOnlineLSPI`) or Algorithm 1
+        (:class:`~lqrl.learning.algorithms.OnlineLSPI`); only ``policy`` depends on it.
     **overrides
         Any other field of :class:`~lqrl.learning.config.LSPIConfig`.
 
@@ -127,6 +173,7 @@ def config_for_problem(problem: Problem, *, duration: float = 600.0,
             or memory_budget <= 0:
         raise fail("memory_budget", "a positive number of bytes", memory_budget)
     time_budget = check_positive("time_budget", time_budget)
+    policy = default_policy(problem, algorithm)
     flops = check_positive("flops", flops)
     n_improvements = duration / (problem.dt * _PAPER.k_theta)
 
@@ -161,6 +208,7 @@ def config_for_problem(problem: Problem, *, duration: float = 600.0,
         "trial_length": trial,
         "epsilon_final_time": eps_time,
         "n_samples": max(_PAPER.n_samples, 2 * n_rbf),
+        "policy": policy,
     }
     settings.update(overrides)
     return LSPIConfig(**settings)
