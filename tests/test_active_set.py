@@ -291,22 +291,3 @@ def test_refined_multipliers_certify_stationarity_to_rounding() -> None:
         assert after <= 1e-9 * max(1.0, np.abs(g).max())
         assert after <= before
         x0 = x
-
-
-def test_working_set_with_another_forest_still_equals_qpoases(
-        monkeypatch: pytest.MonkeyPatch) -> None:
-    """QPs accepted after the working set's certificate was corrected on another
-    spanning forest (DifferenceActiveSet.pivots) are qpOASES' optima too (to its 1e-6)."""
-    monkeypatch.setattr(monotone_fit, "LARGE_FIT_SIZE", 0)
-    grid, samples, targets = _grid_sequence(3, 40)
-    delta = np.array([[1, 1, 1]])
-    large = MonotonePolicyFit(grid, delta, samples)
-    plain = MonotonePolicyFit(grid, delta, samples, reuse_active_set=False)
-    prev_l = prev_p = np.zeros((1, grid.size))
-    for t in targets:
-        prev_l, ok_l = large.fit(t, prev_l)
-        prev_p, ok_p = plain.fit(t, prev_p)
-        assert ok_l and ok_p
-        np.testing.assert_allclose(prev_l, prev_p, rtol=0, atol=1e-6)
-    assert large._large.working.pivots > 0
-    assert large.stats.failures == 0

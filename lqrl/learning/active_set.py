@@ -283,10 +283,6 @@ class DifferenceActiveSet:
         self._stale = False
         self._given: Partition | None = None
         self._partition: Partition | None = None
-        #: Forests tried again after a negative correction, per solve.
-        self.max_pivots = 2
-        #: Forests tried again in all solves so far that succeeded.
-        self.pivots = 0
 
     @property
     def active(self) -> np.ndarray | None:
@@ -381,33 +377,18 @@ class DifferenceActiveSet:
         if not np.all(np.isfinite(x)) or cx.max(initial=0.0) > scale:
             return None
         r = -(hp @ z + g)
-        gscale = self.rtol * max(1.0, float(np.abs(g).max()))
         lam = self._lam.copy()
-        for pivot in range(self.max_pivots + 1):
-            if pivot:
-                # another forest: the rows that carry the most of the last candidate
-                lam = np.maximum(lam, 0.0)
-                order = np.argsort(-lam, kind="stable")
-                tree = order[_forest_in_order(self._i[w][order], self._j[w][order],
-                                              labels.size, True)]
-                m_t = _SubtreeSums(self._i[w[tree]], self._j[w[tree]], self._s[w[tree]],
-                                   labels)
-            if m_t is not None:
-                e = r - self._transpose_times(w, lam)
-                lam[tree] += m_t.solve(e if isinstance(m_t, _SubtreeSums)
-                                       else self._rows_times(w[tree], e))
-            if not lam.size or lam.min() >= -gscale:
-                break
-            if not isinstance(m_t, _SubtreeSums):
-                return None
-        else:
+        if m_t is not None:
+            wt = w[tree]
+            e = r - self._transpose_times(w, lam)
+            lam[tree] += m_t.solve(e if isinstance(m_t, _SubtreeSums)
+                                   else self._rows_times(wt, e))
+        gscale = self.rtol * max(1.0, float(np.abs(g).max()))
+        if lam.size and lam.min() < -gscale:
             return None
         if np.abs(self._transpose_times(w, lam) - r).max(initial=0.0) > gscale:
             return None
-        if pivot:
-            self._factors = (labels, k, hp, chol, tree, m_t)
         self._lam = lam
-        self.pivots += pivot
         return x
 
 
