@@ -291,3 +291,20 @@ def test_refined_multipliers_certify_stationarity_to_rounding() -> None:
         assert after <= 1e-9 * max(1.0, np.abs(g).max())
         assert after <= before
         x0 = x
+
+
+def test_subtree_sums_solve_the_forest_system() -> None:
+    """C_Tᵀ δ = e on a forest of difference rows (both orientations, scaled rows, two
+    trees and an isolated node), for e summing to zero on each tree."""
+    i = np.array([0, 2, 1, 4, 6])
+    j = np.array([1, 1, 3, 5, 4])          # trees {0, 1, 2, 3} and {4, 5, 6}; 7 alone
+    s = np.array([1.0, 2.0, 0.5, 1.0, 3.0])
+    labels = np.array([0, 0, 0, 0, 1, 1, 1, 2])
+    rng = np.random.default_rng(0)
+    e = rng.normal(size=8)
+    for k in range(3):
+        e[labels == k] -= e[labels == k].mean()
+    delta = active_set._SubtreeSums(i, j, s, labels).solve(e)
+    c_t = sp.csr_matrix((np.concatenate([s, -s]), (np.r_[0:5, 0:5], np.concatenate([i, j]))),
+                        shape=(5, 8))
+    np.testing.assert_allclose(c_t.T @ delta, e, rtol=0, atol=1e-12)
