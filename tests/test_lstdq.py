@@ -22,9 +22,17 @@ def _transitions(problem: lqrl.Problem, n: int, seed: int) -> tuple[np.ndarray, 
     return x, a, u, problem.reward(x, u), x_next
 
 
+@pytest.mark.parametrize("blockwise", [False, True])
 @pytest.mark.parametrize("sizes", [(4, 3), (9, 9)])
 def test_batched_add_equals_eq6_per_transition(problem: lqrl.Problem,
-                                               sizes: tuple[int, int]) -> None:
+                                               sizes: tuple[int, int], blockwise: bool,
+                                               monkeypatch: pytest.MonkeyPatch) -> None:
+    """Γ and z of a batch equal eq. (6) summed one transition at a time, with one product
+    per action and (the large-problem path, forced) one per touched action block."""
+    if blockwise:
+        from lqrl.learning import lstdq
+
+        monkeypatch.setattr(lstdq, "ITERATIVE_SIZE", 0)
     basis = StateActionBasis(RBFGrid(problem.state_low, problem.state_high, sizes),
                              problem.actions)
     x, a, _, r, x_next = _transitions(problem, 400, seed=11)
@@ -239,3 +247,32 @@ def test_large_path_starts_from_the_diagonal_inverse(problem: lqrl.Problem,
     expected = {"updated": 1, "factored": 0} if regularization else {"updated": 0,
                                                                      "factored": 1}
     assert acc.solve_counts == expected
+
+
+def test_large_path_sequence_with_a_diagonal_prior(problem: lqrl.Problem,
+                                                   monkeypatch: pytest.MonkeyPatch) -> None:
+    """The LQR seed's diagonal prior (Γ += w I, z += w θ₀ before any transition), then
+    blocks of updates, one of them with an action left untried and one larger than n / 4
+    (so the inverse is recomputed): every solve equals numpy's solve of the current Γ."""
+    from lqrl.learning import lstdq
+
+    monkeypatch.setattr(lstdq, "ITERATIVE_SIZE", 0)
+    basis = StateActionBasis(RBFGrid(problem.state_low, problem.state_high, (7, 7)),
+                             problem.actions)
+    acc = LSTDQ(basis, problem.gamma, regularization=1e-3)
+    rng = np.random.default_rng(26)
+    acc.Gamma += 0.5 * np.eye(basis.size)
+    acc.z += 0.5 * rng.normal(size=basis.size)
+    x, a, _, r, x_next = _transitions(problem, 400, seed=27)
+    a = np.where(np.arange(400) < 20, 0, a)           # the first block tries action 0 only
+    a_next = rng.integers(problem.n_actions, size=400)
+    phi, phi_next = basis.grid(x), basis.grid(x_next)
+    blocks = [(0, 20), (20, 30), (30, 45), (45, 60), (60, 300), (300, 320)]
+    for part in (slice(*b) for b in blocks):
+        acc.add(phi[part], a[part], r[part], phi_next[part], a_next[part])
+        theta = acc.solve()
+        exact = np.linalg.solve(acc.Gamma, acc.z)
+        np.testing.assert_allclose(theta, exact, rtol=0, atol=1e-9 * np.abs(exact).max())
+    # the untried first block is solved without the inverse, the next three update the
+    # prior's diagonal inverse, the 240-transition block (> 147 / 4) recomputes it
+    assert acc.solve_counts == {"updated": 4, "factored": 1}

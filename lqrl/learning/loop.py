@@ -167,7 +167,10 @@ class OnlineLearner:
         resume : LearnerState, optional
             Continue the run saved in this state (same problem, configuration
             and ``duration``; ``seed`` is then ignored, the state holds the
-            generator). The result equals that of the uninterrupted run.
+            generator). The result equals that of the uninterrupted run (to
+            rounding above :data:`~lqrl.learning.lstdq.ITERATIVE_SIZE` Q-function
+            basis functions, where the first solve after a resume factors ``Γ``
+            afresh instead of updating ``Γ⁻¹``).
         asynchronous, pace : bool, float
             Shorthands for ``executor=Asynchronous(pace)`` (``pace`` implies
             ``asynchronous``).

@@ -220,7 +220,7 @@ class LSTDQ:
         diag = self.Gamma.diagonal()
         if not np.all(diag != 0.0) or np.count_nonzero(self.Gamma) != diag.size:
             return None
-        inv = np.zeros_like(self.Gamma)
+        inv = np.zeros(self.Gamma.shape)              # C order, as _woodbury updates it
         inv[np.diag_indices_from(inv)] = 1.0 / diag
         return inv
 
@@ -240,12 +240,13 @@ class LSTDQ:
                 self.solve_counts["updated"] += 1
                 return theta
             del inv                           # refused: freed before the fresh inverse
+        del pending
         self.solve_counts["factored"] += 1
         self._inverse, self._since_refactor = None, 0
         # the LU of Γᵀ (the Fortran-ordered view of a C-ordered copy of Γ), then getrs on
-        # the identity (0.3 s at n = 1,875 against getri's 0.75 s), overwritten in place:
-        # (Γᵀ)⁻¹ in Fortran order is Γ⁻¹ in C order, so the run holds Γ, the LU and Γ⁻¹
-        # and nothing else of size n² (see lqrl.learning.run_size)
+        # the identity (faster than getri), overwritten in place: (Γᵀ)⁻¹ in Fortran order
+        # is Γ⁻¹ in C order, so a refactorization holds Γ, the LU and Γ⁻¹ and nothing
+        # else of size n² (see lqrl.learning.run_size)
         lu, piv, info = lapack.dgetrf(np.array(gamma).T, overwrite_a=1)
         if info == 0:
             eye = np.eye(z.size).T
@@ -288,6 +289,7 @@ class LSTDQ:
         acts = np.concatenate([p[0] for p in pending])
         phis = np.concatenate([p[1] for p in pending])
         v = np.concatenate([p[2] for p in pending])          # Vᵀ, (k, n)
+        pending.clear()                                     # the blocks' copies are freed
         gu = np.empty((inv.shape[0], acts.size))            # Γ⁻¹ U
         vg = np.zeros((acts.size, inv.shape[1]))            # Vᵀ Γ⁻¹
         for act in range(self.basis.n_actions):
@@ -299,14 +301,17 @@ class LSTDQ:
             if rows.size:
                 vg[rows] += v[rows, block] @ inv[block]
         cap = v @ gu
+        del v
         cap[np.diag_indices_from(cap)] += 1.0               # I + Vᵀ Γ⁻¹ U
-        # Γ⁻¹ -= (Γ⁻¹ U) (cap⁻¹ Vᵀ Γ⁻¹), written as the transposed (Fortran-ordered)
-        # GEMM so that BLAS updates the C-ordered inverse in place. cap⁻¹ is formed
-        # (k × k): its product with the k × n rows is a GEMM, 4x faster than the
-        # triangular solves with n right-hand sides (10 against 2.3 ms at k = 100,
-        # n = 1,875); the residual check judges the result either way
-        blas.dgemm(alpha=-1.0, a=np.linalg.inv(cap) @ vg, b=gu, trans_a=1, trans_b=1,
-                   beta=1.0, c=inv.T, overwrite_c=1)
+        # cap⁻¹ is formed (k × k): its product with the k × n rows is a GEMM, faster than
+        # triangular solves with n right-hand sides; the residual check judges the result
+        right = np.linalg.inv(cap) @ vg                     # cap⁻¹ Vᵀ Γ⁻¹
+        del vg
+        # Γ⁻¹ -= (Γ⁻¹ U) right as the transposed GEMM on Fortran-ordered views, so that
+        # BLAS updates the C-ordered inverse in place and copies no operand
+        out = blas.dgemm(-1.0, right.T, gu.T, beta=1.0, c=inv.T, overwrite_c=1)
+        if not np.shares_memory(out, inv):                  # not C-ordered: copied back
+            inv[...] = out.T
         return inv
 
     @staticmethod

@@ -1,8 +1,11 @@
 """Size and memory of a learning run, reported and checked before it starts.
 
 The dominant term is the dense ``n × n`` matrix ``Γ`` of LSTD-Q, with
-``n = n_actions · Π N_d``; the monotone learner adds the ``N_s × N`` sample
-features and the QP's Hessian ``(m N)²``. A configuration whose estimate
+``n = n_actions · Π N_d``, its LU copy, and above
+:data:`~lqrl.learning.lstdq.ITERATIVE_SIZE` the kept ``Γ⁻¹`` and the
+temporaries of its update (``3.125 n²`` doubles in all); the monotone
+learner adds the ``N_s × N`` sample features and the QP's Hessian
+``(m N)²``. A configuration whose estimate
 exceeds the memory available is refused with the estimate in the message.
 """
 
@@ -56,8 +59,11 @@ def estimate_run_size(sizes: tuple[int, ...], n_actions: int, ninputs: int, n_sa
     N = int(np.prod(sizes, dtype=np.int64))
     n = n_actions * N
     total = 2 * n * n * _F8                   # Γ and the LU copy made by the solve
-    if n > ITERATIVE_SIZE:                    # the kept Γ⁻¹ (updated in place)
-        total += n * n * _F8
+    if n > ITERATIVE_SIZE:
+        # the kept Γ⁻¹ (updated in place), and the Woodbury update's temporaries beyond
+        # the LU copy's n²: at most n / 4 pending transitions, four k × n arrays and
+        # two k × k ones, n² + n² / 8
+        total += n * n * _F8 + n * n * _F8 // 8
     snapshots = n_snapshots * (ninputs if monotone else n_actions) * N * _F8
     total += snapshots
     p = 0
