@@ -8,7 +8,7 @@ run-size estimate and the final score next to the saturated-LQR and zero-input
 scores. Results are merged into ``benchmarks/scale.json`` (one entry per case).
 
     python benchmarks/scale.py --case cart_pole:monotone --duration 600
-    python benchmarks/scale.py --case cart_pole:online --case cart_pole:monotone_lqr
+    python benchmarks/scale.py --case cart_pole:online --case cart_pole:monotone_rbf
     python benchmarks/scale.py --case three_mass:estimate
 
 The record has wall and CPU time (``time.process_time``; the host may be shared).
@@ -57,12 +57,17 @@ def _timed_solves() -> list[float]:
 
 
 def run_case(case: str, duration: float, seed: int) -> dict[str, Any]:
-    """One benchmark case ``problem:kind`` (kind: online, monotone, monotone_lqr, estimate)."""
+    """One benchmark case ``problem:kind``.
+
+    ``kind`` is ``online``, ``monotone`` (the problem's default policy),
+    ``monotone_lqr`` (LQR-seeded), ``monotone_rbf`` (the paper's RBF policy
+    whatever the default) or ``estimate`` (the run-size estimate only)."""
     name, kind = case.split(":")
     entry = PROBLEMS[name]
     prob = entry.problem()
+    overrides = {"monotone_lqr": {"init": "lqr"}, "monotone_rbf": {"policy": "rbf"}}
     cfg = config_for_problem(prob, duration=duration, sizes=entry.sizes,
-                             **({"init": "lqr"} if kind == "monotone_lqr" else {}))
+                             **overrides.get(kind, {}))
     monotone = kind != "online"
     size = estimate_run_size(cfg.sizes, prob.n_actions, prob.ninputs, cfg.n_samples,
                              int(duration / cfg.snapshot_interval) + 2, monotone)
@@ -96,7 +101,8 @@ def run_case(case: str, duration: float, seed: int) -> dict[str, Any]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--case", action="append", required=True,
-                        help="problem:kind, kind in online, monotone, monotone_lqr, estimate")
+                        help="problem:kind, kind in online, monotone, monotone_lqr, "
+                             "monotone_rbf, estimate")
     parser.add_argument("--duration", type=float, default=600.0)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, default=OUT)
