@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -13,8 +14,13 @@ from hypothesis.extra import numpy as hnp
 
 import lqrl
 from lqrl import GreedyQPolicy, MonotoneRBFPolicy, load_policy, save_policy
+from lqrl.evaluation.scoring import discounted_returns, horizon, learning_curve
 from lqrl.learning.basis import RBFGrid, StateActionBasis
+from lqrl.learning.config import LSPIConfig
+from lqrl.learning.stepping import PythonSteps
 from lqrl.policies import constraint_count, monotonicity_constraints
+from lqrl.policies.base import COMPILED_METHODS
+from lqrl.policies.lqr_plus import LQRPlusRBFPolicy
 
 
 def paper_count(sizes: tuple[int, ...], delta: np.ndarray) -> int:
@@ -246,3 +252,93 @@ def test_load_policy_refuses_bad_files(tmp_path: Path) -> None:
     (tmp_path / "junk.npz").write_text("not an archive")
     with pytest.raises(lqrl.ResultsError):
         load_policy(tmp_path / "junk.npz")
+
+
+# -- compiled forms of subclasses -----------------------------------------------------------
+
+def _monotone(problem: lqrl.Problem, cls: type = MonotoneRBFPolicy) -> MonotoneRBFPolicy:
+    grid = RBFGrid(problem.state_low, problem.state_high, (5, 5))
+    params = np.linspace(-5.0, 5.0, grid.size)[None, :]
+    return cls(grid, params, problem.input_low, problem.input_high, problem.actions)
+
+
+def test_the_kinds_have_compiled_forms(problem: lqrl.Problem) -> None:
+    mono = _monotone(problem)
+    greedy = GreedyQPolicy(StateActionBasis(mono.grid, problem.actions),
+                           np.zeros((problem.n_actions, mono.grid.size)), problem.input_low,
+                           problem.input_high)
+    lqr_plus = LQRPlusRBFPolicy(mono.grid, mono.params, lqrl.discounted_lqr(problem).L,
+                                problem.input_low, problem.input_high, problem.actions)
+    for policy in (mono, greedy, lqr_plus):
+        assert policy.compiled() is not None, type(policy).__name__
+
+
+@pytest.mark.parametrize("name", COMPILED_METHODS)
+@pytest.mark.parametrize("parent", [MonotoneRBFPolicy, LQRPlusRBFPolicy])
+def test_a_subclass_overriding_what_the_compiled_form_computes_has_none(
+        problem: lqrl.Problem, name: str, parent: type) -> None:
+    mono = _monotone(problem)
+    args: tuple = (mono.grid, mono.params)
+    if parent is LQRPlusRBFPolicy:
+        args += (lqrl.discounted_lqr(problem).L,)
+    args += (problem.input_low, problem.input_high, problem.actions)
+
+    def same(self: Any, *a: Any, **k: Any) -> Any:   # the parent's method, overridden
+        return getattr(parent, name)(self, *a, **k)
+
+    child = type("Child", (parent,), {name: same})
+    assert child(*args).compiled() is None
+    # its own _compile says it computes the new method: it keeps that compiled form
+    own = type("Own", (parent,), {name: same, "_compile": parent._compile})
+    assert own(*args).compiled() is not None
+    # ... and passes it on to a subclass that changes nothing it computes, not to others
+    assert type("Grandchild", (own,), {"describe": parent.describe})(*args).compiled()
+    assert type("Changed", (own,), {name: same})(*args).compiled() is None
+    # the subclass's own instances say so; the parent's are unaffected
+    assert parent(*args).compiled() is not None
+
+
+def test_a_subclass_without_a_kind_of_its_own_does_not_take_its_parents(
+        problem: lqrl.Problem, tmp_path: Path) -> None:
+    sub = type("Sub", (MonotoneRBFPolicy,), {"stacked_inputs": MonotoneRBFPolicy.stacked_inputs})
+    path = _monotone(problem, sub).save(tmp_path / "policy.npz")
+    assert type(load_policy(path)) is MonotoneRBFPolicy
+
+
+class _SameInputs(MonotoneRBFPolicy):
+    """The parent's inputs through an override of ``stacked_inputs``: no compiled form."""
+
+    def stacked_inputs(self, params: np.ndarray, x: np.ndarray) -> np.ndarray:
+        return super().stacked_inputs(params, x)
+
+    def with_parameters(self, params: np.ndarray) -> _SameInputs:
+        return _SameInputs(self.grid, params, self.input_low, self.input_high, self.actions)
+
+
+class _SubclassLearner(lqrl.MonotoneOnlineLSPI):
+    def make_policy(self, params: np.ndarray) -> MonotoneRBFPolicy:
+        return _SameInputs(self.grid, params, self.problem.input_low, self.problem.input_high,
+                           self.problem.actions)
+
+
+def test_a_subclass_run_takes_the_python_steps(problem: lqrl.Problem) -> None:
+    learner = _SubclassLearner(problem)
+    result = learner.learn(6.0, seed=0)
+    assert isinstance(result.prototype, _SameInputs) and result.prototype.compiled() is None
+    plant = problem.plant()
+    try:
+        assert isinstance(learner.stepper(plant), PythonSteps)
+    finally:
+        plant.close()
+    # the parent's run made in Python steps, step for step
+    python = lqrl.MonotoneOnlineLSPI(problem, LSPIConfig(compiled=False)).learn(6.0, seed=0)
+    np.testing.assert_array_equal(result.params, python.params)
+    # and scored by the numpy path
+    states = problem.eval_states
+    x_init = np.broadcast_to(states, (len(result.params), *states.shape))
+
+    def act(x: np.ndarray) -> np.ndarray:
+        return problem.saturate_input(result.prototype.stacked_inputs(result.params, x))
+
+    want = discounted_returns(problem, x_init, act, horizon(problem)).mean(axis=1)
+    np.testing.assert_array_equal(learning_curve(problem, result)[1], want)

@@ -75,7 +75,7 @@ class Policy(ABC):
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
         super().__init_subclass__(**kwargs)
-        if cls.kind:
+        if cls.__dict__.get("kind"):     # a subclass that inherits its kind does not take it
             Policy._kinds[cls.kind] = cls
 
     # -- what every policy has ---------------------------------------------------------
@@ -132,14 +132,26 @@ class Policy(ABC):
     def compiled(self) -> CompiledPolicy | None:
         """The form the compiled per-step loop runs, or None (then Python steps).
 
+        The compiled form stands in for the policy's own methods: the learner's
+        compiled steps replace :meth:`act`, :meth:`action_index` and
+        ``action_index_at_features``, the compiled scorer replaces
+        :meth:`stacked_inputs`, and both assume the inputs of :meth:`__call__`.
+        It is therefore None for a subclass that overrides any of these methods
+        below the class defining ``_compile``: it inherits a compiled form made
+        for its parent's inputs, not its own, so its runs take the Python steps
+        and its scores the numpy path. A subclass that changes the inputs and
+        keeps a compiled form overrides ``_compile`` too, with one that computes
+        its inputs.
+
         Made once per policy (policies are immutable); the loop asks for it at
         every segment.
         """
         try:
             return self._compiled_form
         except AttributeError:
-            self._compiled_form: CompiledPolicy | None = self._compile()
-            return self._compiled_form
+            form = self._compile() if _compile_is_own(type(self)) else None
+            self._compiled_form: CompiledPolicy | None = form
+            return form
 
     def _compile(self) -> CompiledPolicy | None:
         """The compiled form (subclasses with a kernel kind override this)."""
@@ -204,6 +216,22 @@ class Policy(ABC):
         from lqrl.export import export_policy
 
         return export_policy(self, format, out, **options)
+
+
+#: The methods a compiled form computes for (see :meth:`Policy.compiled`).
+COMPILED_METHODS = ("__call__", "stacked_inputs", "act", "action_index",
+                    "action_index_at_features")
+
+
+def _compile_is_own(cls: type) -> bool:
+    """True unless ``cls`` or a class between it and the one defining ``_compile``
+    (in the method resolution order) defines one of :data:`COMPILED_METHODS`."""
+    for klass in cls.__mro__:
+        if "_compile" in vars(klass):
+            return True
+        if any(name in vars(klass) for name in COMPILED_METHODS):
+            return False
+    return True
 
 
 class RBFPolicy(Policy):
