@@ -2,17 +2,21 @@
 
 from __future__ import annotations
 
+import warnings
 from typing import Any
 
+import control
 import numpy as np
 import pytest
 
 import lqrl
 import lqrl.evaluation.batch as batch
+from lqrl.errors import InvalidParameterError
 from lqrl.evaluation.scoring import discounted_returns, horizon, learning_curve
 from lqrl.learning.basis import RBFGrid, StateActionBasis
 from lqrl.learning.config import LSPIConfig
 from lqrl.learning.results import LearningResult
+from lqrl.plants.linear import LinearPlant
 from lqrl.policies.base import Policy
 from lqrl.policies.greedy import GreedyQPolicy
 from lqrl.policies.lqr_plus import LQRPlusRBFPolicy
@@ -196,14 +200,52 @@ def test_a_nonlinear_problem_takes_the_general_path(spy: list[int]) -> None:
     np.testing.assert_array_equal(got, want)
 
 
+def _zero_away(starts: np.ndarray) -> type[MonotoneRBFPolicy]:
+    """A monotone policy class whose inputs are its parent's at ``starts`` and 0 elsewhere
+    (the first step from ``starts`` is the parent's, every later one is not)."""
+
+    class ZeroAway(MonotoneRBFPolicy):
+        def stacked_inputs(self, params: np.ndarray, x: np.ndarray) -> np.ndarray:
+            at = (x[..., None, :] == starts).all(axis=-1).any(axis=-1)
+            return np.where(at[..., None], super().stacked_inputs(params, x), 0.0)
+
+        def with_parameters(self, params: np.ndarray) -> MonotoneRBFPolicy:
+            return ZeroAway(self.grid, params, self.input_low, self.input_high, self.actions)
+
+    return ZeroAway
+
+
+def test_a_subclass_changing_the_inputs_is_not_scored_by_its_parents_compiled_form(
+        problem: Problem) -> None:
+    grid = RBFGrid(problem.state_low, problem.state_high, (9, 9))
+    base = _random_result(problem, grid, "monotone", count=3, seed=8)
+    proto = _zero_away(problem.eval_states)(grid, base.params[0], problem.input_low,
+                                            problem.input_high, problem.actions)
+    assert proto.compiled() is None
+    result = _result(problem, proto, base.params)
+    got = learning_curve(problem, result)[1]
+    want = _general(problem, result)
+    np.testing.assert_array_equal(got, want)
+    # the parent's compiled form agrees on the first step from X0, then goes its own way
+    parent = batch.compiled_returns(problem, base.prototype, base.params, problem.actions,
+                                    problem.eval_states, horizon(problem), _model(problem))
+    assert parent is not None
+    parent_scores = parent.mean(axis=1)
+    assert parent_scores[0] == want[0]          # zero parameters: zero inputs either way
+    assert np.all(np.abs(parent_scores[1:] - want[1:]) > 1.0)
+
+
 class _Contrary(MonotoneRBFPolicy):
-    """A policy whose inputs are not what its compiled form computes."""
+    """A policy whose inputs are not what the compiled form it declares computes."""
 
     def stacked_inputs(self, params: np.ndarray, x: np.ndarray) -> np.ndarray:
         return -super().stacked_inputs(params, x)
 
     def with_parameters(self, params: np.ndarray) -> _Contrary:
         return _Contrary(self.grid, params, self.input_low, self.input_high, self.actions)
+
+    def _compile(self) -> Any:
+        return MonotoneRBFPolicy._compile(self)
 
 
 def test_a_policy_its_compiled_form_does_not_reproduce_is_scored_by_numpy(
@@ -212,8 +254,10 @@ def test_a_policy_its_compiled_form_does_not_reproduce_is_scored_by_numpy(
     base = _random_result(problem, grid, "monotone", count=3, seed=6)
     proto = _Contrary(grid, base.params[0], problem.input_low, problem.input_high,
                       problem.actions)
+    assert proto.compiled() is not None         # it declares one: the scorer checks it
     result = _result(problem, proto, base.params)
-    got = learning_curve(problem, result)[1]
+    with pytest.warns(RuntimeWarning, match=r"test_fast_scoring\._Contrary"):
+        got = learning_curve(problem, result)[1]
     assert spy                                  # asked, and it declined
     np.testing.assert_array_equal(got, _general(problem, result))
     assert not np.allclose(got, learning_curve(problem, base)[1])
@@ -234,3 +278,66 @@ def _model(problem: Problem) -> lqrl.plants.capabilities.LinearDynamics:
     from lqrl.plants.capabilities import LinearDynamics
 
     return LinearDynamics(problem.A, problem.B, problem.state_low, problem.state_high)
+
+
+def _two_inputs(problem: Problem) -> Problem:
+    """The DC motor's model with a second, weaker input acting on both states."""
+    B = np.hstack([problem.B, [[0.001], [-0.3]]])
+    system = control.ss(problem.A, B, np.eye(2), np.zeros((2, 2)), problem.dt)
+    return Problem(system, problem.Q, np.diag([0.01, 0.02]), problem.gamma,
+                   problem.state_low, problem.state_high, [-10.0, -5.0], [10.0, 5.0],
+                   [[-10.0, 0.0, 10.0], [-5.0, 5.0]], eval_states=problem.eval_states,
+                   name="dc_motor_two_inputs")
+
+
+@pytest.mark.parametrize("kind", ["greedy", "monotone", "lqr_plus"])
+def test_two_inputs(problem: Problem, kind: str, spy: list[int]) -> None:
+    two = _two_inputs(problem)
+    assert two.ninputs == 2 and two.n_actions == 6
+    grid = RBFGrid(two.state_low, two.state_high, (7, 9))
+    result = _random_result(two, grid, kind, count=4, seed=9)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)   # the compiled form is not declined
+        fast = learning_curve(two, result)[1]
+    assert spy
+    direct = batch.compiled_returns(two, result.prototype, result.params, two.actions,
+                                    two.eval_states, horizon(two), _model(two))
+    assert direct is not None
+    np.testing.assert_array_equal(fast, direct.mean(axis=1))
+    np.testing.assert_allclose(fast, _general(two, result), rtol=RTOL, atol=0)
+    assert len(np.unique(fast)) > 2
+
+
+def test_a_grid_axis_longer_than_max_axis_takes_the_numpy_path(problem: Problem,
+                                                               spy: list[int]) -> None:
+    grid = RBFGrid(problem.state_low, problem.state_high, (batch.MAX_AXIS + 1, 3))
+    result = _random_result(problem, grid, "greedy", count=2, seed=10)
+    assert batch.compiled_returns(problem, result.prototype, result.params, problem.actions,
+                                  problem.eval_states, 3, _model(problem)) is None
+    got = learning_curve(problem, result)[1]
+    assert spy                                  # asked, and it declined
+    np.testing.assert_array_equal(got, _general(problem, result))
+
+
+def test_initial_states_outside_the_plants_state_box_take_the_general_path(
+        problem: Problem, spy: list[int]) -> None:
+    half_low, half_high = problem.state_low / 2, problem.state_high / 2
+    plant = LinearPlant(problem.system, half_low, half_high, problem.input_low,
+                                    problem.input_high)
+    grid = RBFGrid(problem.state_low, problem.state_high, (9, 9))
+    result = _random_result(problem, grid, "monotone", count=2, seed=11)
+    inside = np.all((problem.eval_states >= half_low) & (problem.eval_states <= half_high),
+                    axis=1)
+    assert inside.any() and not inside.all()
+    # inside the plant's box: its compiled dynamics
+    x0 = problem.eval_states[inside]
+    fast = learning_curve(problem, result, x0=x0, plant=plant)[1]
+    assert spy
+    slow = np.array([lqrl.score(problem, result.policy(i), x0=x0, plant=plant)
+                     for i in range(len(result.times))])
+    np.testing.assert_allclose(fast, slow, rtol=RTOL, atol=0)
+    # a state outside it: the general path, where the plant's reset refuses it
+    spy.clear()
+    with pytest.raises(InvalidParameterError, match="x0"):
+        learning_curve(problem, result, plant=plant)
+    assert not spy

@@ -22,10 +22,13 @@ chain, then a row-by-row sum). Elsewhere they agree to rounding.
 Before it is trusted, the compiled policy's inputs at the initial states are
 checked against :meth:`lqrl.policies.Policy.stacked_inputs` for the first and
 the last snapshot; a policy whose compiled form says something else is scored
-by the numpy path.
+by the numpy path, with a :class:`RuntimeWarning` naming its class (the
+compiled form is wrong).
 """
 
 from __future__ import annotations
+
+import warnings
 
 import numpy as np
 
@@ -87,7 +90,7 @@ def _exponents(x: np.ndarray, t0: int, t1: int, centers: np.ndarray, widths: np.
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def _normalize(f: np.ndarray, lo: int, hi: int, cnt: int, r: np.ndarray,
+def _normalize(f: np.ndarray, lo: int, hi: int, r: np.ndarray,
                total: np.ndarray) -> None:  # pragma: no cover - compiled
     """Divide each column ``f[lo:hi, b]`` by its sum, summed in numpy's pairwise order
     (a plain loop below 8 terms, 8 interleaved partial sums up to 128)."""
@@ -123,10 +126,10 @@ def _normalize(f: np.ndarray, lo: int, hi: int, cnt: int, r: np.ndarray,
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def _dot(phi: np.ndarray, w: np.ndarray, cnt: int, a0: np.ndarray, a1: np.ndarray,
+def _dot(phi: np.ndarray, w: np.ndarray, a0: np.ndarray, a1: np.ndarray,
          out: np.ndarray) -> None:  # pragma: no cover - compiled
-    """``out[b] = φ[:, b] · w`` for ``b < cnt``, accumulated as ``numpy.einsum`` does:
-    two lanes (even, odd entries), four pairs per pass, multiply then add."""
+    """``out[b] = φ[:, b] · w`` for every column ``b``, accumulated as ``numpy.einsum``
+    does: two lanes (even, odd entries), four pairs per pass, multiply then add."""
     n = w.size
     for b in range(CHUNK):
         a0[b] = 0.0
@@ -153,7 +156,7 @@ def _dot(phi: np.ndarray, w: np.ndarray, cnt: int, a0: np.ndarray, a1: np.ndarra
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def _kron(f: np.ndarray, offsets: np.ndarray, cnt: int, one: np.ndarray,
+def _kron(f: np.ndarray, offsets: np.ndarray, one: np.ndarray,
           two: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
     """The normalized RBF vectors ``⊗_d f_d`` (C order) of the columns, in ``one`` or
     ``two`` (returned): the running product times the next factor, as numpy forms it."""
@@ -219,10 +222,10 @@ def _step(g: np.ndarray, x: np.ndarray, u: np.ndarray, total: np.ndarray, disc: 
                 for i in range(G):
                     f[i, b] = 1.0
             for d in range(offsets.size - 1):
-                _normalize(f, offsets[d], offsets[d + 1], cnt, r8, a0)
-            phi = _kron(f, offsets, cnt, one, two)
+                _normalize(f, offsets[d], offsets[d + 1], r8, a0)
+            phi = _kron(f, offsets, one, two)
             for p in range(P):
-                _dot(phi, params[s, p], cnt, a0, a1, val[p])
+                _dot(phi, params[s, p], a0, a1, val[p])
             for b in range(cnt):
                 t = t0 + b
                 if code == kernels.GREEDY:
@@ -308,7 +311,8 @@ def compiled_returns(problem: Problem, prototype: Policy, params: np.ndarray,
     ndarray, shape (S, M), or None
         None if the prototype has no compiled form, is not an RBF policy, has
         a grid axis longer than :data:`MAX_AXIS`, or its compiled form does not
-        reproduce :meth:`~lqrl.policies.Policy.stacked_inputs`.
+        reproduce :meth:`~lqrl.policies.Policy.stacked_inputs` (then with a
+        :class:`RuntimeWarning`).
     """
     form = prototype.compiled()
     if form is None or not isinstance(prototype, RBFPolicy) or params.ndim != 3 or (
@@ -345,6 +349,10 @@ def compiled_returns(problem: Problem, prototype: Policy, params: np.ndarray,
         np.exp(g, out=g)
         _step(g, x, u, total, disc, *fixed)
         if k == 0 and not _agrees(problem, prototype, params, x0, u.reshape(S, M, m)):
+            cls = type(prototype)
+            warnings.warn(f"{cls.__module__}.{cls.__qualname__}: the compiled form's inputs "
+                          "are not those of stacked_inputs at the initial states; scoring "
+                          "by the numpy path", RuntimeWarning, stacklevel=2)
             return None
         disc *= gamma
     return total.reshape(S, M)
