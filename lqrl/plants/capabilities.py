@@ -33,8 +33,18 @@ class SupportsCompiledSteps(Protocol):
     """A plant whose steps the compiled loop may make on its behalf."""
 
     def compiled_dynamics(self, actions: np.ndarray) -> LinearDynamics | None:
-        """The dynamics under the discrete ``actions``, or None where ``step()`` does
-        more than they say (then the loop calls ``step()``)."""
+        """Dynamics that ``step()`` follows for every input in the convex hull of the
+        rows of ``actions`` (k, m), or None.
+
+        The learning loop passes the discrete actions and applies only those; the
+        scorer passes the discrete actions and the corners of the problem's input
+        box and applies any input in that box. The returned :class:`LinearDynamics`
+        must therefore hold for every convex combination of the rows given, as
+        they do for a linear plant whose input box contains them all; return None
+        where ``step()`` does more than they say for some such input (rejects it,
+        checks its result, is nonlinear), and the callers use ``step()`` (or
+        :class:`SupportsBatchSteps`) instead.
+        """
         ...
 
     def sync(self, x: np.ndarray, steps: int) -> None:
