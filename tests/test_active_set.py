@@ -10,10 +10,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
 
 from lqrl import LSPIConfig
 from lqrl.errors import InvalidParameterError
-from lqrl.learning import active_set, monotone_fit
+from lqrl.learning import active_set, graphs, monotone_fit
 from lqrl.learning.active_set import ActiveSetShortcut, DifferenceActiveSet
 from lqrl.learning.basis import RBFGrid
 from lqrl.learning.monotone_fit import MonotonePolicyFit
@@ -304,7 +305,92 @@ def test_subtree_sums_solve_the_forest_system() -> None:
     e = rng.normal(size=8)
     for k in range(3):
         e[labels == k] -= e[labels == k].mean()
-    delta = active_set._SubtreeSums(i, j, s, labels).solve(e)
+    delta = graphs.SubtreeSums(i, j, s, labels).solve(e)
     c_t = sp.csr_matrix((np.concatenate([s, -s]), (np.r_[0:5, 0:5], np.concatenate([i, j]))),
                         shape=(5, 8))
     np.testing.assert_allclose(c_t.T @ delta, e, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_minimum_spanning_tree_forest_equals_kruskal_in_order(seed: int) -> None:
+    """forest_in_order (scipy's minimum spanning tree, positions as weights) keeps the
+    same edges as Kruskal's rule on the given order by union-find, on random graphs
+    with several components, isolated nodes and both edge orientations."""
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(5, 60))
+    pairs = np.array([(a, b) for a in range(n) for b in range(a + 1, n)])
+    m = int(rng.integers(1, min(len(pairs), 3 * n) + 1))
+    pick = pairs[rng.choice(len(pairs), m, replace=False)]
+    flip = rng.random(m) < 0.5
+    i = np.where(flip, pick[:, 1], pick[:, 0])
+    j = np.where(flip, pick[:, 0], pick[:, 1])
+    assert graphs.unique_pairs(i, j, n)
+    fast = graphs.forest_in_order(i, j, n, True)
+    np.testing.assert_array_equal(fast, graphs.spanning_forest(i, j, n))
+    assert fast.dtype == np.int64
+    # a forest: no more edges than nodes minus components of the whole graph
+    k, _ = connected_components(sp.csr_matrix((np.ones(m), (i, j)), shape=(n, n)),
+                                directed=False)
+    assert fast.size == n - k
+
+
+def test_large_fit_refines_the_flow_certificate_when_the_working_set_check_fails(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """_LargeFit.solve's refine branch: with the working-set solve refused until the
+    plateau finder's multipliers have been refined, every QP is solved on the refined
+    certificate, which passes the KKT conditions to rtol = 1e-9 (independently checked
+    here) and gives qpOASES' solution to its accuracy 1e-6 (see above)."""
+    monkeypatch.setattr(monotone_fit, "LARGE_FIT_SIZE", 0)
+    grid, samples, targets = _grid_sequence(3, 12)
+    delta = np.array([[1, 1, 1]])
+    large = MonotonePolicyFit(grid, delta, samples)
+    plain = MonotonePolicyFit(grid, delta, samples, reuse_active_set=False)
+    path = large._large
+    assert path is not None
+    working, finder = path.working, path.finder
+    solve, refine = working.solve, finder.refine
+    refined = {"pending": False, "calls": 0, "accepted": 0}
+
+    def refine_spy(x: np.ndarray, g: np.ndarray, multipliers: np.ndarray,
+                   rows: np.ndarray) -> np.ndarray | None:
+        lam = refine(x, g, multipliers, rows)
+        refined["calls"] += 1
+        refined["pending"] = lam is not None
+        if lam is not None:    # stationary to rounding before the working set's correction
+            assert lam.min() >= 0.0
+            assert np.abs(h @ x + g + c.T @ lam).max() <= 1e-9 * max(1.0, np.abs(g).max())
+        return lam
+
+    def solve_after_refine(g: np.ndarray) -> np.ndarray | None:
+        if not refined["pending"]:
+            return None                    # as if the rounded certificate were refused
+        refined["pending"] = False
+        x = solve(g)
+        refined["accepted"] += x is not None
+        return x
+
+    h = 2.0 * large.phi.T @ large.phi
+    c = sp.csr_matrix(large.constraints)
+    monkeypatch.setattr(working, "solve", solve_after_refine)
+    monkeypatch.setattr(finder, "refine", refine_spy)
+    prev_l = prev_p = np.zeros((1, grid.size))
+    for t in targets:
+        before = path.finder_solves
+        prev_l, ok_l = large.fit(t, prev_l)
+        prev_p, ok_p = plain.fit(t, prev_p)
+        assert ok_l and ok_p
+        assert path.finder_solves == before + 1          # solved by the refine branch
+        x = prev_l.ravel()
+        g = -2.0 * large.phi.T @ t[:, 0]
+        lam = np.zeros(c.shape[0])
+        lam[working.active] = working._lam               # the certificate accepted
+        xscale = 1e-9 * max(1.0, np.abs(x).max())
+        gscale = 1e-9 * max(1.0, np.abs(g).max())
+        cx = c @ x
+        assert cx.max() <= xscale                        # primal feasible
+        assert lam.min() >= -gscale                      # dual feasible
+        assert np.abs(cx[working.active]).max() <= xscale   # complementary
+        assert np.abs(h @ x + g + c.T @ lam).max() <= gscale     # stationary
+        np.testing.assert_allclose(prev_l, prev_p, rtol=0, atol=1e-6)
+    assert refined["calls"] == refined["accepted"] == len(targets)
+    assert large.stats.failures == 0 and large.stats.reused == 0

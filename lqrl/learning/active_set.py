@@ -21,6 +21,10 @@ Written by hand: CasADi's qpOASES interface re-factorizes on every call (it
 passes ``H`` and ``C`` to ``SQProblem::hotstart`` each time, ≈1 ms for this
 QP even with zero active-set changes) and no CasADi plugin exposes a solve on
 a fixed working set.
+
+For the difference constraints of eq. (12), :class:`DifferenceActiveSet` and
+:class:`PlateauActiveSet` work on the graph those rows form on the RBF centres;
+the graph algorithms they use are in :mod:`lqrl.learning.graphs`.
 """
 
 from __future__ import annotations
@@ -34,6 +38,15 @@ from scipy.linalg import lapack
 from scipy.sparse.linalg import splu
 
 from lqrl._validation import fail
+from lqrl.learning.graphs import (
+    SubtreeSums,
+    arc_flows,
+    csr_by_rows,
+    difference_rows,
+    forest_in_order,
+    label_sum,
+    unique_pairs,
+)
 
 __all__ = ["ActiveSetShortcut", "DifferenceActiveSet", "Partition", "PlateauActiveSet"]
 
@@ -141,39 +154,33 @@ class ActiveSetShortcut:
         return x
 
 
-def _difference_rows(c: sp.csr_matrix) -> tuple[np.ndarray, np.ndarray] | None:
-    """``(i, j)`` with row ``k`` of ``c`` equal to ``s_k (e_i - e_j)``, ``s_k > 0``; None
-    if some row is not a difference of two entries."""
-    c = sp.csr_matrix(c)
-    c.sum_duplicates()
-    if c.shape[0] == 0 or not np.all(np.diff(c.indptr) == 2):
-        return None
-    cols = c.indices.reshape(-1, 2)
-    vals = c.data.reshape(-1, 2)
-    if not np.allclose(vals[:, 0], -vals[:, 1], rtol=0, atol=0):
-        return None
-    first_pos = vals[:, 0] > 0
-    i = np.where(first_pos, cols[:, 0], cols[:, 1])
-    j = np.where(first_pos, cols[:, 1], cols[:, 0])
-    return i, j
-
-
 class Partition(NamedTuple):
-    """Plateaus of a working set of difference rows, factorized: the rows, each
-    parameter's plateau ``labels`` (``k`` of them), ``H P`` and the lower Cholesky
-    factor of ``PᵀHP`` (``P`` the membership matrix)."""
+    """Plateaus of a working set of difference rows, factorized.
+
+    The plateaus are the connected components of the graph whose edges are the
+    working rows; ``P`` (n, k) is their 0/1 membership matrix, ``ϑ = P z`` on
+    the working set.
+
+    Attributes
+    ----------
+    rows : ndarray of int
+        Indices of the working-set rows of ``C``, ascending.
+    labels : ndarray of int, shape (n,)
+        Each parameter's plateau, ``0, ..., k - 1``.
+    k : int
+        Number of plateaus.
+    hp : ndarray, shape (n, k)
+        ``H P``.
+    chol : ndarray, shape (k, k)
+        The lower Cholesky factor of ``PᵀHP`` (LAPACK ``dpotrf`` layout: only
+        the lower triangle is meaningful).
+    """
 
     rows: np.ndarray
     labels: np.ndarray
     k: int
     hp: np.ndarray
     chol: np.ndarray
-
-
-def _unique_pairs(i: np.ndarray, j: np.ndarray, n: int) -> bool:
-    """Whether no two rows join the same two entries (in either order)."""
-    keys = np.minimum(i, j).astype(np.int64) * n + np.maximum(i, j)
-    return np.unique(keys).size == keys.size
 
 
 def _reduced_hessian(h: np.ndarray, labels: np.ndarray,
@@ -187,52 +194,6 @@ def _reduced_hessian(h: np.ndarray, labels: np.ndarray,
     pt = sp.csr_matrix((np.ones(n), order, indptr), shape=(k, n))
     pth = pt @ h                                      # Pᵀ H, (k, n)
     return pth.T, pt @ pth.T
-
-
-def _arc_flows(tails: np.ndarray, heads: np.ndarray, caps: np.ndarray, src: int,
-               snk: int, size: int) -> tuple[int, np.ndarray]:
-    """Maximum flow value from ``src`` to ``snk`` and the net flow on each arc
-    ``tails[a] → heads[a]`` (capacity ``caps[a]``; no two arcs with the same ends)."""
-    from scipy.sparse.csgraph import maximum_flow
-
-    perm = np.argsort(tails, kind="stable")
-    graph = _csr_by_rows(caps[perm].astype(np.int32), tails[perm], heads[perm], size)
-    res = maximum_flow(graph, src, snk)
-    fm = res.flow.tocsr()
-    fm.sort_indices()
-    fkeys = np.repeat(np.arange(size, dtype=np.int64), np.diff(fm.indptr)) * size \
-        + fm.indices                                      # ascending
-    akeys = tails.astype(np.int64) * size + heads
-    at = np.minimum(np.searchsorted(fkeys, akeys), fkeys.size - 1)
-    return int(res.flow_value), np.where(fkeys[at] == akeys, fm.data[at], 0).astype(np.int64)
-
-
-def _csr_by_rows(data: np.ndarray, rows: np.ndarray, cols: np.ndarray,
-                 size: int) -> sp.csr_matrix:
-    """A square CSR matrix from entries already grouped by row (no duplicates)."""
-    indptr = np.zeros(size + 1, dtype=np.int64)
-    np.cumsum(np.bincount(rows, minlength=size), out=indptr[1:])
-    return sp.csr_matrix((data, cols, indptr), shape=(size, size))
-
-
-def _label_sum(a: np.ndarray, labels: np.ndarray, k: int) -> np.ndarray:
-    """Rows of ``a`` summed per label: ``Pᵀ a`` for the membership matrix ``P``."""
-    order = np.argsort(labels, kind="stable")
-    indptr = np.concatenate([[0], np.cumsum(np.bincount(labels, minlength=k))])
-    return sp.csr_matrix((np.ones(labels.size), order, indptr), shape=(k, labels.size)) @ a
-
-
-def _forest_in_order(i: np.ndarray, j: np.ndarray, n: int, unique: bool) -> np.ndarray:
-    """Indices of edges ``(i_k, j_k)`` forming a spanning forest, taken greedily in the
-    given order: Kruskal's rule, as a minimum spanning tree with the positions as
-    weights when no two edges join the same pair (else union-find in Python)."""
-    from scipy.sparse.csgraph import minimum_spanning_tree
-
-    if not unique or i.size == 0:
-        return _spanning_forest(i, j, n)
-    rank = np.arange(1, i.size + 1, dtype=float)
-    tree = minimum_spanning_tree(sp.csr_matrix((rank, (i, j)), shape=(n, n)))
-    return np.sort(tree.data.astype(np.int64) - 1)
 
 
 class DifferenceActiveSet:
@@ -269,13 +230,13 @@ class DifferenceActiveSet:
                  rtol: float = 1e-9) -> None:
         self._h = np.asarray(hessian, dtype=float)
         self._c = sp.csr_matrix(constraints)
-        pairs = _difference_rows(self._c)
+        pairs = difference_rows(self._c)
         if pairs is None:
             raise fail("constraints", "rows s (e_i - e_j) with s > 0 (difference constraints)",
                        "a row with other entries")
         self._i, self._j = pairs
         self._s = np.asarray(abs(self._c).max(axis=1).todense()).reshape(-1)
-        self._unique = _unique_pairs(self._i, self._j, self._h.shape[0])
+        self._unique = unique_pairs(self._i, self._j, self._h.shape[0])
         self.rtol = float(rtol)
         self._active: np.ndarray | None = None
         self._lam: np.ndarray | None = None
@@ -291,11 +252,26 @@ class DifferenceActiveSet:
 
     def remember(self, x: np.ndarray, multipliers: np.ndarray, atol: float = 0.0,
                  partition: Partition | None = None) -> None:
-        """Take as working set the rows with ``C_k x >= -atol`` (primally active) and
-        the nonnegative part of ``multipliers`` on them as the certificate to correct.
+        """Take a working set and a certificate to correct from a solution.
 
-        ``partition`` (e.g. :attr:`PlateauActiveSet.partition`) is used instead of
-        factorizing again if its rows are exactly the new working set."""
+        The working set is the rows with ``C_k x >= -atol`` (primally active); the
+        nonnegative part of ``multipliers`` on them is the certificate that
+        :meth:`solve` corrects. The set's matrices are formed by the next
+        :meth:`solve`.
+
+        Parameters
+        ----------
+        x : ndarray, shape (n,)
+            A solution (e.g. the solver's or :class:`PlateauActiveSet`'s).
+        multipliers : ndarray, shape (nc,)
+            Its multipliers, one per row of ``C``.
+        atol : float
+            Rows with ``C_k x >= -atol`` count as active.
+        partition : Partition, optional
+            Factorized plateaus (e.g. :attr:`PlateauActiveSet.partition`), used
+            instead of factorizing again if their ``rows`` are exactly the new
+            working set, ignored otherwise.
+        """
         x = np.asarray(x, dtype=float).reshape(-1)
         active = np.flatnonzero(self._c @ x >= -atol)
         lam = np.maximum(np.asarray(multipliers, dtype=float).reshape(-1)[active], 0.0)
@@ -335,10 +311,10 @@ class DifferenceActiveSet:
         self._given = None
         self._partition = Partition(w, labels, k, hp, chol)
         order = np.argsort(-self._lam, kind="stable")  # large multipliers first
-        tree = order[_forest_in_order(i[order], j[order], n, self._unique)]
-        m_t: _SubtreeSums | Any | None = None
+        tree = order[forest_in_order(i[order], j[order], n, self._unique)]
+        m_t: SubtreeSums | Any | None = None
         if tree.size and self._unique:
-            m_t = _SubtreeSums(self._i[w[tree]], self._j[w[tree]], self._s[w[tree]], labels)
+            m_t = SubtreeSums(self._i[w[tree]], self._j[w[tree]], self._s[w[tree]], labels)
         elif tree.size:
             # δ_T = (C_T C_Tᵀ)⁻¹ C_T e for e in range(C_Tᵀ); C_T C_Tᵀ is sparse (a forest's
             # edge Laplacian), so a sparse LU instead of a dense Cholesky of (n - k)²
@@ -381,7 +357,7 @@ class DifferenceActiveSet:
         if m_t is not None:
             wt = w[tree]
             e = r - self._transpose_times(w, lam)
-            lam[tree] += m_t.solve(e if isinstance(m_t, _SubtreeSums)
+            lam[tree] += m_t.solve(e if isinstance(m_t, SubtreeSums)
                                    else self._rows_times(wt, e))
         gscale = self.rtol * max(1.0, float(np.abs(g).max()))
         if lam.size and lam.min() < -gscale:
@@ -390,72 +366,6 @@ class DifferenceActiveSet:
             return None
         self._lam = lam
         return x
-
-
-class _SubtreeSums:
-    """Solve ``C_Tᵀ δ = e`` for the rows ``s_t (e_{i_t} - e_{j_t})`` of a spanning forest
-    ``T`` (``e`` summing to zero on each tree), by sums over subtrees.
-
-    In a tree rooted anywhere, the row joining a node to its parent is the only row
-    of ``T`` between the node's subtree and the rest, so ``±s_t δ_t`` is the sum of
-    ``e`` over that subtree: one pass from the leaves up, instead of a sparse LU of
-    the forest's edge Laplacian ``C_T C_Tᵀ``.
-    """
-
-    def __init__(self, i: np.ndarray, j: np.ndarray, s: np.ndarray,
-                 labels: np.ndarray) -> None:
-        from scipy.sparse.csgraph import breadth_first_order
-
-        n = labels.size
-        roots = np.unique(labels, return_index=True)[1]      # one node per tree
-        tails = np.concatenate([i, np.full(roots.size, n)])
-        heads = np.concatenate([j, roots])
-        graph = sp.csr_matrix((np.ones(tails.size), (tails, heads)), shape=(n + 1, n + 1))
-        order, pred = breadth_first_order(graph, n, directed=False, return_predecessors=True)
-        self._n = n
-        self._up = order[:0:-1].tolist()                     # leaves first, no virtual root
-        self._parent = pred.tolist()
-        child = order[1:]
-        child = child[pred[child] != n]
-        par = pred[child]
-        keys = np.minimum(i, j).astype(np.int64) * n + np.maximum(i, j)
-        sort = np.argsort(keys)
-        at = sort[np.searchsorted(keys[sort], np.minimum(child, par).astype(np.int64) * n
-                                  + np.maximum(child, par))]
-        self._child = child                                  # the node below row at[k]
-        self._row = at
-        self._scale = np.where(i[at] == child, 1.0, -1.0) / s[at]
-        self._m = i.size
-
-    def solve(self, e: np.ndarray) -> np.ndarray:
-        """``δ`` with ``C_Tᵀ δ = e`` (ordered like the forest's rows)."""
-        acc = np.append(e, 0.0).tolist()
-        parent = self._parent
-        for v in self._up:
-            acc[parent[v]] += acc[v]
-        delta = np.empty(self._m)
-        delta[self._row] = np.asarray(acc)[self._child] * self._scale
-        return delta
-
-
-def _spanning_forest(i: np.ndarray, j: np.ndarray, n: int) -> np.ndarray:
-    """Indices of edges ``(i_k, j_k)`` forming a spanning forest, taken greedily in order
-    (union-find, Kruskal's rule on the given order)."""
-    parent = np.arange(n)
-
-    def root(a: int) -> int:
-        while parent[a] != a:
-            parent[a] = parent[parent[a]]
-            a = parent[a]
-        return a
-
-    keep = []
-    for k, (a, b) in enumerate(zip(i.tolist(), j.tolist())):
-        ra, rb = root(a), root(b)
-        if ra != rb:
-            parent[ra] = rb
-            keep.append(k)
-    return np.asarray(keep, dtype=np.int64)
 
 
 class PlateauActiveSet:
@@ -491,13 +401,13 @@ class PlateauActiveSet:
                  max_iterations: int = 200) -> None:
         self._h = np.asarray(hessian, dtype=float)
         self._c = sp.csr_matrix(constraints)
-        pairs = _difference_rows(self._c)
+        pairs = difference_rows(self._c)
         if pairs is None:
             raise fail("constraints", "rows s (e_i - e_j) with s > 0 (difference constraints)",
                        "a row with other entries")
         self._i, self._j = pairs
         self._s = np.asarray(abs(self._c).max(axis=1).todense()).reshape(-1)
-        self._unique = _unique_pairs(self._i, self._j, self._h.shape[0])
+        self._unique = unique_pairs(self._i, self._j, self._h.shape[0])
         self.max_iterations = int(max_iterations)
         #: Steps taken by the last :meth:`solve`.
         self.iterations = 0
@@ -508,11 +418,28 @@ class PlateauActiveSet:
               start: Partition | None = None) -> tuple[np.ndarray, np.ndarray] | None:
         """Optimum candidate and multipliers ``(ϑ, λ)`` from the feasible start ``x0``.
 
-        ``atol`` is the tolerance below which a row counts as active at ``x0``;
-        ``start`` (e.g. :attr:`DifferenceActiveSet.partition`) is used instead of the
-        first factorization if its rows are exactly those active at ``x0``. The final
-        working set's plateaus are left in :attr:`partition`.
-        Returns None if ``x0`` is infeasible or the iteration limit is reached.
+        The final working set's plateaus are left in :attr:`partition`.
+
+        Parameters
+        ----------
+        g : ndarray, shape (n,)
+            The linear term.
+        x0 : ndarray, shape (n,)
+            A feasible start (``C x0 <= 0``), e.g. the previous QP's solution.
+        atol : float
+            Rows with ``C_k x0 >= -atol`` count as active at ``x0``.
+        start : Partition, optional
+            Factorized plateaus (e.g. :attr:`DifferenceActiveSet.partition`), used
+            instead of the first factorization if their ``rows`` are exactly those
+            active at ``x0``, ignored otherwise.
+
+        Returns
+        -------
+        tuple of ndarray or None
+            ``(ϑ, λ)``, shapes (n,) and (nc,): the candidate and its nonnegative
+            multipliers (a flow rounded to 2⁻²⁰ of the largest residual, see
+            :meth:`refine`); None if ``x0`` is infeasible or the iteration limit
+            is reached.
         """
         self.partition = None
         from scipy.sparse import csgraph
@@ -540,7 +467,7 @@ class PlateauActiveSet:
                     sp.csr_matrix((np.ones(a.size), (a, b)), shape=(k, k)), directed=False)
                 mt = sp.csr_matrix((np.ones(k), cmap, np.arange(k + 1)), shape=(k, kk)).T
                 if hr is None:
-                    hr = np.asarray(_label_sum(hp, labels, k))
+                    hr = np.asarray(label_sum(hp, labels, k))
                 hp = np.asarray(mt @ hp.T).T
                 hr = np.asarray(mt @ np.asarray(mt @ hr).T)
                 labels, k = cmap[labels], kk
@@ -590,8 +517,26 @@ class PlateauActiveSet:
         may take a row whose multiplier is (nearly) zero negative. This routes the
         remaining residual ``e = -(Hϑ + g) - C_Wᵀλ`` as a second flow, on arcs that
         may raise each row's multiplier without bound or lower it to zero, so the
-        error drops to 2⁻²⁰ of ``e``. Returns the full-length multipliers, or None
-        if the flow cannot carry ``e`` (or rows join the same pair of entries).
+        error drops to 2⁻²⁰ of ``e``.
+
+        Parameters
+        ----------
+        x : ndarray, shape (n,)
+            The candidate ``ϑ`` (e.g. from :meth:`solve`).
+        g : ndarray, shape (n,)
+            The linear term.
+        multipliers : ndarray, shape (nc,)
+            The multipliers to refine, one per row of ``C`` (negative entries
+            count as zero).
+        rows : ndarray of int
+            The working set ``W``: the rows whose multipliers may change.
+
+        Returns
+        -------
+        ndarray or None
+            The refined multipliers, shape (nc,), nonnegative (rows outside
+            ``rows`` keep ``multipliers``' nonnegative part); None if the flow
+            cannot carry ``e`` or two rows join the same pair of entries.
         """
         from scipy.sparse import csgraph
 
@@ -617,7 +562,7 @@ class PlateauActiveSet:
         heads = np.concatenate([self._j[w], self._i[w], pos, np.full(neg.size, snk)])
         caps = np.concatenate([np.full(w.size, 2**30), down, cap[pos], -cap[neg]])
         keep = caps > 0
-        value, f = _arc_flows(tails[keep], heads[keep], caps[keep], src, snk, n + 2)
+        value, f = arc_flows(tails[keep], heads[keep], caps[keep], src, snk, n + 2)
         if value != int(cap[pos].sum(dtype=np.int64)):
             return None
         # the forward arcs (all kept: capacity 2³⁰) carry the net change of each row
@@ -655,7 +600,7 @@ class PlateauActiveSet:
         total = int(cap[pos].sum(dtype=np.int64))
         if not self._unique:      # arcs joining the same nodes: add them up in sparse form
             return self._closure_sparse(w, tails, heads, caps, total, unit)
-        value, f = _arc_flows(tails, heads, caps, src, snk, n + 2)
+        value, f = arc_flows(tails, heads, caps, src, snk, n + 2)
         size = n + 2
         if value == total:
             return np.maximum(f[:w.size], 0) / unit / self._s[w], None
@@ -664,7 +609,7 @@ class PlateauActiveSet:
         rt = np.concatenate([tails[spare], heads[back]])
         rh = np.concatenate([heads[spare], tails[back]])
         order = np.argsort(rt, kind="stable")
-        residual = _csr_by_rows(np.ones(rt.size), rt[order], rh[order], size)
+        residual = csr_by_rows(np.ones(rt.size), rt[order], rh[order], size)
         reach = np.zeros(size, dtype=bool)
         reach[breadth_first_order(residual, src, directed=True,
                                   return_predecessors=False)] = True
