@@ -71,15 +71,15 @@ def record(path: Path, case: str, duration: float, seed: int,
 
     cls.__init__, cls.fit = recording_init, recording_fit  # type: ignore[method-assign]
     try:
-        learner = MonotoneOnlineLSPI(prob, cfg)
-        learner.learn(duration, seed=seed)
+        result = MonotoneOnlineLSPI(prob, cfg).learn(duration, seed=seed)
     finally:
         cls.__init__, cls.fit = init, fit   # type: ignore[method-assign]
     with open(path, "wb") as fh:
         pickle.dump({"case": case, "duration_s": duration, "seed": seed,
                      "policy": cfg.policy, **made,
                      "calls": calls}, fh)
-    return {"recorded": str(path), "qps": len(calls), "qp": learner._fit.stats.summary()}
+    return {"recorded": str(path), "qps": len(calls), "qp": result.qp,
+            "qp_total_s": float(np.sum(result.qp_solve_ms)) / 1e3}
 
 
 def replay(path: Path, repeats: int, exact: int) -> dict[str, Any]:
