@@ -103,11 +103,9 @@ def replay(path: Path, repeats: int, exact: int) -> dict[str, Any]:
                         / max(1.0, float(np.abs(solution).max())))
         t = np.asarray(times)
         per_qp.append(t)
-        large = getattr(fit, "_large", None)
         runs.append({"median_ms": float(np.median(t)), "p99_ms": float(np.percentile(t, 99)),
                      "max_ms": float(t.max()), "total_s": float(t.sum() / 1e3),
                      "failures": fit.stats.failures, "reused": fit.stats.reused,
-                     "finder_solves": getattr(large, "finder_solves", None),
                      "max_rel_diff_from_recorded": worst})
         print(json.dumps(runs[-1]))
     out: dict[str, Any] = {"case": rec["case"], "duration_s": rec["duration_s"],
