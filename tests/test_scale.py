@@ -49,7 +49,7 @@ def test_cart_pole_settings_follow_the_rules() -> None:
     assert cfg.sizes == PROBLEMS["cart_pole"].sizes
     n_rbf = math.prod(cfg.sizes)
     assert cfg.n_samples >= n_rbf
-    assert 0.5 <= cfg.trial_length <= 600.0 / 50
+    assert 0.5 <= cfg.trial_length <= 600.0 / 400     # at least the paper's 400 trials
     assert cfg.trial_length % 0.5 == 0
     # exploration lasts at least the paper's third of the run and at most two thirds
     assert 200.0 <= cfg.epsilon_final_time <= 400.0

@@ -10,8 +10,14 @@ it depends on, so that the DC motor gets exactly the paper's settings:
   (2 % of the slowest closed-loop pole): a trial must last long enough for a
   good policy to bring the state near the equilibrium, which is where the
   score is earned. ``1.5 s · t_s / t_s(DC motor)``, rounded up to 0.5 s and
-  clipped to ``[0.5 s, duration / 50]`` so that a run has at least 50 trials
-  (initial states spread over the box).
+  clipped to ``[0.5 s, duration / 400]``: a run has at least the paper's 400
+  trials (600 s / 1.5 s). Once the policy stabilises the plant, the samples
+  of a trial gather at the equilibrium after a settling time, so the trials'
+  initial states are what spreads the data over the box; a box of more
+  dimensions needs at least as many of them as the DC motor's. On the
+  cart-pole (settling time 7.2 s, its slow mode the cart's return) this cuts
+  the trials from 12 s to 1.5 s and halves the end-of-run loss of the
+  LQR-seeded learner (``docs/problems.md``).
 * **exploration**: ε decays from 1 to 0.1 over ``duration / 3``, as in the
   paper, stretched by ``sqrt(n / 243)`` (``n`` Q-function basis functions,
   243 on the DC motor; more basis functions need more exploratory samples
@@ -64,6 +70,7 @@ __all__ = ["config_for_problem", "default_policy", "score_state_grid", "settling
 #: The paper's settings, from which the others are scaled.
 _PAPER = LSPIConfig()
 _PAPER_DURATION = 600.0
+_PAPER_TRIALS = 400       # 600 s of 1.5-s trials
 _PAPER_BASIS = 243          # 3 actions × 9 × 9 RBFs on the DC motor
 _MAX_PER_STATE = 9
 _MIN_PER_STATE = 3
@@ -200,7 +207,7 @@ def config_for_problem(problem: Problem, *, duration: float = 600.0,
 
     ratio = settling_time(problem) / _paper_settling()
     trial = math.ceil(round(_PAPER.trial_length * ratio / 0.5, 9)) * 0.5
-    trial = min(max(trial, 0.5), max(0.5, duration / 50.0))
+    trial = min(max(trial, 0.5), max(0.5, duration / _PAPER_TRIALS))
     stretch = min(2.0, max(1.0, math.sqrt(n_basis / _PAPER_BASIS)))
     eps_time = _PAPER.epsilon_final_time * (duration / _PAPER_DURATION) * stretch
     settings: dict[str, Any] = {
