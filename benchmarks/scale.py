@@ -67,6 +67,7 @@ def run_case(case: str, duration: float, seed: int) -> dict[str, Any]:
     prob = entry.problem()
     overrides = {"monotone_lqr": {"init": "lqr"}, "monotone_rbf": {"policy": "rbf"}}
     cfg = config_for_problem(prob, duration=duration, sizes=entry.sizes,
+                             algorithm="online" if kind == "online" else "monotone",
                              **overrides.get(kind, {}))
     monotone = kind != "online"
     size = estimate_run_size(cfg.sizes, prob.n_actions, prob.ninputs, cfg.n_samples,

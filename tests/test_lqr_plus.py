@@ -44,6 +44,16 @@ def test_learning_from_the_lqr_stays_monotone_and_near_it(problem: lqrl.Problem,
     assert np.all(np.diff(u, axis=1) <= 1e-7) and np.all(np.diff(u, axis=0) <= 1e-7)
 
 
+def test_lqr_seed_of_an_lqr_plus_policy_is_the_saturated_lqr(problem: lqrl.Problem,
+                                                             lqr_score: float) -> None:
+    """init="lqr" with the LQR-plus policy starts from ϑ = 0 (the saturated LQR exactly,
+    not a fit of the saturation residual); the Q-function still gets the LQR prior."""
+    config = lqrl.LSPIConfig(policy="lqr+rbf", init="lqr")
+    result = lqrl.MonotoneOnlineLSPI(problem, config).learn(3.0, seed=4)
+    np.testing.assert_array_equal(result.params[0], 0.0)
+    assert lqrl.score(problem, result.policy(0)) == lqr_score
+
+
 def test_compiled_and_python_steps_agree(problem: lqrl.Problem) -> None:
     runs = [lqrl.MonotoneOnlineLSPI(problem, lqrl.LSPIConfig(policy="lqr+rbf", compiled=c))
             .learn(5.0, seed=4) for c in (True, False)]

@@ -163,6 +163,9 @@ class MonotoneOnlineLSPI(OnlineLearner):
         return self._fit.samples            # the improvement samples of eq. (12)
 
     def _seed_policy(self, theta0: np.ndarray, samples: np.ndarray, design: LQRDesign) -> None:
+        if self.gain is not None:     # ϑ = 0: sat(L x + 0) is the saturated LQR exactly
+            self.publish(np.zeros(self.param_shape))
+            return
         params, ok = self._fit.fit(self._fit_targets(design.policy(samples, self.problem)),
                                    self.policy.parameters)
         if not ok:
