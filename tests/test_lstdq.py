@@ -276,3 +276,24 @@ def test_large_path_sequence_with_a_diagonal_prior(problem: lqrl.Problem,
     # the untried first block is solved without the inverse, the next three update the
     # prior's diagonal inverse, the 240-transition block (> 147 / 4) recomputes it
     assert acc.solve_counts == {"updated": 4, "factored": 1}
+
+
+@pytest.mark.parametrize("large", [False, True])
+def test_add_to_a_fortran_ordered_gamma(problem: lqrl.Problem, monkeypatch: pytest.MonkeyPatch,
+                                        large: bool) -> None:
+    """Γ set from outside in Fortran order (e.g. read from a file) still accumulates: the
+    in-place products of the large path must not write into a copy."""
+    from lqrl.learning import lstdq
+
+    if large:
+        monkeypatch.setattr(lstdq, "ITERATIVE_SIZE", 0)
+    basis = StateActionBasis(RBFGrid(problem.state_low, problem.state_high, (5, 5)),
+                             problem.actions)
+    x, a, _, r, x_next = _transitions(problem, 200, seed=28)
+    phi, phi_next = basis.grid(x), basis.grid(x_next)
+    reference = LSTDQ(basis, 0.9, 1e-3)
+    reference.add(phi, a, r, phi_next, (a + 1) % 3)
+    acc = LSTDQ(basis, 0.9, 1e-3)
+    acc.Gamma = np.asfortranarray(acc.Gamma)
+    acc.add(phi, a, r, phi_next, (a + 1) % 3)
+    np.testing.assert_allclose(acc.Gamma, reference.Gamma, rtol=1e-12, atol=1e-12)

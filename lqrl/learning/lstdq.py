@@ -21,10 +21,10 @@ the drift of ``G``), and when more than ``n / 4`` transitions arrived since
 the last solve, ``G`` is computed afresh from an LU factorization of ``Γ``.
 While ``Γ`` is still diagonal (before the first transition: the
 regularization and a diagonal prior) ``G`` is its exact inverse, so the
-first solve of a run is an update too. On these problems the accumulation,
-too, runs over the blocks each transition touches. Smaller problems (the DC
-motor's 243, the two-inertia drive's 375) always take the direct LU solve and
-one product per action.
+first solve of a run is an update too. On these problems the accumulation
+adds each action's rows of ``Γ`` by one in-place GEMM. Smaller problems (the
+DC motor's 243, the two-inertia drive's 375) always take the direct LU solve
+and one numpy product per action.
 """
 
 from __future__ import annotations
@@ -121,12 +121,13 @@ class LSTDQ:
         a = np.asarray(a, dtype=np.int64)
         if a.size == 0:
             return
+        if not (self.Gamma.flags.c_contiguous and self.Gamma.flags.writeable):
+            self.Gamma = np.array(self.Gamma, order="C")  # e.g. set from a file: a view below
         G = self.Gamma.reshape(na, nb, na * nb)
         z = self.z.reshape(na, nb)
         # rows grouped by action (stable: the order within an action is kept); each row
         # of w is φ(x) in its action's block minus γ φ(x') in the next action's block,
-        # and each action's rows of Γ get one matrix product (one per touched block on
-        # large problems)
+        # and each action's rows of Γ get one matrix product (in place on large problems)
         m = len(a)
         chunk = max(256, _W_BUDGET // (na * nb))
         if m > chunk:                 # long batches (offline data) in pieces: bounded memory
@@ -150,23 +151,18 @@ class LSTDQ:
                 self._inverse, self._pending = None, []
             else:
                 self._pending.append((a[order], p_all, w))
-        # large problems: a row of w is nonzero in one or two blocks, so the product
-        # runs over the blocks each row touches (small ones: one product is faster)
-        blocks = ([slice(b * nb, (b + 1) * nb) for b in range(na)]
-                  if na * nb > ITERATIVE_SIZE else None)
+        large = na * nb > ITERATIVE_SIZE
         start = 0
         for act, count in enumerate(counts.tolist()):
             if count:
                 rows = slice(start, start + count)
                 start += count
                 p = p_all[rows]
-                if blocks is None:
-                    G[act] += p.T @ w[rows]
+                if large:       # Γ's rows += pᵀ w as one in-place GEMM (Fortran views)
+                    blas.dgemm(1.0, w[rows].T, p.T, trans_b=1, beta=1.0, c=G[act].T,
+                               overwrite_c=1)
                 else:
-                    for cols in blocks:
-                        touch = np.flatnonzero(np.any(w[rows, cols] != 0.0, axis=1))
-                        if touch.size:
-                            G[act][:, cols] += p[touch].T @ w[rows][touch, cols]
+                    G[act] += p.T @ w[rows]
                 z[act] += p.T @ r_all[rows]
         if self._untried:
             self._untried.difference_update(np.flatnonzero(counts).tolist())
@@ -290,17 +286,17 @@ class LSTDQ:
         phis = np.concatenate([p[1] for p in pending])
         v = np.concatenate([p[2] for p in pending])          # Vᵀ, (k, n)
         pending.clear()                                     # the blocks' copies are freed
-        gu = np.empty((inv.shape[0], acts.size))            # Γ⁻¹ U
+        ugt = np.empty((acts.size, inv.shape[1]))           # (Γ⁻¹ U)ᵀ, row k for column k
         vg = np.zeros((acts.size, inv.shape[1]))            # Vᵀ Γ⁻¹
         for act in range(self.basis.n_actions):
             block = slice(act * nb, (act + 1) * nb)
             cols = np.flatnonzero(acts == act)
             if cols.size:
-                gu[:, cols] = inv[:, block] @ phis[cols].T
+                ugt[cols] = phis[cols] @ inv[:, block].T
             rows = np.flatnonzero(np.any(v[:, block] != 0.0, axis=1))
             if rows.size:
                 vg[rows] += v[rows, block] @ inv[block]
-        cap = v @ gu
+        cap = v @ ugt.T
         del v
         cap[np.diag_indices_from(cap)] += 1.0               # I + Vᵀ Γ⁻¹ U
         # cap⁻¹ is formed (k × k): its product with the k × n rows is a GEMM, faster than
@@ -309,7 +305,7 @@ class LSTDQ:
         del vg
         # Γ⁻¹ -= (Γ⁻¹ U) right as the transposed GEMM on Fortran-ordered views, so that
         # BLAS updates the C-ordered inverse in place and copies no operand
-        out = blas.dgemm(-1.0, right.T, gu.T, beta=1.0, c=inv.T, overwrite_c=1)
+        out = blas.dgemm(-1.0, right.T, ugt.T, trans_b=1, beta=1.0, c=inv.T, overwrite_c=1)
         if not np.shares_memory(out, inv):                  # not C-ordered: copied back
             inv[...] = out.T
         return inv
