@@ -73,3 +73,20 @@ def test_cart_pole_zero_start_is_the_saturated_lqr_and_stays_near_it() -> None:
     assert lqrl.score(prob, result.policy(0)) == pytest.approx(lqr_score, rel=1e-9)
     # the goal set for the default settings: within 2 % of the saturated LQR at the end
     assert lqrl.score(prob, result.policy()) >= lqr_score * 1.02
+
+
+def test_time_budget_counts_the_update_cost_above_the_iterative_size() -> None:
+    """Up to 1,000 unknowns a solve is an LU (2n³/3 flops), above it the Woodbury update
+    of Γ⁻¹ (4 n² K_θ): the three-mass oscillator's 4⁶ grid (n = 12,288) then fits a
+    2-h budget at 2e10 flop/s (600 solves: about 1,800 s; as LUs it would be 37,000 s)."""
+    from lqrl.learning.defaults import config_for_problem, solve_flops
+    from lqrl.learning.lstdq import ITERATIVE_SIZE
+    from lqrl.problems.three_mass import three_mass_problem
+
+    assert solve_flops(243, 100) == 2.0 * 243**3 / 3.0
+    assert solve_flops(ITERATIVE_SIZE + 1, 100) == 4.0 * (ITERATIVE_SIZE + 1) ** 2 * 100
+    problem = three_mass_problem()
+    roomy = config_for_problem(problem, memory_budget=2**40, time_budget=7200.0)
+    assert roomy.sizes == (4,) * 6
+    tight = config_for_problem(problem, memory_budget=2**40, time_budget=1000.0)
+    assert tight.sizes != (4,) * 6

@@ -26,8 +26,10 @@ it depends on, so that the DC motor gets exactly the paper's settings:
 * **grid sizes**: the registry's recommended sizes (9 × 9 for the DC motor),
   or 9 per state, reduced one RBF per state at a time until the run's memory
   estimate (:func:`~lqrl.learning.run_size.estimate_run_size`) is within
-  ``memory_budget`` and the LSTD-Q solves (``2n³/3`` flops each, one per
-  improvement) within ``time_budget`` at ``flops`` per second.
+  ``memory_budget`` and the LSTD-Q solves (:func:`solve_flops` each, one per
+  improvement: ``2n³/3`` for an LU factorization, above
+  :data:`~lqrl.learning.lstdq.ITERATIVE_SIZE` ``4 n² K_θ`` for the update of
+  ``Γ⁻¹``) within ``time_budget`` at ``flops`` per second.
 * **improvement samples**: ``max(1000, 2 N)`` for ``N`` state RBFs (eq. 12
   needs at least ``N``; twice as many keeps the fit well posed).
 * **policy** (Algorithm 2): ``"lqr+rbf"``, the discounted LQR gain plus a
@@ -62,10 +64,12 @@ import numpy as np
 
 from lqrl._validation import check_positive, fail
 from lqrl.learning.config import LSPIConfig
+from lqrl.learning.lstdq import ITERATIVE_SIZE
 from lqrl.learning.run_size import estimate_run_size
 from lqrl.problems.problem import Problem, grid_states
 
-__all__ = ["config_for_problem", "default_policy", "score_state_grid", "settling_time"]
+__all__ = ["config_for_problem", "default_policy", "score_state_grid", "settling_time",
+           "solve_flops"]
 
 #: The paper's settings, from which the others are scaled.
 _PAPER = LSPIConfig()
@@ -74,6 +78,31 @@ _PAPER_TRIALS = 400       # 600 s of 1.5-s trials
 _PAPER_BASIS = 243          # 3 actions × 9 × 9 RBFs on the DC motor
 _MAX_PER_STATE = 9
 _MIN_PER_STATE = 3
+
+
+def solve_flops(n: int, k_theta: int) -> float:
+    """Floating-point operations of one LSTD-Q solve with ``n`` unknowns.
+
+    ``2n³/3`` (an LU factorization) up to
+    :data:`~lqrl.learning.lstdq.ITERATIVE_SIZE`, above it ``4 n² K_θ``: the
+    Woodbury update of ``Γ⁻¹`` by ``K_θ`` transitions (its products with the
+    block-sparse ``U`` and ``Vᵀ`` and the rank-``K_θ`` update, ``≈ 3.3 n² K_θ``
+    for three actions) and the accumulation of ``Γ``.
+
+    Parameters
+    ----------
+    n : int
+        Q-function basis functions.
+    k_theta : int
+        Transitions between two solves.
+
+    Returns
+    -------
+    float
+    """
+    if n <= ITERATIVE_SIZE:
+        return 2.0 * n**3 / 3.0
+    return 4.0 * n**2 * k_theta
 
 
 def settling_time(problem: Problem, tol: float = 0.02) -> float:
@@ -191,7 +220,7 @@ def config_for_problem(problem: Problem, *, duration: float = 600.0,
                                  int(duration / _PAPER.snapshot_interval) + 2, True)
         n = size.n_q_basis
         return (size.bytes <= memory_budget
-                and n_improvements * 2.0 * n**3 / 3.0 / flops <= time_budget)
+                and n_improvements * solve_flops(n, _PAPER.k_theta) / flops <= time_budget)
 
     if sizes is None:
         grid = list(_registry_sizes(problem) or (_MAX_PER_STATE,) * problem.nstates)
