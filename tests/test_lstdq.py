@@ -297,3 +297,27 @@ def test_add_to_a_fortran_ordered_gamma(problem: lqrl.Problem, monkeypatch: pyte
     acc.Gamma = np.asfortranarray(acc.Gamma)
     acc.add(phi, a, r, phi_next, (a + 1) % 3)
     np.testing.assert_allclose(acc.Gamma, reference.Gamma, rtol=1e-12, atol=1e-12)
+
+
+def test_singular_capacitance_falls_back_to_a_fresh_inverse(problem: lqrl.Problem,
+                                                            monkeypatch: pytest.MonkeyPatch
+                                                            ) -> None:
+    """If the Woodbury capacitance matrix cannot be inverted, the solve factors Γ afresh
+    instead of failing, and still equals numpy's solve."""
+    from lqrl.learning import lstdq
+
+    monkeypatch.setattr(lstdq, "ITERATIVE_SIZE", 0)
+
+    def singular(matrix: np.ndarray) -> np.ndarray:
+        raise np.linalg.LinAlgError("Singular matrix")
+
+    basis = StateActionBasis(RBFGrid(problem.state_low, problem.state_high, (7, 7)),
+                             problem.actions)
+    acc = LSTDQ(basis, problem.gamma, regularization=1e-3)
+    x, a, _, r, x_next = _transitions(problem, 30, seed=29)
+    acc.add(basis.grid(x), a, r, basis.grid(x_next), (a + 1) % 3)
+    monkeypatch.setattr(lstdq.np.linalg, "inv", singular)
+    theta = acc.solve()
+    exact = np.linalg.solve(acc.Gamma, acc.z)
+    np.testing.assert_allclose(theta, exact, rtol=0, atol=1e-8 * np.abs(exact).max())
+    assert acc.solve_counts == {"updated": 0, "factored": 1}

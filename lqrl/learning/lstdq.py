@@ -229,7 +229,7 @@ class LSTDQ:
             inv = self._inverse
             if pending:
                 inv = self._woodbury(inv, pending)
-            theta = self._accepted(inv, gamma, z, tol)
+            theta = None if inv is None else self._accepted(inv, gamma, z, tol)
             if theta is not None:
                 self._inverse = inv
                 self._since_refactor += 1
@@ -273,8 +273,10 @@ class LSTDQ:
         return theta if np.all(np.isfinite(theta)) else None
 
     def _woodbury(self, inv: np.ndarray,
-                  pending: list[tuple[np.ndarray, np.ndarray, np.ndarray]]) -> np.ndarray:
-        """``(Γ + U Vᵀ)⁻¹`` from ``Γ⁻¹``, in place.
+                  pending: list[tuple[np.ndarray, np.ndarray, np.ndarray]]
+                  ) -> np.ndarray | None:
+        """``(Γ + U Vᵀ)⁻¹`` from ``Γ⁻¹``, in place; None (``Γ⁻¹`` untouched) if the
+        capacitance matrix ``I + Vᵀ Γ⁻¹ U`` is singular.
 
         ``U`` is block-sparse (column ``k`` is ``φ(x_k)`` in one action block),
         and so is ``Vᵀ`` (row ``k`` is nonzero in at most two blocks, the action
@@ -301,7 +303,10 @@ class LSTDQ:
         cap[np.diag_indices_from(cap)] += 1.0               # I + Vᵀ Γ⁻¹ U
         # cap⁻¹ is formed (k × k): its product with the k × n rows is a GEMM, faster than
         # triangular solves with n right-hand sides; the residual check judges the result
-        right = np.linalg.inv(cap) @ vg                     # cap⁻¹ Vᵀ Γ⁻¹
+        try:
+            right = np.linalg.inv(cap) @ vg                 # cap⁻¹ Vᵀ Γ⁻¹
+        except np.linalg.LinAlgError:                       # singular: factor Γ afresh
+            return None
         del vg
         # Γ⁻¹ -= (Γ⁻¹ U) right as the transposed GEMM on Fortran-ordered views, so that
         # BLAS updates the C-ordered inverse in place and copies no operand
