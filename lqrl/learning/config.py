@@ -89,9 +89,10 @@ class LSPIConfig(ConfigDict):
 
     @classmethod
     def for_problem(cls, problem: Any, **options: Any) -> LSPIConfig:
-        """Settings derived from ``problem`` (trial length, exploration, grid, samples);
-        the paper's for the DC motor. See :func:`lqrl.learning.defaults.config_for_problem`
-        for the rules and the ``options``."""
+        """Settings derived from ``problem`` (trial length, exploration, grid, samples,
+        policy kind); the paper's for the DC motor. See
+        :func:`lqrl.learning.defaults.config_for_problem` for the rules and the
+        ``options``."""
         from lqrl.learning.defaults import config_for_problem
 
         return config_for_problem(problem, **options)
