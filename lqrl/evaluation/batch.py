@@ -188,6 +188,19 @@ def _matvec(M: np.ndarray, row: int, v: np.ndarray, t: int) -> float:  # pragma:
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
+def _quadratic(v: np.ndarray, M: np.ndarray, t: int) -> float:  # pragma: no cover
+    """``v[t]ᵀ M v[t]`` summed row by row, as :func:`numpy.einsum` does in
+    :meth:`lqrl.problems.Problem.reward`."""
+    total = 0.0
+    for i in range(M.shape[0]):
+        acc = 0.0
+        for j in range(M.shape[1]):
+            acc += (v[t, i] * M[i, j]) * v[t, j]
+        total = total + acc
+    return total
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def _step(g: np.ndarray, x: np.ndarray, u: np.ndarray, total: np.ndarray, disc: float,
           M: int, code: int, params: np.ndarray, gain: np.ndarray, actions: np.ndarray,
           p_low: np.ndarray, p_high: np.ndarray, u_low: np.ndarray, u_high: np.ndarray,
@@ -242,20 +255,8 @@ def _step(g: np.ndarray, x: np.ndarray, u: np.ndarray, total: np.ndarray, disc: 
                             v = v + _matvec(gain, j, x, t)
                         v = min(max(v, p_low[j]), p_high[j])
                         u[t, j] = min(max(v, u_low[j]), u_high[j])
-                # the reward -xᵀQx - uᵀRu, summed row by row as einsum does
-                qx = 0.0
-                for i in range(n):
-                    acc = 0.0
-                    for j in range(n):
-                        acc += (x[t, i] * Q[i, j]) * x[t, j]
-                    qx = qx + acc
-                ru = 0.0
-                for i in range(m):
-                    acc = 0.0
-                    for j in range(m):
-                        acc += (u[t, i] * R[i, j]) * u[t, j]
-                    ru = ru + acc
-                total[t] = total[t] + disc * (-qx - ru)
+                # the reward -xᵀQx - uᵀRu
+                total[t] = total[t] + disc * (-_quadratic(x, Q, t) - _quadratic(u, R, t))
                 for d in range(n):
                     xn[d] = _matvec(A, d, x, t) + _matvec(B, d, u, t)
                 for d in range(n):

@@ -54,6 +54,22 @@ __all__ = ["ActiveSetShortcut", "DifferenceActiveSet", "Partition", "PlateauActi
 _DENSE_MAX = 100_000
 
 
+
+def _difference_system(hessian: np.ndarray, constraints: sp.spmatrix
+                       ) -> tuple[np.ndarray, sp.csr_matrix, np.ndarray, np.ndarray,
+                                  np.ndarray, bool]:
+    """The QP's Hessian and its difference constraints ``s_k (ϑ_i - ϑ_j) <= 0`` as
+    edges: ``(H, C, i, j, s, unique)``, ``unique`` if no two rows join the same pair."""
+    h = np.asarray(hessian, dtype=float)
+    c = sp.csr_matrix(constraints)
+    pairs = difference_rows(c)
+    if pairs is None:
+        raise fail("constraints", "rows s (e_i - e_j) with s > 0 (difference constraints)",
+                   "a row with other entries")
+    i, j = pairs
+    scale = np.asarray(abs(c).max(axis=1).todense()).reshape(-1)
+    return h, c, i, j, scale, unique_pairs(i, j, h.shape[0])
+
 class ActiveSetShortcut:
     """Solve ``min ½ϑᵀHϑ + gᵀϑ s.t. Cϑ <= 0`` on a remembered active set.
 
@@ -228,15 +244,8 @@ class DifferenceActiveSet:
 
     def __init__(self, hessian: np.ndarray, constraints: sp.spmatrix,
                  rtol: float = 1e-9) -> None:
-        self._h = np.asarray(hessian, dtype=float)
-        self._c = sp.csr_matrix(constraints)
-        pairs = difference_rows(self._c)
-        if pairs is None:
-            raise fail("constraints", "rows s (e_i - e_j) with s > 0 (difference constraints)",
-                       "a row with other entries")
-        self._i, self._j = pairs
-        self._s = np.asarray(abs(self._c).max(axis=1).todense()).reshape(-1)
-        self._unique = unique_pairs(self._i, self._j, self._h.shape[0])
+        (self._h, self._c, self._i, self._j, self._s,
+         self._unique) = _difference_system(hessian, constraints)
         self.rtol = float(rtol)
         self._active: np.ndarray | None = None
         self._lam: np.ndarray | None = None
@@ -399,15 +408,8 @@ class PlateauActiveSet:
 
     def __init__(self, hessian: np.ndarray, constraints: sp.spmatrix,
                  max_iterations: int = 200) -> None:
-        self._h = np.asarray(hessian, dtype=float)
-        self._c = sp.csr_matrix(constraints)
-        pairs = difference_rows(self._c)
-        if pairs is None:
-            raise fail("constraints", "rows s (e_i - e_j) with s > 0 (difference constraints)",
-                       "a row with other entries")
-        self._i, self._j = pairs
-        self._s = np.asarray(abs(self._c).max(axis=1).todense()).reshape(-1)
-        self._unique = unique_pairs(self._i, self._j, self._h.shape[0])
+        (self._h, self._c, self._i, self._j, self._s,
+         self._unique) = _difference_system(hessian, constraints)
         self.max_iterations = int(max_iterations)
         #: Steps taken by the last :meth:`solve`.
         self.iterations = 0

@@ -104,6 +104,17 @@ class LSTDQ:
         #: ``"factored"`` (``Γ⁻¹`` computed afresh).
         self.solve_counts = {"updated": 0, "factored": 0}
 
+    @property
+    def Gamma(self) -> np.ndarray:
+        """``Γ`` (n × n), always a C-ordered, writeable float array: :meth:`add` and the
+        Woodbury update write into its rows in place (an assigned array that is not is
+        copied)."""
+        return self._gamma
+
+    @Gamma.setter
+    def Gamma(self, value: np.ndarray) -> None:
+        self._gamma = np.require(value, dtype=float, requirements=["C", "W"])
+
     def add(self, phi: np.ndarray, a: np.ndarray, r: np.ndarray, phi_next: np.ndarray,
             a_next: np.ndarray) -> None:
         """Add transitions ``(x, a, r, x')`` with next-state actions ``a'`` (eq. 6).
@@ -121,9 +132,7 @@ class LSTDQ:
         a = np.asarray(a, dtype=np.int64)
         if a.size == 0:
             return
-        if not (self.Gamma.flags.c_contiguous and self.Gamma.flags.writeable):
-            self.Gamma = np.array(self.Gamma, order="C")  # e.g. set from a file: a view below
-        G = self.Gamma.reshape(na, nb, na * nb)
+        G = self.Gamma.reshape(na, nb, na * nb)      # a view: Γ is C-ordered
         z = self.z.reshape(na, nb)
         # rows grouped by action (stable: the order within an action is kept); each row
         # of w is φ(x) in its action's block minus γ φ(x') in the next action's block,
@@ -310,9 +319,8 @@ class LSTDQ:
         del vg
         # Γ⁻¹ -= (Γ⁻¹ U) right as the transposed GEMM on Fortran-ordered views, so that
         # BLAS updates the C-ordered inverse in place and copies no operand
-        out = blas.dgemm(-1.0, right.T, ugt.T, trans_b=1, beta=1.0, c=inv.T, overwrite_c=1)
-        if not np.shares_memory(out, inv):                  # not C-ordered: copied back
-            inv[...] = out.T
+        # (the kept Γ⁻¹ is C-ordered: the diagonal start and the refactorization make it so)
+        blas.dgemm(-1.0, right.T, ugt.T, trans_b=1, beta=1.0, c=inv.T, overwrite_c=1)
         return inv
 
     @staticmethod
