@@ -1,10 +1,24 @@
 """Pinned behaviour: same seed, same curves.
 
 ``tests/regression/reference.npz`` was written by
-``tests/regression/make_reference.py`` from the code before the package was
-reorganised; every refactor must leave these results unchanged. Algorithm 1
-(greedy policies) is compared bit for bit; Algorithm 2 within 1e-10 (its QP
-solutions carry rounding from the solver's summation order).
+``tests/regression/make_reference.py``; every refactor must leave these
+results unchanged. The reference was written on one machine and is compared
+here on any CPU, whose BLAS kernels sum in another order, so the comparison
+allows rounding and nothing more:
+
+- parameters within ``PARAM_RTOL`` of the largest reference parameter. The
+  LSTD-Q solve amplifies float64 rounding (2.2e-16) by the condition number of
+  Γ; between CPUs the online parameters were seen to differ by up to 1e-10 of
+  their scale, so 1e-8 leaves a hundredfold margin. A change in behaviour
+  (a different action in a step, another active set in a QP) changes the
+  following data LSTD-Q accumulates and so the parameters at the scale of the
+  learning itself, far above 1e-8;
+- scores within ``SCORE_RTOL`` of their magnitude (a score is a sum of about
+  10⁴ rewards of the same rounding, seen to differ by at most 1e-13
+  relative).
+
+Bit-identity of two runs with the same seed in one environment is tested in
+``test_learning.py``.
 """
 
 from __future__ import annotations
@@ -26,6 +40,15 @@ _spec.loader.exec_module(make_reference)
 REFERENCE = dict(np.load(HERE / "reference.npz"))
 CASES = make_reference.cases()
 
+#: Largest parameter difference allowed, relative to the largest reference parameter.
+PARAM_RTOL = 1e-8
+#: Largest score difference allowed, relative to the score's magnitude.
+SCORE_RTOL = 1e-10
+
+
+def _assert_close_to_rounding(actual: np.ndarray, desired: np.ndarray, rtol: float) -> None:
+    np.testing.assert_allclose(actual, desired, rtol=0, atol=rtol * np.abs(desired).max())
+
 
 @pytest.mark.parametrize("name", sorted(CASES))
 def test_learning_run_matches_the_pinned_reference(name: str) -> None:
@@ -35,12 +58,8 @@ def test_learning_run_matches_the_pinned_reference(name: str) -> None:
     ref_params = REFERENCE[f"{name}/params"]
     assert result.params.shape == ref_params.shape
     np.testing.assert_array_equal(times, REFERENCE[f"{name}/times"])
-    if "online" in name:
-        np.testing.assert_array_equal(result.params, ref_params)
-        np.testing.assert_array_equal(scores, REFERENCE[f"{name}/scores"])
-    else:
-        np.testing.assert_allclose(result.params, ref_params, rtol=0, atol=1e-10)
-        np.testing.assert_allclose(scores, REFERENCE[f"{name}/scores"], rtol=0, atol=1e-9)
+    _assert_close_to_rounding(result.params, ref_params, PARAM_RTOL)
+    _assert_close_to_rounding(scores, REFERENCE[f"{name}/scores"], SCORE_RTOL)
 
 
 def test_reproduce_matches_the_pinned_reference(tmp_path: Path) -> None:
