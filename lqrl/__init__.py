@@ -17,7 +17,7 @@ import importlib
 import warnings
 from typing import Any
 
-from lqrl import _compat
+from lqrl import _compat, optimal  # optimal: a callable package, lqrl.optimal(problem, ...)
 from lqrl.control.lqr import LQRDesign, discounted_lqr, monotonicity_from_gain
 from lqrl.errors import (
     ClusterError,
@@ -88,6 +88,7 @@ __all__ = [
     "learning_curve",
     "load_policy",
     "monotonicity_from_gain",
+    "optimal",
     "problem_names",
     "reproduce",
     "rollout",

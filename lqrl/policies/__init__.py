@@ -2,7 +2,8 @@
 
 * :class:`GreedyQPolicy` -- greedy in a linear Q-function (Algorithm 1);
 * :class:`MonotoneRBFPolicy` -- an explicit RBF policy, saturated (Algorithm 2);
-* :class:`LQRPlusRBFPolicy` -- an LQR gain plus a learned monotone RBF correction.
+* :class:`LQRPlusRBFPolicy` -- an LQR gain plus a learned monotone RBF correction;
+* :class:`TabulatedPolicy` -- inputs on a grid, interpolated (the DP reference's).
 """
 
 from lqrl.policies.base import CompiledPolicy, Policy, RBFPolicy, nearest_action
@@ -16,7 +17,8 @@ from lqrl.policies.files import load_policy, save_policy
 from lqrl.policies.greedy import GreedyQPolicy
 from lqrl.policies.lqr_plus import LQRPlusRBFPolicy
 from lqrl.policies.monotone import MonotoneRBFPolicy
+from lqrl.policies.tabulated import TabulatedPolicy
 
 __all__ = ["CompiledPolicy", "GreedyQPolicy", "LQRPlusRBFPolicy", "MonotoneRBFPolicy", "Policy",
-           "RBFPolicy", "check_delta", "constraint_count", "load_policy",
+           "RBFPolicy", "TabulatedPolicy", "check_delta", "constraint_count", "load_policy",
            "monotonicity_constraints", "nearest_action", "region_mask", "save_policy"]

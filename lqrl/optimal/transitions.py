@@ -1,0 +1,183 @@
+"""The transition table of a grid: every (node, input level) pair stepped once.
+
+For each node ``x_s`` of a :class:`~lqrl.optimal.grid.StateGrid` and each
+joint input level ``u_l``, the next state ``x' = f(x_s, u_l)`` is computed
+once, on the dynamics the solver is asked to use, and stored as the ``2^D``
+node indices and weights of its multilinear interpolation, beside the reward
+``ρ(x_s, u_l)``. A Bellman backup is then a weighted sum over stored indices.
+
+Sources of ``f``, fastest first:
+
+* the problem's model ``x' = A x + B u`` (periodic states wrapped, the others
+  saturated, as the problem's plant does), or a plant declaring linear
+  dynamics (:class:`~lqrl.plants.capabilities.SupportsCompiledSteps`);
+* a plant that batch-steps (:class:`~lqrl.plants.capabilities.SupportsBatchSteps`,
+  e.g. :class:`~lqrl.plants.NonlinearPlant`): one call per level on all nodes;
+* any other plant (an FMU): ``reset(x_s)`` then ``step(u_l)`` for every pair,
+  one at a time, with a progress bar.
+
+The table takes ``N L 2^D (4 + 8) + 8 N L`` bytes (int32 indices, float64
+weights and rewards; int64 indices above 2^31 nodes): :func:`table_bytes`.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from lqrl.errors import PlantError
+from lqrl.optimal.grid import StateGrid
+from lqrl.plants.capabilities import SupportsBatchSteps, SupportsCompiledSteps
+from lqrl.problems.problem import Problem
+
+__all__ = ["Dynamics", "Transitions", "build_transitions", "dynamics_of", "table_bytes"]
+
+#: Rows per batch-step call (bounds the transient memory of a batch).
+_CHUNK = 262_144
+
+
+def table_bytes(n_nodes: int, n_levels: int, ndim: int) -> int:
+    """Bytes of the transition table of ``n_nodes`` nodes and ``n_levels`` levels."""
+    index_bytes = 4 if n_nodes < 2**31 else 8
+    return int(n_nodes) * int(n_levels) * ((1 << ndim) * (index_bytes + 8) + 8)
+
+
+@dataclass(frozen=True)
+class Dynamics:
+    """Where the next states come from.
+
+    Attributes
+    ----------
+    describe : str
+        E.g. ``"the problem's linear model"`` or ``"NonlinearPlant (batch steps)"``.
+    batch : callable or None
+        ``batch(x (M, n), u (M, m)) -> x' (M, n)``, or None for a plant stepped
+        one state at a time.
+    plant : Plant or None
+        The plant stepped one state at a time (``batch`` None).
+    """
+
+    describe: str
+    batch: Callable[[np.ndarray, np.ndarray], np.ndarray] | None
+    plant: Any = None
+
+
+def dynamics_of(problem: Problem, plant: Any, levels: np.ndarray) -> Dynamics:
+    """The :class:`Dynamics` of ``plant`` (None: the problem's model) for the input ``levels``."""
+    if plant is None:
+        A, B = problem.A, problem.B
+        return Dynamics("the problem's linear model",
+                        lambda x, u: problem.constrain_state(x @ A.T + u @ B.T))
+    name = type(plant).__name__
+    if isinstance(plant, SupportsCompiledSteps):
+        lin = plant.compiled_dynamics(levels)
+        if lin is not None and np.shape(lin.A) == (problem.nstates,) * 2:
+            A, B = np.asarray(lin.A), np.asarray(lin.B)
+            lo, hi = np.asarray(lin.state_low), np.asarray(lin.state_high)
+            return Dynamics(f"{name} (linear dynamics)",
+                            lambda x, u: np.clip(x @ A.T + u @ B.T, lo, hi))
+    if isinstance(plant, SupportsBatchSteps):
+        return Dynamics(f"{name} (batch steps)", lambda x, u: plant.batch_step(x, u, 0.0))
+    return Dynamics(f"{name} (one state at a time)", None, plant)
+
+
+@dataclass(frozen=True)
+class Transitions:
+    """The table of one grid and one set of input levels.
+
+    Attributes
+    ----------
+    grid : StateGrid
+    levels : ndarray, shape (L, m)
+        The joint input levels.
+    index : ndarray of int32 (or int64), shape (N, L, 2^D)
+        Interpolation nodes of each next state.
+    weight : ndarray, shape (N, L, 2^D)
+        Their weights (summing to 1 per pair).
+    reward : ndarray, shape (N, L)
+        ``ρ(x_s, u_l)``.
+    source : str
+        What computed the next states.
+    seconds : float
+        CPU time spent computing the table.
+    """
+
+    grid: StateGrid
+    levels: np.ndarray
+    index: np.ndarray
+    weight: np.ndarray
+    reward: np.ndarray
+    source: str
+    seconds: float
+
+    @property
+    def nbytes(self) -> int:
+        """Memory of the table."""
+        return int(self.index.nbytes + self.weight.nbytes + self.reward.nbytes)
+
+
+def _one_at_a_time(plant: Any, nodes: np.ndarray, u: np.ndarray, bar: Any) -> np.ndarray:
+    out = np.empty_like(nodes)
+    for s, x in enumerate(nodes):
+        plant.reset(x)
+        out[s] = np.asarray(plant.step(u), dtype=float)
+        if bar is not None:
+            bar.update(1)
+    return out
+
+
+def build_transitions(problem: Problem, grid: StateGrid, levels: np.ndarray,
+                      dynamics: Dynamics, bar: Any = None) -> Transitions:
+    """Step every (node, level) pair once and store the interpolation of the next states.
+
+    Parameters
+    ----------
+    problem : Problem
+        Gives the reward.
+    grid : StateGrid
+    levels : ndarray, shape (L, m)
+    dynamics : Dynamics
+        From :func:`dynamics_of`.
+    bar : tqdm or None
+        Advanced by one per transition.
+
+    Raises
+    ------
+    PlantError
+        If a next state is not finite (the message names the node and the level).
+    """
+    start = time.process_time()
+    nodes = grid.nodes()
+    n_nodes, n_levels, k = grid.size, levels.shape[0], grid.n_corners
+    itype = np.int32 if n_nodes < 2**31 else np.int64
+    index = np.empty((n_nodes, n_levels, k), dtype=itype)
+    weight = np.empty((n_nodes, n_levels, k))
+    reward = np.empty((n_nodes, n_levels))
+    for level, u in enumerate(levels):
+        for lo in range(0, n_nodes, _CHUNK):
+            x = nodes[lo:lo + _CHUNK]
+            if dynamics.batch is not None:
+                nxt = np.asarray(dynamics.batch(x, np.broadcast_to(u, (x.shape[0], u.size))),
+                                 dtype=float)
+            else:
+                nxt = _one_at_a_time(dynamics.plant, x, u, bar)
+            if nxt.shape != x.shape or not np.all(np.isfinite(nxt)):
+                bad = int(np.argmax(~np.isfinite(nxt).all(axis=1))) if nxt.shape == x.shape \
+                    else 0
+                raise PlantError(f"transitions: the next state of node {x[bad].tolist()} under "
+                                 f"input {u.tolist()} from {dynamics.describe} is "
+                                 f"{nxt[bad].tolist() if nxt.shape == x.shape else nxt.shape}, "
+                                 "expected a finite state")
+            idx, w = grid.weights(nxt)
+            index[lo:lo + _CHUNK, level] = idx
+            weight[lo:lo + _CHUNK, level] = w
+            reward[lo:lo + _CHUNK, level] = problem.reward(x, np.broadcast_to(u, (x.shape[0],
+                                                                                 u.size)))
+            if bar is not None and dynamics.batch is not None:
+                bar.update(x.shape[0])
+    return Transitions(grid, levels, index, weight, reward, dynamics.describe,
+                       time.process_time() - start)
