@@ -23,6 +23,8 @@ import lqrl
 from lqrl.cli import main
 from lqrl.export import export_policy, policy_hash
 from lqrl.learning.basis import RBFGrid, StateActionBasis
+from lqrl.optimal.grid import StateGrid
+from lqrl.policies import TabulatedPolicy
 
 N_STATES = 10_000
 RTOL = 1e-12
@@ -42,7 +44,7 @@ def three_state_problem() -> lqrl.Problem:
 
 
 def make_policies(problem: lqrl.Problem, sizes: tuple[int, ...], seed: int) -> dict:
-    """A monotone and a greedy policy with random parameters."""
+    """A monotone, a greedy and a tabulated policy with random parameters."""
     rng = np.random.default_rng(seed)
     grid = RBFGrid(problem.state_low, problem.state_high, sizes)
     scale = 2.0 * float(np.max(problem.input_high))
@@ -50,7 +52,11 @@ def make_policies(problem: lqrl.Problem, sizes: tuple[int, ...], seed: int) -> d
                                   problem.input_low, problem.input_high, problem.actions)
     greedy = lqrl.GreedyQPolicy(StateActionBasis(grid, problem.actions),
                                 rng.normal(size=(problem.n_actions, grid.size)))
-    return {"monotone": mono, "greedy": greedy}
+    table = StateGrid(problem.state_low, problem.state_high, [s + 1 for s in sizes],
+                      problem.periodic)
+    tab = TabulatedPolicy(table, rng.normal(0.0, scale, (problem.ninputs, table.size)),
+                               problem.input_low, problem.input_high, problem.actions)
+    return {"monotone": mono, "greedy": greedy, "tabulated": tab}
 
 
 def sample_states(problem: lqrl.Problem, seed: int, count: int = N_STATES) -> np.ndarray:
@@ -63,8 +69,8 @@ def sample_states(problem: lqrl.Problem, seed: int, count: int = N_STATES) -> np
     return x
 
 
-CASES = [("dc_motor", "monotone"), ("dc_motor", "greedy"), ("three_state", "monotone"),
-         ("three_state", "greedy")]
+CASES = [("dc_motor", "monotone"), ("dc_motor", "greedy"), ("dc_motor", "tabulated"),
+         ("three_state", "monotone"), ("three_state", "greedy"), ("three_state", "tabulated")]
 
 
 @pytest.fixture(scope="session")
@@ -192,6 +198,9 @@ def test_casadi_jacobian_matches_finite_differences(tmp_path, problems, policies
     assert checked >= 10
 
 
+FMU_CASES = [("dc_motor", "monotone"), ("three_state", "greedy"), ("dc_motor", "tabulated")]
+
+
 @pytest.fixture(scope="session")
 def controller_fmus(tmp_path_factory, problems, policies) -> dict:
     """Controller FMUs of two cases, built once."""
@@ -201,10 +210,10 @@ def controller_fmus(tmp_path_factory, problems, policies) -> dict:
     return {case: export_policy(policies[case[0]][case[1]], "fmu",
                                 root / f"{case[0]}_{case[1]}.fmu",
                                 problem=problems[case[0]])[0]
-            for case in [("dc_motor", "monotone"), ("three_state", "greedy")]}
+            for case in FMU_CASES}
 
 
-@pytest.mark.parametrize("case", [("dc_motor", "monotone"), ("three_state", "greedy")])
+@pytest.mark.parametrize("case", FMU_CASES)
 def test_controller_fmu_equals_policy(tmp_path, controller_fmus, problems, policies,
                                       case) -> None:
     """Stepped with bare fmpy (set inputs, doStep, get outputs)."""

@@ -1,7 +1,8 @@
 """What every export needs to know about a policy, in one plain record.
 
-:func:`describe` turns a :class:`~lqrl.policies.GreedyQPolicy` or a
-:class:`~lqrl.policies.MonotoneRBFPolicy` (through their public attributes
+:func:`describe` turns a :class:`~lqrl.policies.GreedyQPolicy`, a
+:class:`~lqrl.policies.MonotoneRBFPolicy` or a
+:class:`~lqrl.policies.TabulatedPolicy` (through their public attributes
 only) and an optional :class:`~lqrl.problems.problem.Problem` into a
 :class:`PolicySpec`: the RBF grid, the parameters, the bounds, the variable
 names and units, and the provenance every generated file records (lqrl
@@ -23,7 +24,7 @@ from lqrl.problems.registry import UNITS
 
 __all__ = ["PolicySpec", "describe", "policy_hash"]
 
-_KINDS = ("greedy-q", "monotone-rbf", "lqr-plus-rbf")
+_KINDS = ("greedy-q", "monotone-rbf", "lqr-plus-rbf", "tabulated")
 _DEFAULT_LABEL = re.compile(r"^[xu]\[\d+\]$")
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_.]*$")
 
@@ -35,13 +36,14 @@ class PolicySpec:
     Attributes
     ----------
     kind : str
-        ``"greedy-q"``, ``"monotone-rbf"`` or ``"lqr-plus-rbf"``.
+        ``"greedy-q"``, ``"monotone-rbf"``, ``"lqr-plus-rbf"`` or ``"tabulated"``.
     centers : list of ndarray
-        The 1-D RBF centres per state dimension.
+        The 1-D RBF centres (a tabulated policy's grid nodes) per state dimension.
     widths : ndarray, shape (D,)
+        The RBF widths (a tabulated policy's grid steps).
     params : ndarray, shape (P, N)
-        ``θ`` (one row per discrete action) or ``ϑ`` (one row per input), flat
-        grid index in C order.
+        ``θ`` (one row per discrete action), ``ϑ`` (one row per input) or the
+        tabulated inputs (one row per input), flat grid index in C order.
     actions : ndarray, shape (n_actions, ninputs) or None
         The discrete actions of a greedy policy.
     input_low, input_high : ndarray, shape (ninputs,)
@@ -108,13 +110,14 @@ class PolicySpec:
 
     def provenance(self) -> list[str]:
         """Lines recording where the export comes from, for file headers."""
+        what = "grid" if self.kind == "tabulated" else "RBF grid"
         units = ", ".join(f"{n} [{u or '-'}]" for n, u in zip(self.state_names,
                                                               self.state_units))
         iunits = ", ".join(f"{n} [{u or '-'}]" for n, u in zip(self.input_names,
                                                                self.input_units))
         return [
             f"lqrl version: {self.version}",
-            f"policy kind: {self.kind}, RBF grid {' x '.join(map(str, self.sizes))}",
+            f"policy kind: {self.kind}, {what} {' x '.join(map(str, self.sizes))}",
             f"policy sha256: {self.sha256}",
             f"problem: {self.problem or 'not given'}",
             f"states: {units}",
@@ -124,7 +127,7 @@ class PolicySpec:
 
 def _grid_arrays(policy: Any) -> tuple[Any, np.ndarray, np.ndarray | None, str]:
     kind = getattr(policy, "kind", None)
-    if kind in ("monotone-rbf", "lqr-plus-rbf"):
+    if kind in ("monotone-rbf", "lqr-plus-rbf", "tabulated"):
         return policy.grid, np.asarray(policy.params, dtype=float), (
             None if policy.actions is None else np.asarray(policy.actions, dtype=float)), kind
     if kind == "greedy-q":

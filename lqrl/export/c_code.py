@@ -11,7 +11,10 @@ the state box, where unshifted Gaussians would all underflow to zero.
 
 A monotone policy then saturates ``φᵀ(x) ϑ_j`` to ``[input_low_j,
 input_high_j]``; a greedy policy returns the discrete action with the largest
-``φᵀ(x) θ_a``, the first one on a tie (as :func:`numpy.argmax`). Parameters
+``φᵀ(x) θ_a``, the first one on a tie (as :func:`numpy.argmax`). A tabulated
+policy is its table with the multilinear interpolation of
+:class:`~lqrl.optimal.grid.StateGrid` (the ``2^D`` corners of the state's cell,
+wrapped along periodic states, clamped to the box along the others), saturated. Parameters
 are written with 17 significant digits, which round-trip exactly. The code
 needs only ``<math.h>`` (``exp``) and compiles with
 ``gcc -std=c99 -Wall -Wextra -Werror -pedantic``. States must be finite; the
@@ -91,8 +94,101 @@ void lqrl_policy(const double *x, double *u);
 """
 
 
+def _tabulated_source(spec: PolicySpec) -> str:
+    """The source of a tabulated policy: multilinear interpolation of the table."""
+    sizes = spec.sizes
+    head = _comment(spec, "lqrl policy: generated C99 source (edit the policy, not this file)")
+    table = ",\n".join("    {\n" + _array(row, indent="        ") + "\n    }"
+                       for row in spec.params)
+    return head + f"""
+#include <math.h>
+
+#include "{HEADER_NAME}"
+
+#define NDIM {spec.nstates}
+#define NNODES {int(np.prod(sizes))}
+#define NCORNERS {1 << spec.nstates}
+
+const double lqrl_state_low[LQRL_NSTATES] = {{
+{_array(spec.state_low)}
+}};
+const double lqrl_state_high[LQRL_NSTATES] = {{
+{_array(spec.state_high)}
+}};
+const double lqrl_input_low[LQRL_NINPUTS] = {{
+{_array(spec.input_low)}
+}};
+const double lqrl_input_high[LQRL_NINPUTS] = {{
+{_array(spec.input_high)}
+}};
+
+/* Grid: nodes per dimension, first node, step, period (0: not periodic). */
+static const int SIZES[NDIM] = {{ {", ".join(map(str, sizes))} }};
+static const double FIRST[NDIM] = {{
+{_array(c[0] for c in spec.centers)}
+}};
+static const double STEPS[NDIM] = {{
+{_array(spec.widths)}
+}};
+static const double PERIODS[NDIM] = {{
+{_array(spec.periods)}
+}};
+
+/* The input at each node, one row per input, flat node index in C order
+   (first state dimension slowest). */
+static const double TABLE[LQRL_NINPUTS][NNODES] = {{
+{table}
+}};
+
+void lqrl_policy(const double *x, double *u) {{
+    int lower[NDIM];
+    double frac[NDIM];
+    double out[LQRL_NINPUTS];
+    int d, c, j;
+    for (d = 0; d < NDIM; ++d) {{ /* the cell and the weight of its upper node */
+        double t = (x[d] - FIRST[d]) / STEPS[d], i;
+        if (PERIODS[d] > 0.0) {{
+            t = fmod(t, (double)SIZES[d]);
+            if (t < 0.0) t += (double)SIZES[d];
+            i = floor(t);
+            if (i > SIZES[d] - 1) i = SIZES[d] - 1;
+        }} else {{
+            if (t < 0.0) t = 0.0;
+            if (t > SIZES[d] - 1) t = SIZES[d] - 1;
+            i = floor(t);
+            if (i > SIZES[d] - 2) i = SIZES[d] - 2;
+        }}
+        lower[d] = (int)i;
+        t -= i;
+        frac[d] = t < 0.0 ? 0.0 : (t > 1.0 ? 1.0 : t);
+    }}
+    for (j = 0; j < LQRL_NINPUTS; ++j) out[j] = 0.0;
+    for (c = 0; c < NCORNERS; ++c) {{ /* corner bits: first dimension most significant */
+        double w = 1.0;
+        long flat = 0;
+        for (d = 0; d < NDIM; ++d) {{
+            int bit = (c >> (NDIM - 1 - d)) & 1;
+            int node = lower[d] + bit;
+            if (node >= SIZES[d]) node = 0; /* periodic: round the circle */
+            w *= bit ? frac[d] : 1.0 - frac[d];
+            flat = flat * SIZES[d] + node;
+        }}
+        for (j = 0; j < LQRL_NINPUTS; ++j) out[j] += w * TABLE[j][flat];
+    }}
+    for (j = 0; j < LQRL_NINPUTS; ++j) {{
+        double v = out[j];
+        if (v < lqrl_input_low[j]) v = lqrl_input_low[j];
+        if (v > lqrl_input_high[j]) v = lqrl_input_high[j];
+        u[j] = v;
+    }}
+}}
+"""
+
+
 def c_source(spec: PolicySpec) -> str:
     """The source implementing ``lqrl_policy`` (includes :data:`HEADER_NAME`)."""
+    if spec.kind == "tabulated":
+        return _tabulated_source(spec)
     sizes = spec.sizes
     offsets = np.concatenate([[0], np.cumsum(sizes)])[:-1]
     n_rbf = int(np.prod(sizes))

@@ -7,6 +7,8 @@ normalization, then the Kronecker product (``kron``, C order) and the
 contraction with the parameters. A monotone policy saturates with
 ``fmin``/``fmax``; a greedy one selects the action of the largest Q-value with
 a chain of ``if_else`` on strict comparisons, so ties go to the first action.
+A tabulated policy is a ``casadi.interpolant`` of kind ``"linear"`` on its grid
+(periodic states wrapped first, the others clamped to the box), saturated.
 The function can be differentiated (``jacobian``), embedded in an optimal
 control problem, code-generated, and saved with :meth:`casadi.Function.save`.
 """
@@ -16,6 +18,8 @@ from __future__ import annotations
 import os
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from lqrl.errors import DependencyError
 from lqrl.export._spec import PolicySpec
@@ -35,10 +39,37 @@ def _casadi() -> Any:
     return casadi
 
 
+def _tabulated(ca: Any, spec: PolicySpec, x: Any) -> Any:
+    """The interpolated table at ``x``: ``casadi.interpolant(..., "linear", ...)`` on the
+    state wrapped along periodic dimensions (their first node repeated one period on)
+    and clamped to the box along the others."""
+    axes, arg = [], []
+    table = np.asarray(spec.params, dtype=float).reshape(spec.ninputs, *spec.sizes)
+    for d, nodes in enumerate(spec.centers):
+        period = float(spec.periods[d])
+        lo = float(nodes[0])
+        if period > 0:
+            axes.append(np.append(nodes, lo + period).tolist())
+            table = np.concatenate([table, np.take(table, [0], axis=d + 1)], axis=d + 1)
+            arg.append(x[d] - period * ca.floor((x[d] - lo) / period))
+        else:
+            axes.append(np.asarray(nodes, dtype=float).tolist())
+            arg.append(ca.fmin(ca.fmax(x[d], lo), float(nodes[-1])))
+    # casadi's layout: the first dimension fastest, the output index fastest of all
+    values = np.moveaxis(table, 0, -1).transpose(
+        *reversed(range(spec.nstates)), spec.nstates).ravel()
+    interp = ca.interpolant("lqrl_table", "linear", axes, values)
+    return interp(ca.vertcat(*arg))
+
+
 def policy_function(spec: PolicySpec) -> Any:
     """The policy as a ``casadi.Function`` from ``x`` (nstates,) to ``u`` (ninputs,)."""
     ca = _casadi()
     x = ca.SX.sym("x", spec.nstates)
+    if spec.kind == "tabulated":
+        u = ca.fmin(ca.fmax(_tabulated(ca, spec, x), ca.DM(spec.input_low)),
+                    ca.DM(spec.input_high))
+        return ca.Function(FUNCTION_NAME, [x], [u], ["x"], ["u"], {"cse": True})
     phi = None
     for d, (c, w) in enumerate(zip(spec.centers, spec.widths)):
         diff = x[d] - ca.DM(c)
