@@ -55,12 +55,12 @@ class LookAheadPolicy:
     def q_values(self, x: np.ndarray) -> np.ndarray:
         """``ρ(x, u_l) + γ V(f(x, u_l))`` for states ``x`` (M, n): shape (M, L)."""
         xs = np.atleast_2d(np.asarray(x, dtype=float))
-        q = np.empty((xs.shape[0], self.levels.shape[0]))
-        for lv, u in enumerate(self.levels):
-            us = np.broadcast_to(u, (xs.shape[0], u.size))
-            q[:, lv] = (self.problem.reward(xs, us) + self.problem.gamma
-                        * self.grid.interpolate(self.value, self.step(xs, us)))
-        return q
+        m, n_levels = xs.shape[0], self.levels.shape[0]
+        x_all = np.repeat(xs, n_levels, axis=0)             # state-major, level-minor
+        u_all = np.tile(self.levels, (m, 1))
+        q = (self.problem.reward(x_all, u_all) + self.problem.gamma
+             * self.grid.interpolate(self.value, self.step(x_all, u_all)))
+        return np.asarray(q).reshape(m, n_levels)
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
         """Inputs: (m,) for one state (n,), (M, m) for (M, n)."""

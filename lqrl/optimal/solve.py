@@ -206,11 +206,11 @@ def _report(problem: Problem, plant: Any, result: OptimalResult,
     from lqrl.control.lqr import discounted_lqr
     from lqrl.evaluation.scoring import score
 
-    gain = discounted_lqr(problem).L
+    design = discounted_lqr(problem)
     m = problem.ninputs
 
     def lqr(x: np.ndarray) -> np.ndarray:
-        return problem.saturate_input(np.atleast_2d(x) @ gain.T)
+        return design.policy(np.atleast_2d(x), problem)
 
     def zero(x: np.ndarray) -> np.ndarray:
         return problem.saturate_input(np.zeros((np.atleast_2d(x).shape[0], m)))
