@@ -55,15 +55,23 @@ def evaluate(index: np.ndarray, weight: np.ndarray, reward: np.ndarray, gamma: f
     ``choice``, stopping once a sweep changes no node by ``tol`` or more; returns the sweeps
     made and the last change."""
     n, _, k = index.shape
+    idx = np.empty((n, k), dtype=index.dtype)       # the chosen rows, contiguous
+    w = np.empty((n, k))
+    r = np.empty(n)
+    for s in range(n):
+        lv = choice[s]
+        r[s] = reward[s, lv]
+        for c in range(k):
+            idx[s, c] = index[s, lv, c]
+            w[s, c] = weight[s, lv, c]
     change = 0.0
     for it in range(sweeps):
         change = 0.0
         for s in range(n):
-            lv = choice[s]
             acc = 0.0
             for c in range(k):
-                acc += weight[s, lv, c] * v[index[s, lv, c]]
-            x = reward[s, lv] + gamma * acc
+                acc += w[s, c] * v[idx[s, c]]
+            x = r[s] + gamma * acc
             d = abs(x - v[s])
             if d > change:
                 change = d

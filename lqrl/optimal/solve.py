@@ -38,7 +38,7 @@ DEFAULT_GRID: dict[int, int] = {1: 1001, 2: 301, 3: 51, 4: 15}
 MAX_STATES: int = 4
 #: Rough CPU seconds per table entry (node x level x corner) of a whole solve, measured on
 #: a 2-core machine; only for the printed estimate.
-_SECONDS_PER_ENTRY = 1e-6
+_SECONDS_PER_ENTRY = 1.5e-7
 
 
 def available_memory() -> int | None:
@@ -236,7 +236,7 @@ def _report(problem: Problem, plant: Any, result: OptimalResult,
 def optimal(problem: Problem | str, plant: Any = None, *, grid: int | Sequence[int] | None = None,
             levels: int | Sequence[Any] = 41, actions: Any = None, tol: float = 1e-6,
             check: bool = True, report: bool = True, progress: bool | None = None,
-            max_iterations: int = 10_000, evaluation_sweeps: int = 200,
+            max_iterations: int = 10_000, evaluation_sweeps: int = 500,
             memory_limit: int | None = None) -> OptimalResult:
     """The optimal-control reference of a small problem: value iteration on a grid.
 

@@ -2,8 +2,9 @@
 
 Each iteration is one greedy backup over every node and level (its largest
 change is the Bellman residual ``‖T V - V‖∞``), followed by cheap evaluation
-sweeps of the greedy levels it chose (Gauss-Seidel, in place), which move
-``V`` most of the way to that policy's value before the next backup. Started
+sweeps of the greedy levels it chose (Gauss-Seidel, in place, on the chosen
+rows gathered into contiguous arrays), which move ``V`` most of the way to
+that policy's value before the next backup. Started
 from the lower bound ``min ρ / (1 - γ)``, every iterate stays below the optimal
 value and rises to it (Puterman, *Markov Decision Processes*, Sec. 6.5); the
 iteration stops once the residual is below ``tol``, so the value is within
@@ -22,6 +23,10 @@ from lqrl.errors import SolverError
 from lqrl.optimal.transitions import Transitions
 
 __all__ = ["Solution", "value_iteration"]
+
+#: The evaluation sweeps after a backup stop once they change no node by this fraction of
+#: the backup's residual (evaluating further is wasted on a policy about to change).
+_EVALUATION_FRACTION = 0.01
 
 
 @dataclass(frozen=True)
@@ -51,7 +56,7 @@ class Solution:
 
 
 def value_iteration(table: Transitions, gamma: float, tol: float = 1e-6,
-                    max_iterations: int = 10_000, evaluation_sweeps: int = 200,
+                    max_iterations: int = 10_000, evaluation_sweeps: int = 500,
                     bar: Any = None) -> Solution:
     """Solve ``V = max_l [ρ_l + γ P_l V]`` on the table to a residual below ``tol``.
 
@@ -65,7 +70,9 @@ def value_iteration(table: Transitions, gamma: float, tol: float = 1e-6,
     max_iterations : int
         Greedy backups at most.
     evaluation_sweeps : int
-        Evaluation sweeps at most after each backup (0: plain value iteration).
+        Evaluation sweeps at most after each backup (0: plain value iteration);
+        they stop earlier once a sweep changes no node by 1 % of the backup's
+        residual (or ``tol``).
     bar : tqdm or None
         Advanced by one per backup, with the residual as postfix.
 
@@ -96,7 +103,7 @@ def value_iteration(table: Transitions, gamma: float, tol: float = 1e-6,
                             time.process_time() - start)
         if evaluation_sweeps:
             made, _ = evaluate(table.index, table.weight, table.reward, gamma, choice, v,
-                               evaluation_sweeps, tol)
+                               evaluation_sweeps, max(tol, _EVALUATION_FRACTION * residual))
             sweeps += made
     raise SolverError(f"value iteration: residual {residual:.3g} after {max_iterations} "
                       f"backups, expected below tol={tol:g}; raise max_iterations")
