@@ -119,12 +119,13 @@ def test_half_resolution_check_and_same_result_twice() -> None:
 
 def test_learner_actions_score_below_continuous_levels() -> None:
     """Fewer inputs can only lose: the DP with the 3 learner actions scores below the
-    one with 41 levels (which contain them), on the same grid."""
+    one with 41 levels (which contain them), on the same grid. Both iterates rise to
+    their fixed points from below, the 41-level one ends within tol γ / (1 - γ) of its."""
     three = lqrl.optimal("dc_motor", grid=61, actions=lqrl.dc_motor_problem().actions,
                          check=False, progress=False)
     many = lqrl.optimal("dc_motor", grid=61, levels=41, check=False, progress=False)
     assert three.levels.shape == (3, 1)
-    assert np.all(three.value <= many.value + 1e-7)
+    assert np.all(three.value <= many.value + 1e-6 * 0.95 / 0.05)
     assert three.report.dp < many.report.dp
 
 
