@@ -152,6 +152,7 @@ def references(case: PlantCase, grid: int | None) -> dict[str, Any]:
                             progress=None)
         assert acts.report is not None
         out["dp_learner_actions"] = acts.report.dp
+        out["dp_learner_actions_tabulated"] = acts.report.dp_tabulated
         out["learner_actions"] = problem.actions.ravel().tolist() if problem.ninputs == 1 \
             else problem.actions.tolist()
         out["true_model_lqr"] = None
@@ -205,13 +206,14 @@ def _f(v: Any) -> str:
 def table(rows: list[dict[str, Any]]) -> str:
     """The markdown table of the reference columns (and learner rows) of every case."""
     head = ("| problem / plant | u ≡ 0 | saturated LQR | true-model LQR | DP, 41 levels "
-            "(tabulated) | DP, learner actions | headroom | half-grid DP |")
+            "(tabulated) | DP, learner actions (tabulated) | headroom | half-grid DP |")
     lines = [head, "|" + "---|" * 8]
     for r in rows:
         lines.append(
             f"| {r['problem']} / {r['plant']} | {_f(r['zero'])} | {_f(r['saturated_lqr'])} | "
             f"{_f(r['true_model_lqr'])} | {_f(r['dp_41'])} ({_f(r['dp_41_tabulated'])}) | "
-            f"{_f(r['dp_learner_actions'])} | {r['headroom']:+.2f} "
+            f"{_f(r['dp_learner_actions'])} ({_f(r['dp_learner_actions_tabulated'])}) | "
+            f"{r['headroom']:+.2f} "
             f"({r['headroom_percent']:+.2f} %) | {_f(r['dp_41_half_grid'])} |")
     learners = [(r, lr) for r in rows for lr in r.get("learners", [])]
     if learners:

@@ -230,7 +230,7 @@ def test_bad_input_is_refused_with_the_parameter_named() -> None:
                                    dt=0.1), np.eye(5), [[1.0]], 0.9, -np.ones(5), np.ones(5),
                         [-1.0], [1.0], [-1.0, 1.0])
     with pytest.raises(InvalidParameterError, match=r"problem: expected a problem of at most "
-                       r"4 states.*5 states"):
+                       r"4 states.*'5 states \(linear\)'"):
         lqrl.optimal(five, progress=False)
     four = lqrl.Problem(control.ss(np.eye(4), np.ones((4, 1)), np.eye(4), np.zeros((4, 1)),
                                    dt=0.1), np.eye(4), [[1.0]], 0.9, -np.ones(4), np.ones(4),

@@ -313,7 +313,7 @@ def optimal(problem: Problem | str, plant: Any = None, *, grid: int | Sequence[i
     n = problem.nstates
     if n > MAX_STATES:
         raise fail("problem", f"a problem of at most {MAX_STATES} states for the grid DP "
-                   "(its memory grows as N^n)", f"{problem.name!r} with {n} states")
+                   "(its memory grows as N^n)", f"{n} states ({problem.name})")
     tol = check_positive("tol", tol)
     max_iterations = check_int("max_iterations", max_iterations, 1)
     evaluation_sweeps = check_int("evaluation_sweeps", evaluation_sweeps, 0)
