@@ -343,3 +343,44 @@ def test_cli_writes_value_policy_report_and_figure(tmp_path: Path, capsys) -> No
         report["report"]["dp_tabulated"], abs=1e-9)
     assert main(["optimal", "--problem", "dc_motor", "--grid", "1", "--out",
                  str(tmp_path / "bad")]) == 2
+
+
+def test_two_inputs_take_the_product_of_their_levels_and_converge_to_riccati() -> None:
+    """x' = a x + b1 u1 + b2 u2: the 5 x 201 joint levels, and the value within the grid
+    bound plus the level bound λmax(R + γ S BᵀB) Σ_j (Δu_j / 2)² / (1 - γ) of -S x²."""
+    a, gamma = 0.95, 0.9
+    B = np.array([[0.5, 0.2]])
+    sys = control.ss([[a]], B, [[1.0]], [[0.0, 0.0]], dt=0.1)
+    problem = lqrl.Problem(sys, [[1.0]], np.diag([1.0, 2.0]), gamma, [-1.0], [1.0],
+                           [-1.0, -0.5], [1.0, 0.5],
+                           [[-1.0, -0.5], [0.0, 0.0], [1.0, 0.5]], name="two_in")
+    S = float(discounted_lqr(problem).S[0, 0])
+    res = lqrl.optimal(problem, grid=41, levels=[201, 5], check=False, report=False,
+                       progress=False, tol=1e-10)
+    assert res.levels.shape == (1005, 2)
+    np.testing.assert_array_equal(np.unique(res.levels[:, 1]), np.linspace(-0.5, 0.5, 5))
+    hess = np.linalg.eigvalsh(problem.R + gamma * S * B.T @ B).max()
+    level_error = hess * ((0.01 / 2) ** 2 + (0.25 / 2) ** 2) / (1 - gamma)
+    h = 2.0 / 40
+    gap = -S * res.axes[0] ** 2 - res.value
+    assert gap.min() > -1e-7
+    assert gap.max() <= gamma * S * h * h / (4 * (1 - gamma)) + level_error
+
+
+@pytest.mark.skipif(shutil.which("cmake") is None or shutil.which("gcc") is None,
+                    reason="CMake or gcc not installed")
+def test_fmu_plant_is_stepped_one_state_at_a_time(tmp_path: Path) -> None:
+    """The DC motor FMU (the same linear motor, integrated by the FMU) gives the model's
+    table: stepped by reset and step for every pair, scored one state at a time."""
+    from lqrl.plants.fmu_build import build_fmu
+    from lqrl.plants.spec import make_plant
+
+    problem = lqrl.dc_motor_problem()
+    path = build_fmu(tmp_path / "dc_motor.fmu")
+    with make_plant(f"fmu:{path}", problem) as plant:
+        res = lqrl.optimal(problem, plant, grid=11, levels=3, check=False, progress=False)
+    model = lqrl.optimal(problem, grid=11, levels=3, check=False, progress=False)
+    assert "one state at a time" in res.source and res.lookahead is None
+    np.testing.assert_allclose(res.value, model.value, rtol=1e-9, atol=1e-9)
+    assert res.report.dp_policy == "tabulated"
+    assert res.report.dp == pytest.approx(model.report.dp_tabulated, abs=1e-6)
