@@ -14,7 +14,6 @@ slowest), as :func:`numpy.ravel_multi_index`.
 
 from __future__ import annotations
 
-import itertools
 from collections.abc import Sequence
 
 import numpy as np
@@ -69,8 +68,6 @@ class StateGrid:
         for arr in (self.low, self.high, self.widths, self.periods, *self.centers_1d):
             arr.setflags(write=False)
         self._strides = np.array([int(np.prod(self.sizes[d + 1:])) for d in range(self.ndim)],
-                                 dtype=np.int64)
-        self._corners = np.array(list(itertools.product((0, 1), repeat=self.ndim)),
                                  dtype=np.int64)
 
     @property
@@ -139,14 +136,16 @@ class StateGrid:
         """
         lower, frac = self.cells(x)
         m = lower.shape[0]
-        index = np.zeros((m, self.n_corners), dtype=np.int64)
-        weight = np.ones((m, self.n_corners))
-        sizes = np.asarray(self.sizes)
-        for k, corner in enumerate(self._corners):
-            node = lower + corner
-            node = np.where(np.array(self.periodic), node % sizes, node)
-            index[:, k] = node @ self._strides
-            weight[:, k] = np.prod(np.where(corner == 1, frac, 1.0 - frac), axis=1)
+        index = np.zeros((m, 1), dtype=np.int64)
+        weight = np.ones((m, 1))
+        for d in range(self.ndim):        # corners in product order: first state slowest
+            upper = lower[:, d] + 1
+            if self.periodic[d]:
+                upper = np.where(upper >= self.sizes[d], 0, upper)
+            nodes = np.stack([lower[:, d], upper], axis=1) * self._strides[d]
+            w = np.stack([1.0 - frac[:, d], frac[:, d]], axis=1)
+            index = (index[:, :, None] + nodes[:, None, :]).reshape(m, -1)
+            weight = (weight[:, :, None] * w[:, None, :]).reshape(m, -1)
         return index, weight
 
     def interpolate(self, values: np.ndarray, x: np.ndarray) -> np.ndarray:
