@@ -17,8 +17,9 @@ import importlib
 import warnings
 from typing import Any
 
-from lqrl import _compat, optimal  # optimal: a callable package, lqrl.optimal(problem, ...)
+from lqrl import _compat
 from lqrl.control.lqr import LQRDesign, discounted_lqr, monotonicity_from_gain
+from lqrl.dp.solve import optimal
 from lqrl.errors import (
     ClusterError,
     DependencyError,

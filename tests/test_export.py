@@ -23,8 +23,8 @@ import lqrl
 from lqrl.cli import main
 from lqrl.export import export_policy, policy_hash
 from lqrl.learning.basis import RBFGrid, StateActionBasis
-from lqrl.optimal.grid import StateGrid
 from lqrl.policies import TabulatedPolicy
+from lqrl.policies.grid import StateGrid
 
 N_STATES = 10_000
 RTOL = 1e-12

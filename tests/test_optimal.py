@@ -17,9 +17,9 @@ import pytest
 import lqrl
 from lqrl.cli import main
 from lqrl.control.lqr import discounted_lqr
+from lqrl.dp import OptimalResult, StateGrid
+from lqrl.dp.transitions import table_bytes
 from lqrl.errors import InvalidParameterError
-from lqrl.optimal import OptimalResult, StateGrid
-from lqrl.optimal.transitions import table_bytes
 from lqrl.plants.base import BoxedPlant
 from lqrl.policies import TabulatedPolicy
 

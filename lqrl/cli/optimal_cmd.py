@@ -49,10 +49,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Execute ``lqrl optimal``."""
+    from lqrl.dp.figure import solution_figure
+    from lqrl.dp.solve import optimal
     from lqrl.evaluation.plotting import save_figure
     from lqrl.io.atomic import atomic_write_bytes, atomic_write_text
-    from lqrl.optimal.figure import solution_figure
-    from lqrl.optimal.solve import optimal
     from lqrl.plants.spec import other_plant
 
     entry = get_entry(args.problem)

@@ -13,7 +13,7 @@ A monotone policy then saturates ``φᵀ(x) ϑ_j`` to ``[input_low_j,
 input_high_j]``; a greedy policy returns the discrete action with the largest
 ``φᵀ(x) θ_a``, the first one on a tie (as :func:`numpy.argmax`). A tabulated
 policy is its table with the multilinear interpolation of
-:class:`~lqrl.optimal.grid.StateGrid` (the ``2^D`` corners of the state's cell,
+:class:`~lqrl.policies.grid.StateGrid` (the ``2^D`` corners of the state's cell,
 wrapped along periodic states, clamped to the box along the others), saturated. Parameters
 are written with 17 significant digits, which round-trip exactly. The code
 needs only ``<math.h>`` (``exp``) and compiles with

@@ -2,7 +2,7 @@
 
 The greedy policy of the optimal-control reference (:func:`lqrl.optimal`) is
 one: the DP's greedy input at each node of its grid. Between nodes the input
-is the multilinear blend of the corners' (:class:`~lqrl.optimal.grid.StateGrid`),
+is the multilinear blend of the corners' (:class:`~lqrl.policies.grid.StateGrid`),
 wrapped along periodic states, clamped to the grid outside a non-periodic
 state's box, and saturated to the input box. While learning, the discrete
 action is the nearest one to that input (ties to the first).
@@ -16,8 +16,8 @@ import numpy as np
 
 from lqrl._validation import as_bounds, as_matrix, fail
 from lqrl.errors import ResultsError
-from lqrl.optimal.grid import StateGrid
 from lqrl.policies.base import Policy, nearest_action
+from lqrl.policies.grid import StateGrid
 
 __all__ = ["TabulatedPolicy"]
 
@@ -42,7 +42,7 @@ class TabulatedPolicy(Policy):
     def __init__(self, grid: StateGrid, table: np.ndarray, input_low: np.ndarray,
                  input_high: np.ndarray, actions: np.ndarray | None = None) -> None:
         if not isinstance(grid, StateGrid):
-            raise fail("grid", "a lqrl.optimal.grid.StateGrid", type(grid).__name__)
+            raise fail("grid", "a lqrl.policies.grid.StateGrid", type(grid).__name__)
         self.grid = grid
         self.params = as_matrix("table", np.atleast_2d(table), (None, grid.size))
         self.params.setflags(write=False)

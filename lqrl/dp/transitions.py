@@ -1,6 +1,6 @@
 """The transition table of a grid: every (node, input level) pair stepped once.
 
-For each node ``x_s`` of a :class:`~lqrl.optimal.grid.StateGrid` and each
+For each node ``x_s`` of a :class:`~lqrl.policies.grid.StateGrid` and each
 joint input level ``u_l``, the next state ``x' = f(x_s, u_l)`` is computed
 once, on the dynamics the solver is asked to use, and stored as the ``2^D``
 node indices and weights of its multilinear interpolation, beside the reward
@@ -30,8 +30,8 @@ from typing import Any
 import numpy as np
 
 from lqrl.errors import PlantError
-from lqrl.optimal.grid import StateGrid
 from lqrl.plants.capabilities import SupportsBatchSteps, SupportsCompiledSteps
+from lqrl.policies.grid import StateGrid
 from lqrl.problems.problem import Problem
 
 __all__ = ["Dynamics", "Transitions", "build_transitions", "dynamics_of", "table_bytes"]

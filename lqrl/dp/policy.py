@@ -15,7 +15,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from lqrl.optimal.grid import StateGrid
+from lqrl.policies.grid import StateGrid
 from lqrl.policies.tabulated import TabulatedPolicy
 from lqrl.problems.problem import Problem
 

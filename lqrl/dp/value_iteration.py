@@ -19,8 +19,8 @@ from typing import Any
 
 import numpy as np
 
+from lqrl.dp.transitions import Transitions
 from lqrl.errors import SolverError
-from lqrl.optimal.transitions import Transitions
 
 __all__ = ["Solution", "value_iteration"]
 
@@ -81,7 +81,7 @@ def value_iteration(table: Transitions, gamma: float, tol: float = 1e-6,
     SolverError
         If the residual is still above ``tol`` after ``max_iterations`` backups.
     """
-    from lqrl.optimal.kernels import evaluate, greedy_sweep
+    from lqrl.dp.kernels import evaluate, greedy_sweep
 
     start = time.process_time()
     n = table.grid.size

@@ -1,10 +1,10 @@
 """``lqrl.optimal``: the optimal-control reference of a small problem, by value iteration.
 
 Checks the request, prints its cost, builds the transition table
-(:mod:`lqrl.optimal.transitions`), iterates (:mod:`lqrl.optimal.value_iteration`),
-forms the greedy policies (:mod:`lqrl.optimal.policy`) and scores them beside
+(:mod:`lqrl.dp.transitions`), iterates (:mod:`lqrl.dp.value_iteration`),
+forms the greedy policies (:mod:`lqrl.dp.policy`) and scores them beside
 ``u ≡ 0`` and the saturated LQR, with the same solve on a grid of half the
-resolution as a convergence check (:class:`~lqrl.optimal.result.OptimalReport`).
+resolution as a convergence check (:class:`~lqrl.dp.result.OptimalReport`).
 """
 
 from __future__ import annotations
@@ -20,17 +20,17 @@ from typing import Any
 import numpy as np
 
 from lqrl._validation import check_int, check_positive, fail
+from lqrl.dp.policy import LookAheadPolicy, tabulated_policy
+from lqrl.dp.result import OptimalReport, OptimalResult, headroom
+from lqrl.dp.transitions import Dynamics, build_transitions, dynamics_of, table_bytes
+from lqrl.dp.value_iteration import value_iteration
 from lqrl.errors import InvalidParameterError
-from lqrl.optimal.grid import StateGrid
-from lqrl.optimal.policy import LookAheadPolicy, tabulated_policy
-from lqrl.optimal.result import OptimalReport, OptimalResult, headroom
-from lqrl.optimal.transitions import Dynamics, build_transitions, dynamics_of, table_bytes
-from lqrl.optimal.value_iteration import value_iteration
+from lqrl.policies.grid import StateGrid
 from lqrl.problems.problem import Problem, grid_states
 
 __all__ = ["DEFAULT_GRID", "MAX_STATES", "available_memory", "input_levels", "optimal"]
 
-_log = logging.getLogger("lqrl.optimal")
+_log = logging.getLogger("lqrl.dp")
 
 #: Default nodes per state, by the number of states.
 DEFAULT_GRID: dict[int, int] = {1: 1001, 2: 301, 3: 51, 4: 15}

@@ -12,7 +12,7 @@ from lqrl._validation import fail
 if TYPE_CHECKING:  # pragma: no cover
     from matplotlib.figure import Figure
 
-    from lqrl.optimal.result import OptimalResult
+    from lqrl.dp.result import OptimalResult
 
 __all__ = ["solution_figure"]
 

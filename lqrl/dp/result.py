@@ -9,8 +9,8 @@ from typing import Any
 
 import numpy as np
 
-from lqrl.optimal.grid import StateGrid
-from lqrl.optimal.policy import LookAheadPolicy
+from lqrl.dp.policy import LookAheadPolicy
+from lqrl.policies.grid import StateGrid
 from lqrl.policies.tabulated import TabulatedPolicy
 
 __all__ = ["OptimalReport", "OptimalResult"]
