@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import dataclasses
 import functools
 import hashlib
 import io
@@ -34,7 +35,7 @@ from lqrl.learning.config import LSPIConfig
 from lqrl.learning.results import LearningResult
 from lqrl.plants.base import Plant
 from lqrl.plants.linear import LinearPlant
-from lqrl.problems.problem import Problem
+from lqrl.problems.problem import Problem, ProblemRecord
 
 __all__ = ["ALGORITHMS", "MAX_STEPS", "ExperimentResult", "TrainConfig", "check_duration",
            "make_learner", "package_versions", "plant_identity", "remove_stale_temporaries",
@@ -74,8 +75,9 @@ class TrainConfig(ConfigDict):
         Pace the control loop at this multiple of real time (1.0 = one step
         per sampling period of wall clock); implies ``asynchronous``.
     problem : str
-        Name of the benchmark problem (:mod:`lqrl.problems.registry`), used when no
-        :class:`~lqrl.problems.problem.Problem` is passed to :func:`run_experiment`.
+        Name of the problem: a benchmark's (:mod:`lqrl.problems.registry`), used when
+        no :class:`~lqrl.problems.problem.Problem` is passed to :func:`run_experiment`;
+        for a problem passed there, :func:`run_experiment` records that problem's name.
     plant : str
         The plant spec it was learned on (``linear`` or ``fmu:PATH``), recorded
         for reports and resume.
@@ -128,7 +130,9 @@ class ExperimentResult:
     ``entropy`` and ``spawn_key`` of the SeedSequence given to
     :func:`run_experiment`. ``scores`` are on the problem's own dynamics
     (None when scored on the plant only), ``scores_plant`` on the plant
-    learned on (None when not scored there).
+    learned on (None when not scored there). ``problem`` is the record of the
+    problem the run learned on (its name, box, names, units and ``dt``), which
+    ``run.json`` stores and exports read back.
     """
 
     config: TrainConfig
@@ -138,6 +142,7 @@ class ExperimentResult:
     eval_time_s: float
     seed: int | dict[str, Any] = 0
     scores_plant: np.ndarray | None = None
+    problem: ProblemRecord | None = None
 
     @property
     def final_score(self) -> float:
@@ -258,7 +263,9 @@ def run_experiment(config: TrainConfig, problem: Problem | None = None,
     ----------
     config : TrainConfig
     problem : Problem, optional
-        Default the registered problem named ``config.problem``.
+        Default the registered problem named ``config.problem``. A problem given
+        here is what the result records: ``config.problem`` becomes its name and
+        :attr:`ExperimentResult.problem` its record.
     plant : Plant, optional
         The system to learn on (default a linear plant of ``problem``).
     seed : int or SeedSequence, optional
@@ -283,6 +290,10 @@ def run_experiment(config: TrainConfig, problem: Problem | None = None,
         from lqrl.problems.registry import get_problem  # here: the registry imports the learners
 
         problem = get_problem(config.problem)
+    elif not isinstance(problem, Problem):
+        raise fail("problem", "an lqrl.Problem or None", type(problem).__name__)
+    elif problem.name != config.problem:
+        config = dataclasses.replace(config, problem=problem.name)
     learner = make_learner(config.algorithm, problem, config.lspi, plant)
     source = config.seed if seed is None else np.random.default_rng(seed)
     writer = None
@@ -308,7 +319,7 @@ def run_experiment(config: TrainConfig, problem: Problem | None = None,
     else:
         used = config.seed if seed is None else int(seed)
     return ExperimentResult(config, learning, times, scores, time.perf_counter() - t0, used,
-                            scores_plant)
+                            scores_plant, problem.record())
 
 
 def score_targets(config: TrainConfig, problem: Problem,
@@ -342,9 +353,10 @@ def write_run(result: ExperimentResult, out: str | os.PathLike) -> Path:
     ``run.json`` is complete. ``curve.csv`` has the header ``time_s,score`` (and a ``score_plant``
     column when scored on the plant; only that one with ``score_on="plant"``);
     ``policy.npz`` is the final policy (:meth:`lqrl.policies.Policy.save`); ``run.json`` holds the
-    configuration, ``seed``, ``wall_time_s``, ``n_improvements`` and, for the
-    monotone algorithm, the QP figures ``qp`` (``median_ms``, ``p99_ms``,
-    ``max_ms``, ``failures``).
+    configuration, the ``problem`` learned on (:class:`~lqrl.problems.problem.ProblemRecord`:
+    name, ``dt``, boxes, names and units of the states and inputs), ``seed``, ``wall_time_s``,
+    ``n_improvements`` and, for the monotone algorithm, the QP figures ``qp``
+    (``median_ms``, ``p99_ms``, ``max_ms``, ``failures``).
 
     A ``run.json`` already in ``out`` is removed first, and if a write fails
     (a full disk, a read-only folder) the files this call wrote are removed
@@ -379,6 +391,7 @@ def _write_files(result: ExperimentResult, out: Path, written: list[Path]) -> No
     lr.policy(-1).save(out / "policy.npz")
     info: dict[str, Any] = {
         "config": result.config.to_dict(),
+        **({} if result.problem is None else {"problem": result.problem.to_dict()}),
         "algorithm": lr.algorithm,
         "seed": result.seed,
         "wall_time_s": lr.wall_time_s,

@@ -115,3 +115,40 @@ def test_sign_tolerance_is_relative_to_row_maximum() -> None:
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         np.testing.assert_array_equal(monotonicity_from_gain(L, rtol=0.0), np.sign(L))
+
+
+def _rescaled(problem: lqrl.Problem, scale: np.ndarray) -> lqrl.Problem:
+    """``problem`` with state ``d`` measured in units ``scale[d]`` times smaller
+    (``x' = S x``): the same control problem in other units."""
+    S, Si = np.diag(scale), np.diag(1.0 / scale)
+    sys = control.ss(S @ problem.A @ Si, S @ problem.B, np.eye(problem.nstates),
+                     np.zeros((problem.nstates, problem.ninputs)), problem.dt)
+    return lqrl.Problem(system=sys, Q=Si @ problem.Q @ Si, R=problem.R, gamma=problem.gamma,
+                        state_low=scale * problem.state_low,
+                        state_high=scale * problem.state_high,
+                        input_low=problem.input_low, input_high=problem.input_high,
+                        actions=problem.actions, name="rescaled")
+
+
+@pytest.mark.parametrize("scale", [[1e4, 1.0, 1.0], [1.0, 1e-4, 1.0], [1e-3, 1.0, 1e3]])
+def test_negligible_gain_rule_does_not_depend_on_units(scale: list[float]) -> None:
+    base = lqrl.get_problem("two_inertia")
+    other = _rescaled(base, np.array(scale))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", lqrl.MonotonicityWarning)
+        d0 = lqrl.discounted_lqr(base)
+        d1 = lqrl.discounted_lqr(other)
+    # the same gain in other units: L' = L S⁻¹ (to the Riccati solver's rounding)
+    np.testing.assert_allclose(d1.L, d0.L / np.array(scale), rtol=1e-6)
+    np.testing.assert_array_equal(d1.delta_mon, d0.delta_mon)
+
+
+def test_negligible_gain_rule_weighs_entries_by_the_box() -> None:
+    L = np.array([[-2.0, 1e-2, 0.5]])
+    # raw: 1e-2 is 0.005 of 2, kept; over a box 1e-3 as wide it is negligible
+    assert monotonicity_from_gain(L).tolist() == [[-1, 1, 1]]
+    with pytest.warns(lqrl.MonotonicityWarning, match=r"L\[0, 1\].*box width"):
+        delta = monotonicity_from_gain(L, span=[1.0, 1e-3, 1.0])
+    assert delta.tolist() == [[-1, 0, 1]]
+    with pytest.raises(lqrl.InvalidParameterError, match="span"):
+        monotonicity_from_gain(L, span=[1.0, 0.0, 1.0])

@@ -21,8 +21,9 @@ from lqrl.problems.problem import Problem
 
 __all__ = ["DEFAULT_SIGN_RTOL", "LQRDesign", "discounted_lqr", "monotonicity_from_gain"]
 
-#: A gain entry whose magnitude is at most this fraction of the largest entry of
-#: the same input's gain row is treated as zero: it carries no sign information.
+#: A gain entry whose effect over the state box, ``|L[j, d]| · (high_d − low_d)``, is at
+#: most this fraction of the largest such effect in the same input's row is treated as
+#: zero: it carries no sign information.
 DEFAULT_SIGN_RTOL: float = 1e-3
 
 
@@ -63,23 +64,49 @@ class LQRDesign:
 
 
 def monotonicity_from_gain(L: np.ndarray, rtol: float = DEFAULT_SIGN_RTOL,
-                           *, stacklevel: int = 2) -> np.ndarray:
+                           *, span: np.ndarray | None = None,
+                           stacklevel: int = 2) -> np.ndarray:
     """Monotonicity directions ``δ_mon`` from the signs of a gain ``L`` (ninputs, nstates).
 
-    Entry ``(j, d)`` is ``sign(L[j, d])``, or 0 when ``|L[j, d]| <= rtol *
-    max_d' |L[j, d']|``: such an entry gives no knowledge, the policy of input
-    ``j`` stays unconstrained along state ``d``, and a
-    :class:`~lqrl.errors.MonotonicityWarning` says so.
+    Entry ``(j, d)`` is ``sign(L[j, d])``, or 0 when its effect over the box,
+    ``|L[j, d]| · span_d``, is at most ``rtol · max_d' |L[j, d']| · span_d'``:
+    such an entry gives no knowledge, the policy of input ``j`` stays
+    unconstrained along state ``d``, and a
+    :class:`~lqrl.errors.MonotonicityWarning` says so. Weighing each entry by
+    the width of its state's box makes the rule independent of the units:
+    rescaling a state (radians to degrees) rescales its gain entry and its box
+    inversely, and leaves ``δ_mon`` unchanged.
+
+    Parameters
+    ----------
+    L : array_like, shape (ninputs, nstates)
+    rtol : float
+        Relative threshold (:data:`DEFAULT_SIGN_RTOL`).
+    span : array_like, shape (nstates,), optional
+        ``high - low`` of the state box (:func:`discounted_lqr` passes the
+        problem's); default ones (the raw entries are compared).
+    stacklevel : int
+        Of the warning.
+
+    Returns
+    -------
+    ndarray of int, shape (ninputs, nstates)
     """
     L = as_matrix("L", np.atleast_2d(np.asarray(L, dtype=float)), (None, None))
     rtol = check_positive("rtol", rtol, allow_zero=True)
-    scale = np.max(np.abs(L), axis=1, keepdims=True)
-    negligible = np.abs(L) <= rtol * scale
+    width = np.ones(L.shape[1]) if span is None else as_matrix(
+        "span", np.atleast_1d(np.asarray(span, dtype=float)), (L.shape[1],))
+    if np.any(width <= 0):
+        raise InvalidParameterError(f"span: expected positive box widths, got {width.tolist()}")
+    effect = np.abs(L) * width
+    scale = np.max(effect, axis=1, keepdims=True)
+    negligible = effect <= rtol * scale
     delta = np.where(negligible, 0, np.sign(L)).astype(int)
     for j, d in zip(*np.nonzero(negligible)):
+        over = "" if span is None else f" x box width {width[d]:.3g}"
         warnings.warn(
-            f"LQR gain entry L[{j}, {d}] = {L[j, d]:.3g} is negligible (|L| <= {rtol:g} x "
-            f"{scale[j, 0]:.3g}); no monotonicity is imposed on input {j} along state {d}",
+            f"LQR gain entry L[{j}, {d}] = {L[j, d]:.3g} is negligible (|L|{over} <= {rtol:g} "
+            f"x {scale[j, 0]:.3g}); no monotonicity is imposed on input {j} along state {d}",
             MonotonicityWarning,
             stacklevel=stacklevel,
         )
@@ -98,8 +125,8 @@ def discounted_lqr(
     gamma : float, optional
         Overrides ``problem.gamma``; must lie in ``[0, 1)``.
     sign_rtol : float
-        Relative tolerance below which a gain entry counts as zero, see
-        :func:`monotonicity_from_gain`.
+        Relative tolerance below which a gain entry's effect over the state box
+        counts as zero, see :func:`monotonicity_from_gain`.
 
     Returns
     -------
@@ -121,6 +148,7 @@ def discounted_lqr(
         K=K,
         S=np.asarray(S, dtype=float),
         closed_loop_eigenvalues=eig,
-        delta_mon=monotonicity_from_gain(L, sign_rtol, stacklevel=3),
+        delta_mon=monotonicity_from_gain(L, sign_rtol, span=problem.state_high
+                                         - problem.state_low, stacklevel=3),
         gamma=g,
     )

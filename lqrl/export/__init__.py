@@ -26,7 +26,9 @@ from pathlib import Path
 from typing import Any
 
 from lqrl._validation import fail
+from lqrl.errors import InvalidParameterError, ResultsError
 from lqrl.export._spec import PolicySpec, describe, policy_hash
+from lqrl.problems.problem import ProblemRecord
 
 __all__ = ["FORMATS", "PolicySpec", "describe", "export_policy", "policy_hash",
            "read_policy"]
@@ -36,14 +38,16 @@ FORMATS: tuple[str, ...] = ("c", "fmu", "casadi")
 _SUFFIX = {"fmu": ".fmu", "casadi": ".casadi"}
 
 
-def read_policy(path: str | os.PathLike[str]) -> tuple[Any, str | None]:
+def read_policy(path: str | os.PathLike[str]) -> tuple[Any, ProblemRecord | str | None]:
     """Load a ``policy.npz``, or the ``policy.npz`` of a ``lqrl train`` output folder.
 
     Returns
     -------
     policy : Policy
-    problem : str or None
-        The problem named in the folder's ``run.json`` (``config.problem``), if any.
+    problem : ProblemRecord, str or None
+        The problem the folder's ``run.json`` records (its ``problem`` entry: name,
+        box, names, units, ``dt``); for a ``run.json`` without one, the problem it
+        names (``config.problem``, a registry name); None without a ``run.json``.
 
     Raises
     ------
@@ -55,19 +59,34 @@ def read_policy(path: str | os.PathLike[str]) -> tuple[Any, str | None]:
     from lqrl import load_policy
 
     p = Path(path)
-    problem = None
+    problem: ProblemRecord | str | None = None
     if p.is_dir():
         run = p / "run.json"
         if run.is_file():
-            try:
-                problem = json.loads(run.read_text(encoding="utf-8"))["config"]["problem"]
-            except (ValueError, KeyError, TypeError):
-                problem = None
+            problem = _recorded_problem(run)
         p = p / "policy.npz"
     if not p.is_file():
         raise fail("policy", "a policy.npz file or a 'lqrl train' output folder holding one",
                    str(path))
-    return load_policy(p), problem if isinstance(problem, str) else None
+    return load_policy(p), problem
+
+
+def _recorded_problem(run: Path) -> ProblemRecord | str | None:
+    """The problem ``run`` (a ``run.json``) records, or the name it gives, or None."""
+    try:
+        info = json.loads(run.read_text(encoding="utf-8"))
+    except ValueError as exc:
+        raise ResultsError(f"{run}: not a JSON run record ({exc})") from exc
+    if not isinstance(info, dict):
+        return None
+    if "problem" in info:
+        try:
+            return ProblemRecord.from_dict(info["problem"])
+        except InvalidParameterError as exc:
+            raise ResultsError(f"{run}: {exc}") from exc
+    name = info.get("config", {}).get("problem") if isinstance(info.get("config"), dict) \
+        else None
+    return name if isinstance(name, str) else None
 
 
 def _check_out(fmt: str, out: str | os.PathLike[str]) -> Path:
@@ -103,10 +122,11 @@ def export_policy(policy: Any, format: str, out: str | os.PathLike[str], *,
         ``c``: a folder (created if its parent exists) receiving
         ``lqrl_policy.c`` and ``lqrl_policy.h``; ``fmu``: a ``.fmu`` file;
         ``casadi``: a ``.casadi`` file (plus a ``.txt`` with the provenance).
-    problem : Problem or str, optional
+    problem : Problem, ProblemRecord or str, optional
         The problem (or its registry name) the policy controls: names, units,
         state box, input box of a greedy policy and the FMU's step size come
-        from it. A train folder's ``run.json`` names it when not given.
+        from it. When not given, the problem a train folder's ``run.json``
+        records.
     state_names, input_names : sequence of str, optional
         Variable names (default: the problem's labels, else ``x1..xn`` and
         ``u1..um``); the FMU's inputs and outputs carry them.

@@ -10,7 +10,6 @@ version, parameter hash, problem name).
 
 from __future__ import annotations
 
-import hashlib
 import re
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -19,7 +18,6 @@ from typing import Any
 import numpy as np
 
 from lqrl._validation import fail
-from lqrl.problems.registry import UNITS
 
 __all__ = ["PolicySpec", "describe", "policy_hash"]
 
@@ -135,29 +133,15 @@ def _grid_arrays(policy: Any) -> tuple[Any, np.ndarray, np.ndarray | None, str]:
 
 
 def policy_hash(policy: Any) -> str:
-    """SHA-256 (hex) of a policy's parameters.
+    """The policy's identity: :meth:`lqrl.policies.Policy.parameter_hash` (SHA-256, hex).
 
-    Hashed, in this order, as little-endian float64 (sizes as int64) bytes:
-    the kind (UTF-8), the grid's ``low``, ``high``, ``sizes`` and ``widths``,
-    the parameters, the discrete actions (if any) and, for a monotone policy,
-    its input bounds. Two policies with equal hashes act identically.
+    Raises
+    ------
+    InvalidParameterError
+        Not an lqrl policy.
     """
-    grid, params, actions, kind = _grid_arrays(policy)
-    h = hashlib.sha256(kind.encode())
-    arrays = [grid.low, grid.high, np.asarray(grid.sizes, dtype="<i8"), grid.widths, params]
-    if actions is not None:
-        arrays.append(actions)
-    if kind != "greedy-q":
-        arrays += [policy.input_low, policy.input_high]
-    if kind == "lqr-plus-rbf":
-        arrays.append(policy.gain)
-    if any(getattr(grid, "periodic", ())):
-        arrays.append(np.asarray(grid.periods, dtype=float))
-    for arr in arrays:
-        a = np.ascontiguousarray(arr)
-        h.update(str(a.shape).encode())
-        h.update(a.astype("<i8" if a.dtype.kind in "iu" else "<f8").tobytes())
-    return h.hexdigest()
+    _grid_arrays(policy)
+    return str(policy.parameter_hash())
 
 
 def _names(option: str, given: Sequence[str] | None, labels: Sequence[str] | None,
@@ -193,8 +177,12 @@ def describe(policy: Any, problem: Any = None, *, state_names: Sequence[str] | N
 
     Names default to the problem's state and input labels (python-control's
     ``state_labels`` / ``input_labels``) unless these are python-control's
-    defaults, else ``x1..xn`` and ``u1..um``. Units default to
-    :data:`lqrl.problems.registry.UNITS` for registry problems, else empty.
+    defaults, else ``x1..xn`` and ``u1..um``. Units default to the problem's
+    ``state_units`` and ``input_units``, else empty.
+
+    ``problem`` is a :class:`~lqrl.problems.problem.Problem` or a
+    :class:`~lqrl.problems.problem.ProblemRecord` (the problem a ``run.json``
+    records).
 
     Raises
     ------
@@ -215,7 +203,7 @@ def describe(policy: Any, problem: Any = None, *, state_names: Sequence[str] | N
         assert actions is not None
         ilo, ihi = actions.min(axis=0), actions.max(axis=0)
     m = int(ilo.size)
-    slabels = ilabels = None
+    slabels = ilabels = sunits = iunits = None
     name = dt = None
     slo, shi = np.asarray(grid.low, dtype=float), np.asarray(grid.high, dtype=float)
     if problem is not None:
@@ -223,11 +211,11 @@ def describe(policy: Any, problem: Any = None, *, state_names: Sequence[str] | N
             raise fail("problem", f"a problem with {n} states and {m} inputs (the policy's)",
                        f"{problem.name!r} with {problem.nstates} states and "
                        f"{problem.ninputs} inputs")
-        slabels = list(problem.system.state_labels)
-        ilabels = list(problem.system.input_labels)
+        slabels = list(problem.state_names)
+        ilabels = list(problem.input_names)
+        sunits, iunits = problem.state_units, problem.input_units
         slo, shi = np.asarray(problem.state_low), np.asarray(problem.state_high)
         name, dt = str(problem.name), float(problem.dt)
-    known = UNITS.get(name or "", (None, None))
     return PolicySpec(
         kind=kind, centers=[np.asarray(c, dtype=float) for c in grid.centers_1d],
         widths=np.asarray(grid.widths, dtype=float), params=params, actions=actions,
@@ -235,8 +223,8 @@ def describe(policy: Any, problem: Any = None, *, state_names: Sequence[str] | N
         state_low=slo.astype(float), state_high=shi.astype(float),
         state_names=_names("state_names", state_names, slabels, n, "x"),
         input_names=_names("input_names", input_names, ilabels, m, "u"),
-        state_units=_units("state_units", state_units, known[0], n),
-        input_units=_units("input_units", input_units, known[1], m),
+        state_units=_units("state_units", state_units, sunits, n),
+        input_units=_units("input_units", input_units, iunits, m),
         problem=name, dt=dt, version=__version__, sha256=policy_hash(policy),
         gain=(np.asarray(policy.gain, dtype=float) if kind == "lqr-plus-rbf" else None),
         periods=np.asarray(getattr(grid, "periods", np.zeros(n)), dtype=float))

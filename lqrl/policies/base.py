@@ -26,7 +26,7 @@ from lqrl.io.atomic import atomic_write_bytes
 from lqrl.io.npz import read_npz
 from lqrl.learning.basis import RBFGrid
 
-__all__ = ["CompiledPolicy", "Policy", "RBFPolicy", "nearest_action"]
+__all__ = ["CompiledPolicy", "Policy", "RBFPolicy", "frozen_copy", "nearest_action"]
 
 #: Keys every ``policy.npz`` holds (besides what a kind adds).
 FILE_KEYS = frozenset({"kind", "low", "high", "sizes", "widths", "params", "actions",
@@ -51,6 +51,14 @@ class CompiledPolicy(NamedTuple):
     code: int
     params: np.ndarray
     gain: np.ndarray
+
+
+def frozen_copy(array: np.ndarray) -> np.ndarray:
+    """A read-only, C-contiguous float copy of ``array``: a policy's own parameters, which
+    neither the caller's array nor a write through the attribute can change."""
+    out = np.array(array, dtype=float, order="C", copy=True)
+    out.setflags(write=False)
+    return out
 
 
 def nearest_action(u: np.ndarray, actions: np.ndarray) -> np.ndarray:
@@ -95,7 +103,7 @@ class Policy(ABC):
     @property
     @abstractmethod
     def parameters(self) -> np.ndarray:
-        """The parameter array (not to be modified; policies are immutable)."""
+        """The parameter array, read-only (policies are immutable)."""
 
     @abstractmethod
     def with_parameters(self, params: np.ndarray) -> Policy:
@@ -158,14 +166,33 @@ class Policy(ABC):
         return None
 
     def describe(self) -> str:
-        """One line: kind, sizes, parameter hash."""
+        """One line: kind, sizes, the policy's hash."""
         return f"{self.kind} policy, {self.nstates} states -> {self.ninputs} inputs, " \
                f"{self.parameters.size} parameters (sha256 {self.parameter_hash()[:12]})"
 
+    def _identity_arrays(self) -> list[np.ndarray]:
+        """The arrays that, with :attr:`kind`, determine what the policy does (hashed by
+        :meth:`parameter_hash`); the parameters by default."""
+        return [self.parameters]
+
     def parameter_hash(self) -> str:
-        """SHA-256 of the parameters (identifies a policy in exported files)."""
-        return hashlib.sha256(np.ascontiguousarray(self.parameters, dtype="<f8")
-                              .tobytes()).hexdigest()
+        """The policy's identity: SHA-256 (hex) of everything that determines its actions.
+
+        Hashed, in this order: the kind (UTF-8), then each array of the kind's
+        identity, its shape (as text) and its values as little-endian float64
+        (sizes as int64). For an RBF policy these are the grid's ``low``,
+        ``high``, ``sizes`` and ``widths``, the parameters, the discrete actions
+        (if any), the input bounds (a monotone policy saturates to them), the
+        gain (``lqr-plus-rbf``) and the periods (if a state is periodic). Two
+        policies with equal hashes act identically; exported files record it
+        (:func:`lqrl.export.policy_hash` is this hash).
+        """
+        h = hashlib.sha256(self.kind.encode())
+        for arr in self._identity_arrays():
+            a = np.ascontiguousarray(arr)
+            h.update(str(a.shape).encode())
+            h.update(a.astype("<i8" if a.dtype.kind in "iu" else "<f8").tobytes())
+        return h.hexdigest()
 
     # -- the policy.npz format -----------------------------------------------------------
     @abstractmethod
@@ -261,6 +288,21 @@ class RBFPolicy(Policy):
             periodic = tuple(bool(v) for v in np.asarray(data["periodic"]).reshape(-1))
         return RBFGrid(data["low"], data["high"], [int(s) for s in sizes], data["widths"],
                        periodic)
+
+    def _identity_arrays(self) -> list[np.ndarray]:
+        g = self.grid
+        arrays = [g.low, g.high, np.asarray(g.sizes, dtype="<i8"), g.widths, self.parameters]
+        actions = getattr(self, "actions", None)
+        if actions is not None:
+            arrays.append(np.asarray(actions, dtype=float))
+        if self.kind != "greedy-q":     # a greedy policy's actions ignore its input box
+            arrays += [self.input_low, self.input_high]
+        gain = getattr(self, "gain", None)
+        if gain is not None:
+            arrays.append(np.asarray(gain, dtype=float))
+        if any(getattr(g, "periodic", ())):
+            arrays.append(np.asarray(g.periods, dtype=float))
+        return arrays
 
     def features(self, x: np.ndarray) -> np.ndarray:
         """Normalized RBF values of states ``x`` (M, n) -> (M, N)."""

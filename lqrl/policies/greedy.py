@@ -9,7 +9,7 @@ import numpy as np
 from lqrl._validation import as_bounds, as_matrix
 from lqrl.errors import InvalidParameterError
 from lqrl.learning.basis import StateActionBasis
-from lqrl.policies.base import CompiledPolicy, RBFPolicy
+from lqrl.policies.base import CompiledPolicy, RBFPolicy, frozen_copy
 
 __all__ = ["GreedyQPolicy"]
 
@@ -41,12 +41,14 @@ class GreedyQPolicy(RBFPolicy):
             raise InvalidParameterError(
                 f"theta: expected {basis.size} parameters (shape ({basis.n_actions}, "
                 f"{basis.grid.size})), got shape {arr.shape}")
-        self.theta = as_matrix("theta", arr.reshape(basis.n_actions, basis.grid.size),
-                               (basis.n_actions, basis.grid.size))
+        self._theta = frozen_copy(as_matrix("theta", arr.reshape(basis.n_actions,
+                                                                basis.grid.size),
+                                           (basis.n_actions, basis.grid.size)))
         acts = basis.actions
         lo = acts.min(axis=0) if input_low is None else input_low
         hi = acts.max(axis=0) if input_high is None else input_high
-        self.input_low, self.input_high = as_bounds("input bounds", lo, hi, acts.shape[1])
+        self.input_low, self.input_high = (frozen_copy(b) for b in as_bounds(
+            "input bounds", lo, hi, acts.shape[1]))
         self._tensor: np.ndarray | None = None
 
     @property
@@ -55,8 +57,13 @@ class GreedyQPolicy(RBFPolicy):
         return self.basis.actions
 
     @property
+    def theta(self) -> np.ndarray:
+        """``θ``, shape (n_actions, N), read-only (:meth:`with_parameters` makes another)."""
+        return self._theta
+
+    @property
     def parameters(self) -> np.ndarray:
-        return self.theta
+        return self._theta
 
     def with_parameters(self, params: np.ndarray) -> GreedyQPolicy:
         return GreedyQPolicy(self.basis, params, self.input_low, self.input_high)
@@ -92,7 +99,7 @@ class GreedyQPolicy(RBFPolicy):
     def _compile(self) -> CompiledPolicy:
         from lqrl.learning.kernels import GREEDY
 
-        return CompiledPolicy(GREEDY, np.ascontiguousarray(self.theta),
+        return CompiledPolicy(GREEDY, np.array(self.theta, order="C"),
                               np.zeros((1, self.nstates)))
 
     def _to_arrays(self) -> dict[str, np.ndarray]:

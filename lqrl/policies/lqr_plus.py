@@ -9,7 +9,7 @@ import numpy as np
 from lqrl._validation import as_matrix, fail
 from lqrl.errors import ResultsError
 from lqrl.learning.basis import RBFGrid
-from lqrl.policies.base import CompiledPolicy
+from lqrl.policies.base import CompiledPolicy, frozen_copy
 from lqrl.policies.monotone import MonotoneRBFPolicy
 
 __all__ = ["LQRPlusRBFPolicy"]
@@ -42,8 +42,8 @@ class LQRPlusRBFPolicy(MonotoneRBFPolicy):
                  input_low: np.ndarray, input_high: np.ndarray,
                  actions: np.ndarray | None = None) -> None:
         super().__init__(grid, params, input_low, input_high, actions)
-        self.gain = as_matrix("gain", np.atleast_2d(gain), (self.params.shape[0], grid.ndim))
-        self.gain.setflags(write=False)
+        self.gain = frozen_copy(as_matrix("gain", np.atleast_2d(gain),
+                                          (self.params.shape[0], grid.ndim)))
 
     def with_parameters(self, params: np.ndarray) -> LQRPlusRBFPolicy:
         return LQRPlusRBFPolicy(self.grid, params, self.gain, self.input_low, self.input_high,
@@ -74,7 +74,7 @@ class LQRPlusRBFPolicy(MonotoneRBFPolicy):
             return None
         from lqrl.learning.kernels import LQR_PLUS
 
-        return CompiledPolicy(LQR_PLUS, np.ascontiguousarray(self.params),
+        return CompiledPolicy(LQR_PLUS, np.array(self.params, order="C"),
                               np.ascontiguousarray(self.gain))
 
     def _to_arrays(self) -> dict[str, np.ndarray]:

@@ -10,7 +10,7 @@ import numpy as np
 from lqrl._validation import as_bounds, as_matrix
 from lqrl.errors import InvalidParameterError
 from lqrl.learning.basis import RBFGrid
-from lqrl.policies.base import CompiledPolicy, RBFPolicy, nearest_action
+from lqrl.policies.base import CompiledPolicy, RBFPolicy, frozen_copy, nearest_action
 
 __all__ = ["MonotoneRBFPolicy"]
 
@@ -37,11 +37,13 @@ class MonotoneRBFPolicy(RBFPolicy):
     def __init__(self, grid: RBFGrid, params: np.ndarray, input_low: np.ndarray,
                  input_high: np.ndarray, actions: np.ndarray | None = None) -> None:
         self.grid = grid
-        self.params = as_matrix("params", np.atleast_2d(params), (None, grid.size))
+        self._params = frozen_copy(as_matrix("params", np.atleast_2d(params),
+                                             (None, grid.size)))
         m = self.params.shape[0]
-        self.input_low, self.input_high = as_bounds("input bounds", input_low, input_high, m)
-        self.actions = None if actions is None else as_matrix(
-            "actions", np.reshape(actions, (-1, m)), (None, m))
+        self.input_low, self.input_high = (frozen_copy(b) for b in as_bounds(
+            "input bounds", input_low, input_high, m))
+        self.actions = None if actions is None else frozen_copy(as_matrix(
+            "actions", np.reshape(actions, (-1, m)), (None, m)))
         self._tensor: np.ndarray | None = None
         self._levels: tuple[list[float], list[int]] | None = None
         if self.actions is not None and m == 1:
@@ -52,8 +54,13 @@ class MonotoneRBFPolicy(RBFPolicy):
             self._ulo, self._uhi = float(self.input_low[0]), float(self.input_high[0])
 
     @property
+    def params(self) -> np.ndarray:
+        """``ϑ``, shape (ninputs, N), read-only (:meth:`with_parameters` makes another policy)."""
+        return self._params
+
+    @property
     def parameters(self) -> np.ndarray:
-        return self.params
+        return self._params
 
     def with_parameters(self, params: np.ndarray) -> MonotoneRBFPolicy:
         return MonotoneRBFPolicy(self.grid, params, self.input_low, self.input_high,
@@ -115,7 +122,7 @@ class MonotoneRBFPolicy(RBFPolicy):
             return None
         from lqrl.learning.kernels import MONOTONE
 
-        return CompiledPolicy(MONOTONE, np.ascontiguousarray(self.params),
+        return CompiledPolicy(MONOTONE, np.array(self.params, order="C"),
                               np.zeros((self.ninputs, self.nstates)))
 
     def _to_arrays(self) -> dict[str, np.ndarray]:

@@ -176,4 +176,6 @@ def cart_pole_problem(
         actions=np.asarray(actions, dtype=float)[:, None],
         eval_states=CART_POLE_X0,
         name="cart_pole",
+        state_units=("m", "m/s", "rad", "rad/s"),
+        input_units=("N",),
     )

@@ -110,4 +110,6 @@ def dc_motor_problem(
         actions=np.asarray(actions, dtype=float)[:, None],
         eval_states=PAPER_X0,
         name="dc_motor",
+        state_units=("rad", "rad/s"),
+        input_units=("V",),
     )

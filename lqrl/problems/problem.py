@@ -11,7 +11,7 @@ from __future__ import annotations
 import functools
 import itertools
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Any
 
 import control
@@ -20,7 +20,7 @@ import numpy as np
 from lqrl._validation import as_bounds, as_matrix, check_gamma, fail
 from lqrl.errors import InvalidParameterError
 
-__all__ = ["Problem", "grid_states"]
+__all__ = ["Problem", "ProblemRecord", "check_units", "grid_states"]
 
 
 def grid_states(axes: Sequence[Sequence[float]]) -> np.ndarray:
@@ -29,6 +29,99 @@ def grid_states(axes: Sequence[Sequence[float]]) -> np.ndarray:
     The first axis varies slowest (C order), like :func:`itertools.product`.
     """
     return np.array(list(itertools.product(*[list(map(float, a)) for a in axes])), dtype=float)
+
+
+def check_units(name: str, units: Any, count: int) -> tuple[str, ...]:
+    """``units`` as a tuple of ``count`` unit strings (None: ``count`` empty strings)."""
+    if units is None:
+        return ("",) * count
+    if isinstance(units, str):
+        raise fail(name, f"a sequence of {count} unit strings", units)
+    try:
+        out = tuple(units)
+    except TypeError:
+        raise fail(name, f"a sequence of {count} unit strings", units) from None
+    if len(out) != count or not all(isinstance(u, str) and '"' not in u and "*/" not in u
+                                    for u in out):
+        raise fail(name, f"{count} unit strings (without '\"' or '*/')", list(out))
+    return out
+
+
+@dataclass(frozen=True)
+class ProblemRecord:
+    """A problem as a run's files record it: its name, sampling period, boxes, and the
+    names and units of its states and inputs.
+
+    It is what an export needs of a problem (a :class:`Problem` has the same
+    attributes), so a policy learned on any problem, registered or not, is
+    exported with its own box, names and units from the run's ``run.json``.
+
+    Attributes
+    ----------
+    name : str
+    dt : float
+        Sampling period (s).
+    state_low, state_high : tuple of float
+    input_low, input_high : tuple of float
+    state_names, input_names : tuple of str
+    state_units, input_units : tuple of str
+    """
+
+    name: str
+    dt: float
+    state_low: tuple[float, ...]
+    state_high: tuple[float, ...]
+    input_low: tuple[float, ...]
+    input_high: tuple[float, ...]
+    state_names: tuple[str, ...]
+    input_names: tuple[str, ...]
+    state_units: tuple[str, ...]
+    input_units: tuple[str, ...]
+
+    @property
+    def nstates(self) -> int:
+        """Number of states."""
+        return len(self.state_low)
+
+    @property
+    def ninputs(self) -> int:
+        """Number of inputs."""
+        return len(self.input_low)
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-ready dict (lists for the tuples)."""
+        return {f.name: (list(v) if isinstance(v, tuple) else v)
+                for f in fields(self) for v in [getattr(self, f.name)]}
+
+    @classmethod
+    def from_dict(cls, data: Any) -> ProblemRecord:
+        """Inverse of :meth:`to_dict`.
+
+        Raises
+        ------
+        InvalidParameterError
+            A key missing, or a value of the wrong type or length.
+        """
+        if not isinstance(data, Mapping):
+            raise fail("problem", "a problem record (a JSON object)", data)
+        missing = sorted({f.name for f in fields(cls)} - set(data))
+        if missing:
+            raise fail("problem", f"a problem record with the keys {missing}", sorted(data))
+        try:
+            n, m = len(data["state_low"]), len(data["input_low"])
+            floats = {k: tuple(float(v) for v in data[k]) for k in
+                      ("state_low", "state_high", "input_low", "input_high")}
+            texts = {k: tuple(str(v) for v in data[k]) for k in
+                     ("state_names", "input_names", "state_units", "input_units")}
+            record = cls(name=str(data["name"]), dt=float(data["dt"]), **floats, **texts)
+        except (TypeError, ValueError) as exc:
+            raise fail("problem", "a problem record of numbers and strings", data) from exc
+        sizes = {"state_high": n, "state_names": n, "state_units": n, "input_high": m,
+                 "input_names": m, "input_units": m}
+        for key, size in sizes.items():
+            if len(getattr(record, key)) != size:
+                raise fail(f"problem.{key}", f"{size} entries", list(getattr(record, key)))
+        return record
 
 
 @dataclass(frozen=True, eq=False)
@@ -67,6 +160,9 @@ class Problem:
         :meth:`plant`). Default None: the problem's own linear model.
         :meth:`from_nonlinear` sets it to build a
         :class:`~lqrl.plants.nonlinear.NonlinearPlant`.
+    state_units, input_units : sequence of str, optional
+        The unit of each state and input (``"rad"``, ``"m/s"``, ``"V"``), for
+        figures, exports and run records. Default: no unit (empty strings).
 
     Notes
     -----
@@ -87,6 +183,8 @@ class Problem:
     name: str = "linear"
     periodic: tuple[bool, ...] = field(default=None)  # type: ignore[assignment]
     plant_factory: Callable[[], Any] | None = None
+    state_units: tuple[str, ...] = field(default=None)  # type: ignore[assignment]
+    input_units: tuple[str, ...] = field(default=None)  # type: ignore[assignment]
 
     def __post_init__(self) -> None:
         sys = self.system
@@ -105,6 +203,8 @@ class Problem:
         from lqrl.plants.nonlinear import check_periodic
 
         setter(self, "periodic", check_periodic(self.periodic, n))
+        setter(self, "state_units", check_units("state_units", self.state_units, n))
+        setter(self, "input_units", check_units("input_units", self.input_units, m))
         if self.plant_factory is not None and not callable(self.plant_factory):
             raise fail("plant_factory", "a callable returning a plant, or None",
                        type(self.plant_factory).__name__)
@@ -201,6 +301,26 @@ class Problem:
         return int(self.system.ninputs)
 
     @property
+    def state_names(self) -> tuple[str, ...]:
+        """The state labels of ``system`` (python-control's ``state_labels``)."""
+        return tuple(str(s) for s in self.system.state_labels)
+
+    @property
+    def input_names(self) -> tuple[str, ...]:
+        """The input labels of ``system`` (python-control's ``input_labels``)."""
+        return tuple(str(s) for s in self.system.input_labels)
+
+    def record(self) -> ProblemRecord:
+        """What a run's files record of this problem (:class:`ProblemRecord`)."""
+        return ProblemRecord(
+            name=self.name, dt=self.dt, state_low=tuple(map(float, self.state_low)),
+            state_high=tuple(map(float, self.state_high)),
+            input_low=tuple(map(float, self.input_low)),
+            input_high=tuple(map(float, self.input_high)), state_names=self.state_names,
+            input_names=self.input_names, state_units=self.state_units,
+            input_units=self.input_units)
+
+    @property
     def n_actions(self) -> int:
         """Number of discrete actions."""
         return int(self.actions.shape[0])
@@ -293,6 +413,8 @@ class Problem:
         params: Mapping[str, Any] | None = None,
         name: str = "nonlinear",
         eval_states: Any = None,
+        state_units: Sequence[str] | None = None,
+        input_units: Sequence[str] | None = None,
     ) -> Problem:
         """A problem whose model is the linearisation of ``sys`` and whose plant is ``sys``.
 
@@ -314,6 +436,8 @@ class Problem:
         dt : float
             Sampling period (s); for a discrete-time ``sys`` its own ``dt``.
         Q, R, gamma, state_low, state_high, input_low, input_high, actions, eval_states, name
+            As for :class:`Problem`.
+        state_units, input_units : sequence of str, optional
             As for :class:`Problem`.
         periodic : sequence of bool, optional
             Periodic states, wrapped by the plant (see :class:`Problem`).
@@ -367,4 +491,5 @@ class Problem:
         return cls(system=discrete, Q=Q, R=R, gamma=gamma, state_low=state_low,
                    state_high=state_high, input_low=input_low, input_high=input_high,
                    actions=actions, eval_states=eval_states, name=name, periodic=periodic,
-                   plant_factory=plant_factory)
+                   plant_factory=plant_factory, state_units=state_units,
+                   input_units=input_units)

@@ -37,7 +37,6 @@ from lqrl.problems.two_inertia import two_inertia_problem
 __all__ = [
     "DEFAULT_PROBLEM",
     "PROBLEMS",
-    "UNITS",
     "ProblemEntry",
     "axis_labels",
     "get_entry",
@@ -97,20 +96,11 @@ class ProblemEntry:
         return LSPIConfig(**{"sizes": self.sizes, "n_samples": samples, **overrides})
 
 
-#: SI units of the registry problems' states and inputs (for figures and exports).
-UNITS: Mapping[str, tuple[tuple[str, ...], tuple[str, ...]]] = MappingProxyType({
-    "dc_motor": (("rad", "rad/s"), ("V",)),
-    "two_inertia": (("rad", "rad/s", "rad/s"), ("V",)),
-    "pendulum_swingup": (("rad", "rad/s"), ("V",)),
-    "cart_pole": (("m", "m/s", "rad", "rad/s"), ("N",)),
-    "three_mass": (("m", "m", "m", "m/s", "m/s", "m/s"), ("N",)),
-})
-
-
 def axis_labels(problem: Problem) -> tuple[list[str], list[str]]:
     """``"NAME xI [UNIT]"`` per state and ``"NAME u [UNIT]"`` per input of ``problem``,
-    from its system's labels and :data:`UNITS` (no unit for problems not listed)."""
-    units = UNITS.get(problem.name, ((), ()))
+    from its system's labels and its ``state_units`` / ``input_units`` (no brackets
+    for an empty unit)."""
+    units = (problem.state_units, problem.input_units)
     sys = problem.system
 
     def label(names: list[str], unit: tuple[str, ...], symbol: str, count: int) -> list[str]:
@@ -118,7 +108,7 @@ def axis_labels(problem: Problem) -> tuple[list[str], list[str]]:
         for i, name in enumerate(names):
             sym = symbol if count == 1 and symbol == "u" else f"{symbol}{i + 1}"
             text = f"{name} {sym}" if not name.startswith(f"{symbol}[") else sym
-            out.append(f"{text} [{unit[i]}]" if i < len(unit) else text)
+            out.append(f"{text} [{unit[i]}]" if i < len(unit) and unit[i] else text)
         return out
 
     return (label(list(sys.state_labels), units[0], "x", problem.nstates),
@@ -163,3 +153,12 @@ def get_entry(name: str) -> ProblemEntry:
 def get_problem(name: str = DEFAULT_PROBLEM) -> Problem:
     """A new instance of the problem called ``name`` (see :data:`PROBLEMS`)."""
     return get_entry(name).problem()
+
+
+def __getattr__(name: str) -> Any:
+    """``UNITS`` (deprecated: use ``Problem.state_units`` and ``input_units``): the units
+    of every registry problem, built on use."""
+    if name == "UNITS":
+        built = {key: entry.problem() for key, entry in PROBLEMS.items()}
+        return MappingProxyType({key: (p.state_units, p.input_units) for key, p in built.items()})
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -151,4 +151,6 @@ def three_mass_problem(
         actions=np.asarray(actions, dtype=float)[:, None],
         eval_states=THREE_MASS_X0,
         name="three_mass",
+        state_units=("m", "m", "m", "m/s", "m/s", "m/s"),
+        input_units=("N",),
     )

@@ -217,4 +217,6 @@ def two_inertia_problem(
         actions=np.asarray(actions, dtype=float)[:, None],
         eval_states=TWO_INERTIA_X0,
         name="two_inertia",
+        state_units=("rad", "rad/s", "rad/s"),
+        input_units=("V",),
     )
