@@ -58,7 +58,9 @@ class ProblemEnv(gymnasium.Env):  # type: ignore[misc]
         The problem, or a registry name (default ``"dc_motor"``).
     plant : Plant or str, optional
         The system stepped: a :class:`~lqrl.plants.Plant` or a plant spec
-        (``"linear"``, ``"fmu:PATH[?...]"``); default the problem's linear model.
+        (``"problem"``, ``"linear"``, ``"fmu:PATH[?...]"``, see :mod:`lqrl.plants.spec`);
+        default the problem's own plant (its linear model, or e.g. the nonlinear
+        pendulum of ``pendulum_swingup``).
         A plant built here from a spec is closed by :meth:`close`.
     discrete : bool
         ``Discrete`` actions indexing ``problem.actions`` instead of a ``Box``.
@@ -83,7 +85,7 @@ class ProblemEnv(gymnasium.Env):  # type: ignore[misc]
             raise fail("problem", "an lqrl Problem or a registry name", problem)
         prob = self.problem
         self._own_plant = plant is None or isinstance(plant, str)
-        self.plant = make_plant(plant or "linear", prob) if self._own_plant else plant
+        self.plant = make_plant(plant or "problem", prob) if self._own_plant else plant
         self.discrete = bool(discrete)
         self.trial_steps = int(round(check_positive("trial_length", trial_length) / prob.dt))
         if self.trial_steps < 1:

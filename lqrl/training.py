@@ -79,8 +79,9 @@ class TrainConfig(ConfigDict):
         no :class:`~lqrl.problems.problem.Problem` is passed to :func:`run_experiment`;
         for a problem passed there, :func:`run_experiment` records that problem's name.
     plant : str
-        The plant spec it was learned on (``linear`` or ``fmu:PATH``), recorded
-        for reports and resume.
+        The plant spec it was learned on (``problem``: the problem's own plant,
+        ``linear``: its linear model, or ``fmu:PATH``; see
+        :mod:`lqrl.plants.spec`), recorded for reports and resume.
     score_on : {"auto", "model", "plant", "both"}
         Where the snapshots are scored: on the problem's own dynamics
         (``model``), on the plant learned on (``plant``), or both; ``auto``
@@ -96,7 +97,7 @@ class TrainConfig(ConfigDict):
     asynchronous: bool = False
     pace: float | None = None
     problem: str = "dc_motor"
-    plant: str = "linear"
+    plant: str = "problem"
     score_on: str = "auto"
 
     def __post_init__(self) -> None:
@@ -116,7 +117,7 @@ class TrainConfig(ConfigDict):
         if not isinstance(self.problem, str) or not self.problem:
             raise fail("problem", "the name of a benchmark problem", self.problem)
         if not isinstance(self.plant, str) or not self.plant:
-            raise fail("plant", "a plant spec ('linear' or 'fmu:PATH')", self.plant)
+            raise fail("plant", "a plant spec ('problem', 'linear' or 'fmu:PATH')", self.plant)
         if self.duration < self.lspi.trial_length:
             raise fail("duration", f"at least one trial ({self.lspi.trial_length} s)",
                        self.duration)
@@ -186,7 +187,7 @@ def _file_sha256(path: Path) -> str:
 def plant_identity(spec: str) -> dict[str, Any]:
     """What identifies the plant of ``spec``: the spec itself with the FMU path made
     absolute (every option and parameter included) and the SHA-256 of the FMU file
-    (None for ``linear``).
+    (None for ``problem`` and ``linear``).
 
     A run resumed or continued with another plant is refused by comparing these.
 
@@ -195,10 +196,10 @@ def plant_identity(spec: str) -> dict[str, Any]:
     InvalidParameterError
         The FMU file cannot be read.
     """
-    from lqrl.plants.spec import parse_fmu_spec, resolve_spec
+    from lqrl.plants.spec import OWN_SPECS, parse_fmu_spec, resolve_spec
 
     spec = resolve_spec(spec)
-    if spec == "linear":
+    if spec in OWN_SPECS:
         return {"spec": spec, "sha256": None}
     path = Path(parse_fmu_spec(spec)[0])
     try:

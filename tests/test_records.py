@@ -106,3 +106,31 @@ def test_policy_parameters_are_read_only() -> None:
                                 np.zeros(18))
     with pytest.raises(ValueError, match="read-only"):
         greedy.theta[0, 0] = 1.0
+
+
+def test_linear_spec_is_the_linear_model_and_problem_spec_the_own_plant() -> None:
+    from lqrl.plants.linear import LinearPlant
+    from lqrl.plants.nonlinear import NonlinearPlant
+    from lqrl.plants.spec import make_plant, other_plant, same_plant
+
+    pendulum = lqrl.get_problem("pendulum_swingup")
+    x0 = np.array([0.5, 0.0])
+    own, linear = make_plant("problem", pendulum), make_plant("linear", pendulum)
+    try:
+        own.reset(x0)
+        linear.reset(x0)
+        x_own, x_lin = own.step(np.zeros(1)), linear.step(np.zeros(1))
+    finally:
+        own.close()
+        linear.close()
+    np.testing.assert_allclose(x_lin, pendulum.constrain_state(pendulum.A @ x0), atol=1e-12)
+    assert abs(x_own[1] - x_lin[1]) > 1e-6          # sin(0.5) is not 0.5: nonlinear
+    assert other_plant("problem", pendulum) is None
+    plant = other_plant("linear", pendulum)        # another system than its own plant
+    assert isinstance(plant, NonlinearPlant)
+    plant.close()
+    motor = lqrl.dc_motor_problem()
+    assert isinstance(make_plant("linear", motor), LinearPlant)
+    assert other_plant("linear", motor) is None and same_plant("linear", "problem", motor)
+    assert not same_plant("linear", "problem", pendulum)
+    assert TrainConfig().plant == "problem"

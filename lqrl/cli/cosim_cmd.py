@@ -18,9 +18,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                        "sampling period; writes OUT/trajectory.csv (t, states, inputs, reward) "
                        "and OUT/trajectory.png. Variables are matched by name.")
     p.add_argument("--controller", required=True, metavar="CTRL.fmu")
-    p.add_argument("--plant", default="linear",
-                   help="'linear' (default), PLANT.fmu or 'fmu:PATH[?name=value&...]' "
-                   "(see docs/fmu.md)")
+    p.add_argument("--plant", default="problem",
+                   help="'problem' (default: the problem's own plant), 'linear' (its linear "
+                   "model), PLANT.fmu or 'fmu:PATH[?name=value&...]' (see docs/fmu.md)")
     p.add_argument("--x0", required=True, metavar="X1,X2,...", help="initial state")
     p.add_argument("--duration", type=float, default=1.5, help="simulated seconds (1.5)")
     p.add_argument("--out", required=True, help="output directory")

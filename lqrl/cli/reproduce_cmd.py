@@ -44,8 +44,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--worker-timeout", type=float, default=60.0, metavar="SECONDS",
                    help="seconds to wait for the Dask cluster to have a worker, with progress "
                    "on stderr (default 60)")
-    p.add_argument("--plant", default="linear",
-                   help="system to learn on: 'linear' (default) or 'fmu:PATH'")
+    p.add_argument("--plant", default="problem",
+                   help="system to learn on: 'problem' (default: the problem's own plant), "
+                   "'linear' (its linear model) or 'fmu:PATH'")
     p.add_argument("--problem", choices=problem_names(), default=DEFAULT_PROBLEM,
                    help=f"benchmark problem (default {DEFAULT_PROBLEM}); its recommended "
                    "learner settings are the base of the options below")

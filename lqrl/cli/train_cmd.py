@@ -48,9 +48,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="simulated learning time in seconds (default 600)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument("--out", default="results/train", help="output directory")
-    p.add_argument("--plant", default="linear",
-                   help="system to learn on: 'linear' (default) or 'fmu:PATH[?name=value&...]' "
-                   "(see docs/fmu.md)")
+    p.add_argument("--plant", default="problem",
+                   help="system to learn on: 'problem' (default: the problem's own plant), "
+                   "'linear' (its linear model) or 'fmu:PATH[?name=value&...]' (see docs/fmu.md)")
     p.add_argument("--score-on", choices=SCORE_ON, default="auto",
                    help="score the snapshots on the problem's model, on the plant learned on, "
                    "or both (auto, the default: both when --plant is not the model)")

@@ -148,9 +148,10 @@ def _vendor_problem(path: Path) -> str | None:
 
 
 def plant_names(plant: Any, problem: Any) -> tuple[tuple[str, ...], tuple[str, ...]]:
-    """State and input names of a plant spec (``"linear"``, ``"fmu:..."``) or plant object.
+    """State and input names of a plant spec (``"problem"``, ``"linear"``, ``"fmu:..."``) or
+    plant object.
 
-    ``"linear"`` and plant objects use the problem's labels (as the exports
+    ``"problem"``, ``"linear"`` and plant objects use the problem's labels (as the exports
     do); an FMU spec its variable mapping (default the DC motor FMU's).
     """
     from lqrl.export._spec import _names
@@ -189,7 +190,7 @@ def _match(ctrl: ControllerFMU, states: Sequence[str],
             [list(ctrl.output_names).index(n) for n in inputs])
 
 
-def cosimulate(controller: str | os.PathLike[str], plant: Any = "linear", problem: Any = None,
+def cosimulate(controller: str | os.PathLike[str], plant: Any = "problem", problem: Any = None,
                *, x0: Sequence[float], duration: float,
                state_names: Sequence[str] | None = None,
                input_names: Sequence[str] | None = None) -> dict[str, Any]:
@@ -200,8 +201,9 @@ def cosimulate(controller: str | os.PathLike[str], plant: Any = "linear", proble
     controller : path-like
         The controller FMU.
     plant : str, path-like or Plant
-        ``"linear"`` (the problem's model), ``"fmu:PATH[?OPTIONS]"`` or a
-        ``.fmu`` path, or a :class:`~lqrl.plants.Plant` (not closed here).
+        ``"problem"`` (the problem's own plant, the default), ``"linear"`` (its
+        linear model), ``"fmu:PATH[?OPTIONS]"`` or a ``.fmu`` path, or a
+        :class:`~lqrl.plants.Plant` (not closed here).
     problem : Problem or str, optional
         Sampling period, boxes and reward; default the problem the controller
         FMU records, which must then be a registry problem.

@@ -1,4 +1,12 @@
-"""Plant specifications on the command line: ``linear`` or ``fmu:PATH[?OPTIONS]``.
+"""Plant specifications on the command line: ``problem``, ``linear`` or ``fmu:PATH[?OPTIONS]``.
+
+- ``problem``: the problem's own plant (:meth:`~lqrl.problems.problem.Problem.plant`:
+  its ``plant_factory``'s, e.g. the nonlinear pendulum, else its linear model); the
+  default of ``lqrl train``, ``lqrl reproduce`` and ``lqrl cosim``;
+- ``linear``: the problem's linear model ``x' = A x + B u``
+  (:meth:`~lqrl.problems.problem.Problem.model_plant`), also for a problem whose own
+  plant is nonlinear; for a problem without ``plant_factory`` the two are the same plant;
+- ``fmu:PATH[?OPTIONS]``: a co-simulation or model-exchange FMU.
 
 A specification is a plain string, so a process pool can hand it to each worker,
 which builds its own plant with :func:`make_plant` (an FMU plant extracts and
@@ -30,7 +38,8 @@ from lqrl.errors import DependencyError, InvalidParameterError
 from lqrl.plants.base import Plant
 from lqrl.problems.problem import Problem
 
-__all__ = ["SPEC_KEYS", "make_plant", "other_plant", "parse_fmu_spec", "resolve_spec"]
+__all__ = ["OWN_SPECS", "SPEC_KEYS", "make_plant", "other_plant", "parse_fmu_spec",
+           "resolve_spec", "same_plant"]
 
 #: Options of an ``fmu:`` specification that take lists of names, and their keywords.
 _MAPPING = {"inputs": "input_names", "states": "state_names", "hidden": "hidden_states",
@@ -39,7 +48,10 @@ _MAPPING = {"inputs": "input_names", "states": "state_names", "hidden": "hidden_
 _SCALARS = {"interface": "interface", "tolerance": "tolerance"}
 #: Every key of an ``fmu:`` specification that is not an FMU parameter.
 SPEC_KEYS: tuple[str, ...] = (*_MAPPING, *_SCALARS)
-_FORM = "'linear' or 'fmu:PATH[?key=value&...]'"
+_FORM = "'problem', 'linear' or 'fmu:PATH[?key=value&...]'"
+
+#: The specs built from the problem itself (no file): its own plant and its linear model.
+OWN_SPECS: tuple[str, ...] = ("problem", "linear")
 
 
 def parse_fmu_spec(spec: str) -> tuple[str, dict[str, Any]]:
@@ -89,36 +101,49 @@ def resolve_spec(spec: str) -> str:
     """``spec`` with the FMU path made absolute (relative to the current folder).
 
     Use it before handing a specification to workers that may run in another
-    folder; ``"linear"`` and the options are returned unchanged.
+    folder; ``"problem"``, ``"linear"`` and the options are returned unchanged.
     """
-    if spec == "linear":
+    if spec in OWN_SPECS:
         return spec
     path, _ = parse_fmu_spec(spec)
     query = spec[4 + len(path):]
     return f"fmu:{Path(path).expanduser().resolve()}{query}"
 
 
+def same_plant(a: str, b: str, problem: Problem) -> bool:
+    """True if the specs ``a`` and ``b`` name the same plant of ``problem`` (equal specs,
+    or ``"problem"`` and ``"linear"`` of a problem whose own plant is its linear model)."""
+    if a == b:
+        return True
+    return {a, b} == set(OWN_SPECS) and problem.plant_factory is None
+
+
 def other_plant(spec: str, problem: Problem) -> Plant | None:
     """The plant of ``spec`` if it is another system than ``problem``'s own, else None.
 
-    ``"linear"`` names the problem's own plant, which a learner makes (and
-    closes) itself and which is scored as the model; any other spec is opened
-    here, for the caller to pass on and close.
+    ``"problem"`` names the problem's own plant, which a learner makes (and
+    closes) itself and which is scored as the model (so does ``"linear"`` for a
+    problem whose own plant is its linear model); any other spec is opened here,
+    for the caller to pass on and close.
     """
-    return None if spec == "linear" else make_plant(spec, problem)
+    return None if same_plant(spec, "problem", problem) else make_plant(spec, problem)
 
 
 def make_plant(spec: str, problem: Problem) -> Plant:
     """Build the plant named by ``spec`` for ``problem``.
 
-    ``"linear"`` is the problem's own linear model; ``"fmu:PATH[?OPTIONS]"`` a
-    co-simulation FMU with the problem's sampling period and boxes (see
-    :class:`~lqrl.plants.fmu.FMUPlant` and the module docstring for OPTIONS).
-    The learner's δ_mon, discrete actions and score still come from
-    ``problem``'s linear model.
+    ``"problem"`` is the problem's own plant (:meth:`Problem.plant
+    <lqrl.problems.problem.Problem.plant>`), ``"linear"`` its linear model
+    (:meth:`Problem.model_plant <lqrl.problems.problem.Problem.model_plant>`),
+    ``"fmu:PATH[?OPTIONS]"`` a co-simulation FMU with the problem's sampling
+    period and boxes (see :class:`~lqrl.plants.fmu.FMUPlant` and the module
+    docstring for OPTIONS). The learner's δ_mon, discrete actions and score
+    still come from ``problem``'s linear model.
     """
-    if spec == "linear":
+    if spec == "problem":
         return problem.plant()
+    if spec == "linear":
+        return problem.model_plant()
     if isinstance(spec, str) and spec.startswith("fmu:"):
         path, options = parse_fmu_spec(spec)
         try:

@@ -365,16 +365,24 @@ class Problem:
         return self.plant_factory is None and not any(self.periodic)
 
     def plant(self) -> Any:
-        """A new plant to learn and score on.
+        """A new plant to learn and score on: the problem's own plant.
 
         ``plant_factory()`` if the problem has one (e.g. the
-        :class:`~lqrl.plants.nonlinear.NonlinearPlant` of :meth:`from_nonlinear`);
-        otherwise the linear model: a :class:`~lqrl.plants.LinearPlant`, or, if
-        some state is periodic, a :class:`~lqrl.plants.nonlinear.NonlinearPlant`
-        stepping ``x' = A x + B u`` that wraps those states.
+        :class:`~lqrl.plants.nonlinear.NonlinearPlant` of :meth:`from_nonlinear`),
+        otherwise its linear model (:meth:`model_plant`).
         """
         if self.plant_factory is not None:
             return self.plant_factory()
+        return self.model_plant()
+
+    def model_plant(self) -> Any:
+        """A new plant simulating the problem's linear model ``x' = A x + B u``.
+
+        A :class:`~lqrl.plants.LinearPlant` (state saturated to the box), or, if
+        some state is periodic, a :class:`~lqrl.plants.nonlinear.NonlinearPlant`
+        stepping the same linear model that wraps those states. Whatever
+        ``plant_factory`` is: this is the model the LQR design is made on.
+        """
         if any(self.periodic):
             from lqrl.plants.nonlinear import NonlinearPlant
 

@@ -132,8 +132,8 @@ class ReproduceConfig:
         Root seed of the :class:`numpy.random.SeedSequence` tree (see the module
         docstring).
     plant : str
-        Plant specification, ``"linear"`` or ``"fmu:PATH"`` (see
-        :func:`lqrl.plants.spec.make_plant`).
+        Plant specification: ``"problem"`` (the problem's own plant), ``"linear"``
+        (its linear model) or ``"fmu:PATH"`` (see :func:`lqrl.plants.spec.make_plant`).
     problem : str
         The benchmark problem (:mod:`lqrl.problems.registry`); the paper's DC motor
         by default. Use its recommended ``lspi`` (:meth:`ReproduceConfig.for_problem`).
@@ -150,7 +150,7 @@ class ReproduceConfig:
     runs: int = 20
     duration: float = 600.0
     seed: int = 0
-    plant: str = "linear"
+    plant: str = "problem"
     lspi: LSPIConfig = field(default_factory=LSPIConfig)
     eval_tol: float = 0.1
     variants: tuple[str, ...] = DEFAULT_VARIANTS
@@ -222,7 +222,7 @@ class ReproduceConfig:
             "eval_tol": self.eval_tol,
             "lspi": self.lspi.to_dict(),
         }
-        if self.plant != "linear":
+        if self.plant.startswith("fmu:"):
             out["plant_sha256"] = _fmu_sha256(self.plant)
         return out
 
@@ -244,11 +244,17 @@ class ReproduceConfig:
             One ``"name: here X, on disk Y"`` entry per differing setting
             (``lspi.*`` settings are compared one by one); empty if they agree.
         """
+        from lqrl.plants.spec import same_plant
+        from lqrl.problems.registry import PROBLEMS
+
         mine = _flatten(json.loads(json.dumps(self.to_dict())))
         theirs = _flatten(_upgrade(stored)) if isinstance(stored, dict) else {}
         out = []
         for key in sorted(mine.keys() | theirs.keys()):
             a, b = mine.get(key, "<missing>"), theirs.get(key, "<missing>")
+            if key == "plant" and isinstance(b, str) and self.problem in PROBLEMS and \
+                    same_plant(a, b, PROBLEMS[self.problem].problem()):
+                continue             # "linear" and "problem" of a problem without plant_factory
             if a != b:
                 out.append(f"{key}: here {a!r}, on disk {b!r}")
         return out
