@@ -134,3 +134,18 @@ def test_linear_spec_is_the_linear_model_and_problem_spec_the_own_plant() -> Non
     assert other_plant("linear", motor) is None and same_plant("linear", "problem", motor)
     assert not same_plant("linear", "problem", pendulum)
     assert TrainConfig().plant == "problem"
+
+
+def test_for_problem_budgets_with_the_overrides() -> None:
+    from lqrl.learning.defaults import config_for_problem
+
+    p = lqrl.get_problem("two_inertia")          # 5 x 5 x 5: 375 basis functions, LU solves
+    assert config_for_problem(p, time_budget=2.5).sizes == (5, 5, 5)
+    # ten times the improvements: the budget must count ten times the solves
+    tenfold = config_for_problem(p, time_budget=2.5, k_theta=10)
+    assert tenfold.k_theta == 10
+    assert tenfold.sizes == config_for_problem(p, time_budget=0.25).sizes != (5, 5, 5)
+    # snapshots every 0.05 s instead of 5 s: a hundred times the snapshot memory
+    small = config_for_problem(p, memory_budget=8_000_000)
+    dense = config_for_problem(p, memory_budget=8_000_000, snapshot_interval=0.05)
+    assert np.prod(dense.sizes) < np.prod(small.sizes)

@@ -195,7 +195,9 @@ def config_for_problem(problem: Problem, *, duration: float = 600.0,
         (:class:`~lqrl.learning.algorithms.MonotoneOnlineLSPI`) or Algorithm 1
         (:class:`~lqrl.learning.algorithms.OnlineLSPI`); only ``policy`` depends on it.
     **overrides
-        Any other field of :class:`~lqrl.learning.config.LSPIConfig`.
+        Any other field of :class:`~lqrl.learning.config.LSPIConfig`. The memory
+        and time budgets count the run with them (``k_theta``, ``n_samples`` and
+        ``snapshot_interval`` change its cost).
 
     Returns
     -------
@@ -211,16 +213,22 @@ def config_for_problem(problem: Problem, *, duration: float = 600.0,
     time_budget = check_positive("time_budget", time_budget)
     policy = default_policy(problem, algorithm)
     flops = check_positive("flops", flops)
-    n_improvements = duration / (problem.dt * _PAPER.k_theta)
+    # the run is budgeted as it will be made: with the overrides' settings
+    shape = LSPIConfig(**{k: v for k, v in overrides.items()
+                          if k in ("k_theta", "snapshot_interval", "n_samples")})
+    k_theta = shape.k_theta
+    n_improvements = duration / (problem.dt * k_theta)
+
+    def samples(n_rbf: int) -> int:
+        return int(overrides.get("n_samples", max(_PAPER.n_samples, 2 * n_rbf)))
 
     def fits(s: tuple[int, ...]) -> bool:
-        n_rbf = int(np.prod(s))
         size = estimate_run_size(s, problem.n_actions, problem.ninputs,
-                                 max(_PAPER.n_samples, 2 * n_rbf),
-                                 int(duration / _PAPER.snapshot_interval) + 2, True)
+                                 samples(int(np.prod(s))),
+                                 int(duration / shape.snapshot_interval) + 2, True)
         n = size.n_q_basis
         return (size.bytes <= memory_budget
-                and n_improvements * solve_flops(n, _PAPER.k_theta) / flops <= time_budget)
+                and n_improvements * solve_flops(n, k_theta) / flops <= time_budget)
 
     if sizes is None:
         grid = list(_registry_sizes(problem) or (_MAX_PER_STATE,) * problem.nstates)
