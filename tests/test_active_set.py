@@ -394,3 +394,54 @@ def test_large_fit_refines_the_flow_certificate_when_the_working_set_check_fails
         np.testing.assert_allclose(prev_l, prev_p, rtol=0, atol=1e-6)
     assert refined["calls"] == refined["accepted"] == len(targets)
     assert large.stats.failures == 0 and large.stats.reused == 0
+
+
+def _no_finder(fit: MonotonePolicyFit, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Make the large path's plateau finder give up, so its QP-solver step runs."""
+    monkeypatch.setattr(fit._large.finder, "solve", lambda *args, **kwargs: None)
+
+
+def test_large_fit_path_failure_does_not_escape_fit(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A QP plugin that cannot be built (or throws) in the large path is a fallback to the
+    configured solver, never an exception out of ``fit`` (documented never to raise)."""
+    monkeypatch.setattr(monotone_fit, "LARGE_FIT_SIZE", 0)
+    grid, samples, targets = _grid_sequence(0, 3)
+    delta = np.array([[1, 1, 1]])
+    large = MonotonePolicyFit(grid, delta, samples)
+    plain = MonotonePolicyFit(grid, delta, samples, reuse_active_set=False)
+    _no_finder(large, monkeypatch)
+    real = monotone_fit.casadi.conic
+
+    def conic(name, plugin, *args):
+        if plugin == "osqp":
+            raise RuntimeError("plugin osqp not available")
+        return real(name, plugin, *args)
+
+    monkeypatch.setattr(monotone_fit.casadi, "conic", conic)
+    prev_l = prev_p = np.zeros((1, grid.size))
+    for t in targets:
+        prev_l, ok_l = large.fit(t, prev_l)
+        prev_p, ok_p = plain.fit(t, prev_p)
+        assert ok_l and ok_p
+        np.testing.assert_allclose(prev_l, prev_p, rtol=0, atol=1e-6)
+
+
+def test_large_fit_path_uses_the_configured_solver(monkeypatch: pytest.MonkeyPatch) -> None:
+    """With a solver other than the default, the large path's solves use it, not OSQP."""
+    monkeypatch.setattr(monotone_fit, "LARGE_FIT_SIZE", 0)
+    grid, samples, targets = _grid_sequence(0, 2)
+    used: list[str] = []
+    real = monotone_fit.casadi.conic
+
+    def conic(name, plugin, *args):
+        used.append(plugin)
+        return real(name, plugin, *args)
+
+    monkeypatch.setattr(monotone_fit.casadi, "conic", conic)
+    fit = MonotonePolicyFit(grid, np.array([[1, 1, 1]]), samples, solver="daqp")
+    _no_finder(fit, monkeypatch)
+    prev = np.zeros((1, grid.size))
+    for t in targets:
+        prev, ok = fit.fit(t, prev)
+        assert ok
+    assert used and set(used) == {"daqp"}

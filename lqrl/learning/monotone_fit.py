@@ -40,7 +40,8 @@ __all__ = ["DEFAULT_QP_SOLVER", "LARGE_FIT_SIZE", "MonotonePolicyFit", "QPStats"
 #: changed by a primal active-set method on plateaus started from the previous solution
 #: (:class:`~lqrl.learning.active_set.PlateauActiveSet`; its rounded flow certificate
 #: refined by a second flow when the working set's check needs it), then by a
-#: warm-started OSQP solve, the configured solver only if both fail.
+#: warm-started QP solve (OSQP with the default solver, else the configured one), the
+#: configured solver only if both fail.
 #: Every accepted solution passes the QP's KKT conditions to ``rtol = 1e-9``. Below it
 #: (the DC motor's 81, the two-inertia drive's 125) nothing changes.
 LARGE_FIT_SIZE = 400
@@ -178,8 +179,10 @@ class MonotonePolicyFit:
         self.constraints = monotonicity_constraints(grid.sizes, self.delta, inside)
         self._large = None
         if reuse_active_set and m * grid.size > LARGE_FIT_SIZE and self.constraints.shape[0]:
+            finder, finder_options = _finder_solver(solver, solver_options)
             try:
-                self._large = _LargeFit(hessian.toarray(), self.constraints, self._h)
+                self._large = _LargeFit(hessian.toarray(), self.constraints, self._h,
+                                        finder, finder_options)
             except InvalidParameterError:    # rows not all differences (not eq. 12's)
                 self._large = None
         self._shortcut = ActiveSetShortcut(hessian.toarray(), self.constraints) if (
@@ -276,7 +279,10 @@ class MonotonePolicyFit:
                 self.stats.solve_ms.append((time.perf_counter() - t0) * 1e3)
                 return x.reshape(self.ninputs, self.grid.size), True
         if self._large is not None:
-            x = self._large.solve(g, x0)
+            try:
+                x = self._large.solve(g, x0)
+            except (RuntimeError, ValueError, ArithmeticError, np.linalg.LinAlgError):
+                x = None                     # the configured solver below decides
             if x is not None:
                 self.stats.reused += int(self._large.last_reused)
                 self.stats.solve_ms.append((time.perf_counter() - t0) * 1e3)
@@ -303,15 +309,32 @@ class MonotonePolicyFit:
         return np.array(previous, dtype=float, copy=True), False
 
 
+def _finder_solver(solver: str, options: dict[str, Any] | None) -> tuple[str, dict[str, Any]]:
+    """The QP plugin (and its options) the large-fit path calls to find a working set.
+
+    With the default solver, OSQP when CasADi has it (warm-started, loose tolerances:
+    it only has to find the active set; dense qpOASES is slow at this size); with any
+    other solver, that solver with its options (a user who picked one gets only it)."""
+    if solver == DEFAULT_QP_SOLVER and options is None and casadi.has_conic("osqp"):
+        return "osqp", _FINDER_OPTIONS
+    opts = dict(_DEFAULT_OPTIONS.get(solver, {}) if options is None else options)
+    opts.setdefault("error_on_fail", False)
+    return solver, opts
+
+
 class _LargeFit:
     """The large-fit path (see :data:`LARGE_FIT_SIZE`): working-set re-solve, then the
-    plateau finder (its factorized plateaus passed both ways), then a warm-started OSQP
-    solve to find a new working set, each result KKT-verified."""
+    plateau finder (its factorized plateaus passed both ways), then a warm-started solve
+    of ``solver`` (:func:`_finder_solver`) to find a new working set, each result
+    KKT-verified. A solver that cannot be built or throws gives None (no working set)."""
 
-    def __init__(self, hessian: np.ndarray, constraints: sp.spmatrix, h_dm: casadi.DM) -> None:
+    def __init__(self, hessian: np.ndarray, constraints: sp.spmatrix, h_dm: casadi.DM,
+                 solver: str = "osqp", options: dict[str, Any] | None = None) -> None:
         self.working = DifferenceActiveSet(hessian, constraints)
         self.finder = PlateauActiveSet(hessian, constraints)
-        self.finder_solves = 0      # QPs solved by the plateau finder (no OSQP call)
+        self.finder_solves = 0      # QPs solved by the plateau finder (no QP-solver call)
+        self._solver = solver
+        self._options = _FINDER_OPTIONS if options is None else options
         self._h = h_dm
         self._a = _to_dm(constraints)
         self._lam = np.zeros(constraints.shape[0])
@@ -352,11 +375,12 @@ class _LargeFit:
             if x is not None:
                 self.finder_solves += 1
                 return x
-        if self._conic is None:
-            self._conic = casadi.conic("monotone_fit_osqp", "osqp",
-                                       {"h": self._h.sparsity(), "a": self._a.sparsity()},
-                                       _FINDER_OPTIONS)
         try:
+            if self._conic is None:
+                with _quiet_stdout():
+                    self._conic = casadi.conic(
+                        "monotone_fit_finder", self._solver,
+                        {"h": self._h.sparsity(), "a": self._a.sparsity()}, self._options)
             res = self._conic(h=self._h, g=g, a=self._a, lba=-np.inf, uba=0.0, x0=x0,
                               lam_a0=self._lam)
         except RuntimeError:
