@@ -428,6 +428,8 @@ def test_large_fit_path_failure_does_not_escape_fit(monkeypatch: pytest.MonkeyPa
 
 def test_large_fit_path_uses_the_configured_solver(monkeypatch: pytest.MonkeyPatch) -> None:
     """With a solver other than the default, the large path's solves use it, not OSQP."""
+    if not monotone_fit.casadi.has_conic("daqp"):
+        pytest.skip("CasADi without the daqp plugin")
     monkeypatch.setattr(monotone_fit, "LARGE_FIT_SIZE", 0)
     grid, samples, targets = _grid_sequence(0, 2)
     used: list[str] = []
