@@ -27,7 +27,7 @@ import numpy as np
 
 from lqrl._validation import check_int, check_positive, fail
 from lqrl.evaluation.scoring import learning_curve
-from lqrl.io.atomic import atomic_write_text
+from lqrl.io.atomic import atomic_write_text, temporary_pid
 from lqrl.io.checkpoint import LearnerState, save_state
 from lqrl.io.config_dict import ConfigDict
 from lqrl.learning.algorithms import MonotoneOnlineLSPI, OnlineLSPI
@@ -210,16 +210,16 @@ def plant_identity(spec: str) -> dict[str, Any]:
 
 
 def remove_stale_temporaries(folder: str | os.PathLike) -> list[Path]:
-    """Delete the hidden temporary files (``.NAME.PID.tmp``, :mod:`lqrl.io.atomic`) that a
-    process killed while writing left in ``folder``; returns them.
+    """Delete the hidden temporary files (``.NAME.PID~RANDOM.tmp``, :mod:`lqrl.io.atomic`)
+    that a process killed while writing left in ``folder``; returns them.
 
     Only files of processes that no longer exist are removed: a file of a live
     process may be a write in progress.
     """
     removed = []
     for path in Path(folder).glob(".*.tmp"):
-        pid = path.name[:-len(".tmp")].rpartition(".")[2]
-        if not pid.isdigit() or _alive(int(pid)):
+        pid = temporary_pid(path)
+        if pid is None or _alive(pid):
             continue
         with contextlib.suppress(OSError):
             path.unlink()

@@ -99,6 +99,46 @@ def test_worker_thread_stops_when_the_control_loop_fails(problem: lqrl.Problem) 
     assert not _workers()
 
 
+def test_a_worker_failing_to_stop_does_not_replace_the_plant_error(
+        problem: lqrl.Problem, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The control loop's PlantError, with its partial result, is what the caller gets,
+    even when stopping the worker fails too (that failure is noted on it)."""
+    from lqrl.learning import asynchronous
+
+    class FailsAt300:
+        def __init__(self) -> None:
+            self._inner, self._k = problem.plant(), 0
+            self.dt = self._inner.dt
+            self.state_bounds = self._inner.state_bounds
+            self.input_bounds = self._inner.input_bounds
+
+        def reset(self, x0: np.ndarray) -> np.ndarray:
+            return self._inner.reset(x0)
+
+        def step(self, u: np.ndarray) -> np.ndarray:
+            self._k += 1
+            if self._k == 300:
+                raise lqrl.PlantError("plant lost at step 300")
+            return self._inner.step(u)
+
+        def close(self) -> None:
+            pass
+
+    real_close = asynchronous.ImprovementWorker.close
+
+    def close(self, timeout: float = 30.0) -> None:
+        real_close(self, timeout)
+        raise LqrlError("asynchronous improvement did not stop")
+
+    monkeypatch.setattr(asynchronous.ImprovementWorker, "close", close)
+    with pytest.raises(lqrl.PlantError, match="step 300") as info:
+        lqrl.OnlineLSPI(problem, plant=FailsAt300()).learn(5.0, seed=0, asynchronous=True)
+    partial = info.value.partial_result
+    assert partial is not None and partial.n_steps == 299
+    assert any("did not stop" in note for note in getattr(info.value, "__notes__", []))
+    assert not _workers()
+
+
 def test_bad_pace_is_refused(problem: lqrl.Problem) -> None:
     with pytest.raises(lqrl.InvalidParameterError, match="pace"):
         lqrl.OnlineLSPI(problem).learn(5.0, pace=0.0)

@@ -149,3 +149,12 @@ def test_for_problem_budgets_with_the_overrides() -> None:
     small = config_for_problem(p, memory_budget=8_000_000)
     dense = config_for_problem(p, memory_budget=8_000_000, snapshot_interval=0.05)
     assert np.prod(dense.sizes) < np.prod(small.sizes)
+
+
+def test_regularization_zero_is_eq_6() -> None:
+    config = lqrl.LSPIConfig(sizes=(3, 3), regularization=0.0)
+    assert config.regularization == 0.0
+    with pytest.raises(lqrl.InvalidParameterError, match="regularization"):
+        lqrl.LSPIConfig(regularization=-1e-3)
+    result = lqrl.OnlineLSPI(lqrl.dc_motor_problem(), config).learn(3.0, seed=0)
+    assert np.all(np.isfinite(result.params)) and np.any(result.params != 0)

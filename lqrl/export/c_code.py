@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from lqrl.export._spec import PolicySpec
+from lqrl.io.atomic import atomic_write_text
 
 __all__ = ["HEADER_NAME", "SOURCE_NAME", "c_header", "c_source", "write_c"]
 
@@ -229,7 +230,8 @@ void lqrl_policy(const double *x, double *u) {
 
 
 def write_c(spec: PolicySpec, out: str | os.PathLike[str]) -> list[Path]:
-    """Write :data:`SOURCE_NAME` and :data:`HEADER_NAME` into the folder ``out``.
+    """Write :data:`SOURCE_NAME` and :data:`HEADER_NAME` into the folder ``out``, each
+    atomically (:mod:`lqrl.io.atomic`).
 
     Returns
     -------
@@ -239,6 +241,6 @@ def write_c(spec: PolicySpec, out: str | os.PathLike[str]) -> list[Path]:
     folder = Path(out)
     folder.mkdir(exist_ok=True)
     src, hdr = folder / SOURCE_NAME, folder / HEADER_NAME
-    hdr.write_text(c_header(spec), encoding="utf-8")
-    src.write_text(c_source(spec), encoding="utf-8")
+    atomic_write_text(hdr, c_header(spec))
+    atomic_write_text(src, c_source(spec))
     return [src, hdr]

@@ -19,6 +19,7 @@ from typing import Any
 
 from lqrl.errors import DependencyError
 from lqrl.export._spec import PolicySpec
+from lqrl.io.atomic import atomic_write, atomic_write_text
 
 __all__ = ["FUNCTION_NAME", "policy_function", "write_casadi"]
 
@@ -74,9 +75,9 @@ def write_casadi(spec: PolicySpec, out: str | os.PathLike[str]) -> list[Path]:
     """
     fn = policy_function(spec)
     path = Path(out)
-    fn.save(str(path))
+    atomic_write(path, lambda tmp: fn.save(str(tmp)))
     info = path.with_suffix(".txt")
-    info.write_text("\n".join([f"CasADi function {FUNCTION_NAME}: x -> u, saved by "
-                               f"casadi.Function.save; load with casadi.Function.load",
-                               *spec.provenance()]) + "\n", encoding="utf-8")
+    atomic_write_text(info, "\n".join([f"CasADi function {FUNCTION_NAME}: x -> u, saved by "
+                                       f"casadi.Function.save; load with casadi.Function.load",
+                                       *spec.provenance()]) + "\n")
     return [path, info]

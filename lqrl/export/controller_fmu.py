@@ -30,6 +30,7 @@ from xml.etree import ElementTree as ET
 from lqrl._validation import fail
 from lqrl.export._spec import PolicySpec
 from lqrl.export.c_code import HEADER_NAME, SOURCE_NAME, write_c
+from lqrl.io.atomic import atomic_write_text
 
 __all__ = ["WRAPPER_NAME", "build_controller_fmu", "model_description",
            "write_controller_source"]
@@ -105,11 +106,11 @@ def write_controller_source(spec: PolicySpec, folder: str | os.PathLike[str],
     sources = root / "sources"
     sources.mkdir(parents=True, exist_ok=True)
     description = model_description(spec, model_identifier)
-    (root / "modelDescription.xml").write_text(description, encoding="utf-8")
+    atomic_write_text(root / "modelDescription.xml", description)
     write_c(spec, sources)
     guid = ET.fromstring(description.split("\n", 1)[1]).get("guid", "")
     wrapper = _TEMPLATE.read_text(encoding="utf-8").replace("@GUID@", guid)
-    (sources / WRAPPER_NAME).write_text(wrapper, encoding="utf-8")
+    atomic_write_text(sources / WRAPPER_NAME, wrapper)
     assert (sources / HEADER_NAME).is_file()
     return root
 

@@ -18,6 +18,7 @@ state names and its outputs the plant's input names (in any order).
 from __future__ import annotations
 
 import csv
+import io
 import os
 import shutil
 import tempfile
@@ -32,6 +33,7 @@ import numpy as np
 
 from lqrl._validation import as_matrix, check_positive, fail
 from lqrl.errors import InvalidParameterError, PlantError
+from lqrl.io.atomic import atomic_write_text
 
 __all__ = ["ControllerFMU", "cosimulate", "plant_names", "trajectory_figure",
            "write_trajectory"]
@@ -277,13 +279,14 @@ def write_trajectory(trajectory: dict[str, Any], path: str | os.PathLike[str]) -
     """
     t, x, u, r = (np.asarray(trajectory[k]) for k in ("t", "x", "u", "r"))
     p = Path(path)
-    with open(p, "w", newline="", encoding="utf-8") as f:
-        w = csv.writer(f, lineterminator="\n")
-        w.writerow(["t", *trajectory["state_names"], *trajectory["input_names"], "reward"])
-        for k in range(len(t)):
-            tail = [repr(float(v)) for v in u[k]] + [repr(float(r[k]))] if k < len(r) else (
-                [""] * (u.shape[1] + 1))
-            w.writerow([repr(float(t[k])), *(repr(float(v)) for v in x[k]), *tail])
+    f = io.StringIO()
+    w = csv.writer(f, lineterminator="\n")
+    w.writerow(["t", *trajectory["state_names"], *trajectory["input_names"], "reward"])
+    for k in range(len(t)):
+        tail = [repr(float(v)) for v in u[k]] + [repr(float(r[k]))] if k < len(r) else (
+            [""] * (u.shape[1] + 1))
+        w.writerow([repr(float(t[k])), *(repr(float(v)) for v in x[k]), *tail])
+    atomic_write_text(p, f.getvalue())
     return p
 
 

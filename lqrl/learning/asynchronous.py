@@ -208,9 +208,17 @@ def run_async(learner: OnlineLearner, plant: Plant, rng: np.random.Generator, n_
                     if callback is not None:
                         callback(k + 1, n_steps)
         check_finite_transitions(xn, n_steps - 1)
-    finally:
+    except BaseException as exc:
+        # the loop's own error (a PlantError carrying how far the run got) is the one to
+        # report: a worker that fails to stop too is noted on it, never put in its place
         sys.setswitchinterval(old_switch)
-        worker.close()
+        try:
+            worker.close()
+        except BaseException as close_error:   # any: exc must not be replaced
+            exc.add_note(f"the asynchronous improvement also failed: {close_error!r}")
+        raise
+    sys.setswitchinterval(old_switch)
+    worker.close()
     # policies published after the last step: in effect from step n_steps on, and the
     # last of them is the run's final policy
     lags += [n_steps - s for s in worker.published[len(lags):]]

@@ -25,7 +25,9 @@ class LSPIConfig(ConfigDict):
     k_theta : int
         Transitions between two policy improvements (K_θ = 100).
     regularization : float
-        ``Γ`` starts as this multiple of the identity (δ = 0.001).
+        ``Γ`` starts as this multiple of the identity (δ = 0.001); 0 is eq. (6)
+        without regularization (``Γ`` may then be singular at first: its solves
+        are least squares).
     epsilon0 : float
         Initial exploration probability (1).
     epsilon_final : float
@@ -100,7 +102,7 @@ class LSPIConfig(ConfigDict):
     def __post_init__(self) -> None:
         object.__setattr__(self, "sizes", check_sizes("sizes", self.sizes))
         check_int("k_theta", self.k_theta, 1)
-        check_positive("regularization", self.regularization)
+        check_positive("regularization", self.regularization, allow_zero=True)
         for name in ("epsilon0", "epsilon_final"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, numbers.Real) or not 0.0 <= v <= 1.0:

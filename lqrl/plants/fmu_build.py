@@ -24,6 +24,7 @@ from pathlib import Path
 
 from lqrl._validation import fail
 from lqrl.errors import DependencyError
+from lqrl.io.atomic import atomic_write
 
 __all__ = ["DEFAULT_FMU_NAME", "build_fmu", "default_source"]
 
@@ -117,7 +118,5 @@ def build_fmu(out: str | os.PathLike[str] = DEFAULT_FMU_NAME,
         _run([cmake, "--build", str(build_dir), "--target", "install", "--config", "Release"],
              "Compilation of the FMU")
         target.parent.mkdir(parents=True, exist_ok=True)
-        partial = target.with_name(target.name + ".partial")
-        fmpy.util.create_zip_archive(partial, unzipped)
-        os.replace(partial, target)
+        atomic_write(target, lambda tmp: fmpy.util.create_zip_archive(tmp, unzipped))
     return target
