@@ -30,12 +30,14 @@ from lqrl.evaluation.scoring import learning_curve
 from lqrl.io.atomic import atomic_write_text, temporary_pid
 from lqrl.io.checkpoint import LearnerState, save_state
 from lqrl.io.config_dict import ConfigDict
+from lqrl.io.folders import check_output_name
 from lqrl.learning.algorithms import MonotoneOnlineLSPI, OnlineLSPI
 from lqrl.learning.config import LSPIConfig
 from lqrl.learning.results import LearningResult
 from lqrl.plants.base import Plant
 from lqrl.plants.linear import LinearPlant
-from lqrl.problems.problem import Problem, ProblemRecord
+from lqrl.problems.problem import Problem
+from lqrl.problems.record import ProblemRecord
 
 __all__ = ["ALGORITHMS", "MAX_STEPS", "ExperimentResult", "TrainConfig", "check_duration",
            "make_learner", "package_versions", "plant_identity", "remove_stale_temporaries",
@@ -364,7 +366,7 @@ def write_run(result: ExperimentResult, out: str | os.PathLike) -> Path:
     again before the error propagates, so ``out`` never holds a ``run.json``
     beside files of another run, nor a half-written file.
     """
-    out = Path(out)
+    out = check_output_name(out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "run.json").unlink(missing_ok=True)     # from here on, ``out`` is incomplete
     written: list[Path] = []

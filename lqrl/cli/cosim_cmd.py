@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 
 from lqrl._validation import fail
+from lqrl.io.folders import check_output_folder
 from lqrl.problems.registry import problem_names
 
 
@@ -39,7 +39,7 @@ def run(args: argparse.Namespace) -> int:
         x0 = [float(v) for v in args.x0.split(",")]
     except ValueError:
         raise fail("x0", "comma-separated numbers", args.x0) from None
-    out = Path(args.out)
+    out = check_output_folder(args.out, ("trajectory.csv",), what="'lqrl cosim'")
     if not out.parent.is_dir():
         raise fail("out", "a folder inside an existing one", str(out))
     tr = cosimulate(args.controller, args.plant, args.problem, x0=x0, duration=args.duration)

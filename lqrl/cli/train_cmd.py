@@ -16,6 +16,7 @@ from lqrl.cli.failures import RunFailedError
 from lqrl.cli.options import add_config_options, config_from_args
 from lqrl.errors import InvalidParameterError, ResultsError
 from lqrl.io.checkpoint import LearnerState, load_state
+from lqrl.io.folders import check_output_folder, check_output_name
 from lqrl.learning.config import LSPIConfig
 from lqrl.plants.spec import other_plant, resolve_spec
 from lqrl.problems.registry import DEFAULT_PROBLEM, get_entry, problem_names
@@ -103,7 +104,9 @@ def _resume_settings(folder: Path) -> tuple[LearnerState, TrainConfig, float | N
 
 
 def check_writable(out: Path) -> None:
-    """Create ``out`` and a probe file in it (then delete it), before any learning."""
+    """Refuse ``out`` unless it is new, empty or a previous run's (:mod:`lqrl.io.folders`),
+    then create it and a probe file in it (then delete it), before any learning."""
+    check_output_folder(out, ("run.json", CHECKPOINT), what="'lqrl train' run")
     probe = out / f".lqrl-probe.{os.getpid()}"
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -148,7 +151,7 @@ def run(args: argparse.Namespace) -> int:
                              lspi=lspi, asynchronous=args.asynchronous, pace=pace,
                              problem=args.problem, plant=resolve_spec(args.plant),
                              score_on=args.score_on)
-        out, every = Path(args.out), args.checkpoint_every
+        out, every = check_output_name(args.out), args.checkpoint_every
     problem = get_entry(config.problem).problem()
     learner = make_learner(config.algorithm, problem, config.lspi)
     learner.validate_run(config.duration, asynchronous=config.asynchronous, pace=config.pace,

@@ -28,7 +28,8 @@ from typing import Any
 from lqrl._validation import fail
 from lqrl.errors import InvalidParameterError, ResultsError
 from lqrl.export._spec import PolicySpec, describe, policy_hash
-from lqrl.problems.problem import ProblemRecord
+from lqrl.io.folders import check_output_name
+from lqrl.problems.record import ProblemRecord
 
 __all__ = ["FORMATS", "PolicySpec", "describe", "export_policy", "policy_hash",
            "read_policy"]
@@ -90,7 +91,11 @@ def _recorded_problem(run: Path) -> ProblemRecord | str | None:
 
 
 def _check_out(fmt: str, out: str | os.PathLike[str]) -> Path:
-    target = Path(out).expanduser()
+    target = check_output_name(out)
+    if fmt == "c" and target.suffix.lower() in (".c", ".h"):
+        raise fail("out", "a folder for lqrl_policy.c and lqrl_policy.h (the c format writes "
+                   f"two files), not a file name: e.g. {str(target.with_suffix(''))!r}",
+                   str(out))
     if fmt in _SUFFIX and target.suffix != _SUFFIX[fmt]:
         raise fail("out", f"a file name ending in {_SUFFIX[fmt]} for the {fmt} format",
                    str(out))

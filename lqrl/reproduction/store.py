@@ -30,7 +30,8 @@ from lqrl.training import remove_stale_temporaries
 __all__ = ["OWN_NAMES", "ResultsStore"]
 
 #: Every name a results directory may hold besides hidden temporary files: a
-#: non-empty folder holding anything else is someone else's and is refused.
+#: non-empty folder holding anything else, or holding these without a
+#: ``config.json``, is someone else's and is refused.
 OWN_NAMES: frozenset[str] = frozenset({
     "config.json", "runs", "curves.csv", "summary.json", "fig1.png", "fig1.pdf", "fig2.png",
     "fig2.pdf", "report.md"})
@@ -79,8 +80,11 @@ class ResultsStore:
         if self.root.exists() and not self.root.is_dir():
             raise ResultsError(f"out: expected a directory, got the file {str(self.root)!r}")
         has_config = self.config_path.is_file()
+        # without its config.json a folder is not a results folder, whatever its names:
+        # a report.md there is the user's own
         foreign = sorted(p.name for p in self.root.iterdir()
-                         if p.name not in OWN_NAMES and not p.name.startswith(".")
+                         if not p.name.startswith(".")
+                         and (p.name not in OWN_NAMES or (not has_config and p.name != "runs"))
                          ) if self.root.is_dir() else []
         if foreign:
             shown = ", ".join(foreign[:3]) + (", ..." if len(foreign) > 3 else "")
