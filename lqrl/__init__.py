@@ -18,83 +18,57 @@ import warnings
 from typing import Any
 
 from lqrl import _compat
-from lqrl.control.lqr import LQRDesign, discounted_lqr, monotonicity_from_gain
-from lqrl.errors import (
-    ClusterError,
-    DependencyError,
-    InvalidParameterError,
-    LqrlError,
-    LqrlWarning,
-    MonotonicityWarning,
-    PlantError,
-    ResultsError,
-    RunFailedError,
-    SolverError,
-)
-from lqrl.evaluation.scoring import horizon, learning_curve, rollout, score
-from lqrl.learning.algorithms import MonotoneOnlineLSPI, OnlineLSPI
-from lqrl.learning.config import LSPIConfig
-from lqrl.learning.results import LearningResult
-from lqrl.plants import LinearPlant, NonlinearPlant, Plant, check_plant
-from lqrl.policies import (
-    GreedyQPolicy,
-    LQRPlusRBFPolicy,
-    MonotoneRBFPolicy,
-    Policy,
-    load_policy,
-    save_policy,
-)
-from lqrl.problems import Problem, get_problem, problem_names
-from lqrl.problems.dc_motor import dc_motor_problem
-from lqrl.reproduction import ReproduceConfig, reproduce
-from lqrl.training import TrainConfig, run_experiment
+from lqrl._lazy import lazy_attributes
 
 _compat.install()
 
 __version__ = "0.2.0"
 
-__all__ = [
-    "ClusterError",
-    "DependencyError",
-    "GreedyQPolicy",
-    "InvalidParameterError",
-    "LQRDesign",
-    "LQRPlusRBFPolicy",
-    "LSPIConfig",
-    "LearningResult",
-    "LinearPlant",
-    "LqrlError",
-    "LqrlWarning",
-    "MonotoneOnlineLSPI",
-    "MonotoneRBFPolicy",
-    "MonotonicityWarning",
-    "NonlinearPlant",
-    "OnlineLSPI",
-    "Plant",
-    "PlantError",
-    "Policy",
-    "Problem",
-    "ReproduceConfig",
-    "ResultsError",
-    "RunFailedError",
-    "SolverError",
-    "TrainConfig",
-    "__version__",
-    "check_plant",
-    "dc_motor_problem",
-    "discounted_lqr",
-    "get_problem",
-    "horizon",
-    "learning_curve",
-    "load_policy",
-    "monotonicity_from_gain",
-    "problem_names",
-    "reproduce",
-    "rollout",
-    "run_experiment",
-    "save_policy",
-    "score",
-]
+#: The scripting API: each public name and the module that defines it. They are
+#: imported at first use (PEP 562), so ``import lqrl`` and the CLI start fast.
+_API: dict[str, str] = {
+    "ClusterError": "lqrl.errors",
+    "DependencyError": "lqrl.errors",
+    "InvalidParameterError": "lqrl.errors",
+    "LqrlError": "lqrl.errors",
+    "LqrlWarning": "lqrl.errors",
+    "MonotonicityWarning": "lqrl.errors",
+    "PlantError": "lqrl.errors",
+    "ResultsError": "lqrl.errors",
+    "RunFailedError": "lqrl.errors",
+    "SolverError": "lqrl.errors",
+    "LQRDesign": "lqrl.control.lqr",
+    "discounted_lqr": "lqrl.control.lqr",
+    "monotonicity_from_gain": "lqrl.control.lqr",
+    "horizon": "lqrl.evaluation.scoring",
+    "learning_curve": "lqrl.evaluation.scoring",
+    "rollout": "lqrl.evaluation.scoring",
+    "score": "lqrl.evaluation.scoring",
+    "MonotoneOnlineLSPI": "lqrl.learning.algorithms",
+    "OnlineLSPI": "lqrl.learning.algorithms",
+    "LSPIConfig": "lqrl.learning.config",
+    "LearningResult": "lqrl.learning.results",
+    "LinearPlant": "lqrl.plants.linear",
+    "NonlinearPlant": "lqrl.plants.nonlinear",
+    "Plant": "lqrl.plants.base",
+    "check_plant": "lqrl.plants.base",
+    "GreedyQPolicy": "lqrl.policies.greedy",
+    "LQRPlusRBFPolicy": "lqrl.policies.lqr_plus",
+    "MonotoneRBFPolicy": "lqrl.policies.monotone",
+    "Policy": "lqrl.policies.base",
+    "load_policy": "lqrl.policies.files",
+    "save_policy": "lqrl.policies.files",
+    "Problem": "lqrl.problems.problem",
+    "get_problem": "lqrl.problems.registry",
+    "problem_names": "lqrl.problems.registry",
+    "dc_motor_problem": "lqrl.problems.dc_motor",
+    "ReproduceConfig": "lqrl.reproduction.config",
+    "reproduce": "lqrl.reproduction.pipeline",
+    "TrainConfig": "lqrl.training",
+    "run_experiment": "lqrl.training",
+}
+
+__all__ = sorted([*_API, "__version__"])
 
 #: Names that were top-level once and now live in a sub-package.
 _MOVED_NAMES: dict[str, str] = {
@@ -115,11 +89,14 @@ _MOVED_NAMES: dict[str, str] = {
 }
 
 
-def __getattr__(name: str) -> Any:
+def _moved(name: str) -> Any:
     """Moved names still resolve, with a DeprecationWarning naming the new home."""
     home = _MOVED_NAMES.get(name)
     if home is None:
         raise AttributeError(f"module 'lqrl' has no attribute {name!r}")
     warnings.warn(f"lqrl.{name} is deprecated: use {home}.{name}", DeprecationWarning,
-                  stacklevel=2)
+                  stacklevel=3)
     return getattr(importlib.import_module(home), name)
+
+
+__getattr__, __dir__ = lazy_attributes(__name__, _API, _moved)

@@ -21,23 +21,23 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from lqrl._validation import check_int, check_positive, fail
-from lqrl.evaluation.scoring import learning_curve
 from lqrl.io.atomic import atomic_write_text, temporary_pid
-from lqrl.io.checkpoint import LearnerState, save_state
 from lqrl.io.config_dict import ConfigDict
 from lqrl.io.folders import check_output_name
-from lqrl.learning.algorithms import MonotoneOnlineLSPI, OnlineLSPI
 from lqrl.learning.config import LSPIConfig
-from lqrl.learning.results import LearningResult
-from lqrl.plants.base import Plant
-from lqrl.plants.linear import LinearPlant
-from lqrl.problems.problem import Problem
 from lqrl.problems.record import ProblemRecord
+
+if TYPE_CHECKING:     # the learners, the plants and the scorer are imported where used
+    from lqrl.io.checkpoint import LearnerState
+    from lqrl.learning.algorithms import MonotoneOnlineLSPI, OnlineLSPI
+    from lqrl.learning.results import LearningResult
+    from lqrl.plants.base import Plant
+    from lqrl.problems.problem import Problem
 
 __all__ = ["ALGORITHMS", "MAX_STEPS", "ExperimentResult", "TrainConfig", "check_duration",
            "make_learner", "package_versions", "plant_identity", "remove_stale_temporaries",
@@ -244,6 +244,8 @@ def _alive(pid: int) -> bool:
 def make_learner(algorithm: str, problem: Problem, lspi: LSPIConfig,
                  plant: Plant | None = None) -> MonotoneOnlineLSPI | OnlineLSPI:
     """The learner for ``algorithm`` (``"monotone"`` or ``"online"``)."""
+    from lqrl.learning.algorithms import MonotoneOnlineLSPI, OnlineLSPI
+
     if algorithm == "monotone":
         return MonotoneOnlineLSPI(problem, lspi, plant=plant)
     if algorithm == "online":
@@ -289,8 +291,12 @@ def run_experiment(config: TrainConfig, problem: Problem | None = None,
     progress : bool
         Show a progress bar while scoring on the plant.
     """
+    from lqrl.evaluation.scoring import learning_curve
+    from lqrl.io.checkpoint import save_state
+    from lqrl.problems.problem import Problem
+
     if problem is None:
-        from lqrl.problems.registry import get_problem  # here: the registry imports the learners
+        from lqrl.problems.registry import get_problem
 
         problem = get_problem(config.problem)
     elif not isinstance(problem, Problem):
@@ -329,6 +335,8 @@ def score_targets(config: TrainConfig, problem: Problem,
                   plant: Plant | None) -> tuple[bool, bool]:
     """``(on the model, on the plant)`` for ``config.score_on`` and the plant learned on
     (None: the problem's own plant, which is then what "plant" scores are on)."""
+    from lqrl.plants.linear import LinearPlant
+
     differs = plant is not None and not (isinstance(plant, LinearPlant)
                                          and plant.is_model_of(problem))
     if config.score_on == "auto":

@@ -8,7 +8,6 @@ import json
 
 import numpy as np
 
-from lqrl.control.lqr import discounted_lqr
 from lqrl.problems.registry import DEFAULT_PROBLEM, get_entry, problem_names
 
 
@@ -29,6 +28,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Execute ``lqrl lqr``."""
+    from lqrl.control.lqr import discounted_lqr
+
     entry = get_entry(args.problem)
     problem = entry.problem()
     design = discounted_lqr(problem, args.gamma)

@@ -9,7 +9,6 @@ import sys
 from lqrl.cli.options import add_config_options, config_from_args
 from lqrl.learning.config import LSPIConfig
 from lqrl.problems.registry import DEFAULT_PROBLEM, get_entry, problem_names
-from lqrl.reproduction import ReproduceConfig, reproduce
 from lqrl.reproduction.config import DEFAULT_VARIANTS, MAX_RUNS, VARIANTS
 
 
@@ -61,6 +60,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Execute ``lqrl reproduce``."""
+    from lqrl.reproduction import ReproduceConfig, reproduce
+
     lspi = config_from_args(get_entry(args.problem).recommended_config(), args)
     config = ReproduceConfig(runs=args.runs, duration=args.duration, seed=args.seed,
                              plant=args.plant, variants=args.variants, problem=args.problem,

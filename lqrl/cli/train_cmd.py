@@ -9,16 +9,13 @@ import os
 import sys
 import tempfile
 from pathlib import Path
-
-from tqdm import tqdm
+from typing import TYPE_CHECKING
 
 from lqrl.cli.failures import RunFailedError
 from lqrl.cli.options import add_config_options, config_from_args
 from lqrl.errors import InvalidParameterError, ResultsError
-from lqrl.io.checkpoint import LearnerState, load_state
 from lqrl.io.folders import check_output_folder, check_output_name
 from lqrl.learning.config import LSPIConfig
-from lqrl.plants.spec import other_plant, resolve_spec
 from lqrl.problems.registry import DEFAULT_PROBLEM, get_entry, problem_names
 from lqrl.training import (
     ALGORITHMS,
@@ -31,6 +28,9 @@ from lqrl.training import (
     run_experiment,
     write_run,
 )
+
+if TYPE_CHECKING:
+    from lqrl.io.checkpoint import LearnerState
 
 CHECKPOINT = "checkpoint.npz"
 
@@ -75,6 +75,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 def _resume_settings(folder: Path) -> tuple[LearnerState, TrainConfig, float | None]:
     """The checkpoint in ``folder``, its configuration and checkpoint interval, refusing
     a stale checkpoint (older than a finished run beside it) and a changed plant."""
+    from lqrl.io.checkpoint import load_state
+
     path = folder / CHECKPOINT
     remove_stale_temporaries(folder)        # of the killed run
     resume = load_state(path)
@@ -139,6 +141,10 @@ def _save(result: ExperimentResult, out: Path) -> Path:
 
 def run(args: argparse.Namespace) -> int:
     """Execute ``lqrl train``."""
+    from tqdm import tqdm
+
+    from lqrl.plants.spec import other_plant, resolve_spec
+
     resume = None
     if args.resume is not None:
         out = Path(args.resume)

@@ -1,6 +1,14 @@
 """Evaluation of policies: discounted-return scores, learning curves, rollouts
-and the figures made from them."""
+and the figures made from them.
 
-from lqrl.evaluation.scoring import discounted_returns, horizon, learning_curve, rollout, score
+The names are imported at first use (:mod:`lqrl._lazy`).
+"""
 
-__all__ = ["discounted_returns", "horizon", "learning_curve", "rollout", "score"]
+from lqrl._lazy import lazy_attributes
+
+_API: dict[str, str] = {name: "lqrl.evaluation.scoring" for name in (
+    "discounted_returns", "horizon", "learning_curve", "rollout", "score")}
+
+__all__ = sorted(_API)
+
+__getattr__, __dir__ = lazy_attributes(__name__, _API)

@@ -9,9 +9,12 @@ from typing import Any
 
 from lqrl._validation import check_int, check_positive, check_sizes, fail
 from lqrl.io.config_dict import ConfigDict
-from lqrl.learning.monotone_fit import DEFAULT_QP_SOLVER
 
-__all__ = ["LSPIConfig", "exploration_schedule"]
+__all__ = ["DEFAULT_QP_SOLVER", "LSPIConfig", "exploration_schedule"]
+
+#: The CasADi conic plugin of the monotone improvement unless another is asked for (a
+#: name only: the QP module and CasADi are imported by the learner that uses it).
+DEFAULT_QP_SOLVER = "qpoases"
 
 
 @dataclass(frozen=True)

@@ -30,6 +30,7 @@ from lqrl._validation import as_matrix, fail
 from lqrl.errors import InvalidParameterError, SolverError
 from lqrl.learning.active_set import ActiveSetShortcut, DifferenceActiveSet, PlateauActiveSet
 from lqrl.learning.basis import RBFGrid
+from lqrl.learning.config import DEFAULT_QP_SOLVER  # the solver used unless another is asked for
 from lqrl.policies.constraints import check_delta, monotonicity_constraints
 
 __all__ = ["DEFAULT_QP_SOLVER", "LARGE_FIT_SIZE", "MonotonePolicyFit", "QPStats"]
@@ -55,8 +56,6 @@ _FINDER_OPTIONS: dict[str, Any] = {
     "error_on_fail": False}
 _ACTIVE_ATOL = 1e-6
 
-#: The CasADi conic plugin used unless another is asked for.
-DEFAULT_QP_SOLVER = "qpoases"
 
 _DEFAULT_OPTIONS: dict[str, dict[str, Any]] = {
     # measured on 600-s runs (docs/performance.md): no iterative refinement and no

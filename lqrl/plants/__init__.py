@@ -5,19 +5,19 @@ The protocol every plant follows is :class:`Plant` (``docs/plants.md``);
 compiled-stepping capability is in :mod:`lqrl.plants.capabilities`.
 """
 
-from lqrl.plants.base import Plant, check_plant
-from lqrl.plants.checks import Violation, plant_violations
-from lqrl.plants.linear import LinearPlant
-from lqrl.plants.nonlinear import NonlinearPlant
+from lqrl._lazy import lazy_attributes
 
-__all__ = ["FMUPlant", "LinearPlant", "NonlinearPlant", "Plant", "Violation", "check_plant",
-           "plant_violations"]
+_API: dict[str, str] = {
+    "FMUPlant": "lqrl.plants.fmu",
+    "LinearPlant": "lqrl.plants.linear",
+    "NonlinearPlant": "lqrl.plants.nonlinear",
+    "Plant": "lqrl.plants.base",
+    "Violation": "lqrl.plants.checks",
+    "check_plant": "lqrl.plants.base",
+    "plant_violations": "lqrl.plants.checks",
+}
 
+__all__ = sorted(_API)
 
-def __getattr__(name: str) -> object:
-    """Import :class:`~lqrl.plants.fmu.FMUPlant` (and fmpy) only when asked for."""
-    if name == "FMUPlant":
-        from lqrl.plants.fmu import FMUPlant
-
-        return FMUPlant
-    raise AttributeError(f"module 'lqrl.plants' has no attribute {name!r}")
+#: FMUPlant (and fmpy) like the others: imported only when asked for.
+__getattr__, __dir__ = lazy_attributes(__name__, _API)

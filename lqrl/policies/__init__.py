@@ -5,18 +5,24 @@
 * :class:`LQRPlusRBFPolicy` -- an LQR gain plus a learned monotone RBF correction.
 """
 
-from lqrl.policies.base import CompiledPolicy, Policy, RBFPolicy, nearest_action
-from lqrl.policies.constraints import (
-    check_delta,
-    constraint_count,
-    monotonicity_constraints,
-    region_mask,
-)
-from lqrl.policies.files import load_policy, save_policy
-from lqrl.policies.greedy import GreedyQPolicy
-from lqrl.policies.lqr_plus import LQRPlusRBFPolicy
-from lqrl.policies.monotone import MonotoneRBFPolicy
+from lqrl._lazy import lazy_attributes
 
-__all__ = ["CompiledPolicy", "GreedyQPolicy", "LQRPlusRBFPolicy", "MonotoneRBFPolicy", "Policy",
-           "RBFPolicy", "check_delta", "constraint_count", "load_policy",
-           "monotonicity_constraints", "nearest_action", "region_mask", "save_policy"]
+_API: dict[str, str] = {
+    "CompiledPolicy": "lqrl.policies.base",
+    "Policy": "lqrl.policies.base",
+    "RBFPolicy": "lqrl.policies.base",
+    "nearest_action": "lqrl.policies.base",
+    "check_delta": "lqrl.policies.constraints",
+    "constraint_count": "lqrl.policies.constraints",
+    "monotonicity_constraints": "lqrl.policies.constraints",
+    "region_mask": "lqrl.policies.constraints",
+    "load_policy": "lqrl.policies.files",
+    "save_policy": "lqrl.policies.files",
+    "GreedyQPolicy": "lqrl.policies.greedy",
+    "LQRPlusRBFPolicy": "lqrl.policies.lqr_plus",
+    "MonotoneRBFPolicy": "lqrl.policies.monotone",
+}
+
+__all__ = sorted(_API)
+
+__getattr__, __dir__ = lazy_attributes(__name__, _API)

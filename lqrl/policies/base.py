@@ -226,6 +226,7 @@ class Policy(ABC):
         if missing := sorted(FILE_KEYS - data.keys()):
             raise ResultsError(f"{p}: missing keys {missing}")
         kind = str(data["kind"])
+        _import_builtin_kinds()
         cls = Policy._kinds.get(kind)
         if cls is None:
             raise ResultsError(f"{p}: kind must be one of {sorted(Policy._kinds)}, got {kind!r}")
@@ -243,6 +244,13 @@ class Policy(ABC):
         from lqrl.export import export_policy
 
         return export_policy(self, format, out, **options)
+
+
+def _import_builtin_kinds() -> None:
+    """Register lqrl's own kinds (each module registers its class when imported)."""
+    import lqrl.policies.greedy
+    import lqrl.policies.lqr_plus
+    import lqrl.policies.monotone  # noqa: F401
 
 
 #: The methods a compiled form computes for (see :meth:`Policy.compiled`).

@@ -1,14 +1,22 @@
-"""Problems: the :class:`Problem` type and the registry of benchmark problems."""
+"""Problems: the :class:`Problem` type and the registry of benchmark problems.
 
-from lqrl.problems.problem import Problem, grid_states
-from lqrl.problems.registry import (
-    DEFAULT_PROBLEM,
-    PROBLEMS,
-    ProblemEntry,
-    get_entry,
-    get_problem,
-    problem_names,
-)
+The names are imported at first use (:mod:`lqrl._lazy`).
+"""
 
-__all__ = ["DEFAULT_PROBLEM", "PROBLEMS", "Problem", "ProblemEntry", "get_entry",
-           "get_problem", "grid_states", "problem_names"]
+from lqrl._lazy import lazy_attributes
+
+_API: dict[str, str] = {
+    "Problem": "lqrl.problems.problem",
+    "ProblemRecord": "lqrl.problems.record",
+    "grid_states": "lqrl.problems.problem",
+    "DEFAULT_PROBLEM": "lqrl.problems.registry",
+    "PROBLEMS": "lqrl.problems.registry",
+    "ProblemEntry": "lqrl.problems.registry",
+    "get_entry": "lqrl.problems.registry",
+    "get_problem": "lqrl.problems.registry",
+    "problem_names": "lqrl.problems.registry",
+}
+
+__all__ = sorted(_API)
+
+__getattr__, __dir__ = lazy_attributes(__name__, _API)

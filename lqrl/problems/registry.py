@@ -19,20 +19,18 @@ three_mass        6       1       4⁶          three carts on springs (scaling 
 from __future__ import annotations
 
 import dataclasses
+import importlib
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from types import MappingProxyType
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from lqrl._validation import fail
 from lqrl.learning.config import LSPIConfig
-from lqrl.problems.cart_pole import cart_pole_problem
-from lqrl.problems.dc_motor import dc_motor_problem
-from lqrl.problems.pendulum import pendulum_swingup_problem
-from lqrl.problems.problem import Problem
-from lqrl.problems.three_mass import three_mass_problem
-from lqrl.problems.two_inertia import two_inertia_problem
+
+if TYPE_CHECKING:
+    from lqrl.problems.problem import Problem
 
 __all__ = [
     "DEFAULT_PROBLEM",
@@ -58,20 +56,26 @@ class ProblemEntry:
         Registry key (also ``Problem.name``).
     title : str
         A short human-readable label for reports.
-    build : callable
-        ``build()`` returns a new :class:`~lqrl.problems.problem.Problem`.
+    build : callable or str
+        ``build()`` returns a new :class:`~lqrl.problems.problem.Problem`; or the
+        ``"module:function"`` of such a function, imported at the first
+        :meth:`problem` (so listing the registry imports no model).
     sizes : tuple of int
         Recommended RBF grid sizes, one per state.
     """
 
     name: str
     title: str
-    build: Callable[[], Problem]
+    build: Callable[[], Problem] | str
     sizes: tuple[int, ...]
 
     def problem(self) -> Problem:
         """A new instance of the problem."""
-        return self.build()
+        build = self.build
+        if isinstance(build, str):
+            module, _, name = build.partition(":")
+            build = getattr(importlib.import_module(module), name)
+        return build()
 
     def recommended_config(self, **overrides: Any) -> LSPIConfig:
         """The paper's :class:`~lqrl.learning.config.LSPIConfig` with this problem's grid
@@ -116,18 +120,21 @@ def axis_labels(problem: Problem) -> tuple[list[str], list[str]]:
 
 
 PROBLEMS: Mapping[str, ProblemEntry] = MappingProxyType({
-    "dc_motor": ProblemEntry("dc_motor", "DC motor", dc_motor_problem, (9, 9)),
-    "two_inertia": ProblemEntry("two_inertia", "Two-inertia drive", two_inertia_problem,
-                                (5, 5, 5)),
+    "dc_motor": ProblemEntry("dc_motor", "DC motor",
+                             "lqrl.problems.dc_motor:dc_motor_problem", (9, 9)),
+    "two_inertia": ProblemEntry("two_inertia", "Two-inertia drive",
+                                "lqrl.problems.two_inertia:two_inertia_problem", (5, 5, 5)),
     # 11 x 11: the swing-up policy is bang-bang with switching curves across the
     # whole box; an odd count puts a centre on the upright equilibrium
     "pendulum_swingup": ProblemEntry("pendulum_swingup", "Inverted pendulum swing-up",
-                                     pendulum_swingup_problem, (11, 11)),
+                                     "lqrl.problems.pendulum:pendulum_swingup_problem",
+                                     (11, 11)),
     # 5^4 = 625 RBFs, 1,875 Q-function basis functions: a 600-s run fits 1 GiB
-    "cart_pole": ProblemEntry("cart_pole", "Cart-pole (linearised)", cart_pole_problem,
-                              (5, 5, 5, 5)),
+    "cart_pole": ProblemEntry("cart_pole", "Cart-pole (linearised)",
+                              "lqrl.problems.cart_pole:cart_pole_problem", (5, 5, 5, 5)),
     # 4^6 = 4,096 RBFs, 12,288 Q-function basis functions (about 3 GiB): scaling study
-    "three_mass": ProblemEntry("three_mass", "Three-mass oscillator", three_mass_problem,
+    "three_mass": ProblemEntry("three_mass", "Three-mass oscillator",
+                               "lqrl.problems.three_mass:three_mass_problem",
                                (4, 4, 4, 4, 4, 4)),
 })
 

@@ -20,22 +20,23 @@ Example
 >>> result = reproduce(ReproduceConfig(runs=3, duration=30.0), "results/small")  # doctest: +SKIP
 """
 
-from lqrl.reproduction.config import DEFAULT_VARIANTS, VARIANTS, ReproduceConfig, run_seeds
-from lqrl.reproduction.pipeline import OUTPUT_FILES, ReproductionResult, reproduce
-from lqrl.reproduction.runner import open_executor, run_one
-from lqrl.reproduction.stats import comparable, mean_ci, time_to_within
+from lqrl._lazy import lazy_attributes
 
-__all__ = [
-    "DEFAULT_VARIANTS",
-    "OUTPUT_FILES",
-    "VARIANTS",
-    "ReproduceConfig",
-    "ReproductionResult",
-    "comparable",
-    "mean_ci",
-    "open_executor",
-    "reproduce",
-    "run_one",
-    "run_seeds",
-    "time_to_within",
-]
+_API: dict[str, str] = {
+    "DEFAULT_VARIANTS": "lqrl.reproduction.config",
+    "VARIANTS": "lqrl.reproduction.config",
+    "ReproduceConfig": "lqrl.reproduction.config",
+    "run_seeds": "lqrl.reproduction.config",
+    "OUTPUT_FILES": "lqrl.reproduction.pipeline",
+    "ReproductionResult": "lqrl.reproduction.pipeline",
+    "reproduce": "lqrl.reproduction.pipeline",
+    "open_executor": "lqrl.reproduction.runner",
+    "run_one": "lqrl.reproduction.runner",
+    "comparable": "lqrl.reproduction.stats",
+    "mean_ci": "lqrl.reproduction.stats",
+    "time_to_within": "lqrl.reproduction.stats",
+}
+
+__all__ = sorted(_API)
+
+__getattr__, __dir__ = lazy_attributes(__name__, _API)

@@ -41,7 +41,7 @@ from typing import Any
 import numpy as np
 
 from lqrl._validation import check_int, fail
-from lqrl.learning.loop import LSPIConfig
+from lqrl.learning.config import LSPIConfig
 from lqrl.training import TrainConfig, plant_identity
 
 __all__ = ["DEFAULT_VARIANTS", "FORMAT_VERSION", "MAX_RUNS", "VARIANTS", "ReproduceConfig",
