@@ -8,7 +8,6 @@ and warns once. The mapping below is the one place that knows both names.
 from __future__ import annotations
 
 import importlib
-import importlib.abc
 import importlib.machinery
 import sys
 import warnings
@@ -40,7 +39,9 @@ MOVED_MODULES: dict[str, str] = {
 }
 
 
-class _Alias(importlib.abc.Loader):
+class _Alias:
+    """A loader (the protocol of :class:`importlib.abc.Loader`, without importing it)."""
+
     def __init__(self, old: str, new: str) -> None:
         self.old, self.new = old, new
 
@@ -53,7 +54,9 @@ class _Alias(importlib.abc.Loader):
         sys.modules[self.old] = module
 
 
-class _MovedFinder(importlib.abc.MetaPathFinder):
+class _MovedFinder:
+    """A meta path finder (the protocol of :class:`importlib.abc.MetaPathFinder`)."""
+
     def find_spec(self, fullname: str, path: object = None,
                   target: object = None) -> importlib.machinery.ModuleSpec | None:
         new = MOVED_MODULES.get(fullname)
