@@ -16,7 +16,8 @@ from types import ModuleType
 #: Old module path -> the module that holds its contents now.
 MOVED_MODULES: dict[str, str] = {
     "lqrl.lqr": "lqrl.control.lqr",
-    "lqrl.lqr_init": "lqrl.control.seeding",
+    "lqrl.lqr_init": "lqrl.learning.seeding",
+    "lqrl.control.seeding": "lqrl.learning.seeding",
     "lqrl.basis": "lqrl.learning.basis",
     "lqrl.lstdq": "lqrl.learning.lstdq",
     "lqrl.improvement": "lqrl.learning.monotone_fit",

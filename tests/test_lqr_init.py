@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import lqrl
-from lqrl.control.seeding import lqr_q_parameters
+from lqrl.learning.seeding import lqr_q_parameters
 
 
 @pytest.fixture(scope="module")

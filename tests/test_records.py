@@ -158,3 +158,36 @@ def test_regularization_zero_is_eq_6() -> None:
         lqrl.LSPIConfig(regularization=-1e-3)
     result = lqrl.OnlineLSPI(lqrl.dc_motor_problem(), config).learn(3.0, seed=0)
     assert np.all(np.isfinite(result.params)) and np.any(result.params != 0)
+
+
+def test_registry_problems_carry_their_recommended_grid() -> None:
+    from lqrl.learning.defaults import config_for_problem
+    from lqrl.problems.registry import PROBLEMS
+
+    for name, entry in PROBLEMS.items():
+        assert entry.problem().rbf_sizes == entry.sizes, name
+    motor = lqrl.dc_motor_problem()
+    assert config_for_problem(motor).sizes == (9, 9)
+    custom = _custom_problem()                 # no recommended grid: derived (9 per state)
+    assert custom.rbf_sizes is None and config_for_problem(custom).sizes == (9, 9)
+    with pytest.raises(lqrl.InvalidParameterError, match="rbf_sizes"):
+        lqrl.Problem(system=custom.system, Q=custom.Q, R=custom.R, gamma=0.9,
+                     state_low=custom.state_low, state_high=custom.state_high,
+                     input_low=custom.input_low, input_high=custom.input_high,
+                     actions=custom.actions, rbf_sizes=(3,))
+
+
+def test_policy_export_calls_the_named_exporter(tmp_path) -> None:
+    from lqrl.policies.base import set_exporter
+
+    grid = RBFGrid([-1.0, -1.0], [1.0, 1.0], (3, 3))
+    policy = lqrl.MonotoneRBFPolicy(grid, np.zeros((1, 9)), [-1.0], [1.0])
+    calls = []
+    set_exporter(lambda p, fmt, out, **kw: calls.append((p, fmt, out, kw)) or [])
+    try:
+        assert policy.export("c", tmp_path / "c", problem=None) == []
+    finally:
+        set_exporter(None)
+    assert calls == [(policy, "c", tmp_path / "c", {"problem": None})]
+    files = policy.export("c", tmp_path / "c")     # the default: lqrl.export.export_policy
+    assert [p.name for p in files] == ["lqrl_policy.c", "lqrl_policy.h"]

@@ -9,7 +9,6 @@ learning and exploration off.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Iterator
 from contextlib import ExitStack, contextmanager
 from typing import TYPE_CHECKING, Any
@@ -21,6 +20,7 @@ from lqrl.errors import InvalidParameterError
 from lqrl.plants.base import Plant
 from lqrl.plants.capabilities import LinearDynamics, SupportsBatchSteps, SupportsCompiledSteps
 from lqrl.problems.problem import Problem, grid_states
+from lqrl.problems.returns import discounted_returns, horizon
 
 if TYPE_CHECKING:  # pragma: no cover
     from lqrl.learning.results import LearningResult
@@ -28,43 +28,9 @@ if TYPE_CHECKING:  # pragma: no cover
 __all__ = ["discounted_returns", "horizon", "learning_curve", "plant_returns", "rollout", "score"]
 
 
-def horizon(problem: Problem, tol: float = 0.1) -> int:
-    """Steps ``K`` for which the truncated return is within ``tol`` of the infinite one."""
-    tol = check_positive("tol", tol)
-    g = problem.gamma
-    bound = problem.reward_bound()
-    if g == 0.0 or bound == 0.0:
-        return 1
-    return max(1, math.ceil(math.log(tol * (1.0 - g) / bound) / math.log(g)))
-
-
 def _initial_states(problem: Problem, x0: np.ndarray | None) -> np.ndarray:
     """``x0`` validated (shape, finite, inside the state box), or the problem's grid."""
     return problem.eval_states if x0 is None else problem.check_states("x0", x0)
-
-
-def discounted_returns(problem: Problem, x0: np.ndarray,
-                       act: Callable[[np.ndarray], np.ndarray], steps: int,
-                       plant: SupportsBatchSteps | None = None) -> np.ndarray:
-    """Returns of states ``x0`` (..., n) under the batched policy ``act`` (..., n) -> (..., m).
-
-    The dynamics are the problem's linear model with state saturation, or the
-    ``plant``'s :meth:`~lqrl.plants.capabilities.SupportsBatchSteps.batch_step`.
-    """
-    A, B = problem.A, problem.B
-    x = np.array(x0, dtype=float)
-    total = np.zeros(x.shape[:-1])
-    disc = 1.0
-    for k in range(steps):
-        u = act(x)
-        total += disc * problem.reward(x, u)
-        if plant is None:
-            x = np.clip(x @ A.T + u @ B.T, problem.state_low, problem.state_high)
-        else:
-            x = plant.batch_step(x.reshape(-1, x.shape[-1]), u.reshape(-1, u.shape[-1]),
-                                 k * problem.dt).reshape(x.shape)
-        disc *= problem.gamma
-    return total
 
 
 def score(problem: Problem, policy: Callable[[np.ndarray], np.ndarray],

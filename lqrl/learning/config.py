@@ -58,7 +58,7 @@ class LSPIConfig(ConfigDict):
     init : {"zero", "lqr"}
         Initial policy: the paper's (ϑ = 0, θ = 0), or seeded from the saturated
         discounted LQR policy, on the policy and the Q-function side (see
-        :mod:`lqrl.control.seeding`).
+        :mod:`lqrl.learning.seeding`).
     init_weight : float
         Weight ``λ`` of the LQR Q-function prior in LSTD-Q (``init="lqr"`` only).
     policy : {"rbf", "lqr+rbf"}

@@ -23,9 +23,10 @@ it depends on, so that the DC motor gets exactly the paper's settings:
   243 on the DC motor; more basis functions need more exploratory samples
   before ``Γ`` is well determined) up to ``2 · duration / 3``, so that the
   last third of a run always mostly exploits.
-* **grid sizes**: the registry's recommended sizes (9 × 9 for the DC motor),
-  or 9 per state, reduced one RBF per state at a time until the run's memory
-  estimate (:func:`~lqrl.learning.run_size.estimate_run_size`) is within
+* **grid sizes**: the problem's recommended ``rbf_sizes`` (9 × 9 for the DC
+  motor; every registry problem has them), or 9 per state, reduced one RBF per
+  state at a time until the run's memory estimate
+  (:func:`~lqrl.learning.run_size.estimate_run_size`) is within
   ``memory_budget`` and the LSTD-Q solves (:func:`solve_flops` each, one per
   improvement: ``2n³/3`` for an LU factorization, above
   :data:`~lqrl.learning.lstdq.ITERATIVE_SIZE` ``4 n² K_θ`` for the update of
@@ -161,15 +162,6 @@ def _paper_settling() -> float:
     return settling_time(dc_motor_problem())
 
 
-def _registry_sizes(problem: Problem) -> tuple[int, ...] | None:
-    from lqrl.problems.registry import PROBLEMS
-
-    entry = PROBLEMS.get(problem.name)
-    if entry is None or len(entry.sizes) != problem.nstates:
-        return None
-    return tuple(entry.sizes)
-
-
 def config_for_problem(problem: Problem, *, duration: float = 600.0,
                        memory_budget: int = 2**30, time_budget: float = 600.0,
                        flops: float = 2e10, sizes: tuple[int, ...] | None = None,
@@ -231,7 +223,7 @@ def config_for_problem(problem: Problem, *, duration: float = 600.0,
                 and n_improvements * solve_flops(n, k_theta) / flops <= time_budget)
 
     if sizes is None:
-        grid = list(_registry_sizes(problem) or (_MAX_PER_STATE,) * problem.nstates)
+        grid = list(problem.rbf_sizes or (_MAX_PER_STATE,) * problem.nstates)
         while not fits(tuple(grid)):
             if max(grid) <= _MIN_PER_STATE:
                 raise fail("memory_budget", f"a memory and time budget for at least "

@@ -47,9 +47,7 @@ import numpy as np
 
 __all__ = ["GREEDY", "LQR_PLUS", "MONOTONE", "features", "rbf_vector", "run_segment"]
 
-GREEDY = 0
-MONOTONE = 1
-LQR_PLUS = 2
+from lqrl.policies.base import GREEDY, LQR_PLUS, MONOTONE  # the policies' compiled codes
 
 
 @numba.njit(cache=True, nogil=True)

@@ -22,7 +22,6 @@ from threadpoolctl import threadpool_limits
 
 from lqrl._validation import check_positive, check_seed, fail
 from lqrl.control.lqr import LQRDesign, discounted_lqr
-from lqrl.control.seeding import lqr_q_parameters
 from lqrl.errors import PlantError
 from lqrl.io.checkpoint import LearnerState
 from lqrl.learning.basis import RBFGrid, StateActionBasis
@@ -31,6 +30,7 @@ from lqrl.learning.executors import Asynchronous, Executor, RunHooks, RunPlan, S
 from lqrl.learning.lstdq import LSTDQ
 from lqrl.learning.results import LearningResult, RunRecord
 from lqrl.learning.run_size import RunSize, check_fits, estimate_run_size
+from lqrl.learning.seeding import lqr_q_parameters
 from lqrl.learning.stepping import CompiledSteps, PythonSteps, Segment, make_stepper
 from lqrl.learning.trials import Published, check_finite_transitions, trial_draws
 from lqrl.plants.base import Plant

@@ -13,9 +13,11 @@ one subclass in one module.
 from __future__ import annotations
 
 import hashlib
+import importlib
 import io
 import os
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any, ClassVar, NamedTuple
 
@@ -26,11 +28,19 @@ from lqrl.io.atomic import atomic_write_bytes
 from lqrl.io.npz import read_npz
 from lqrl.learning.basis import RBFGrid
 
-__all__ = ["CompiledPolicy", "Policy", "RBFPolicy", "frozen_copy", "nearest_action"]
+__all__ = ["EXPORTER", "GREEDY", "LQR_PLUS", "MONOTONE", "CompiledPolicy", "Policy",
+           "RBFPolicy", "frozen_copy", "nearest_action", "set_exporter"]
 
 #: Keys every ``policy.npz`` holds (besides what a kind adds).
 FILE_KEYS = frozenset({"kind", "low", "high", "sizes", "widths", "params", "actions",
                        "input_low", "input_high"})
+
+
+#: The compiled per-step loop's policy codes (:attr:`CompiledPolicy.code`): greedy in a
+#: Q-function, a saturated monotone RBF policy, an LQR gain plus an RBF correction.
+GREEDY = 0
+MONOTONE = 1
+LQR_PLUS = 2
 
 
 class CompiledPolicy(NamedTuple):
@@ -39,8 +49,8 @@ class CompiledPolicy(NamedTuple):
     Attributes
     ----------
     code : int
-        The kernel's policy code (``lqrl.learning.kernels.GREEDY``, ``MONOTONE``
-        or ``LQR_PLUS``).
+        The kernel's policy code (:data:`GREEDY`, :data:`MONOTONE` or
+        :data:`LQR_PLUS`; :mod:`lqrl.learning.kernels` runs them).
     params : ndarray, shape (P, N)
         C-contiguous parameters.
     gain : ndarray, shape (m, n)
@@ -238,12 +248,11 @@ class Policy(ABC):
     def export(self, format: str, out: str | os.PathLike, **options: Any) -> list[Path]:
         """Export the policy as a controller: C source, an FMU or a CasADi function.
 
-        See :func:`lqrl.export.export_policy` for the formats and ``options``;
-        returns the files written.
+        Calls the exporter named by :data:`EXPORTER` (:func:`lqrl.export.export_policy`
+        unless another was registered with :func:`set_exporter`); see it for the
+        formats and ``options``. Returns the files written.
         """
-        from lqrl.export import export_policy
-
-        return export_policy(self, format, out, **options)
+        return _exporter()(self, format, out, **options)
 
 
 def _import_builtin_kinds() -> None:
@@ -251,6 +260,25 @@ def _import_builtin_kinds() -> None:
     import lqrl.policies.greedy
     import lqrl.policies.lqr_plus
     import lqrl.policies.monotone  # noqa: F401
+
+
+#: The function :meth:`Policy.export` calls, as ``"module:function"``: the export layer
+#: sits above the policies, which name it instead of importing it (an entry point).
+EXPORTER: str = "lqrl.export:export_policy"
+_exporter_override: list[Callable[..., list[Path]]] = []
+
+
+def set_exporter(function: Callable[..., list[Path]] | None) -> None:
+    """Make :meth:`Policy.export` call ``function(policy, format, out, **options)``
+    (None: back to :data:`EXPORTER`)."""
+    _exporter_override[:] = [] if function is None else [function]
+
+
+def _exporter() -> Callable[..., list[Path]]:
+    if _exporter_override:
+        return _exporter_override[0]
+    module, _, name = EXPORTER.partition(":")
+    return getattr(importlib.import_module(module), name)
 
 
 #: The methods a compiled form computes for (see :meth:`Policy.compiled`).

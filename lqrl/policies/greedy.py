@@ -9,7 +9,7 @@ import numpy as np
 from lqrl._validation import as_bounds, as_matrix
 from lqrl.errors import InvalidParameterError
 from lqrl.learning.basis import StateActionBasis
-from lqrl.policies.base import CompiledPolicy, RBFPolicy, frozen_copy
+from lqrl.policies.base import GREEDY, CompiledPolicy, RBFPolicy, frozen_copy
 
 __all__ = ["GreedyQPolicy"]
 
@@ -97,8 +97,6 @@ class GreedyQPolicy(RBFPolicy):
         return self.features(x) @ self.theta.T
 
     def _compile(self) -> CompiledPolicy:
-        from lqrl.learning.kernels import GREEDY
-
         return CompiledPolicy(GREEDY, np.array(self.theta, order="C"),
                               np.zeros((1, self.nstates)))
 

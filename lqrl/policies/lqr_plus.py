@@ -9,7 +9,7 @@ import numpy as np
 from lqrl._validation import as_matrix, fail
 from lqrl.errors import ResultsError
 from lqrl.learning.basis import RBFGrid
-from lqrl.policies.base import CompiledPolicy, frozen_copy
+from lqrl.policies.base import LQR_PLUS, CompiledPolicy, frozen_copy
 from lqrl.policies.monotone import MonotoneRBFPolicy
 
 __all__ = ["LQRPlusRBFPolicy"]
@@ -72,8 +72,6 @@ class LQRPlusRBFPolicy(MonotoneRBFPolicy):
     def _compile(self) -> CompiledPolicy | None:
         if self.actions is None:
             return None
-        from lqrl.learning.kernels import LQR_PLUS
-
         return CompiledPolicy(LQR_PLUS, np.array(self.params, order="C"),
                               np.ascontiguousarray(self.gain))
 

@@ -10,7 +10,7 @@ import numpy as np
 from lqrl._validation import as_bounds, as_matrix
 from lqrl.errors import InvalidParameterError
 from lqrl.learning.basis import RBFGrid
-from lqrl.policies.base import CompiledPolicy, RBFPolicy, frozen_copy, nearest_action
+from lqrl.policies.base import MONOTONE, CompiledPolicy, RBFPolicy, frozen_copy, nearest_action
 
 __all__ = ["MonotoneRBFPolicy"]
 
@@ -120,8 +120,6 @@ class MonotoneRBFPolicy(RBFPolicy):
     def _compile(self) -> CompiledPolicy | None:
         if self.actions is None:
             return None
-        from lqrl.learning.kernels import MONOTONE
-
         return CompiledPolicy(MONOTONE, np.array(self.params, order="C"),
                               np.zeros((self.ninputs, self.nstates)))
 

@@ -178,4 +178,5 @@ def cart_pole_problem(
         name="cart_pole",
         state_units=("m", "m/s", "rad", "rad/s"),
         input_units=("N",),
+        rbf_sizes=(5, 5, 5, 5),
     )

@@ -112,4 +112,5 @@ def dc_motor_problem(
         name="dc_motor",
         state_units=("rad", "rad/s"),
         input_units=("V",),
+        rbf_sizes=(9, 9),
     )

@@ -159,7 +159,7 @@ def pendulum_swingup_problem(
         actions=np.asarray(actions, dtype=float)[:, None],
         periodic=(True, False), method="rk4", substeps=1,
         name="pendulum_swingup", eval_states=PENDULUM_X0,
-        state_units=("rad", "rad/s"), input_units=("V",),
+        state_units=("rad", "rad/s"), input_units=("V",), rbf_sizes=(11, 11),
     )
 
 

@@ -17,7 +17,7 @@ from typing import Any
 import control
 import numpy as np
 
-from lqrl._validation import as_bounds, as_matrix, check_gamma, fail
+from lqrl._validation import as_bounds, as_matrix, check_gamma, check_sizes, fail
 from lqrl.errors import InvalidParameterError
 from lqrl.problems.record import ProblemRecord, check_units
 
@@ -71,6 +71,11 @@ class Problem:
     state_units, input_units : sequence of str, optional
         The unit of each state and input (``"rad"``, ``"m/s"``, ``"V"``), for
         figures, exports and run records. Default: no unit (empty strings).
+    rbf_sizes : tuple of int, optional
+        The RBF grid recommended for learning on this problem (one size per
+        state, e.g. a benchmark's, chosen to fit a 2-core machine);
+        :func:`lqrl.learning.defaults.config_for_problem` starts from it. None:
+        derived from the memory and time budgets.
 
     Notes
     -----
@@ -93,6 +98,7 @@ class Problem:
     plant_factory: Callable[[], Any] | None = None
     state_units: tuple[str, ...] = field(default=None)  # type: ignore[assignment]
     input_units: tuple[str, ...] = field(default=None)  # type: ignore[assignment]
+    rbf_sizes: tuple[int, ...] | None = None
 
     def __post_init__(self) -> None:
         sys = self.system
@@ -113,6 +119,8 @@ class Problem:
         setter(self, "periodic", check_periodic(self.periodic, n))
         setter(self, "state_units", check_units("state_units", self.state_units, n))
         setter(self, "input_units", check_units("input_units", self.input_units, m))
+        if self.rbf_sizes is not None:
+            setter(self, "rbf_sizes", check_sizes("rbf_sizes", self.rbf_sizes, n))
         if self.plant_factory is not None and not callable(self.plant_factory):
             raise fail("plant_factory", "a callable returning a plant, or None",
                        type(self.plant_factory).__name__)
@@ -331,6 +339,7 @@ class Problem:
         eval_states: Any = None,
         state_units: Sequence[str] | None = None,
         input_units: Sequence[str] | None = None,
+        rbf_sizes: tuple[int, ...] | None = None,
     ) -> Problem:
         """A problem whose model is the linearisation of ``sys`` and whose plant is ``sys``.
 
@@ -353,7 +362,7 @@ class Problem:
             Sampling period (s); for a discrete-time ``sys`` its own ``dt``.
         Q, R, gamma, state_low, state_high, input_low, input_high, actions, eval_states, name
             As for :class:`Problem`.
-        state_units, input_units : sequence of str, optional
+        state_units, input_units, rbf_sizes : optional
             As for :class:`Problem`.
         periodic : sequence of bool, optional
             Periodic states, wrapped by the plant (see :class:`Problem`).
@@ -408,4 +417,4 @@ class Problem:
                    state_high=state_high, input_low=input_low, input_high=input_high,
                    actions=actions, eval_states=eval_states, name=name, periodic=periodic,
                    plant_factory=plant_factory, state_units=state_units,
-                   input_units=input_units)
+                   input_units=input_units, rbf_sizes=rbf_sizes)

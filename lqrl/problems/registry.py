@@ -70,12 +70,16 @@ class ProblemEntry:
     sizes: tuple[int, ...]
 
     def problem(self) -> Problem:
-        """A new instance of the problem."""
+        """A new instance of the problem (with ``rbf_sizes`` = :attr:`sizes` if its
+        builder set none)."""
         build = self.build
         if isinstance(build, str):
             module, _, name = build.partition(":")
             build = getattr(importlib.import_module(module), name)
-        return build()
+        problem = build()
+        if problem.rbf_sizes is None:
+            problem = dataclasses.replace(problem, rbf_sizes=self.sizes)
+        return problem
 
     def recommended_config(self, **overrides: Any) -> LSPIConfig:
         """The paper's :class:`~lqrl.learning.config.LSPIConfig` with this problem's grid

@@ -153,4 +153,5 @@ def three_mass_problem(
         name="three_mass",
         state_units=("m", "m", "m", "m/s", "m/s", "m/s"),
         input_units=("N",),
+        rbf_sizes=(4, 4, 4, 4, 4, 4),
     )

@@ -219,4 +219,5 @@ def two_inertia_problem(
         name="two_inertia",
         state_units=("rad", "rad/s", "rad/s"),
         input_units=("V",),
+        rbf_sizes=(5, 5, 5),
     )

@@ -11,7 +11,7 @@ Variants
 canonical order: ``monotone`` (Algorithm 2, online LSPI with monotone
 policies), ``online`` (Algorithm 1, the original online LSPI) and
 ``monotone-lqr-init`` (Algorithm 2 started from the saturated discounted-LQR
-policy, ``LSPIConfig(init="lqr")``; see :mod:`lqrl.control.seeding`). A config keeps
+policy, ``LSPIConfig(init="lqr")``; see :mod:`lqrl.learning.seeding`). A config keeps
 its variants in that canonical order whatever order they were given in, so
 the output files, ``config.json`` and the seeds never depend on how the
 option was typed. The default is the paper's pair ``monotone, online``.

@@ -26,9 +26,9 @@ from __future__ import annotations
 import numpy as np
 
 from lqrl.control.lqr import LQRDesign
-from lqrl.evaluation.scoring import discounted_returns, horizon
 from lqrl.learning.basis import RBFGrid
 from lqrl.problems.problem import Problem
+from lqrl.problems.returns import discounted_returns, horizon
 
 __all__ = ["lqr_q_parameters"]
 
