@@ -232,7 +232,7 @@ def test_save_load_round_trip(tmp_path: Path, problem: lqrl.Problem, kind: str) 
     save_policy(pol, path, problem.input_low, problem.input_high)
     with np.load(path) as f:
         assert set(f.files) == {"kind", "low", "high", "sizes", "widths", "params", "actions",
-                                "input_low", "input_high"}
+                                "input_low", "input_high", "format_version"}
         assert str(f["kind"]) == kind
         assert f["params"].shape == want_params
         assert f["actions"].shape == (3, 1)

@@ -191,3 +191,20 @@ def test_policy_export_calls_the_named_exporter(tmp_path) -> None:
     assert calls == [(policy, "c", tmp_path / "c", {"problem": None})]
     files = policy.export("c", tmp_path / "c")     # the default: lqrl.export.export_policy
     assert [p.name for p in files] == ["lqrl_policy.c", "lqrl_policy.h"]
+
+
+def test_policy_file_format_version(tmp_path) -> None:
+    from lqrl.policies.base import FORMAT_VERSION
+
+    grid = RBFGrid([-1.0, -1.0], [1.0, 1.0], (3, 3))
+    policy = lqrl.MonotoneRBFPolicy(grid, np.linspace(0, 1, 9)[None, :], [-1.0], [1.0])
+    path = lqrl.save_policy(policy, tmp_path / "p.npz")
+    with np.load(path) as f:
+        assert int(f["format_version"]) == FORMAT_VERSION == 1
+        arrays = {k: f[k] for k in f.files if k != "format_version"}
+    np.savez(tmp_path / "old.npz", **arrays)               # as written before the key
+    old = lqrl.load_policy(tmp_path / "old.npz")
+    assert old.parameter_hash() == policy.parameter_hash()
+    np.savez(tmp_path / "new.npz", **arrays, format_version=np.array(2))
+    with pytest.raises(lqrl.ResultsError, match="format_version"):
+        lqrl.load_policy(tmp_path / "new.npz")

@@ -31,7 +31,11 @@ from lqrl.learning.basis import RBFGrid
 __all__ = ["EXPORTER", "GREEDY", "LQR_PLUS", "MONOTONE", "CompiledPolicy", "Policy",
            "RBFPolicy", "frozen_copy", "nearest_action", "set_exporter"]
 
-#: Keys every ``policy.npz`` holds (besides what a kind adds).
+#: The ``policy.npz`` format this lqrl writes (key ``format_version``). Files without the
+#: key are of format 1 too (written before it was recorded); a larger number is refused.
+FORMAT_VERSION = 1
+
+#: Keys every ``policy.npz`` holds (besides what a kind adds and ``format_version``).
 FILE_KEYS = frozenset({"kind", "low", "high", "sizes", "widths", "params", "actions",
                        "input_low", "input_high"})
 
@@ -220,10 +224,12 @@ class Policy(ABC):
         Keys: ``kind``, ``low``, ``high``, ``sizes``, ``widths`` (the RBF grid;
         ``periodic``, one bool per state, only if a state is periodic),
         ``params`` (flat grid index in C order, ``i_1`` slowest), ``actions``
-        (``(n_actions, ninputs)``, may be empty), ``input_low``, ``input_high``.
+        (``(n_actions, ninputs)``, may be empty), ``input_low``, ``input_high``,
+        and ``format_version`` (:data:`FORMAT_VERSION`, an integer).
         """
         buf = io.BytesIO()
-        np.savez(buf, kind=np.array(self.kind), **self._to_arrays())
+        np.savez(buf, kind=np.array(self.kind), format_version=np.array(FORMAT_VERSION),
+                 **self._to_arrays())
         target = Path(path)
         atomic_write_bytes(target, buf.getvalue())
         return target
@@ -235,6 +241,12 @@ class Policy(ABC):
         data = read_npz(p, "path", "policy.npz")
         if missing := sorted(FILE_KEYS - data.keys()):
             raise ResultsError(f"{p}: missing keys {missing}")
+        version = data.get("format_version", np.array(1))
+        if np.ndim(version) != 0 or not np.issubdtype(np.asarray(version).dtype, np.integer) \
+                or not 1 <= int(version) <= FORMAT_VERSION:
+            raise ResultsError(f"{p}: format_version must be an integer from 1 to "
+                               f"{FORMAT_VERSION} (this lqrl's), got {version!r}; a newer "
+                               "lqrl wrote it")
         kind = str(data["kind"])
         _import_builtin_kinds()
         cls = Policy._kinds.get(kind)
