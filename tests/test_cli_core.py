@@ -78,7 +78,7 @@ def test_train_writes_documented_files(tmp_path: Path, capsys: pytest.CaptureFix
 
     with np.load(out / "policy.npz") as f:
         assert set(f.files) == {"kind", "low", "high", "sizes", "widths", "params", "actions",
-                                "input_low", "input_high"}
+                                "input_low", "input_high", "format_version"}
         assert str(f["kind"]) == kind
         assert f["params"].shape == params_shape
         np.testing.assert_array_equal(f["actions"], [[-10.0], [0.0], [10.0]])

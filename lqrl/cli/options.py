@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import inspect
 import re
 import typing
 from typing import Any
@@ -20,26 +21,21 @@ __all__ = ["add_config_options", "config_from_args", "field_docs"]
 
 
 def field_docs(cls: type) -> dict[str, str]:
-    """The first sentence of each entry of a numpydoc ``Attributes`` section."""
-    doc = cls.__doc__ or ""
-    m = re.search(r"Attributes\n\s*-+\n(.*)", doc, re.S)
-    if not m:
-        return {}
+    """The text of each entry of the numpydoc ``Attributes`` section of ``cls``'s docstring,
+    without reST markup (parsed by :class:`numpydoc.docscrape.NumpyDocString`).
+
+    An entry naming several fields (``low, high : float``) gives each of them its
+    text.
+    """
+    from numpydoc.docscrape import NumpyDocString
+
     out: dict[str, str] = {}
-    name, text = None, []
-    for line in m.group(1).splitlines():
-        head = re.match(r"^    (\w+)(?:, (\w+))* :", line)
-        if head:
-            if name:
-                out[name] = " ".join(text)
-            name, text = head.group(1), []
-            for extra in re.findall(r", (\w+)", line.split(":")[0]):
-                out.setdefault(extra, "")
-        elif name and line.strip():
-            text.append(line.strip())
-    if name:
-        out[name] = " ".join(text)
-    return {k: re.sub(r"``|:\w+:`~?|`", "", v) for k, v in out.items()}
+    for entry in NumpyDocString(inspect.getdoc(cls) or "")["Attributes"]:
+        text = re.sub(r"``|:\w+:`~?|`", "", " ".join(line.strip() for line in entry.desc))
+        for name in entry.name.split(","):
+            if name.strip():
+                out[name.strip()] = text.strip()
+    return out
 
 
 def _parse_tuple(value: str) -> tuple[int, ...]:

@@ -58,7 +58,16 @@ class LQRDesign:
     gamma: float
 
     def policy(self, x: np.ndarray, problem: Problem | None = None) -> np.ndarray:
-        """Linear feedback ``L x`` for states ``x`` (..., n), saturated if ``problem`` given."""
+        """Linear feedback ``L x`` for states ``x`` (..., n), saturated if ``problem`` given.
+
+        Parameters
+        ----------
+        x : ndarray, shape (..., n)
+            States.
+        problem : Problem, optional
+            Saturate to its input box.
+
+        """
         u = np.asarray(x, dtype=float) @ self.L.T
         return problem.saturate_input(u) if problem is not None else u
 

@@ -97,6 +97,21 @@ def learning_curve(problem: Problem, result: LearningResult, x0: np.ndarray | No
     (:class:`~lqrl.plants.capabilities.SupportsBatchSteps`) the batch is
     numpy's; on any other plant each snapshot is scored by :func:`score`.
 
+    Parameters
+    ----------
+    problem : Problem
+        The model, reward, γ and (by default) the score states.
+    result : LearningResult
+        The run whose snapshots are scored.
+    x0 : ndarray, shape (M, nstates), optional
+        Initial states instead of ``problem.eval_states``.
+    tol : float
+        Truncation tolerance of each return (0.1).
+    plant : Plant, optional
+        Score on this plant instead of the problem's model.
+    progress : bool
+        Show a progress bar (scoring on a plant one snapshot at a time).
+
     Returns
     -------
     times, scores : ndarray, shape (S,)
@@ -214,7 +229,23 @@ def rollout(problem: Problem, policy: Callable[[np.ndarray], np.ndarray], x0: np
     given, else on a new instance of the problem's own plant where that is not
     its model.
 
-    Returns a dict with ``t`` (K+1,), ``x`` (K+1, n), ``u`` (K, m) and ``r`` (K,).
+    Parameters
+    ----------
+    problem : Problem
+        The model, reward and boxes.
+    policy : callable
+        ``policy(x)`` for states of shape (M, n), returning inputs (M, m).
+    x0 : array_like, shape (nstates,)
+        The initial state.
+    duration : float
+        Simulated time (s).
+    plant : Plant, optional
+        Simulate on this plant.
+
+    Returns
+    -------
+    dict
+        ``t`` (K+1,), ``x`` (K+1, n), ``u`` (K, m) and ``r`` (K,).
     """
     x = as_matrix("x0", np.ravel(x0), (problem.nstates,))
     steps = int(round(check_positive("duration", duration) / problem.dt))

@@ -42,6 +42,11 @@ _SUFFIX = {"fmu": ".fmu", "casadi": ".casadi"}
 def read_policy(path: str | os.PathLike[str]) -> tuple[Any, ProblemRecord | str | None]:
     """Load a ``policy.npz``, or the ``policy.npz`` of a ``lqrl train`` output folder.
 
+    Parameters
+    ----------
+    path : path-like
+        A ``policy.npz`` or a ``lqrl train`` folder.
+
     Returns
     -------
     policy : Policy

@@ -135,6 +135,11 @@ def _grid_arrays(policy: Any) -> tuple[Any, np.ndarray, np.ndarray | None, str]:
 def policy_hash(policy: Any) -> str:
     """The policy's identity: :meth:`lqrl.policies.Policy.parameter_hash` (SHA-256, hex).
 
+    Parameters
+    ----------
+    policy : Policy
+        An lqrl policy.
+
     Raises
     ------
     InvalidParameterError
@@ -183,6 +188,17 @@ def describe(policy: Any, problem: Any = None, *, state_names: Sequence[str] | N
     ``problem`` is a :class:`~lqrl.problems.problem.Problem` or a
     :class:`~lqrl.problems.problem.ProblemRecord` (the problem a ``run.json``
     records).
+
+    Parameters
+    ----------
+    policy : Policy
+        An lqrl policy.
+    problem : Problem or ProblemRecord, optional
+        Names, units, boxes and ``dt``.
+    state_names, input_names : sequence of str, optional
+        Override the names.
+    state_units, input_units : sequence of str, optional
+        Override the units.
 
     Raises
     ------

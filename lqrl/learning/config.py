@@ -97,7 +97,17 @@ class LSPIConfig(ConfigDict):
         """Settings derived from ``problem`` (trial length, exploration, grid, samples,
         policy kind); the paper's for the DC motor. See
         :func:`lqrl.learning.defaults.config_for_problem` for the rules and the
-        ``options``."""
+        ``options``.
+
+        Parameters
+        ----------
+        problem : Problem
+            The problem the run is for.
+        **options
+            Budgets, ``sizes``, ``algorithm`` and field overrides, as for
+            :func:`~lqrl.learning.defaults.config_for_problem`.
+
+        """
         from lqrl.learning.defaults import config_for_problem
 
         return config_for_problem(problem, **options)

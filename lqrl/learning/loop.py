@@ -103,7 +103,16 @@ class OnlineLearner:
         raise NotImplementedError
 
     def improve(self, theta: np.ndarray, policy: Policy) -> np.ndarray:
-        """Parameters of the policy improved from ``Q̂ = φ^T θ`` (line 11)."""
+        """Parameters of the policy improved from ``Q̂ = φ^T θ`` (line 11).
+
+        Parameters
+        ----------
+        theta : ndarray
+            The Q-function parameters of the last LSTD-Q solve.
+        policy : Policy
+            The policy that was evaluated.
+
+        """
         raise NotImplementedError
 
     def _lqr_samples(self, rng: np.random.Generator) -> np.ndarray:

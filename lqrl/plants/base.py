@@ -47,9 +47,25 @@ class Plant(Protocol):
     @property
     def input_bounds(self) -> tuple[np.ndarray, np.ndarray]: ...
 
-    def reset(self, x0: np.ndarray) -> np.ndarray: ...
+    def reset(self, x0: np.ndarray) -> np.ndarray:
+        """Set the state to ``x0`` and return the actual initial state.
 
-    def step(self, u: np.ndarray) -> np.ndarray: ...
+        Parameters
+        ----------
+        x0 : ndarray, shape (nstates,)
+            The initial state, inside the state box.
+        """
+        ...
+
+    def step(self, u: np.ndarray) -> np.ndarray:
+        """Apply ``u`` over one sampling period and return the next state.
+
+        Parameters
+        ----------
+        u : ndarray, shape (ninputs,)
+            The input, inside the input box.
+        """
+        ...
 
     def close(self) -> None: ...
 
@@ -64,6 +80,17 @@ class BoxedPlant:
         Sampling period (s).
     state_low, state_high, input_low, input_high : array_like
         The boxes; ``nstates``/``ninputs`` fix their sizes when given.
+
+    Parameters
+    ----------
+    x0 : ndarray, shape (nstates,)
+        The initial state, inside the state box.
+
+    Parameters
+    ----------
+    u : ndarray, shape (ninputs,)
+        The input, inside the input box.
+
     """
 
     def __init__(self, dt: float, state_low: np.ndarray, state_high: np.ndarray,

@@ -282,6 +282,16 @@ class FMUPlant(BoxedPlant):
         ``options`` are the keyword arguments of :class:`FMUPlant` (variable
         mapping, ``parameters``, start parameters, ``observe``/``actuate``,
         ``interface``, ``tolerance``, ``instance_name``).
+
+        Parameters
+        ----------
+        path : path-like
+            The FMU file.
+        problem : Problem
+            Supplies the sampling period and the boxes.
+        **options
+            Any other keyword of :class:`FMUPlant` (variable mapping, parameters, interface).
+
         """
         return cls(path, problem.dt, problem.state_low, problem.state_high, problem.input_low,
                    problem.input_high, **options)

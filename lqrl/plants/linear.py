@@ -65,7 +65,14 @@ class LinearPlant(BoxedPlant):
         :mod:`lqrl.learning.kernels`, which steps this plant with ``actions``
         without calling :meth:`step`; None where :meth:`step` has checks the
         loop does not repeat (an action outside the input box, a possible
-        overflow) or a subclass has changed :meth:`step`."""
+        overflow) or a subclass has changed :meth:`step`.
+
+        Parameters
+        ----------
+        actions : ndarray, shape (n_actions, m)
+            The discrete actions the compiled loop applies.
+
+        """
         if type(self).step is not LinearPlant.step:
             return None
         acts = np.asarray(actions, dtype=float)
@@ -87,7 +94,16 @@ class LinearPlant(BoxedPlant):
                 and np.array_equal(self._ihi, problem.input_high))
 
     def sync(self, x: np.ndarray, steps: int) -> None:
-        """Take the state ``x`` reached by ``steps`` steps made outside :meth:`step`."""
+        """Take the state ``x`` reached by ``steps`` steps made outside :meth:`step`.
+
+        Parameters
+        ----------
+        x : ndarray, shape (n,)
+            The state the compiled steps ended in.
+        steps : int
+            How many steps they made.
+
+        """
         self._x = np.array(x, dtype=float)
         self._k += int(steps)
 

@@ -242,6 +242,15 @@ class NonlinearPlant(BoxedPlant):
         it handles arrays so (checked on the first call against row-by-row
         calls); else row by row. Inputs are not checked against the box.
 
+        Parameters
+        ----------
+        x : ndarray, shape (M, n)
+            States.
+        u : ndarray, shape (M, m)
+            Inputs (saturated to the input box).
+        t : float
+            Time of the step (s), for time-varying systems.
+
         Raises
         ------
         PlantError

@@ -76,7 +76,16 @@ def frozen_copy(array: np.ndarray) -> np.ndarray:
 
 
 def nearest_action(u: np.ndarray, actions: np.ndarray) -> np.ndarray:
-    """Index of the nearest discrete action for each row of ``u`` (ties to the first)."""
+    """Index of the nearest discrete action for each row of ``u`` (ties to the first).
+
+    Parameters
+    ----------
+    u : ndarray, shape (M, m) or (m,)
+        Inputs.
+    actions : ndarray, shape (n_actions, m)
+        The discrete actions.
+
+    """
     u2 = np.atleast_2d(u)
     dist = ((u2[:, None, :] - actions[None, :, :]) ** 2).sum(axis=2)
     return np.argmin(dist, axis=1)
@@ -121,7 +130,14 @@ class Policy(ABC):
 
     @abstractmethod
     def with_parameters(self, params: np.ndarray) -> Policy:
-        """A policy of the same kind and structure with other parameters."""
+        """A policy of the same kind and structure with other parameters.
+
+        Parameters
+        ----------
+        params : ndarray
+            New parameters, of the shape of :attr:`parameters`.
+
+        """
 
     @abstractmethod
     def __call__(self, x: np.ndarray) -> np.ndarray:
@@ -132,7 +148,14 @@ class Policy(ABC):
         """Index of the discrete action the learner applies at each state of ``x`` (M, n)."""
 
     def act(self, x: np.ndarray) -> int:
-        """Discrete action index at one state (the learner's per-step call)."""
+        """Discrete action index at one state (the learner's per-step call).
+
+        Parameters
+        ----------
+        x : ndarray, shape (n,)
+            One state.
+
+        """
         return int(self.action_index(np.asarray(x, dtype=float)[None, :])[0])
 
     @abstractmethod
@@ -236,7 +259,14 @@ class Policy(ABC):
 
     @staticmethod
     def load(path: str | os.PathLike) -> Policy:
-        """Read a ``policy.npz`` (written by :meth:`save` or ``lqrl train``)."""
+        """Read a ``policy.npz`` (written by :meth:`save` or ``lqrl train``).
+
+        Parameters
+        ----------
+        path : path-like
+            A ``policy.npz`` file.
+
+        """
         p = Path(path)
         data = read_npz(p, "path", "policy.npz")
         if missing := sorted(FILE_KEYS - data.keys()):
@@ -263,6 +293,16 @@ class Policy(ABC):
         Calls the exporter named by :data:`EXPORTER` (:func:`lqrl.export.export_policy`
         unless another was registered with :func:`set_exporter`); see it for the
         formats and ``options``. Returns the files written.
+
+        Parameters
+        ----------
+        format : {"c", "fmu", "casadi"}
+            The export format.
+        out : path-like
+            Where to write (a folder for ``c``, a file for the others).
+        **options
+            Passed on to the exporter (``problem``, names, units, ``model_identifier``).
+
         """
         return _exporter()(self, format, out, **options)
 

@@ -17,6 +17,21 @@ __all__ = ["check_delta", "constraint_count", "monotonicity_constraints", "regio
 
 
 def check_delta(delta: np.ndarray | list, ndim: int, name: str = "delta") -> np.ndarray:
+    """``delta`` as an integer (ninputs, ndim) array of monotonicity directions.
+
+    Parameters
+    ----------
+    delta : array_like, shape (ninputs, ndim) or (ndim,)
+        Entries in {-1, 0, +1}.
+    ndim : int
+        The number of state dimensions.
+    name : str
+        The parameter named in an error.
+
+    Returns
+    -------
+    ndarray of int, shape (ninputs, ndim)
+    """
     d = np.atleast_2d(np.asarray(delta))
     if d.dtype == bool:
         raise fail(name, "integer entries in {-1, 0, +1}", d)
@@ -36,6 +51,18 @@ def constraint_count(sizes: tuple[int, ...], delta: np.ndarray | list,
 
     With a ``region`` (a sub-box, needs the ``grid``), ``N_d`` is the number of
     centres inside the region along ``d``: the same formula on the sub-grid.
+
+    Parameters
+    ----------
+    sizes : tuple of int
+        RBF grid sizes.
+    delta : array_like, shape (ninputs, D)
+        Monotonicity directions.
+    region : (low, high), optional
+        A sub-box the constraints are limited to.
+    grid : RBFGrid, optional
+        The grid (needed with ``region``).
+
     """
     d = check_delta(delta, len(sizes))
     if region is not None:
@@ -68,6 +95,16 @@ def region_mask(grid: RBFGrid, low: np.ndarray, high: np.ndarray,
     targets, the largest increase of a decreasing policy inside the region
     measured 0.13 (margin 1), 3e-3 (margin 2) and 7e-6 (margin 3) for actions
     of magnitude 10.
+
+    Parameters
+    ----------
+    grid : RBFGrid
+        The policy's grid.
+    low, high : array_like, shape (D,)
+        The region's box.
+    margin : float
+        Grid steps added on every side.
+
     """
     if not (np.isfinite(margin) and margin >= 0):
         raise fail("margin", "a number of grid steps >= 0", margin)

@@ -19,6 +19,16 @@ def save_policy(policy: Policy, path: str | os.PathLike, input_low: np.ndarray |
     """Write ``policy`` to ``path`` in the ``policy.npz`` format (see :meth:`Policy.save`).
 
     ``input_low``/``input_high`` replace a greedy policy's recorded input box.
+
+    Parameters
+    ----------
+    policy : Policy
+        The policy to write.
+    path : path-like
+        The file.
+    input_low, input_high : array_like, optional
+        Both or neither: a greedy policy's recorded input box.
+
     """
     if not isinstance(policy, Policy):
         raise fail("policy", "an lqrl Policy", type(policy).__name__)
@@ -33,5 +43,11 @@ def load_policy(path: str | os.PathLike) -> Policy:
     """Read a ``policy.npz`` written by :func:`save_policy` (or ``lqrl train``).
 
     Returns a callable policy: ``policy(x)`` gives the action for a state ``x``.
+
+    Parameters
+    ----------
+    path : path-like
+        A ``policy.npz`` file.
+
     """
     return Policy.load(path)

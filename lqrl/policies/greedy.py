@@ -74,7 +74,16 @@ class GreedyQPolicy(RBFPolicy):
 
     def action_index_at_features(self, phi: np.ndarray,
                                  x: np.ndarray | None = None) -> np.ndarray:
-        """Greedy action indices at RBF values ``phi`` (M, N) of the states ``x``."""
+        """Greedy action indices at RBF values ``phi`` (M, N) of the states ``x``.
+
+        Parameters
+        ----------
+        phi : ndarray, shape (M, N)
+            Normalized RBF values.
+        x : ndarray, shape (M, n), optional
+            The states (unused by a greedy policy).
+
+        """
         return np.argmax(phi @ self.theta.T, axis=1)
 
     def act(self, x: np.ndarray) -> int:

@@ -50,7 +50,14 @@ class LQRPlusRBFPolicy(MonotoneRBFPolicy):
                                 self.actions)
 
     def raw(self, x: np.ndarray) -> np.ndarray:
-        """Unsaturated ``L x + φ^T(x) ϑ``, shape (M, m)."""
+        """Unsaturated ``L x + φ^T(x) ϑ``, shape (M, m).
+
+        Parameters
+        ----------
+        x : ndarray, shape (M, n) or (n,)
+            States.
+
+        """
         xs = np.atleast_2d(np.asarray(x, dtype=float))
         return xs @ self.gain.T + self.features(xs) @ self.params.T
 
@@ -59,7 +66,16 @@ class LQRPlusRBFPolicy(MonotoneRBFPolicy):
 
     def action_index_at_features(self, phi: np.ndarray,
                                  x: np.ndarray | None = None) -> np.ndarray:
-        """Discrete action indices at RBF values ``phi`` (M, N) of the states ``x`` (M, n)."""
+        """Discrete action indices at RBF values ``phi`` (M, N) of the states ``x`` (M, n).
+
+        Parameters
+        ----------
+        phi : ndarray, shape (M, N)
+            Normalized RBF values.
+        x : ndarray, shape (M, n)
+            The states (required: the gain acts on them).
+
+        """
         if x is None:
             raise fail("x", "the states of the RBF values (an LQR-plus-RBF policy)", None)
         return self.quantize(np.asarray(x, dtype=float) @ self.gain.T + phi @ self.params.T)

@@ -67,7 +67,14 @@ class MonotoneRBFPolicy(RBFPolicy):
                                  self.actions)
 
     def raw(self, x: np.ndarray) -> np.ndarray:
-        """Unsaturated ``φ^T(x) ϑ``, shape (M, m)."""
+        """Unsaturated ``φ^T(x) ϑ``, shape (M, m).
+
+        Parameters
+        ----------
+        x : ndarray, shape (M, n) or (n,)
+            States.
+
+        """
         return self.features(x) @ self.params.T
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
@@ -81,17 +88,40 @@ class MonotoneRBFPolicy(RBFPolicy):
         return self.actions
 
     def quantize(self, raw: np.ndarray) -> np.ndarray:
-        """Indices of the discrete actions nearest to ``sat(raw)`` (M, m)."""
+        """Indices of the discrete actions nearest to ``sat(raw)`` (M, m).
+
+        Parameters
+        ----------
+        raw : ndarray, shape (M, m)
+            Unsaturated outputs.
+
+        """
         u = np.clip(raw, self.input_low, self.input_high)
         return nearest_action(u, self._discrete())
 
     def action_index(self, x: np.ndarray) -> np.ndarray:
-        """Index of the discrete action nearest to the saturated action."""
+        """Index of the discrete action nearest to the saturated action.
+
+        Parameters
+        ----------
+        x : ndarray, shape (M, n)
+            States.
+
+        """
         return nearest_action(self(np.atleast_2d(x)), self._discrete())
 
     def action_index_at_features(self, phi: np.ndarray,
                                  x: np.ndarray | None = None) -> np.ndarray:
-        """Discrete action indices at RBF values ``phi`` (M, N) of the states ``x``."""
+        """Discrete action indices at RBF values ``phi`` (M, N) of the states ``x``.
+
+        Parameters
+        ----------
+        phi : ndarray, shape (M, N)
+            Normalized RBF values.
+        x : ndarray, shape (M, n), optional
+            The states (unused here; an LQR-plus-RBF policy needs them).
+
+        """
         return self.quantize(phi @ self.params.T)
 
     def _raw_one(self, x: np.ndarray) -> np.ndarray:

@@ -97,6 +97,18 @@ def dc_motor_problem(
     State box ``[-π, π] × [-16π, 16π]``, input ``[-10, 10]`` V, reward
     ``-x^T diag(5, 0.01) x - 0.01 u²``, ``γ = 0.95``, discrete actions
     ``{-10, 0, 10}`` and the score grid :data:`PAPER_X0`.
+
+    Parameters
+    ----------
+    params : DCMotorParameters, optional
+        Physical parameters (the paper's by default).
+    dt : float
+        Sampling period (s).
+    gamma : float
+        Discount factor.
+    actions : tuple of float
+        Discrete voltages of the Q-function approximator.
+
     """
     return Problem(
         system=dc_motor_system(params, dt),

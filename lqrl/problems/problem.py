@@ -28,6 +28,12 @@ def grid_states(axes: Sequence[Sequence[float]]) -> np.ndarray:
     """Cartesian product of 1-D point sets, as an array of shape (n_points, D).
 
     The first axis varies slowest (C order), like :func:`itertools.product`.
+
+    Parameters
+    ----------
+    axes : sequence of sequences of float
+        The 1-D point set of each dimension.
+
     """
     return np.array(list(itertools.product(*[list(map(float, a)) for a in axes])), dtype=float)
 
@@ -183,7 +189,16 @@ class Problem:
 
     def check_states(self, name: str, states: Any) -> np.ndarray:
         """``states`` as a finite (M, nstates) array inside the state box, or an error
-        naming ``name``."""
+        naming ``name``.
+
+        Parameters
+        ----------
+        name : str
+            The parameter named in the error.
+        states : array_like, shape (M, nstates)
+            The states to check.
+
+        """
         x = as_matrix(name, states, (None, self.nstates))
         if np.any((x < self.state_low) | (x > self.state_high)):
             raise fail(name, f"states inside the state box [{self.state_low.tolist()}, "
@@ -243,7 +258,16 @@ class Problem:
 
     # -- reward --------------------------------------------------------------------
     def reward(self, x: np.ndarray, u: np.ndarray) -> np.ndarray | float:
-        """Reward ``-x^T Q x - u^T R u`` of states ``x`` (..., n) and inputs ``u`` (..., m)."""
+        """Reward ``-x^T Q x - u^T R u`` of states ``x`` (..., n) and inputs ``u`` (..., m).
+
+        Parameters
+        ----------
+        x : array_like, shape (..., n)
+            States.
+        u : array_like, shape (..., m)
+            Inputs.
+
+        """
         x = np.asarray(x, dtype=float)
         u = np.asarray(u, dtype=float)
         r = -np.einsum("...i,ij,...j->...", x, self.Q, x) - np.einsum(
@@ -258,16 +282,37 @@ class Problem:
         return float(max(-self.reward(x, u) for x in xs for u in us))
 
     def saturate_state(self, x: np.ndarray) -> np.ndarray:
-        """Clip states to the state box."""
+        """Clip states to the state box.
+
+        Parameters
+        ----------
+        x : ndarray, shape (..., n)
+            States.
+
+        """
         return np.clip(x, self.state_low, self.state_high)
 
     def saturate_input(self, u: np.ndarray) -> np.ndarray:
-        """Clip inputs to the input box (used by policies, as in the paper)."""
+        """Clip inputs to the input box (used by policies, as in the paper).
+
+        Parameters
+        ----------
+        u : ndarray, shape (..., m)
+            Inputs.
+
+        """
         return np.clip(u, self.input_low, self.input_high)
 
     def constrain_state(self, x: np.ndarray) -> np.ndarray:
         """Wrap the periodic states to ``[low, high)`` and clip the others to the box
-        (what the problem's plant does after every step)."""
+        (what the problem's plant does after every step).
+
+        Parameters
+        ----------
+        x : ndarray, shape (..., n)
+            States.
+
+        """
         from lqrl.plants.nonlinear import constrain
 
         return constrain(np.asarray(x, dtype=float), self.state_low, self.state_high,

@@ -79,6 +79,11 @@ class ProblemRecord:
     def from_dict(cls, data: Any) -> ProblemRecord:
         """Inverse of :meth:`to_dict`.
 
+        Parameters
+        ----------
+        data : mapping
+            What :meth:`to_dict` returned (e.g. ``run.json``'s ``problem``).
+
         Raises
         ------
         InvalidParameterError

@@ -24,7 +24,16 @@ __all__ = ["discounted_returns", "horizon"]
 
 
 def horizon(problem: Problem, tol: float = 0.1) -> int:
-    """Steps ``K`` for which the truncated return is within ``tol`` of the infinite one."""
+    """Steps ``K`` for which the truncated return is within ``tol`` of the infinite one.
+
+    Parameters
+    ----------
+    problem : Problem
+        Supplies γ and the reward bound.
+    tol : float
+        Largest truncation error of the return.
+
+    """
     tol = check_positive("tol", tol)
     g = problem.gamma
     bound = problem.reward_bound()
@@ -40,6 +49,20 @@ def discounted_returns(problem: Problem, x0: np.ndarray,
 
     The dynamics are the problem's linear model with state saturation, or the
     ``plant``'s :meth:`~lqrl.plants.capabilities.SupportsBatchSteps.batch_step`.
+
+    Parameters
+    ----------
+    problem : Problem
+        The model, reward and γ.
+    x0 : ndarray, shape (..., n)
+        Initial states.
+    act : callable
+        The batched policy ``(..., n) -> (..., m)``.
+    steps : int
+        Steps of each return (see :func:`horizon`).
+    plant : SupportsBatchSteps, optional
+        Dynamics to use instead of the problem's model.
+
     """
     A, B = problem.A, problem.B
     x = np.array(x0, dtype=float)

@@ -159,7 +159,16 @@ class ReproduceConfig:
     @classmethod
     def for_problem(cls, problem: str, **settings: Any) -> ReproduceConfig:
         """The configuration for the registry problem ``problem`` with its
-        recommended learner settings (``settings`` override any other field)."""
+        recommended learner settings (``settings`` override any other field).
+
+        Parameters
+        ----------
+        problem : str
+            A registry problem's name.
+        **settings
+            Any other field of :class:`ReproduceConfig`.
+
+        """
         from lqrl.problems.registry import get_entry
 
         settings.setdefault("lspi", get_entry(problem).recommended_config())
@@ -228,7 +237,14 @@ class ReproduceConfig:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> ReproduceConfig:
-        """Inverse of :meth:`to_dict` (the bookkeeping keys are ignored)."""
+        """Inverse of :meth:`to_dict` (the bookkeeping keys are ignored).
+
+        Parameters
+        ----------
+        data : dict
+            A ``config.json``'s content.
+
+        """
         data = _upgrade(data)
         lspi = LSPIConfig.from_dict(data.get("lspi", {}))
         names = {f.name for f in fields(cls)} - {"lspi"}

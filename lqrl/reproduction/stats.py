@@ -48,6 +48,13 @@ SCORE_TIMES: tuple[int, ...] = (0, 10, 50, 100)
 def mean_ci(values: Sequence[float] | np.ndarray, confidence: float = 0.95) -> dict[str, Any]:
     """Mean and Student-t confidence interval of the mean (as in the paper).
 
+    Parameters
+    ----------
+    values : array_like
+        One value per run.
+    confidence : float
+        Confidence level of the interval.
+
     Returns
     -------
     dict
@@ -91,6 +98,16 @@ def time_to_within(times: np.ndarray, curve: np.ndarray, percent: float) -> floa
 
     That is the smallest ``times[i]`` with ``|curve[j] - curve[-1]| <=
     percent / 100 * |curve[-1]|`` for every ``j >= i``.
+
+    Parameters
+    ----------
+    times : array_like
+        Snapshot times (s).
+    curve : array_like
+        Scores at ``times``.
+    percent : float
+        Tolerance in percent of the final score.
+
     """
     percent = check_positive("percent", percent)
     c = np.asarray(curve, dtype=float)
