@@ -80,17 +80,6 @@ class BoxedPlant:
         Sampling period (s).
     state_low, state_high, input_low, input_high : array_like
         The boxes; ``nstates``/``ninputs`` fix their sizes when given.
-
-    Parameters
-    ----------
-    x0 : ndarray, shape (nstates,)
-        The initial state, inside the state box.
-
-    Parameters
-    ----------
-    u : ndarray, shape (ninputs,)
-        The input, inside the input box.
-
     """
 
     def __init__(self, dt: float, state_low: np.ndarray, state_high: np.ndarray,
