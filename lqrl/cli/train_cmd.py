@@ -106,9 +106,8 @@ def _resume_settings(folder: Path) -> tuple[LearnerState, TrainConfig, float | N
 
 
 def check_writable(out: Path) -> None:
-    """Refuse ``out`` unless it is new, empty or a previous run's (:mod:`lqrl.io.folders`),
-    then create it and a probe file in it (then delete it), before any learning."""
-    check_output_folder(out, ("run.json", CHECKPOINT), what="'lqrl train' run")
+    """Create ``out`` and a probe file in it (then delete it), and refuse it unless it is
+    new, empty or a previous run's (:mod:`lqrl.io.folders`), before any learning."""
     probe = out / f".lqrl-probe.{os.getpid()}"
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -120,6 +119,7 @@ def check_writable(out: Path) -> None:
             probe.unlink(missing_ok=True)
         raise InvalidParameterError(f"out: expected a writable directory, got {str(out)!r} "
                                     f"({exc.strerror})") from exc
+    check_output_folder(out, ("run.json", CHECKPOINT), what="'lqrl train' run")
 
 
 def _save(result: ExperimentResult, out: Path) -> Path:
