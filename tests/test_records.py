@@ -208,3 +208,14 @@ def test_policy_file_format_version(tmp_path) -> None:
     np.savez(tmp_path / "new.npz", **arrays, format_version=np.array(2))
     with pytest.raises(lqrl.ResultsError, match="format_version"):
         lqrl.load_policy(tmp_path / "new.npz")
+
+
+def test_a_results_folder_of_the_linear_spec_resumes_with_the_problem_spec() -> None:
+    from lqrl.reproduction.config import ReproduceConfig
+
+    old = ReproduceConfig(plant="linear").to_dict()          # the DC motor: the same plant
+    assert ReproduceConfig().plant == "problem"
+    assert ReproduceConfig().differences(old) == []
+    swing = ReproduceConfig.for_problem("pendulum_swingup")
+    other = ReproduceConfig.for_problem("pendulum_swingup", plant="linear").to_dict()
+    assert any(d.startswith("plant:") for d in swing.differences(other))
