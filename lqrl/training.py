@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import dataclasses
 import functools
 import hashlib
 import io
@@ -20,21 +21,23 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from lqrl._validation import check_int, check_positive, fail
-from lqrl.evaluation.scoring import learning_curve
-from lqrl.io.atomic import atomic_write_text
-from lqrl.io.checkpoint import LearnerState, save_state
+from lqrl.io.atomic import atomic_write_text, temporary_pid
 from lqrl.io.config_dict import ConfigDict
-from lqrl.learning.algorithms import MonotoneOnlineLSPI, OnlineLSPI
+from lqrl.io.folders import check_output_name
 from lqrl.learning.config import LSPIConfig
-from lqrl.learning.results import LearningResult
-from lqrl.plants.base import Plant
-from lqrl.plants.linear import LinearPlant
-from lqrl.problems.problem import Problem
+from lqrl.problems.record import ProblemRecord
+
+if TYPE_CHECKING:     # the learners, the plants and the scorer are imported where used
+    from lqrl.io.checkpoint import LearnerState
+    from lqrl.learning.algorithms import MonotoneOnlineLSPI, OnlineLSPI
+    from lqrl.learning.results import LearningResult
+    from lqrl.plants.base import Plant
+    from lqrl.problems.problem import Problem
 
 __all__ = ["ALGORITHMS", "MAX_STEPS", "ExperimentResult", "TrainConfig", "check_duration",
            "make_learner", "package_versions", "plant_identity", "remove_stale_temporaries",
@@ -74,11 +77,13 @@ class TrainConfig(ConfigDict):
         Pace the control loop at this multiple of real time (1.0 = one step
         per sampling period of wall clock); implies ``asynchronous``.
     problem : str
-        Name of the benchmark problem (:mod:`lqrl.problems.registry`), used when no
-        :class:`~lqrl.problems.problem.Problem` is passed to :func:`run_experiment`.
+        Name of the problem: a benchmark's (:mod:`lqrl.problems.registry`), used when
+        no :class:`~lqrl.problems.problem.Problem` is passed to :func:`run_experiment`;
+        for a problem passed there, :func:`run_experiment` records that problem's name.
     plant : str
-        The plant spec it was learned on (``linear`` or ``fmu:PATH``), recorded
-        for reports and resume.
+        The plant spec it was learned on (``problem``: the problem's own plant,
+        ``linear``: its linear model, or ``fmu:PATH``; see
+        :mod:`lqrl.plants.spec`), recorded for reports and resume.
     score_on : {"auto", "model", "plant", "both"}
         Where the snapshots are scored: on the problem's own dynamics
         (``model``), on the plant learned on (``plant``), or both; ``auto``
@@ -94,7 +99,7 @@ class TrainConfig(ConfigDict):
     asynchronous: bool = False
     pace: float | None = None
     problem: str = "dc_motor"
-    plant: str = "linear"
+    plant: str = "problem"
     score_on: str = "auto"
 
     def __post_init__(self) -> None:
@@ -114,7 +119,7 @@ class TrainConfig(ConfigDict):
         if not isinstance(self.problem, str) or not self.problem:
             raise fail("problem", "the name of a benchmark problem", self.problem)
         if not isinstance(self.plant, str) or not self.plant:
-            raise fail("plant", "a plant spec ('linear' or 'fmu:PATH')", self.plant)
+            raise fail("plant", "a plant spec ('problem', 'linear' or 'fmu:PATH')", self.plant)
         if self.duration < self.lspi.trial_length:
             raise fail("duration", f"at least one trial ({self.lspi.trial_length} s)",
                        self.duration)
@@ -128,7 +133,9 @@ class ExperimentResult:
     ``entropy`` and ``spawn_key`` of the SeedSequence given to
     :func:`run_experiment`. ``scores`` are on the problem's own dynamics
     (None when scored on the plant only), ``scores_plant`` on the plant
-    learned on (None when not scored there).
+    learned on (None when not scored there). ``problem`` is the record of the
+    problem the run learned on (its name, box, names, units and ``dt``), which
+    ``run.json`` stores and exports read back.
     """
 
     config: TrainConfig
@@ -138,6 +145,7 @@ class ExperimentResult:
     eval_time_s: float
     seed: int | dict[str, Any] = 0
     scores_plant: np.ndarray | None = None
+    problem: ProblemRecord | None = None
 
     @property
     def final_score(self) -> float:
@@ -181,7 +189,7 @@ def _file_sha256(path: Path) -> str:
 def plant_identity(spec: str) -> dict[str, Any]:
     """What identifies the plant of ``spec``: the spec itself with the FMU path made
     absolute (every option and parameter included) and the SHA-256 of the FMU file
-    (None for ``linear``).
+    (None for ``problem`` and ``linear``).
 
     A run resumed or continued with another plant is refused by comparing these.
 
@@ -190,10 +198,10 @@ def plant_identity(spec: str) -> dict[str, Any]:
     InvalidParameterError
         The FMU file cannot be read.
     """
-    from lqrl.plants.spec import parse_fmu_spec, resolve_spec
+    from lqrl.plants.spec import OWN_SPECS, parse_fmu_spec, resolve_spec
 
     spec = resolve_spec(spec)
-    if spec == "linear":
+    if spec in OWN_SPECS:
         return {"spec": spec, "sha256": None}
     path = Path(parse_fmu_spec(spec)[0])
     try:
@@ -204,16 +212,16 @@ def plant_identity(spec: str) -> dict[str, Any]:
 
 
 def remove_stale_temporaries(folder: str | os.PathLike) -> list[Path]:
-    """Delete the hidden temporary files (``.NAME.PID.tmp``, :mod:`lqrl.io.atomic`) that a
-    process killed while writing left in ``folder``; returns them.
+    """Delete the hidden temporary files (``.NAME.PID~RANDOM.tmp``, :mod:`lqrl.io.atomic`)
+    that a process killed while writing left in ``folder``; returns them.
 
     Only files of processes that no longer exist are removed: a file of a live
     process may be a write in progress.
     """
     removed = []
     for path in Path(folder).glob(".*.tmp"):
-        pid = path.name[:-len(".tmp")].rpartition(".")[2]
-        if not pid.isdigit() or _alive(int(pid)):
+        pid = temporary_pid(path)
+        if pid is None or _alive(pid):
             continue
         with contextlib.suppress(OSError):
             path.unlink()
@@ -236,6 +244,8 @@ def _alive(pid: int) -> bool:
 def make_learner(algorithm: str, problem: Problem, lspi: LSPIConfig,
                  plant: Plant | None = None) -> MonotoneOnlineLSPI | OnlineLSPI:
     """The learner for ``algorithm`` (``"monotone"`` or ``"online"``)."""
+    from lqrl.learning.algorithms import MonotoneOnlineLSPI, OnlineLSPI
+
     if algorithm == "monotone":
         return MonotoneOnlineLSPI(problem, lspi, plant=plant)
     if algorithm == "online":
@@ -258,7 +268,9 @@ def run_experiment(config: TrainConfig, problem: Problem | None = None,
     ----------
     config : TrainConfig
     problem : Problem, optional
-        Default the registered problem named ``config.problem``.
+        Default the registered problem named ``config.problem``. A problem given
+        here is what the result records: ``config.problem`` becomes its name and
+        :attr:`ExperimentResult.problem` its record.
     plant : Plant, optional
         The system to learn on (default a linear plant of ``problem``).
     seed : int or SeedSequence, optional
@@ -279,10 +291,18 @@ def run_experiment(config: TrainConfig, problem: Problem | None = None,
     progress : bool
         Show a progress bar while scoring on the plant.
     """
+    from lqrl.evaluation.scoring import learning_curve
+    from lqrl.io.checkpoint import save_state
+    from lqrl.problems.problem import Problem
+
     if problem is None:
-        from lqrl.problems.registry import get_problem  # here: the registry imports the learners
+        from lqrl.problems.registry import get_problem
 
         problem = get_problem(config.problem)
+    elif not isinstance(problem, Problem):
+        raise fail("problem", "an lqrl.Problem or None", type(problem).__name__)
+    elif problem.name != config.problem:
+        config = dataclasses.replace(config, problem=problem.name)
     learner = make_learner(config.algorithm, problem, config.lspi, plant)
     source = config.seed if seed is None else np.random.default_rng(seed)
     writer = None
@@ -308,13 +328,15 @@ def run_experiment(config: TrainConfig, problem: Problem | None = None,
     else:
         used = config.seed if seed is None else int(seed)
     return ExperimentResult(config, learning, times, scores, time.perf_counter() - t0, used,
-                            scores_plant)
+                            scores_plant, problem.record())
 
 
 def score_targets(config: TrainConfig, problem: Problem,
                   plant: Plant | None) -> tuple[bool, bool]:
     """``(on the model, on the plant)`` for ``config.score_on`` and the plant learned on
     (None: the problem's own plant, which is then what "plant" scores are on)."""
+    from lqrl.plants.linear import LinearPlant
+
     differs = plant is not None and not (isinstance(plant, LinearPlant)
                                          and plant.is_model_of(problem))
     if config.score_on == "auto":
@@ -342,16 +364,17 @@ def write_run(result: ExperimentResult, out: str | os.PathLike) -> Path:
     ``run.json`` is complete. ``curve.csv`` has the header ``time_s,score`` (and a ``score_plant``
     column when scored on the plant; only that one with ``score_on="plant"``);
     ``policy.npz`` is the final policy (:meth:`lqrl.policies.Policy.save`); ``run.json`` holds the
-    configuration, ``seed``, ``wall_time_s``, ``n_improvements`` and, for the
-    monotone algorithm, the QP figures ``qp`` (``median_ms``, ``p99_ms``,
-    ``max_ms``, ``failures``).
+    configuration, the ``problem`` learned on (:class:`~lqrl.problems.problem.ProblemRecord`:
+    name, ``dt``, boxes, names and units of the states and inputs), ``seed``, ``wall_time_s``,
+    ``n_improvements`` and, for the monotone algorithm, the QP figures ``qp``
+    (``median_ms``, ``p99_ms``, ``max_ms``, ``failures``).
 
     A ``run.json`` already in ``out`` is removed first, and if a write fails
     (a full disk, a read-only folder) the files this call wrote are removed
     again before the error propagates, so ``out`` never holds a ``run.json``
     beside files of another run, nor a half-written file.
     """
-    out = Path(out)
+    out = check_output_name(out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "run.json").unlink(missing_ok=True)     # from here on, ``out`` is incomplete
     written: list[Path] = []
@@ -379,6 +402,7 @@ def _write_files(result: ExperimentResult, out: Path, written: list[Path]) -> No
     lr.policy(-1).save(out / "policy.npz")
     info: dict[str, Any] = {
         "config": result.config.to_dict(),
+        **({} if result.problem is None else {"problem": result.problem.to_dict()}),
         "algorithm": lr.algorithm,
         "seed": result.seed,
         "wall_time_s": lr.wall_time_s,

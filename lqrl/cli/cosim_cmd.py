@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 
 from lqrl._validation import fail
+from lqrl.io.folders import check_output_folder
 from lqrl.problems.registry import problem_names
 
 
@@ -18,9 +18,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                        "sampling period; writes OUT/trajectory.csv (t, states, inputs, reward) "
                        "and OUT/trajectory.png. Variables are matched by name.")
     p.add_argument("--controller", required=True, metavar="CTRL.fmu")
-    p.add_argument("--plant", default="linear",
-                   help="'linear' (default), PLANT.fmu or 'fmu:PATH[?name=value&...]' "
-                   "(see docs/fmu.md)")
+    p.add_argument("--plant", default="problem",
+                   help="'problem' (default: the problem's own plant), 'linear' (its linear "
+                   "model), PLANT.fmu or 'fmu:PATH[?name=value&...]' (see docs/fmu.md)")
     p.add_argument("--x0", required=True, metavar="X1,X2,...", help="initial state")
     p.add_argument("--duration", type=float, default=1.5, help="simulated seconds (1.5)")
     p.add_argument("--out", required=True, help="output directory")
@@ -39,7 +39,7 @@ def run(args: argparse.Namespace) -> int:
         x0 = [float(v) for v in args.x0.split(",")]
     except ValueError:
         raise fail("x0", "comma-separated numbers", args.x0) from None
-    out = Path(args.out)
+    out = check_output_folder(args.out, ("trajectory.csv",), what="'lqrl cosim'")
     if not out.parent.is_dir():
         raise fail("out", "a folder inside an existing one", str(out))
     tr = cosimulate(args.controller, args.plant, args.problem, x0=x0, duration=args.duration)

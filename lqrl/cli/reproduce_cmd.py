@@ -9,7 +9,6 @@ import sys
 from lqrl.cli.options import add_config_options, config_from_args
 from lqrl.learning.config import LSPIConfig
 from lqrl.problems.registry import DEFAULT_PROBLEM, get_entry, problem_names
-from lqrl.reproduction import ReproduceConfig, reproduce
 from lqrl.reproduction.config import DEFAULT_VARIANTS, MAX_RUNS, VARIANTS
 
 
@@ -44,8 +43,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--worker-timeout", type=float, default=60.0, metavar="SECONDS",
                    help="seconds to wait for the Dask cluster to have a worker, with progress "
                    "on stderr (default 60)")
-    p.add_argument("--plant", default="linear",
-                   help="system to learn on: 'linear' (default) or 'fmu:PATH'")
+    p.add_argument("--plant", default="problem",
+                   help="system to learn on: 'problem' (default: the problem's own plant), "
+                   "'linear' (its linear model) or 'fmu:PATH'")
     p.add_argument("--problem", choices=problem_names(), default=DEFAULT_PROBLEM,
                    help=f"benchmark problem (default {DEFAULT_PROBLEM}); its recommended "
                    "learner settings are the base of the options below")
@@ -60,6 +60,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Execute ``lqrl reproduce``."""
+    from lqrl.reproduction import ReproduceConfig, reproduce
+
     lspi = config_from_args(get_entry(args.problem).recommended_config(), args)
     config = ReproduceConfig(runs=args.runs, duration=args.duration, seed=args.seed,
                              plant=args.plant, variants=args.variants, problem=args.problem,

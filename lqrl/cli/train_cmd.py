@@ -9,15 +9,13 @@ import os
 import sys
 import tempfile
 from pathlib import Path
-
-from tqdm import tqdm
+from typing import TYPE_CHECKING
 
 from lqrl.cli.failures import RunFailedError
 from lqrl.cli.options import add_config_options, config_from_args
 from lqrl.errors import InvalidParameterError, ResultsError
-from lqrl.io.checkpoint import LearnerState, load_state
+from lqrl.io.folders import check_output_folder, check_output_name
 from lqrl.learning.config import LSPIConfig
-from lqrl.plants.spec import other_plant, resolve_spec
 from lqrl.problems.registry import DEFAULT_PROBLEM, get_entry, problem_names
 from lqrl.training import (
     ALGORITHMS,
@@ -30,6 +28,9 @@ from lqrl.training import (
     run_experiment,
     write_run,
 )
+
+if TYPE_CHECKING:
+    from lqrl.io.checkpoint import LearnerState
 
 CHECKPOINT = "checkpoint.npz"
 
@@ -48,9 +49,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="simulated learning time in seconds (default 600)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument("--out", default="results/train", help="output directory")
-    p.add_argument("--plant", default="linear",
-                   help="system to learn on: 'linear' (default) or 'fmu:PATH[?name=value&...]' "
-                   "(see docs/fmu.md)")
+    p.add_argument("--plant", default="problem",
+                   help="system to learn on: 'problem' (default: the problem's own plant), "
+                   "'linear' (its linear model) or 'fmu:PATH[?name=value&...]' (see docs/fmu.md)")
     p.add_argument("--score-on", choices=SCORE_ON, default="auto",
                    help="score the snapshots on the problem's model, on the plant learned on, "
                    "or both (auto, the default: both when --plant is not the model)")
@@ -74,6 +75,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 def _resume_settings(folder: Path) -> tuple[LearnerState, TrainConfig, float | None]:
     """The checkpoint in ``folder``, its configuration and checkpoint interval, refusing
     a stale checkpoint (older than a finished run beside it) and a changed plant."""
+    from lqrl.io.checkpoint import load_state
+
     path = folder / CHECKPOINT
     remove_stale_temporaries(folder)        # of the killed run
     resume = load_state(path)
@@ -103,7 +106,8 @@ def _resume_settings(folder: Path) -> tuple[LearnerState, TrainConfig, float | N
 
 
 def check_writable(out: Path) -> None:
-    """Create ``out`` and a probe file in it (then delete it), before any learning."""
+    """Create ``out`` and a probe file in it (then delete it), and refuse it unless it is
+    new, empty or a previous run's (:mod:`lqrl.io.folders`), before any learning."""
     probe = out / f".lqrl-probe.{os.getpid()}"
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -115,6 +119,7 @@ def check_writable(out: Path) -> None:
             probe.unlink(missing_ok=True)
         raise InvalidParameterError(f"out: expected a writable directory, got {str(out)!r} "
                                     f"({exc.strerror})") from exc
+    check_output_folder(out, ("run.json", CHECKPOINT), what="'lqrl train' run")
 
 
 def _save(result: ExperimentResult, out: Path) -> Path:
@@ -136,6 +141,10 @@ def _save(result: ExperimentResult, out: Path) -> Path:
 
 def run(args: argparse.Namespace) -> int:
     """Execute ``lqrl train``."""
+    from tqdm import tqdm
+
+    from lqrl.plants.spec import other_plant, resolve_spec
+
     resume = None
     if args.resume is not None:
         out = Path(args.resume)
@@ -148,7 +157,7 @@ def run(args: argparse.Namespace) -> int:
                              lspi=lspi, asynchronous=args.asynchronous, pace=pace,
                              problem=args.problem, plant=resolve_spec(args.plant),
                              score_on=args.score_on)
-        out, every = Path(args.out), args.checkpoint_every
+        out, every = check_output_name(args.out), args.checkpoint_every
     problem = get_entry(config.problem).problem()
     learner = make_learner(config.algorithm, problem, config.lspi)
     learner.validate_run(config.duration, asynchronous=config.asynchronous, pace=config.pace,

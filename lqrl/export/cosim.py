@@ -18,6 +18,7 @@ state names and its outputs the plant's input names (in any order).
 from __future__ import annotations
 
 import csv
+import io
 import os
 import shutil
 import tempfile
@@ -32,6 +33,7 @@ import numpy as np
 
 from lqrl._validation import as_matrix, check_positive, fail
 from lqrl.errors import InvalidParameterError, PlantError
+from lqrl.io.atomic import atomic_write_text
 
 __all__ = ["ControllerFMU", "cosimulate", "plant_names", "trajectory_figure",
            "write_trajectory"]
@@ -148,9 +150,10 @@ def _vendor_problem(path: Path) -> str | None:
 
 
 def plant_names(plant: Any, problem: Any) -> tuple[tuple[str, ...], tuple[str, ...]]:
-    """State and input names of a plant spec (``"linear"``, ``"fmu:..."``) or plant object.
+    """State and input names of a plant spec (``"problem"``, ``"linear"``, ``"fmu:..."``) or
+    plant object.
 
-    ``"linear"`` and plant objects use the problem's labels (as the exports
+    ``"problem"``, ``"linear"`` and plant objects use the problem's labels (as the exports
     do); an FMU spec its variable mapping (default the DC motor FMU's).
     """
     from lqrl.export._spec import _names
@@ -189,7 +192,7 @@ def _match(ctrl: ControllerFMU, states: Sequence[str],
             [list(ctrl.output_names).index(n) for n in inputs])
 
 
-def cosimulate(controller: str | os.PathLike[str], plant: Any = "linear", problem: Any = None,
+def cosimulate(controller: str | os.PathLike[str], plant: Any = "problem", problem: Any = None,
                *, x0: Sequence[float], duration: float,
                state_names: Sequence[str] | None = None,
                input_names: Sequence[str] | None = None) -> dict[str, Any]:
@@ -200,8 +203,9 @@ def cosimulate(controller: str | os.PathLike[str], plant: Any = "linear", proble
     controller : path-like
         The controller FMU.
     plant : str, path-like or Plant
-        ``"linear"`` (the problem's model), ``"fmu:PATH[?OPTIONS]"`` or a
-        ``.fmu`` path, or a :class:`~lqrl.plants.Plant` (not closed here).
+        ``"problem"`` (the problem's own plant, the default), ``"linear"`` (its
+        linear model), ``"fmu:PATH[?OPTIONS]"`` or a ``.fmu`` path, or a
+        :class:`~lqrl.plants.Plant` (not closed here).
     problem : Problem or str, optional
         Sampling period, boxes and reward; default the problem the controller
         FMU records, which must then be a registry problem.
@@ -275,13 +279,14 @@ def write_trajectory(trajectory: dict[str, Any], path: str | os.PathLike[str]) -
     """
     t, x, u, r = (np.asarray(trajectory[k]) for k in ("t", "x", "u", "r"))
     p = Path(path)
-    with open(p, "w", newline="", encoding="utf-8") as f:
-        w = csv.writer(f, lineterminator="\n")
-        w.writerow(["t", *trajectory["state_names"], *trajectory["input_names"], "reward"])
-        for k in range(len(t)):
-            tail = [repr(float(v)) for v in u[k]] + [repr(float(r[k]))] if k < len(r) else (
-                [""] * (u.shape[1] + 1))
-            w.writerow([repr(float(t[k])), *(repr(float(v)) for v in x[k]), *tail])
+    f = io.StringIO()
+    w = csv.writer(f, lineterminator="\n")
+    w.writerow(["t", *trajectory["state_names"], *trajectory["input_names"], "reward"])
+    for k in range(len(t)):
+        tail = [repr(float(v)) for v in u[k]] + [repr(float(r[k]))] if k < len(r) else (
+            [""] * (u.shape[1] + 1))
+        w.writerow([repr(float(t[k])), *(repr(float(v)) for v in x[k]), *tail])
+    atomic_write_text(p, f.getvalue())
     return p
 
 

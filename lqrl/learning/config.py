@@ -9,9 +9,12 @@ from typing import Any
 
 from lqrl._validation import check_int, check_positive, check_sizes, fail
 from lqrl.io.config_dict import ConfigDict
-from lqrl.learning.monotone_fit import DEFAULT_QP_SOLVER
 
-__all__ = ["LSPIConfig", "exploration_schedule"]
+__all__ = ["DEFAULT_QP_SOLVER", "LSPIConfig", "exploration_schedule"]
+
+#: The CasADi conic plugin of the monotone improvement unless another is asked for (a
+#: name only: the QP module and CasADi are imported by the learner that uses it).
+DEFAULT_QP_SOLVER = "qpoases"
 
 
 @dataclass(frozen=True)
@@ -25,7 +28,9 @@ class LSPIConfig(ConfigDict):
     k_theta : int
         Transitions between two policy improvements (K_θ = 100).
     regularization : float
-        ``Γ`` starts as this multiple of the identity (δ = 0.001).
+        ``Γ`` starts as this multiple of the identity (δ = 0.001); 0 is eq. (6)
+        without regularization (``Γ`` may then be singular at first: its solves
+        are least squares).
     epsilon0 : float
         Initial exploration probability (1).
     epsilon_final : float
@@ -53,7 +58,7 @@ class LSPIConfig(ConfigDict):
     init : {"zero", "lqr"}
         Initial policy: the paper's (ϑ = 0, θ = 0), or seeded from the saturated
         discounted LQR policy, on the policy and the Q-function side (see
-        :mod:`lqrl.control.seeding`).
+        :mod:`lqrl.learning.seeding`).
     init_weight : float
         Weight ``λ`` of the LQR Q-function prior in LSTD-Q (``init="lqr"`` only).
     policy : {"rbf", "lqr+rbf"}
@@ -92,7 +97,17 @@ class LSPIConfig(ConfigDict):
         """Settings derived from ``problem`` (trial length, exploration, grid, samples,
         policy kind); the paper's for the DC motor. See
         :func:`lqrl.learning.defaults.config_for_problem` for the rules and the
-        ``options``."""
+        ``options``.
+
+        Parameters
+        ----------
+        problem : Problem
+            The problem the run is for.
+        **options
+            Budgets, ``sizes``, ``algorithm`` and field overrides, as for
+            :func:`~lqrl.learning.defaults.config_for_problem`.
+
+        """
         from lqrl.learning.defaults import config_for_problem
 
         return config_for_problem(problem, **options)
@@ -100,7 +115,7 @@ class LSPIConfig(ConfigDict):
     def __post_init__(self) -> None:
         object.__setattr__(self, "sizes", check_sizes("sizes", self.sizes))
         check_int("k_theta", self.k_theta, 1)
-        check_positive("regularization", self.regularization)
+        check_positive("regularization", self.regularization, allow_zero=True)
         for name in ("epsilon0", "epsilon_final"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, numbers.Real) or not 0.0 <= v <= 1.0:

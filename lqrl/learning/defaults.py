@@ -23,9 +23,10 @@ it depends on, so that the DC motor gets exactly the paper's settings:
   243 on the DC motor; more basis functions need more exploratory samples
   before ``Γ`` is well determined) up to ``2 · duration / 3``, so that the
   last third of a run always mostly exploits.
-* **grid sizes**: the registry's recommended sizes (9 × 9 for the DC motor),
-  or 9 per state, reduced one RBF per state at a time until the run's memory
-  estimate (:func:`~lqrl.learning.run_size.estimate_run_size`) is within
+* **grid sizes**: the problem's recommended ``rbf_sizes`` (9 × 9 for the DC
+  motor; every registry problem has them), or 9 per state, reduced one RBF per
+  state at a time until the run's memory estimate
+  (:func:`~lqrl.learning.run_size.estimate_run_size`) is within
   ``memory_budget`` and the LSTD-Q solves (:func:`solve_flops` each, one per
   improvement: ``2n³/3`` for an LU factorization, above
   :data:`~lqrl.learning.lstdq.ITERATIVE_SIZE` ``4 n² K_θ`` for the update of
@@ -161,15 +162,6 @@ def _paper_settling() -> float:
     return settling_time(dc_motor_problem())
 
 
-def _registry_sizes(problem: Problem) -> tuple[int, ...] | None:
-    from lqrl.problems.registry import PROBLEMS
-
-    entry = PROBLEMS.get(problem.name)
-    if entry is None or len(entry.sizes) != problem.nstates:
-        return None
-    return tuple(entry.sizes)
-
-
 def config_for_problem(problem: Problem, *, duration: float = 600.0,
                        memory_budget: int = 2**30, time_budget: float = 600.0,
                        flops: float = 2e10, sizes: tuple[int, ...] | None = None,
@@ -195,7 +187,9 @@ def config_for_problem(problem: Problem, *, duration: float = 600.0,
         (:class:`~lqrl.learning.algorithms.MonotoneOnlineLSPI`) or Algorithm 1
         (:class:`~lqrl.learning.algorithms.OnlineLSPI`); only ``policy`` depends on it.
     **overrides
-        Any other field of :class:`~lqrl.learning.config.LSPIConfig`.
+        Any other field of :class:`~lqrl.learning.config.LSPIConfig`. The memory
+        and time budgets count the run with them (``k_theta``, ``n_samples`` and
+        ``snapshot_interval`` change its cost).
 
     Returns
     -------
@@ -211,19 +205,25 @@ def config_for_problem(problem: Problem, *, duration: float = 600.0,
     time_budget = check_positive("time_budget", time_budget)
     policy = default_policy(problem, algorithm)
     flops = check_positive("flops", flops)
-    n_improvements = duration / (problem.dt * _PAPER.k_theta)
+    # the run is budgeted as it will be made: with the overrides' settings
+    shape = LSPIConfig(**{k: v for k, v in overrides.items()
+                          if k in ("k_theta", "snapshot_interval", "n_samples")})
+    k_theta = shape.k_theta
+    n_improvements = duration / (problem.dt * k_theta)
+
+    def samples(n_rbf: int) -> int:
+        return int(overrides.get("n_samples", max(_PAPER.n_samples, 2 * n_rbf)))
 
     def fits(s: tuple[int, ...]) -> bool:
-        n_rbf = int(np.prod(s))
         size = estimate_run_size(s, problem.n_actions, problem.ninputs,
-                                 max(_PAPER.n_samples, 2 * n_rbf),
-                                 int(duration / _PAPER.snapshot_interval) + 2, True)
+                                 samples(int(np.prod(s))),
+                                 int(duration / shape.snapshot_interval) + 2, True)
         n = size.n_q_basis
         return (size.bytes <= memory_budget
-                and n_improvements * solve_flops(n, _PAPER.k_theta) / flops <= time_budget)
+                and n_improvements * solve_flops(n, k_theta) / flops <= time_budget)
 
     if sizes is None:
-        grid = list(_registry_sizes(problem) or (_MAX_PER_STATE,) * problem.nstates)
+        grid = list(problem.rbf_sizes or (_MAX_PER_STATE,) * problem.nstates)
         while not fits(tuple(grid)):
             if max(grid) <= _MIN_PER_STATE:
                 raise fail("memory_budget", f"a memory and time budget for at least "

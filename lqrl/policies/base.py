@@ -13,9 +13,11 @@ one subclass in one module.
 from __future__ import annotations
 
 import hashlib
+import importlib
 import io
 import os
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any, ClassVar, NamedTuple
 
@@ -26,11 +28,23 @@ from lqrl.io.atomic import atomic_write_bytes
 from lqrl.io.npz import read_npz
 from lqrl.learning.basis import RBFGrid
 
-__all__ = ["CompiledPolicy", "Policy", "RBFPolicy", "nearest_action"]
+__all__ = ["EXPORTER", "GREEDY", "LQR_PLUS", "MONOTONE", "CompiledPolicy", "Policy",
+           "RBFPolicy", "frozen_copy", "nearest_action", "set_exporter"]
 
-#: Keys every ``policy.npz`` holds (besides what a kind adds).
+#: The ``policy.npz`` format this lqrl writes (key ``format_version``). Files without the
+#: key are of format 1 too (written before it was recorded); a larger number is refused.
+FORMAT_VERSION = 1
+
+#: Keys every ``policy.npz`` holds (besides what a kind adds and ``format_version``).
 FILE_KEYS = frozenset({"kind", "low", "high", "sizes", "widths", "params", "actions",
                        "input_low", "input_high"})
+
+
+#: The compiled per-step loop's policy codes (:attr:`CompiledPolicy.code`): greedy in a
+#: Q-function, a saturated monotone RBF policy, an LQR gain plus an RBF correction.
+GREEDY = 0
+MONOTONE = 1
+LQR_PLUS = 2
 
 
 class CompiledPolicy(NamedTuple):
@@ -39,8 +53,8 @@ class CompiledPolicy(NamedTuple):
     Attributes
     ----------
     code : int
-        The kernel's policy code (``lqrl.learning.kernels.GREEDY``, ``MONOTONE``
-        or ``LQR_PLUS``).
+        The kernel's policy code (:data:`GREEDY`, :data:`MONOTONE` or
+        :data:`LQR_PLUS`; :mod:`lqrl.learning.kernels` runs them).
     params : ndarray, shape (P, N)
         C-contiguous parameters.
     gain : ndarray, shape (m, n)
@@ -53,8 +67,25 @@ class CompiledPolicy(NamedTuple):
     gain: np.ndarray
 
 
+def frozen_copy(array: np.ndarray) -> np.ndarray:
+    """A read-only, C-contiguous float copy of ``array``: a policy's own parameters, which
+    neither the caller's array nor a write through the attribute can change."""
+    out = np.array(array, dtype=float, order="C", copy=True)
+    out.setflags(write=False)
+    return out
+
+
 def nearest_action(u: np.ndarray, actions: np.ndarray) -> np.ndarray:
-    """Index of the nearest discrete action for each row of ``u`` (ties to the first)."""
+    """Index of the nearest discrete action for each row of ``u`` (ties to the first).
+
+    Parameters
+    ----------
+    u : ndarray, shape (M, m) or (m,)
+        Inputs.
+    actions : ndarray, shape (n_actions, m)
+        The discrete actions.
+
+    """
     u2 = np.atleast_2d(u)
     dist = ((u2[:, None, :] - actions[None, :, :]) ** 2).sum(axis=2)
     return np.argmin(dist, axis=1)
@@ -95,11 +126,18 @@ class Policy(ABC):
     @property
     @abstractmethod
     def parameters(self) -> np.ndarray:
-        """The parameter array (not to be modified; policies are immutable)."""
+        """The parameter array, read-only (policies are immutable)."""
 
     @abstractmethod
     def with_parameters(self, params: np.ndarray) -> Policy:
-        """A policy of the same kind and structure with other parameters."""
+        """A policy of the same kind and structure with other parameters.
+
+        Parameters
+        ----------
+        params : ndarray
+            New parameters, of the shape of :attr:`parameters`.
+
+        """
 
     @abstractmethod
     def __call__(self, x: np.ndarray) -> np.ndarray:
@@ -110,7 +148,14 @@ class Policy(ABC):
         """Index of the discrete action the learner applies at each state of ``x`` (M, n)."""
 
     def act(self, x: np.ndarray) -> int:
-        """Discrete action index at one state (the learner's per-step call)."""
+        """Discrete action index at one state (the learner's per-step call).
+
+        Parameters
+        ----------
+        x : ndarray, shape (n,)
+            One state.
+
+        """
         return int(self.action_index(np.asarray(x, dtype=float)[None, :])[0])
 
     @abstractmethod
@@ -158,14 +203,33 @@ class Policy(ABC):
         return None
 
     def describe(self) -> str:
-        """One line: kind, sizes, parameter hash."""
+        """One line: kind, sizes, the policy's hash."""
         return f"{self.kind} policy, {self.nstates} states -> {self.ninputs} inputs, " \
                f"{self.parameters.size} parameters (sha256 {self.parameter_hash()[:12]})"
 
+    def _identity_arrays(self) -> list[np.ndarray]:
+        """The arrays that, with :attr:`kind`, determine what the policy does (hashed by
+        :meth:`parameter_hash`); the parameters by default."""
+        return [self.parameters]
+
     def parameter_hash(self) -> str:
-        """SHA-256 of the parameters (identifies a policy in exported files)."""
-        return hashlib.sha256(np.ascontiguousarray(self.parameters, dtype="<f8")
-                              .tobytes()).hexdigest()
+        """The policy's identity: SHA-256 (hex) of everything that determines its actions.
+
+        Hashed, in this order: the kind (UTF-8), then each array of the kind's
+        identity, its shape (as text) and its values as little-endian float64
+        (sizes as int64). For an RBF policy these are the grid's ``low``,
+        ``high``, ``sizes`` and ``widths``, the parameters, the discrete actions
+        (if any), the input bounds (a monotone policy saturates to them), the
+        gain (``lqr-plus-rbf``) and the periods (if a state is periodic). Two
+        policies with equal hashes act identically; exported files record it
+        (:func:`lqrl.export.policy_hash` is this hash).
+        """
+        h = hashlib.sha256(self.kind.encode())
+        for arr in self._identity_arrays():
+            a = np.ascontiguousarray(arr)
+            h.update(str(a.shape).encode())
+            h.update(a.astype("<i8" if a.dtype.kind in "iu" else "<f8").tobytes())
+        return h.hexdigest()
 
     # -- the policy.npz format -----------------------------------------------------------
     @abstractmethod
@@ -183,22 +247,38 @@ class Policy(ABC):
         Keys: ``kind``, ``low``, ``high``, ``sizes``, ``widths`` (the RBF grid;
         ``periodic``, one bool per state, only if a state is periodic),
         ``params`` (flat grid index in C order, ``i_1`` slowest), ``actions``
-        (``(n_actions, ninputs)``, may be empty), ``input_low``, ``input_high``.
+        (``(n_actions, ninputs)``, may be empty), ``input_low``, ``input_high``,
+        and ``format_version`` (:data:`FORMAT_VERSION`, an integer).
         """
         buf = io.BytesIO()
-        np.savez(buf, kind=np.array(self.kind), **self._to_arrays())
+        np.savez(buf, kind=np.array(self.kind), format_version=np.array(FORMAT_VERSION),
+                 **self._to_arrays())
         target = Path(path)
         atomic_write_bytes(target, buf.getvalue())
         return target
 
     @staticmethod
     def load(path: str | os.PathLike) -> Policy:
-        """Read a ``policy.npz`` (written by :meth:`save` or ``lqrl train``)."""
+        """Read a ``policy.npz`` (written by :meth:`save` or ``lqrl train``).
+
+        Parameters
+        ----------
+        path : path-like
+            A ``policy.npz`` file.
+
+        """
         p = Path(path)
         data = read_npz(p, "path", "policy.npz")
         if missing := sorted(FILE_KEYS - data.keys()):
             raise ResultsError(f"{p}: missing keys {missing}")
+        version = data.get("format_version", np.array(1))
+        if np.ndim(version) != 0 or not np.issubdtype(np.asarray(version).dtype, np.integer) \
+                or not 1 <= int(version) <= FORMAT_VERSION:
+            raise ResultsError(f"{p}: format_version must be an integer from 1 to "
+                               f"{FORMAT_VERSION} (this lqrl's), got {version!r}; a newer "
+                               "lqrl wrote it")
         kind = str(data["kind"])
+        _import_builtin_kinds()
         cls = Policy._kinds.get(kind)
         if cls is None:
             raise ResultsError(f"{p}: kind must be one of {sorted(Policy._kinds)}, got {kind!r}")
@@ -210,12 +290,48 @@ class Policy(ABC):
     def export(self, format: str, out: str | os.PathLike, **options: Any) -> list[Path]:
         """Export the policy as a controller: C source, an FMU or a CasADi function.
 
-        See :func:`lqrl.export.export_policy` for the formats and ``options``;
-        returns the files written.
-        """
-        from lqrl.export import export_policy
+        Calls the exporter named by :data:`EXPORTER` (:func:`lqrl.export.export_policy`
+        unless another was registered with :func:`set_exporter`); see it for the
+        formats and ``options``. Returns the files written.
 
-        return export_policy(self, format, out, **options)
+        Parameters
+        ----------
+        format : {"c", "fmu", "casadi"}
+            The export format.
+        out : path-like
+            Where to write (a folder for ``c``, a file for the others).
+        **options
+            Passed on to the exporter (``problem``, names, units, ``model_identifier``).
+
+        """
+        return _exporter()(self, format, out, **options)
+
+
+def _import_builtin_kinds() -> None:
+    """Register lqrl's own kinds (each module registers its class when imported)."""
+    import lqrl.policies.greedy
+    import lqrl.policies.lqr_plus
+    import lqrl.policies.monotone
+    import lqrl.policies.tabulated  # noqa: F401
+
+
+#: The function :meth:`Policy.export` calls, as ``"module:function"``: the export layer
+#: sits above the policies, which name it instead of importing it (an entry point).
+EXPORTER: str = "lqrl.export:export_policy"
+_exporter_override: list[Callable[..., list[Path]]] = []
+
+
+def set_exporter(function: Callable[..., list[Path]] | None) -> None:
+    """Make :meth:`Policy.export` call ``function(policy, format, out, **options)``
+    (None: back to :data:`EXPORTER`)."""
+    _exporter_override[:] = [] if function is None else [function]
+
+
+def _exporter() -> Callable[..., list[Path]]:
+    if _exporter_override:
+        return _exporter_override[0]
+    module, _, name = EXPORTER.partition(":")
+    return getattr(importlib.import_module(module), name)
 
 
 #: The methods a compiled form computes for (see :meth:`Policy.compiled`).
@@ -261,6 +377,21 @@ class RBFPolicy(Policy):
             periodic = tuple(bool(v) for v in np.asarray(data["periodic"]).reshape(-1))
         return RBFGrid(data["low"], data["high"], [int(s) for s in sizes], data["widths"],
                        periodic)
+
+    def _identity_arrays(self) -> list[np.ndarray]:
+        g = self.grid
+        arrays = [g.low, g.high, np.asarray(g.sizes, dtype="<i8"), g.widths, self.parameters]
+        actions = getattr(self, "actions", None)
+        if actions is not None:
+            arrays.append(np.asarray(actions, dtype=float))
+        if self.kind != "greedy-q":     # a greedy policy's actions ignore its input box
+            arrays += [self.input_low, self.input_high]
+        gain = getattr(self, "gain", None)
+        if gain is not None:
+            arrays.append(np.asarray(gain, dtype=float))
+        if any(getattr(g, "periodic", ())):
+            arrays.append(np.asarray(g.periods, dtype=float))
+        return arrays
 
     def features(self, x: np.ndarray) -> np.ndarray:
         """Normalized RBF values of states ``x`` (M, n) -> (M, N)."""

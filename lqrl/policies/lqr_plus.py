@@ -9,7 +9,7 @@ import numpy as np
 from lqrl._validation import as_matrix, fail
 from lqrl.errors import ResultsError
 from lqrl.learning.basis import RBFGrid
-from lqrl.policies.base import CompiledPolicy
+from lqrl.policies.base import LQR_PLUS, CompiledPolicy, frozen_copy
 from lqrl.policies.monotone import MonotoneRBFPolicy
 
 __all__ = ["LQRPlusRBFPolicy"]
@@ -42,15 +42,22 @@ class LQRPlusRBFPolicy(MonotoneRBFPolicy):
                  input_low: np.ndarray, input_high: np.ndarray,
                  actions: np.ndarray | None = None) -> None:
         super().__init__(grid, params, input_low, input_high, actions)
-        self.gain = as_matrix("gain", np.atleast_2d(gain), (self.params.shape[0], grid.ndim))
-        self.gain.setflags(write=False)
+        self.gain = frozen_copy(as_matrix("gain", np.atleast_2d(gain),
+                                          (self.params.shape[0], grid.ndim)))
 
     def with_parameters(self, params: np.ndarray) -> LQRPlusRBFPolicy:
         return LQRPlusRBFPolicy(self.grid, params, self.gain, self.input_low, self.input_high,
                                 self.actions)
 
     def raw(self, x: np.ndarray) -> np.ndarray:
-        """Unsaturated ``L x + φ^T(x) ϑ``, shape (M, m)."""
+        """Unsaturated ``L x + φ^T(x) ϑ``, shape (M, m).
+
+        Parameters
+        ----------
+        x : ndarray, shape (M, n) or (n,)
+            States.
+
+        """
         xs = np.atleast_2d(np.asarray(x, dtype=float))
         return xs @ self.gain.T + self.features(xs) @ self.params.T
 
@@ -59,7 +66,16 @@ class LQRPlusRBFPolicy(MonotoneRBFPolicy):
 
     def action_index_at_features(self, phi: np.ndarray,
                                  x: np.ndarray | None = None) -> np.ndarray:
-        """Discrete action indices at RBF values ``phi`` (M, N) of the states ``x`` (M, n)."""
+        """Discrete action indices at RBF values ``phi`` (M, N) of the states ``x`` (M, n).
+
+        Parameters
+        ----------
+        phi : ndarray, shape (M, N)
+            Normalized RBF values.
+        x : ndarray, shape (M, n)
+            The states (required: the gain acts on them).
+
+        """
         if x is None:
             raise fail("x", "the states of the RBF values (an LQR-plus-RBF policy)", None)
         return self.quantize(np.asarray(x, dtype=float) @ self.gain.T + phi @ self.params.T)
@@ -72,9 +88,7 @@ class LQRPlusRBFPolicy(MonotoneRBFPolicy):
     def _compile(self) -> CompiledPolicy | None:
         if self.actions is None:
             return None
-        from lqrl.learning.kernels import LQR_PLUS
-
-        return CompiledPolicy(LQR_PLUS, np.ascontiguousarray(self.params),
+        return CompiledPolicy(LQR_PLUS, np.array(self.params, order="C"),
                               np.ascontiguousarray(self.gain))
 
     def _to_arrays(self) -> dict[str, np.ndarray]:

@@ -17,16 +17,23 @@ from typing import Any
 import control
 import numpy as np
 
-from lqrl._validation import as_bounds, as_matrix, check_gamma, fail
+from lqrl._validation import as_bounds, as_matrix, check_gamma, check_sizes, fail
 from lqrl.errors import InvalidParameterError
+from lqrl.problems.record import ProblemRecord, check_units
 
-__all__ = ["Problem", "grid_states"]
+__all__ = ["Problem", "ProblemRecord", "check_units", "grid_states"]
 
 
 def grid_states(axes: Sequence[Sequence[float]]) -> np.ndarray:
     """Cartesian product of 1-D point sets, as an array of shape (n_points, D).
 
     The first axis varies slowest (C order), like :func:`itertools.product`.
+
+    Parameters
+    ----------
+    axes : sequence of sequences of float
+        The 1-D point set of each dimension.
+
     """
     return np.array(list(itertools.product(*[list(map(float, a)) for a in axes])), dtype=float)
 
@@ -67,6 +74,14 @@ class Problem:
         :meth:`plant`). Default None: the problem's own linear model.
         :meth:`from_nonlinear` sets it to build a
         :class:`~lqrl.plants.nonlinear.NonlinearPlant`.
+    state_units, input_units : sequence of str, optional
+        The unit of each state and input (``"rad"``, ``"m/s"``, ``"V"``), for
+        figures, exports and run records. Default: no unit (empty strings).
+    rbf_sizes : tuple of int, optional
+        The RBF grid recommended for learning on this problem (one size per
+        state, e.g. a benchmark's, chosen to fit a 2-core machine);
+        :func:`lqrl.learning.defaults.config_for_problem` starts from it. None:
+        derived from the memory and time budgets.
 
     Notes
     -----
@@ -87,6 +102,9 @@ class Problem:
     name: str = "linear"
     periodic: tuple[bool, ...] = field(default=None)  # type: ignore[assignment]
     plant_factory: Callable[[], Any] | None = None
+    state_units: tuple[str, ...] = field(default=None)  # type: ignore[assignment]
+    input_units: tuple[str, ...] = field(default=None)  # type: ignore[assignment]
+    rbf_sizes: tuple[int, ...] | None = None
 
     def __post_init__(self) -> None:
         sys = self.system
@@ -105,6 +123,10 @@ class Problem:
         from lqrl.plants.nonlinear import check_periodic
 
         setter(self, "periodic", check_periodic(self.periodic, n))
+        setter(self, "state_units", check_units("state_units", self.state_units, n))
+        setter(self, "input_units", check_units("input_units", self.input_units, m))
+        if self.rbf_sizes is not None:
+            setter(self, "rbf_sizes", check_sizes("rbf_sizes", self.rbf_sizes, n))
         if self.plant_factory is not None and not callable(self.plant_factory):
             raise fail("plant_factory", "a callable returning a plant, or None",
                        type(self.plant_factory).__name__)
@@ -167,7 +189,16 @@ class Problem:
 
     def check_states(self, name: str, states: Any) -> np.ndarray:
         """``states`` as a finite (M, nstates) array inside the state box, or an error
-        naming ``name``."""
+        naming ``name``.
+
+        Parameters
+        ----------
+        name : str
+            The parameter named in the error.
+        states : array_like, shape (M, nstates)
+            The states to check.
+
+        """
         x = as_matrix(name, states, (None, self.nstates))
         if np.any((x < self.state_low) | (x > self.state_high)):
             raise fail(name, f"states inside the state box [{self.state_low.tolist()}, "
@@ -201,13 +232,42 @@ class Problem:
         return int(self.system.ninputs)
 
     @property
+    def state_names(self) -> tuple[str, ...]:
+        """The state labels of ``system`` (python-control's ``state_labels``)."""
+        return tuple(str(s) for s in self.system.state_labels)
+
+    @property
+    def input_names(self) -> tuple[str, ...]:
+        """The input labels of ``system`` (python-control's ``input_labels``)."""
+        return tuple(str(s) for s in self.system.input_labels)
+
+    def record(self) -> ProblemRecord:
+        """What a run's files record of this problem (:class:`ProblemRecord`)."""
+        return ProblemRecord(
+            name=self.name, dt=self.dt, state_low=tuple(map(float, self.state_low)),
+            state_high=tuple(map(float, self.state_high)),
+            input_low=tuple(map(float, self.input_low)),
+            input_high=tuple(map(float, self.input_high)), state_names=self.state_names,
+            input_names=self.input_names, state_units=self.state_units,
+            input_units=self.input_units)
+
+    @property
     def n_actions(self) -> int:
         """Number of discrete actions."""
         return int(self.actions.shape[0])
 
     # -- reward --------------------------------------------------------------------
     def reward(self, x: np.ndarray, u: np.ndarray) -> np.ndarray | float:
-        """Reward ``-x^T Q x - u^T R u`` of states ``x`` (..., n) and inputs ``u`` (..., m)."""
+        """Reward ``-x^T Q x - u^T R u`` of states ``x`` (..., n) and inputs ``u`` (..., m).
+
+        Parameters
+        ----------
+        x : array_like, shape (..., n)
+            States.
+        u : array_like, shape (..., m)
+            Inputs.
+
+        """
         x = np.asarray(x, dtype=float)
         u = np.asarray(u, dtype=float)
         r = -np.einsum("...i,ij,...j->...", x, self.Q, x) - np.einsum(
@@ -222,16 +282,37 @@ class Problem:
         return float(max(-self.reward(x, u) for x in xs for u in us))
 
     def saturate_state(self, x: np.ndarray) -> np.ndarray:
-        """Clip states to the state box."""
+        """Clip states to the state box.
+
+        Parameters
+        ----------
+        x : ndarray, shape (..., n)
+            States.
+
+        """
         return np.clip(x, self.state_low, self.state_high)
 
     def saturate_input(self, u: np.ndarray) -> np.ndarray:
-        """Clip inputs to the input box (used by policies, as in the paper)."""
+        """Clip inputs to the input box (used by policies, as in the paper).
+
+        Parameters
+        ----------
+        u : ndarray, shape (..., m)
+            Inputs.
+
+        """
         return np.clip(u, self.input_low, self.input_high)
 
     def constrain_state(self, x: np.ndarray) -> np.ndarray:
         """Wrap the periodic states to ``[low, high)`` and clip the others to the box
-        (what the problem's plant does after every step)."""
+        (what the problem's plant does after every step).
+
+        Parameters
+        ----------
+        x : ndarray, shape (..., n)
+            States.
+
+        """
         from lqrl.plants.nonlinear import constrain
 
         return constrain(np.asarray(x, dtype=float), self.state_low, self.state_high,
@@ -245,16 +326,24 @@ class Problem:
         return self.plant_factory is None and not any(self.periodic)
 
     def plant(self) -> Any:
-        """A new plant to learn and score on.
+        """A new plant to learn and score on: the problem's own plant.
 
         ``plant_factory()`` if the problem has one (e.g. the
-        :class:`~lqrl.plants.nonlinear.NonlinearPlant` of :meth:`from_nonlinear`);
-        otherwise the linear model: a :class:`~lqrl.plants.LinearPlant`, or, if
-        some state is periodic, a :class:`~lqrl.plants.nonlinear.NonlinearPlant`
-        stepping ``x' = A x + B u`` that wraps those states.
+        :class:`~lqrl.plants.nonlinear.NonlinearPlant` of :meth:`from_nonlinear`),
+        otherwise its linear model (:meth:`model_plant`).
         """
         if self.plant_factory is not None:
             return self.plant_factory()
+        return self.model_plant()
+
+    def model_plant(self) -> Any:
+        """A new plant simulating the problem's linear model ``x' = A x + B u``.
+
+        A :class:`~lqrl.plants.LinearPlant` (state saturated to the box), or, if
+        some state is periodic, a :class:`~lqrl.plants.nonlinear.NonlinearPlant`
+        stepping the same linear model that wraps those states. Whatever
+        ``plant_factory`` is: this is the model the LQR design is made on.
+        """
         if any(self.periodic):
             from lqrl.plants.nonlinear import NonlinearPlant
 
@@ -293,6 +382,9 @@ class Problem:
         params: Mapping[str, Any] | None = None,
         name: str = "nonlinear",
         eval_states: Any = None,
+        state_units: Sequence[str] | None = None,
+        input_units: Sequence[str] | None = None,
+        rbf_sizes: tuple[int, ...] | None = None,
     ) -> Problem:
         """A problem whose model is the linearisation of ``sys`` and whose plant is ``sys``.
 
@@ -314,6 +406,8 @@ class Problem:
         dt : float
             Sampling period (s); for a discrete-time ``sys`` its own ``dt``.
         Q, R, gamma, state_low, state_high, input_low, input_high, actions, eval_states, name
+            As for :class:`Problem`.
+        state_units, input_units, rbf_sizes : optional
             As for :class:`Problem`.
         periodic : sequence of bool, optional
             Periodic states, wrapped by the plant (see :class:`Problem`).
@@ -367,4 +461,5 @@ class Problem:
         return cls(system=discrete, Q=Q, R=R, gamma=gamma, state_low=state_low,
                    state_high=state_high, input_low=input_low, input_high=input_high,
                    actions=actions, eval_states=eval_states, name=name, periodic=periodic,
-                   plant_factory=plant_factory)
+                   plant_factory=plant_factory, state_units=state_units,
+                   input_units=input_units, rbf_sizes=rbf_sizes)

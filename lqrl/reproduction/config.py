@@ -11,7 +11,7 @@ Variants
 canonical order: ``monotone`` (Algorithm 2, online LSPI with monotone
 policies), ``online`` (Algorithm 1, the original online LSPI) and
 ``monotone-lqr-init`` (Algorithm 2 started from the saturated discounted-LQR
-policy, ``LSPIConfig(init="lqr")``; see :mod:`lqrl.control.seeding`). A config keeps
+policy, ``LSPIConfig(init="lqr")``; see :mod:`lqrl.learning.seeding`). A config keeps
 its variants in that canonical order whatever order they were given in, so
 the output files, ``config.json`` and the seeds never depend on how the
 option was typed. The default is the paper's pair ``monotone, online``.
@@ -41,7 +41,7 @@ from typing import Any
 import numpy as np
 
 from lqrl._validation import check_int, fail
-from lqrl.learning.loop import LSPIConfig
+from lqrl.learning.config import LSPIConfig
 from lqrl.training import TrainConfig, plant_identity
 
 __all__ = ["DEFAULT_VARIANTS", "FORMAT_VERSION", "MAX_RUNS", "VARIANTS", "ReproduceConfig",
@@ -132,8 +132,8 @@ class ReproduceConfig:
         Root seed of the :class:`numpy.random.SeedSequence` tree (see the module
         docstring).
     plant : str
-        Plant specification, ``"linear"`` or ``"fmu:PATH"`` (see
-        :func:`lqrl.plants.spec.make_plant`).
+        Plant specification: ``"problem"`` (the problem's own plant), ``"linear"``
+        (its linear model) or ``"fmu:PATH"`` (see :func:`lqrl.plants.spec.make_plant`).
     problem : str
         The benchmark problem (:mod:`lqrl.problems.registry`); the paper's DC motor
         by default. Use its recommended ``lspi`` (:meth:`ReproduceConfig.for_problem`).
@@ -150,7 +150,7 @@ class ReproduceConfig:
     runs: int = 20
     duration: float = 600.0
     seed: int = 0
-    plant: str = "linear"
+    plant: str = "problem"
     lspi: LSPIConfig = field(default_factory=LSPIConfig)
     eval_tol: float = 0.1
     variants: tuple[str, ...] = DEFAULT_VARIANTS
@@ -159,7 +159,16 @@ class ReproduceConfig:
     @classmethod
     def for_problem(cls, problem: str, **settings: Any) -> ReproduceConfig:
         """The configuration for the registry problem ``problem`` with its
-        recommended learner settings (``settings`` override any other field)."""
+        recommended learner settings (``settings`` override any other field).
+
+        Parameters
+        ----------
+        problem : str
+            A registry problem's name.
+        **settings
+            Any other field of :class:`ReproduceConfig`.
+
+        """
         from lqrl.problems.registry import get_entry
 
         settings.setdefault("lspi", get_entry(problem).recommended_config())
@@ -222,13 +231,20 @@ class ReproduceConfig:
             "eval_tol": self.eval_tol,
             "lspi": self.lspi.to_dict(),
         }
-        if self.plant != "linear":
+        if self.plant.startswith("fmu:"):
             out["plant_sha256"] = _fmu_sha256(self.plant)
         return out
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> ReproduceConfig:
-        """Inverse of :meth:`to_dict` (the bookkeeping keys are ignored)."""
+        """Inverse of :meth:`to_dict` (the bookkeeping keys are ignored).
+
+        Parameters
+        ----------
+        data : dict
+            A ``config.json``'s content.
+
+        """
         data = _upgrade(data)
         lspi = LSPIConfig.from_dict(data.get("lspi", {}))
         names = {f.name for f in fields(cls)} - {"lspi"}
@@ -244,11 +260,17 @@ class ReproduceConfig:
             One ``"name: here X, on disk Y"`` entry per differing setting
             (``lspi.*`` settings are compared one by one); empty if they agree.
         """
+        from lqrl.plants.spec import same_plant
+        from lqrl.problems.registry import PROBLEMS
+
         mine = _flatten(json.loads(json.dumps(self.to_dict())))
         theirs = _flatten(_upgrade(stored)) if isinstance(stored, dict) else {}
         out = []
         for key in sorted(mine.keys() | theirs.keys()):
             a, b = mine.get(key, "<missing>"), theirs.get(key, "<missing>")
+            if key == "plant" and isinstance(b, str) and self.problem in PROBLEMS and \
+                    same_plant(a, b, PROBLEMS[self.problem].problem()):
+                continue             # "linear" and "problem" of a problem without plant_factory
             if a != b:
                 out.append(f"{key}: here {a!r}, on disk {b!r}")
         return out
