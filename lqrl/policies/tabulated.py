@@ -16,7 +16,7 @@ import numpy as np
 
 from lqrl._validation import as_bounds, as_matrix, fail
 from lqrl.errors import ResultsError
-from lqrl.policies.base import Policy, nearest_action
+from lqrl.policies.base import Policy, frozen_copy, nearest_action
 from lqrl.policies.grid import StateGrid
 
 __all__ = ["TabulatedPolicy"]
@@ -44,12 +44,17 @@ class TabulatedPolicy(Policy):
         if not isinstance(grid, StateGrid):
             raise fail("grid", "a lqrl.policies.grid.StateGrid", type(grid).__name__)
         self.grid = grid
-        self.params = as_matrix("table", np.atleast_2d(table), (None, grid.size))
-        self.params.setflags(write=False)
-        m = self.params.shape[0]
-        self.input_low, self.input_high = as_bounds("input bounds", input_low, input_high, m)
-        self.actions = None if actions is None else as_matrix(
-            "actions", np.reshape(actions, (-1, m)), (None, m))
+        self._params = frozen_copy(as_matrix("table", np.atleast_2d(table), (None, grid.size)))
+        m = self._params.shape[0]
+        self.input_low, self.input_high = (frozen_copy(b) for b in as_bounds(
+            "input bounds", input_low, input_high, m))
+        self.actions = None if actions is None else frozen_copy(as_matrix(
+            "actions", np.reshape(actions, (-1, m)), (None, m)))
+
+    @property
+    def params(self) -> np.ndarray:
+        """The inputs at the nodes, shape (ninputs, grid.size), read-only."""
+        return self._params
 
     @property
     def nstates(self) -> int:
@@ -81,7 +86,13 @@ class TabulatedPolicy(Policy):
         return u[0] if np.ndim(x) == 1 else u
 
     def action_index(self, x: np.ndarray) -> np.ndarray:
-        """Index of the discrete action nearest to the tabulated input."""
+        """Index of the discrete action nearest to the tabulated input.
+
+        Parameters
+        ----------
+        x : array_like, shape (n,) or (M, n)
+            State or states.
+        """
         if self.actions is None:
             raise fail("actions", "discrete actions (give them to TabulatedPolicy)", None)
         return nearest_action(self(np.atleast_2d(x)), self.actions)
