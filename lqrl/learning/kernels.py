@@ -45,7 +45,10 @@ os.environ.setdefault("NUMBA_CACHE_DIR", os.path.join(platformdirs.user_cache_di
 import numba
 import numpy as np
 
-__all__ = ["GREEDY", "LQR_PLUS", "MONOTONE", "features", "rbf_vector", "run_segment"]
+from lqrl.plants import fmu_compiled
+
+__all__ = ["GREEDY", "LQR_PLUS", "MONOTONE", "features", "rbf_vector", "run_segment",
+           "run_segment_fmu"]
 
 GREEDY = 0
 MONOTONE = 1
@@ -187,3 +190,58 @@ def features(xs: np.ndarray, xn: np.ndarray, centers: np.ndarray, inv_widths: np
         rbf_vector(xn[k], centers, inv_widths, offsets, periods, phi_next[k])
         a_next[k] = _policy_action(phi_next[k], xn[k], kind, params, gain, actions, u_low,
                                    u_high, u)
+
+
+@numba.njit(cache=True)
+def run_segment_fmu(x0: np.ndarray, handle: np.ndarray, hidden_start: np.ndarray,
+                    clock: np.ndarray, dt: float, x_low: np.ndarray, x_high: np.ndarray,
+                    actions: np.ndarray, explore: np.ndarray, random_actions: np.ndarray,
+                    centers: np.ndarray, inv_widths: np.ndarray, offsets: np.ndarray,
+                    periods: np.ndarray, kind: int, params: np.ndarray, gain: np.ndarray,
+                    u_low: np.ndarray, u_high: np.ndarray, xs: np.ndarray, aa: np.ndarray,
+                    xn: np.ndarray, phi: np.ndarray, phi_next: np.ndarray,
+                    a_next: np.ndarray, err: np.ndarray) -> int:  # pragma: no cover - compiled
+    """:func:`run_segment` on an FMU: each step is :func:`lqrl.plants.fmu_compiled.step`.
+
+    ``clock`` holds the plant's simulated time and step count, advanced as
+    :meth:`lqrl.plants.fmu.FMUPlant.step` advances them. Returns the steps
+    made: all of them, or the index of the step that failed (``err`` says
+    how; a failure of the re-initialisation after a clipped step has advanced
+    the clock, as the plant's own step does).
+    """
+    n = x0.size
+    m = actions.shape[1]
+    u, ua = np.empty(m), np.empty(m)
+    raw, flags = np.empty(handle[fmu_compiled.NX]), np.zeros(16, dtype=np.uint8)
+    hidden = np.empty(max(handle[fmu_compiled.NH], 1))
+    out = np.empty(n)
+    x = x0.copy()
+    rbf_vector(x, centers, inv_widths, offsets, periods, phi[0])
+    for k in range(aa.size):
+        if explore[k]:
+            a = random_actions[k]
+        elif k > 0:
+            a = a_next[k - 1]
+        else:
+            a = _policy_action(phi[0], x, kind, params, gain, actions, u_low, u_high, u)
+        for j in range(m):
+            ua[j] = actions[a, j]
+        t = clock[0]
+        if not fmu_compiled.step(handle, ua, t, dt, x_low, x_high, raw, flags, hidden,
+                                 hidden_start, out, err):
+            if err[1] >= fmu_compiled.F_RESET and err[1] != fmu_compiled.F_NONFINITE and (
+                    err[1] != fmu_compiled.F_TERMINATE):
+                clock[0], clock[1] = t + dt, clock[1] + 1
+            return k
+        clock[0], clock[1] = t + dt, clock[1] + 1
+        for d in range(n):
+            xs[k, d] = x[d]
+            xn[k, d] = out[d]
+            x[d] = out[d]
+        aa[k] = a
+        rbf_vector(x, centers, inv_widths, offsets, periods, phi_next[k])
+        a_next[k] = _policy_action(phi_next[k], x, kind, params, gain, actions, u_low, u_high,
+                                   u)
+        if k + 1 < aa.size:
+            phi[k + 1, :] = phi_next[k, :]
+    return aa.size

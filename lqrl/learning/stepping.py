@@ -4,8 +4,10 @@ Between an improvement, a snapshot and a trial start the learner only acts
 (Algorithms 1 and 2, lines 5-6). :func:`make_stepper` returns the object that
 makes those steps: the compiled loop of :mod:`lqrl.learning.kernels` where the
 plant declares :class:`~lqrl.plants.capabilities.SupportsCompiledSteps` and
-the policy has a compiled form (:meth:`lqrl.policies.Policy.compiled`); Python
-steps through :meth:`Plant.step` otherwise (FMUs, user plants).
+the policy has a compiled form (:meth:`lqrl.policies.Policy.compiled`); the
+same loop calling an FMU's C functions where the plant declares
+:class:`~lqrl.plants.capabilities.SupportsCompiledFMUSteps`; Python steps
+through :meth:`Plant.step` otherwise (other FMUs, user plants).
 
 A segment comes back as a :class:`Segment`. The compiled loop also returns
 what LSTD-Q needs of it (lines 7-8): the RBF vectors ``φ(x)``, ``φ(x')`` and
@@ -23,10 +25,15 @@ import numpy as np
 from lqrl.errors import PlantError
 from lqrl.learning.basis import RBFGrid
 from lqrl.plants.base import Plant
-from lqrl.plants.capabilities import LinearDynamics, SupportsCompiledSteps
+from lqrl.plants.capabilities import (
+    CompiledFMU,
+    LinearDynamics,
+    SupportsCompiledFMUSteps,
+    SupportsCompiledSteps,
+)
 from lqrl.policies.base import Policy
 
-__all__ = ["CompiledSteps", "PythonSteps", "Segment", "make_stepper"]
+__all__ = ["CompiledFMUSteps", "CompiledSteps", "PythonSteps", "Segment", "make_stepper"]
 
 
 class Segment(NamedTuple):
@@ -116,17 +123,62 @@ class CompiledSteps:
         return phi, phi_next, a_next
 
 
+class CompiledFMUSteps(CompiledSteps):
+    """Steps of an FMU in :func:`lqrl.learning.kernels.run_segment_fmu`: the policy and
+    the features as :class:`CompiledSteps` computes them, each step the FMU's own
+    C functions called as :meth:`Plant.step` calls them."""
+
+    def __init__(self, plant: SupportsCompiledFMUSteps, fmu: CompiledFMU, grid: RBFGrid,
+                 actions: np.ndarray, input_low: np.ndarray, input_high: np.ndarray) -> None:
+        from lqrl.learning import kernels
+
+        self._kernels = kernels
+        self._failure = plant.compiled_failure
+        self._fmu = fmu
+        self._n, self._size = fmu.state_low.size, grid.size
+        self._acts = np.ascontiguousarray(actions, dtype=float)
+        self._lo, self._hi = input_low, input_high
+        self._rbf = grid.kernel_arrays()
+        self._err = np.zeros(4)
+
+    def __call__(self, policy: Policy, x: np.ndarray, explore: np.ndarray,
+                 random_actions: np.ndarray) -> tuple[np.ndarray, Segment]:
+        """Act from ``x`` for ``len(explore)`` steps; the last state and the segment."""
+        code, params, gain = policy.compiled()
+        count, n, size = len(explore), self._n, self._size
+        xs, xn = np.empty((count, n)), np.empty((count, n))
+        aa, a_next = np.empty(count, dtype=np.int64), np.empty(count, dtype=np.int64)
+        phi, phi_next = np.empty((count, size)), np.empty((count, size))
+        fmu = self._fmu
+        done = self._kernels.run_segment_fmu(
+            np.ascontiguousarray(x, dtype=float), fmu.handle, fmu.hidden_start, fmu.clock,
+            fmu.dt, fmu.state_low, fmu.state_high, self._acts, explore, random_actions,
+            *self._rbf, code, params, gain, self._lo, self._hi, xs, aa, xn, phi, phi_next,
+            a_next, self._err)
+        if done < count:
+            exc = self._failure(self._err)
+            exc.steps_in_segment = done  # type: ignore[attr-defined]
+            raise exc
+        return xn[-1].copy(), Segment(xs, aa, xn, (phi, phi_next, a_next))
+
+
 def make_stepper(plant: Plant, policy: Policy, grid: RBFGrid, actions: np.ndarray,
                  input_low: np.ndarray, input_high: np.ndarray,
-                 compiled: bool = True) -> PythonSteps | CompiledSteps:
+                 compiled: bool = True) -> PythonSteps | CompiledSteps | CompiledFMUSteps:
     """The stepper for a run on ``plant`` with policies like ``policy``.
 
     Compiled (:mod:`lqrl.learning.kernels`) when ``compiled`` is true, the
-    plant supports compiled steps for these ``actions`` and the policy has a
-    compiled form; Python steps otherwise.
+    plant supports compiled steps (linear dynamics, or an FMU's functions) for
+    these ``actions`` and the policy has a compiled form; Python steps
+    otherwise.
     """
     if compiled and isinstance(plant, SupportsCompiledSteps) and policy.compiled() is not None:
         dynamics = plant.compiled_dynamics(actions)
         if dynamics is not None:
             return CompiledSteps(plant, dynamics, grid, actions, input_low, input_high)
+    if compiled and isinstance(plant, SupportsCompiledFMUSteps) and (
+            policy.compiled() is not None):
+        fmu = plant.compiled_fmu(actions)
+        if fmu is not None:
+            return CompiledFMUSteps(plant, fmu, grid, actions, input_low, input_high)
     return PythonSteps(plant, actions, grid.ndim)

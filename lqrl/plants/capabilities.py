@@ -7,7 +7,10 @@ the loop then makes the steps between two events in compiled code and tells
 the plant where they ended with :meth:`SupportsCompiledSteps.sync`. A plant
 whose dynamics can be applied to many states at once, without touching its
 own state, implements :class:`SupportsBatchSteps`; the scorer then simulates
-every initial state (and every policy snapshot) in one batch.
+every initial state (and every policy snapshot) in one batch. A plant that
+simulates an FMU whose C functions compiled code may call implements
+:class:`SupportsCompiledFMUSteps`; the loop then calls them from its compiled
+steps (:func:`lqrl.learning.kernels.run_segment_fmu`).
 """
 
 from __future__ import annotations
@@ -16,7 +19,8 @@ from typing import NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 
-__all__ = ["LinearDynamics", "SupportsBatchSteps", "SupportsCompiledSteps"]
+__all__ = ["CompiledFMU", "LinearDynamics", "SupportsBatchSteps", "SupportsCompiledFMUSteps",
+           "SupportsCompiledSteps"]
 
 
 class LinearDynamics(NamedTuple):
@@ -26,6 +30,42 @@ class LinearDynamics(NamedTuple):
     B: np.ndarray
     state_low: np.ndarray
     state_high: np.ndarray
+
+
+class CompiledFMU(NamedTuple):
+    """An FMU instance as :func:`lqrl.plants.fmu_compiled.step` steps it.
+
+    ``handle`` holds the instance, the addresses of its FMI functions and of
+    the plant's value-reference buffers (the slots of
+    :mod:`lqrl.plants.fmu_compiled`); ``clock`` is the plant's own
+    ``[time since the last reset, steps since the last reset]``, which the
+    compiled steps advance; the state is clipped to ``[state_low,
+    state_high]`` after every step of ``dt``.
+    """
+
+    handle: np.ndarray
+    hidden_start: np.ndarray
+    clock: np.ndarray
+    dt: float
+    state_low: np.ndarray
+    state_high: np.ndarray
+
+
+@runtime_checkable
+class SupportsCompiledFMUSteps(Protocol):
+    """A plant whose steps are calls into an FMU that compiled code may make itself."""
+
+    def compiled_fmu(self, actions: np.ndarray) -> CompiledFMU | None:
+        """The FMU as compiled code steps it, valid while the plant is open, for
+        every input that is a row of ``actions`` (k, m); None where ``step()``
+        does more than the compiled step would (an input outside the box, Python
+        callables mapping the vectors, an interface it cannot call)."""
+        ...
+
+    def compiled_failure(self, err: np.ndarray) -> Exception:
+        """The error ``step()`` would have raised for the failure the compiled step
+        recorded in ``err`` (status, failure code, index)."""
+        ...
 
 
 @runtime_checkable
@@ -59,5 +99,12 @@ class SupportsBatchSteps(Protocol):
     def batch_step(self, x: np.ndarray, u: np.ndarray, t: float = 0.0) -> np.ndarray:
         """The next states of the rows of ``x`` (M, n) under the inputs ``u`` (M, m)
         held over one sampling period from time ``t``, constrained to the state box
-        as :meth:`step` does; the plant's own state is not changed."""
+        as :meth:`step` does; the plant's own state is not changed.
+
+        A plant whose batch step re-initialises a simulator at each row (an FMU,
+        whose own integrator may carry more than the state from step to step)
+        sets the attribute ``batch_step_is_step = False``: its batch step is a
+        model of :meth:`step`, for solvers that need the transition of any
+        state, and the scorer keeps stepping it one trajectory at a time.
+        """
         ...

@@ -25,6 +25,7 @@ See ``docs/fmu.md`` for the variable mapping and the plant-spec grammar, and
 
 from __future__ import annotations
 
+import ctypes
 import functools
 import weakref
 from collections.abc import Callable, Mapping, Sequence
@@ -38,6 +39,7 @@ from fmpy.fmi1 import FMICallException
 from lqrl._validation import fail
 from lqrl.errors import PlantError
 from lqrl.plants.base import BoxedPlant
+from lqrl.plants.capabilities import CompiledFMU
 from lqrl.plants.fmu_drivers import FATAL, ME2Driver, SolverFailure, open_driver
 from lqrl.plants.fmu_model import (
     REAL_TYPES,
@@ -241,6 +243,7 @@ class FMUPlant(BoxedPlant):
         self._h_buf = _buffer(c_double, self._hidden_start)
         self._n = n
         self._param_calls = []
+        self._param_kinds = list(by_type)
         for kind, pairs in by_type.items():
             setter, ctype = driver.setter(kind)
             self._param_calls.append((setter, _buffer(c_uint, [vr for vr, _ in pairs]),
@@ -254,7 +257,11 @@ class FMUPlant(BoxedPlant):
             index = model.state_index()
             if all(name in index for name in states):
                 self._direct = [index[name] for name in states]
-        self._t, self._k = 0.0, 0
+        #: [time since the last reset, steps since the last reset]; the compiled steps
+        #: advance it too (:class:`~lqrl.plants.capabilities.CompiledFMU`)
+        self._clock = np.zeros(2)
+        self._handle: np.ndarray | None = None
+        self._batch_twin: FMUPlant | None = None
         initial = np.array([float(v.start) if v.start is not None else 0.0
                             for v in (s_vars or x_vars)])
         try:
@@ -297,7 +304,7 @@ class FMUPlant(BoxedPlant):
         x = self._checked_x0(x0)
         self._check_open()
         self._initialise(x, 0.0, carry=False)
-        self._t, self._k = 0.0, 0
+        self._clock[:] = 0.0
         self._call("GetReal", self._get_real, self._x_vr, self._nx, self._x_buf)
         got = self._observed()
         if not np.all(np.abs(got - x) <= _RESET_TOLERANCE * (1.0 + np.abs(x))):
@@ -318,7 +325,7 @@ class FMUPlant(BoxedPlant):
         if self._restart_on_change is not None and self._u_buf[:self._nu] != values:
             self._restart_on_change.restart = True  # the held input jumps: restart CVode
         self._u_buf[:self._nu] = values
-        t = self._t
+        t = float(self._clock[0])
         try:
             self._set_real(self._u_vr, self._nu, self._u_buf)
             self._advance(t, self._dt)
@@ -337,18 +344,85 @@ class FMUPlant(BoxedPlant):
                     raise self._error("GetReal", 0, f"non-finite output {name} = {value}")
                 x[i] = low if value < low else high
                 clipped = True
-        self._t, self._k = t + self._dt, self._k + 1
+        t_next = t + self._dt
+        self._clock[0], self._clock[1] = t_next, self._clock[1] + 1.0
         state = np.array(x)
         if clipped:
             if self._direct is not None:
                 self._clip_continuous(state)
             else:
-                self._initialise(state, self._t, carry=True)
+                self._initialise(state, t_next, carry=True)
         return state
 
     def close(self) -> None:
         """Free the FMU instance and delete its extracted folder (idempotent)."""
+        twin, self._batch_twin, self._handle = self._batch_twin, None, None
+        if twin is not None:
+            twin.close()
         self._finalizer()
+
+    # -- compiled steps ----------------------------------------------------------------
+    def compiled_fmu(self, actions: np.ndarray) -> CompiledFMU | None:
+        """The FMU as compiled code steps it (:mod:`lqrl.plants.fmu_compiled`), or None.
+
+        Offered for co-simulation FMUs (FMI 2.0 and 3.0) without ``observe`` and
+        ``actuate`` when every row of ``actions`` lies in the input box: then a
+        compiled step makes the calls :meth:`step` makes, in its order, with the
+        same values. Model exchange (CVode drives the FMU through Python
+        callbacks) and the Python callables are stepped by :meth:`step`.
+        """
+        acts = np.asarray(actions, dtype=float)
+        if (self._observe is not None or self._actuate is not None or self.closed
+                or not self._driver.compiled_functions or self._driver.fatal
+                or acts.ndim != 2 or acts.shape[1] != self._nu
+                or not (np.all(acts >= self._ilo) and np.all(acts <= self._ihi))):
+            return None
+        if self._handle is None:
+            self._handle = self._build_handle()
+        return CompiledFMU(self._handle, np.array([*self._hidden_start, 0.0]), self._clock,
+                           self._dt, self._slo, self._shi)
+
+    def compiled_failure(self, err: np.ndarray) -> Exception:
+        """The :class:`~lqrl.errors.PlantError` :meth:`step` raises for the failure a
+        compiled step recorded in ``err`` (status, failure code, index)."""
+        from lqrl.plants import fmu_compiled as fc
+
+        status, code, index = (int(v) for v in err[:3])
+        driver = self._driver
+        if code == fc.F_NONFINITE:
+            return self._error("GetReal", 0, f"non-finite output {self._names[1][index]} = "
+                               f"{float(err[3])}")
+        if code == fc.F_TERMINATE:
+            return self._error("DoStep", -1, "the FMU requested termination (fmi3DoStep)")
+        setter, getter = driver.compiled_functions[:2]
+        name = {fc.F_SET_INPUT: setter, fc.F_SET_START: setter, fc.F_GET_STATE: getter,
+                fc.F_GET_HIDDEN: getter}.get(code, fc.FUNCTIONS[code])
+        if code == fc.F_SET_PARAM:
+            name = driver.setter_name(self._param_kinds[index])
+        return self._error(driver.prefix + name, status)
+
+    def _build_handle(self) -> np.ndarray:
+        from lqrl.plants import fmu_compiled as fc
+
+        driver = self._driver
+        fns = [driver.address(f) if f else 0 for f in driver.compiled_functions]
+        h = np.zeros(fc.PARAMS + 4 * len(self._param_calls), dtype=np.int64)
+        h[fc.KIND] = fc.FMI2 if driver.prefix == "fmi2" else fc.FMI3
+        h[fc.COMP] = int(driver.c.value if hasattr(driver.c, "value") else driver.c)
+        h[fc.SET_REAL:fc.EXIT + 1] = fns
+        addr = ctypes.addressof
+        h[fc.U_VR], h[fc.NU] = addr(self._u_vr), self._nu
+        h[fc.X_VR], h[fc.NX] = addr(self._x_vr), self._nx
+        h[fc.H_VR], h[fc.NH] = addr(self._h_vr), self._nh
+        h[fc.XS_VR], h[fc.HS_VR], h[fc.N] = addr(self._xs_vr), addr(self._hs_vr), self._n
+        h[fc.HIDDEN_PARAMS] = int(self._starts[1] is not None)
+        h[fc.NPARAM] = len(self._param_calls)
+        for p, (kind, (_, vrs, count, values)) in enumerate(zip(self._param_kinds,
+                                                                 self._param_calls)):
+            q = fc.PARAMS + 4 * p
+            h[q:q + 4] = (driver.address(driver.setter_name(kind)), addr(vrs), count,
+                          addr(values))
+        return h
 
     # -- extras ------------------------------------------------------------------
     @property
@@ -435,8 +509,9 @@ class FMUPlant(BoxedPlant):
         what = f" ({what})" if what else ""
         returned = f" returned status {status} ({label})" if status >= 0 else " failed"
         return PlantError(
-            f"FMU {self._model.identifier!r}: {function}{returned}{what} at t = {self._t:.6g} s,"
-            f" step index {self._k} since the last reset{detail}")
+            f"FMU {self._model.identifier!r}: {function}{returned}{what} at "
+            f"t = {self._clock[0]:.6g} s, step index {int(self._clock[1])} since the last "
+            f"reset{detail}")
 
     def _call(self, function: str, call: Callable[..., Any], *args: Any) -> None:
         try:

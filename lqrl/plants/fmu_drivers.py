@@ -123,6 +123,19 @@ class Driver:
         """Reset the instance, call ``before`` (parameters, start values), initialise at ``t``."""
         raise NotImplementedError
 
+    #: The FMI functions compiled code calls (:mod:`lqrl.plants.fmu_compiled`), without
+    #: the prefix, in the handle's slot order; empty where it cannot step this interface.
+    compiled_functions: tuple[str, ...] = ()
+
+    def address(self, function: str) -> int:
+        """The address of the library's ``prefix + function`` (``setter_name`` names them)."""
+        return int(ctypes.cast(getattr(self.fmu.dll, self.prefix + function),
+                               ctypes.c_void_p).value or 0)
+
+    def setter_name(self, var_type: str) -> str:
+        """The FMI setter of a variable type, without the prefix (``SetReal``, ...)."""
+        raise NotImplementedError
+
     def advance(self, t: float, dt: float) -> None:
         """Simulate from ``t`` to ``t + dt`` with the inputs held."""
         raise NotImplementedError
@@ -171,6 +184,9 @@ class _FMI2(Driver):
         self.set_real = functools.partial(fmu.fmi2SetReal, fmu.component)
         self.get_real = functools.partial(fmu.fmi2GetReal, fmu.component)
 
+    def setter_name(self, var_type: str) -> str:
+        return {"Real": "SetReal", "Boolean": "SetBoolean"}.get(var_type, "SetInteger")
+
     def setter(self, var_type: str) -> tuple[Setter, type]:
         fmu, c = self.fmu, self.c
         if var_type == "Real":
@@ -195,6 +211,9 @@ class _FMI2(Driver):
 
 class CS2Driver(_FMI2):
     """FMI 2.0 co-simulation: one ``fmi2DoStep`` per sampling period."""
+
+    compiled_functions = ("SetReal", "GetReal", "DoStep", "Reset", "SetupExperiment",
+                          "EnterInitializationMode", "ExitInitializationMode")
 
     def _load(self, instance_name: str) -> None:
         self._instantiate(FMU2Slave, instance_name)
@@ -370,6 +389,11 @@ class CS3Driver(Driver):
     """FMI 3.0 co-simulation (fmpy's ``FMU3Slave``): one ``fmi3DoStep`` per period."""
 
     prefix = "fmi3"
+    compiled_functions = ("SetFloat64", "GetFloat64", "DoStep", "Reset", "",
+                          "EnterInitializationMode", "ExitInitializationMode")
+
+    def setter_name(self, var_type: str) -> str:
+        return "SetInt64" if var_type == "Enumeration" else f"Set{var_type}"
 
     def _load(self, instance_name: str) -> None:
         from fmpy.fmi3 import FMU3Slave

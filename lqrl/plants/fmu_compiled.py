@@ -1,0 +1,239 @@
+"""An FMU's step in compiled code: its C functions called from numba.
+
+:class:`~lqrl.plants.fmu.FMUPlant` makes each step through fmpy's Python
+wrappers. For a co-simulation FMU (FMI 2.0 or 3.0) whose variables map one to
+one onto the plant's vectors (no ``observe``/``actuate``), the same calls —
+``fmi2SetReal``, ``fmi2DoStep``, ``fmi2GetReal``, and the re-initialisation at
+a clipped state (``fmi2Reset``, the parameters, the start values,
+``fmi2SetupExperiment``, ``fmi2EnterInitializationMode``,
+``fmi2ExitInitializationMode``; the FMI 3.0 ones likewise) — can be made
+from compiled code through the function pointers of the library fmpy loaded.
+:func:`step` is that step, in the order the Python plant makes its calls, so
+the two give the same numbers; the compiled learning loop
+(:func:`lqrl.learning.kernels.run_segment_fmu`) and the plant's batch step
+call it.
+
+A plant describes its FMU to the compiled code with one ``int64`` array, the
+*handle* (the slots below): the instance, the functions' addresses, the
+addresses and counts of the value-reference buffers it owns, and one
+``(setter, value references, count, values)`` quadruple per parameter type.
+The buffers and the library stay alive as long as the plant is open; a closed
+plant refuses to hand out a handle.
+
+Pointers are passed as 64-bit integers (the same register as a pointer on
+the 64-bit platforms FMUs are built for), ``int``/``fmi3Boolean`` arguments
+as 32-bit integers holding 0 or 1, and each FMI function returns its status
+as a 32-bit integer.
+"""
+
+from __future__ import annotations
+
+import os
+
+import platformdirs
+
+os.environ.setdefault("NUMBA_CACHE_DIR", os.path.join(platformdirs.user_cache_dir("lqrl"),
+                                                      "numba"))
+
+import numba
+import numpy as np
+from numba import types
+from numba.extending import intrinsic
+
+__all__ = ["FMI2", "FMI3", "FUNCTIONS", "OK", "batch", "step"]
+
+#: Handle kinds.
+FMI2, FMI3 = 0, 1
+# handle slots
+KIND, COMP, SET_REAL, GET_REAL, DO_STEP, RESET, SETUP, ENTER, EXIT = range(9)
+U_VR, NU, X_VR, NX, H_VR, NH, XS_VR, HS_VR, N, HIDDEN_PARAMS, NPARAM = range(9, 20)
+#: First slot of the parameter quadruples (setter, value references, count, values).
+PARAMS = 20
+#: Status codes ``err[1]`` names: the FMI function that failed (``FUNCTIONS``).
+OK, F_SET_INPUT, F_DO_STEP, F_GET_STATE, F_RESET, F_SETUP, F_ENTER, F_EXIT = range(8)
+F_SET_PARAM, F_SET_START, F_GET_HIDDEN, F_NONFINITE, F_TERMINATE = range(8, 13)
+#: The FMI function (without the ``fmi2``/``fmi3`` prefix) of each failure code.
+FUNCTIONS = ("", "SetReal", "DoStep", "GetReal", "Reset", "SetupExperiment",
+             "EnterInitializationMode", "ExitInitializationMode", "Set", "SetReal",
+             "GetReal", "GetReal", "DoStep")
+
+
+def _codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+    """Call the function at the address ``args[0]`` with ``args[1:]``; an int32 back."""
+    from llvmlite import ir
+
+    argtys = [context.get_value_type(t) for t in signature.args[1:]]
+    fn = builder.inttoptr(args[0], ir.FunctionType(ir.IntType(32), argtys).as_pointer())
+    return builder.call(fn, args[1:])
+
+
+@intrinsic
+def _call1(typingctx, f, a):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
+    """``f(a)`` for a C function pointer ``f`` (int64) returning an int32 status."""
+    return types.int32(f, a), _codegen
+
+
+@intrinsic
+def _call4(typingctx, f, a, b, c, d):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """``f(a, b, c, d)``."""
+    return types.int32(f, a, b, c, d), _codegen
+
+
+@intrinsic
+def _call5(typingctx, f, a, b, c, d, e):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """``f(a, b, c, d, e)``."""
+    return types.int32(f, a, b, c, d, e), _codegen
+
+
+@intrinsic
+def _call6(typingctx, f, a, b, c, d, e, g):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """``f(a, b, c, d, e, g)``."""
+    return types.int32(f, a, b, c, d, e, g), _codegen
+
+
+@intrinsic
+def _call8(typingctx, f, a, b, c, d, e, g, i, j):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """``f(a, b, c, d, e, g, i, j)``."""
+    return types.int32(f, a, b, c, d, e, g, i, j), _codegen
+
+
+_ZERO32 = np.int32(0)
+_ONE32 = np.int32(1)
+
+
+@numba.njit(cache=True)
+def _failed(status: np.int32) -> bool:  # pragma: no cover - compiled
+    """fmpy's rule: a status above Warning (Discard, Error, Fatal, Pending) is an error."""
+    return status > 1
+
+
+@numba.njit(cache=True)
+def _values(h: np.ndarray, fn: int, vr: int, n: int,
+            values: int) -> np.int32:  # pragma: no cover - compiled
+    """``fmi2Set/GetX(c, vr, n, values)`` or ``fmi3Set/GetX(c, vr, n, values, n)``."""
+    if h[KIND] == FMI2:
+        return _call4(fn, h[COMP], vr, np.int64(n), values)
+    return _call5(fn, h[COMP], vr, np.int64(n), values, np.int64(n))
+
+
+@numba.njit(cache=True)
+def _fail(err: np.ndarray, status: np.int32, code: int, index: int,
+          value: float = 0.0) -> bool:  # pragma: no cover - compiled
+    """Record a failure in ``err`` (float64: status, code, index, value); False."""
+    err[0], err[1], err[2], err[3] = status, code, index, value
+    return False
+
+
+@numba.njit(cache=True)
+def initialise(h: np.ndarray, start: np.ndarray, hidden: np.ndarray,
+               hidden_start: np.ndarray, t: float, carry: bool,
+               err: np.ndarray) -> bool:  # pragma: no cover - compiled
+    """Re-initialise the FMU at the state ``start`` and time ``t``, as the plant does.
+
+    With ``carry`` the hidden states are read into ``hidden`` first and set
+    again; without, ``hidden`` takes ``hidden_start``. False (and ``err``
+    filled) if an FMI call failed.
+    """
+    nh = h[NH]
+    if nh > 0:
+        if carry:
+            st = _values(h, h[GET_REAL], h[H_VR], nh, hidden.ctypes.data)
+            if _failed(st):
+                return _fail(err, st, F_GET_HIDDEN, 0)
+        else:
+            for i in range(nh):
+                hidden[i] = hidden_start[i]
+    st = _call1(h[RESET], h[COMP])
+    if _failed(st):
+        return _fail(err, st, F_RESET, 0)
+    for p in range(h[NPARAM]):
+        q = PARAMS + 4 * p
+        st = _values(h, h[q], h[q + 1], h[q + 2], h[q + 3])
+        if _failed(st):
+            return _fail(err, st, F_SET_PARAM, p)
+    st = _values(h, h[SET_REAL], h[XS_VR], h[N], start.ctypes.data)
+    if _failed(st):
+        return _fail(err, st, F_SET_START, 0)
+    if nh > 0 and (carry or h[HIDDEN_PARAMS] == 0):
+        st = _values(h, h[SET_REAL], h[HS_VR], nh, hidden.ctypes.data)
+        if _failed(st):
+            return _fail(err, st, F_SET_START, 0)
+    if h[KIND] == FMI2:
+        st = _call6(h[SETUP], h[COMP], _ZERO32, 0.0, t, _ZERO32, 0.0)
+        if _failed(st):
+            return _fail(err, st, F_SETUP, 0)
+    st = _call6(h[ENTER], h[COMP], _ZERO32, 0.0, t, _ZERO32, 0.0) if h[KIND] == FMI3 else (
+        _call1(h[ENTER], h[COMP]))
+    if _failed(st):
+        return _fail(err, st, F_ENTER, 0)
+    st = _call1(h[EXIT], h[COMP])
+    if _failed(st):
+        return _fail(err, st, F_EXIT, 0)
+    return True
+
+
+@numba.njit(cache=True)
+def step(h: np.ndarray, u: np.ndarray, t: float, dt: float, x_low: np.ndarray,
+         x_high: np.ndarray, raw: np.ndarray, flags: np.ndarray, hidden: np.ndarray,
+         hidden_start: np.ndarray, out: np.ndarray,
+         err: np.ndarray) -> bool:  # pragma: no cover - compiled
+    """One sampling period from time ``t`` with the input values ``u`` held.
+
+    The next state, clipped to ``[x_low, x_high]``, goes to ``out``; where the
+    clipping changed it the FMU is re-initialised there at ``t + dt`` (hidden
+    states carried over). ``raw`` (nx) receives the values read, ``flags``
+    (4 bytes, FMI 3.0) the flags of ``fmi3DoStep``, with 8 more bytes for its
+    last successful time. False with ``err`` filled if a call failed, the FMU
+    asked to terminate or a state is not finite (``err[2]``: its index).
+    """
+    st = _values(h, h[SET_REAL], h[U_VR], h[NU], u.ctypes.data)
+    if _failed(st):
+        return _fail(err, st, F_SET_INPUT, 0)
+    if h[KIND] == FMI2:
+        st = _call4(h[DO_STEP], h[COMP], t, dt, _ONE32)
+    else:
+        base = flags.ctypes.data
+        st = _call8(h[DO_STEP], h[COMP], t, dt, _ONE32, base, base + 1, base + 2, base + 8)
+    if _failed(st):
+        return _fail(err, st, F_DO_STEP, 0)
+    if h[KIND] == FMI3 and flags[1] != 0:
+        return _fail(err, np.int32(-1), F_TERMINATE, 0)
+    nx = h[NX]
+    st = _values(h, h[GET_REAL], h[X_VR], nx, raw.ctypes.data)
+    if _failed(st):
+        return _fail(err, st, F_GET_STATE, 0)
+    clipped = False
+    for i in range(nx):
+        v = raw[i]
+        if not (x_low[i] <= v <= x_high[i]):
+            if not np.isfinite(v):
+                return _fail(err, np.int32(0), F_NONFINITE, i, v)
+            v = x_low[i] if v < x_low[i] else x_high[i]
+            clipped = True
+        out[i] = v
+    if clipped:
+        return initialise(h, out, hidden, hidden_start, t + dt, True, err)
+    return True
+
+
+@numba.njit(cache=True)
+def batch(h: np.ndarray, x: np.ndarray, u: np.ndarray, t: float, dt: float,
+          x_low: np.ndarray, x_high: np.ndarray, hidden_start: np.ndarray,
+          out: np.ndarray, err: np.ndarray) -> int:  # pragma: no cover - compiled
+    """``out[i]``: one step from the state ``x[i]`` under ``u[i]``, the FMU initialised
+    at ``x[i]`` and time ``t`` for each row; the rows done (all, or the failing one)."""
+    nx = h[NX]
+    raw, flags = np.empty(nx), np.zeros(16, dtype=np.uint8)
+    hidden = np.empty(max(h[NH], 1))
+    start, ui = np.empty(x.shape[1]), np.empty(u.shape[1])
+    for r in range(x.shape[0]):
+        for d in range(x.shape[1]):
+            start[d] = x[r, d]
+        for j in range(u.shape[1]):
+            ui[j] = u[r, j]
+        if not initialise(h, start, hidden, hidden_start, t, False, err):
+            return r
+        if not step(h, ui, t, dt, x_low, x_high, raw, flags, hidden, hidden_start,
+                    out[r], err):
+            return r
+    return x.shape[0]
