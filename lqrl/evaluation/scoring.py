@@ -110,7 +110,7 @@ def score(problem: Problem, policy: Callable[[np.ndarray], np.ndarray],
     if plant is None and problem.plant_is_model:
         return float(np.mean(discounted_returns(problem, states, act, steps)))
     with _plant_for(problem, plant) as sim:
-        if isinstance(sim, SupportsBatchSteps):
+        if _batch_steps(sim):
             return float(np.mean(discounted_returns(problem, states, act, steps, sim)))
         return float(np.mean(plant_returns(problem, sim, states, act, steps)))
 
@@ -166,13 +166,18 @@ def learning_curve(problem: Problem, result: LearningResult, x0: np.ndarray | No
         fast = compiled(_linear_dynamics(problem, sim))
         if fast is not None:
             return result.times.copy(), fast
-        if isinstance(sim, SupportsBatchSteps):       # every snapshot and state at once
+        if _batch_steps(sim):                         # every snapshot and state at once
             returns = discounted_returns(problem, x_init, act, steps, sim)
             return result.times.copy(), returns.mean(axis=1)
         scores = [score(problem, result.policy(i), states, tol, plant=sim)
                   for i in _progress(range(len(result.times)), progress,
                                      "scoring on the plant")]
     return result.times.copy(), np.asarray(scores)
+
+
+def _batch_steps(plant: Plant) -> bool:
+    """True if the plant's batch step is its step (not a re-initialising model of it)."""
+    return isinstance(plant, SupportsBatchSteps) and getattr(plant, "batch_step_is_step", True)
 
 
 def _linear_dynamics(problem: Problem, plant: Plant) -> LinearDynamics | None:

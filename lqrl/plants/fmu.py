@@ -51,7 +51,7 @@ from lqrl.plants.fmu_model import (
 )
 from lqrl.problems.problem import Problem
 
-__all__ = ["DC_MOTOR_HIDDEN", "DC_MOTOR_INPUTS", "DC_MOTOR_STATES", "FMUPlant"]
+__all__ = ["DC_MOTOR_HIDDEN", "DC_MOTOR_INPUTS", "DC_MOTOR_STATES", "BatchFMUPlant", "FMUPlant"]
 
 #: Default input mapping: the DC motor FMU's voltage.
 DC_MOTOR_INPUTS: tuple[str, ...] = ("u",)
@@ -170,6 +170,14 @@ class FMUPlant(BoxedPlant):
         instance_name: str = "lqrl",
     ) -> None:
         super().__init__(dt, state_low, state_high, input_low, input_high)
+        self._recipe = (Path(path), float(dt), self._slo.copy(), self._shi.copy(),
+                        self._ilo.copy(), self._ihi.copy(), dict(
+                            input_names=input_names, state_names=state_names,
+                            hidden_states=hidden_states, parameters=dict(parameters or {}),
+                            start_parameters=start_parameters,
+                            hidden_start_parameters=hidden_start_parameters, observe=observe,
+                            actuate=actuate, interface=interface, tolerance=tolerance,
+                            instance_name=instance_name))
         self._slo_list, self._shi_list = self._slo.tolist(), self._shi.tolist()
         n, m = self._slo.size, self._ilo.size
         inputs, states = _names("input_names", input_names), _names("state_names", state_names)
@@ -269,6 +277,8 @@ class FMUPlant(BoxedPlant):
         except BaseException:
             self.close()
             raise
+        if type(self) is FMUPlant and self._batch_eligible():
+            self.__class__ = BatchFMUPlant
 
     @staticmethod
     def _state_vars(model: FMUModel, option: str, names: tuple[str, ...],
@@ -400,6 +410,54 @@ class FMUPlant(BoxedPlant):
         if code == fc.F_SET_PARAM:
             name = driver.setter_name(self._param_kinds[index])
         return self._error(driver.prefix + name, status)
+
+    #: The batch step re-initialises an FMU instance at every row: a model of
+    #: :meth:`step` (whose FMU may carry integrator state from step to step), not
+    #: :meth:`step` itself, so the scorer keeps simulating trajectories.
+    batch_step_is_step = False
+
+    def _batch_step(self, x: np.ndarray, u: np.ndarray, t: float = 0.0) -> np.ndarray:
+        """:meth:`BatchFMUPlant.batch_step`."""
+        from lqrl.plants import fmu_compiled as fc
+
+        x = np.ascontiguousarray(np.atleast_2d(x), dtype=float)
+        u = np.ascontiguousarray(np.atleast_2d(u), dtype=float)
+        if x.shape[1:] != (self._n,) or u.shape != (len(x), self._nu):
+            raise fail("x, u", f"arrays of shapes (M, {self._n}) and (M, {self._nu})",
+                       f"shapes {x.shape} and {u.shape}")
+        if not (np.all(x >= self._slo) and np.all(x <= self._shi)):
+            raise fail("x", "states inside the state box", x[np.any(
+                (x < self._slo) | (x > self._shi), axis=1)][:3])
+        if not (np.all(u >= self._ilo) and np.all(u <= self._ihi)):
+            raise fail("u", f"inputs inside [{self._ilo_l}, {self._ihi_l}]", u[np.any(
+                (u < self._ilo) | (u > self._ihi), axis=1)][:3])
+        self._check_open()
+        if self._batch_twin is None:
+            path, dt, slo, shi, ilo, ihi, options = self._recipe
+            self._batch_twin = FMUPlant(path, dt, slo, shi, ilo, ihi, **options)
+        twin = self._batch_twin
+        fmu = twin.compiled_fmu(u[:1])
+        assert fmu is not None
+        out, err = np.empty_like(x), np.zeros(4)
+        done = fc.batch(fmu.handle, x, u, float(t), fmu.dt, fmu.state_low, fmu.state_high,
+                        fmu.hidden_start, out, err)
+        if done < len(x):
+            twin._clock[:] = (float(t), 0.0)
+            raise twin.compiled_failure(err)
+        return out
+
+    def _batch_eligible(self) -> bool:
+        return not self._nh and self.compiled_fmu(self._ilo[None, :]) is not None
+
+    def factory(self) -> Callable[[], FMUPlant]:
+        """A picklable callable that builds this plant anew (in another process:
+        the FMU file must be at the same path there), for process pools.
+
+        Raises :class:`TypeError` when pickled if ``observe`` or ``actuate`` is a
+        callable that does not pickle (a lambda).
+        """
+        path, dt, slo, shi, ilo, ihi, options = self._recipe
+        return functools.partial(FMUPlant, path, dt, slo, shi, ilo, ihi, **options)
 
     def _build_handle(self) -> np.ndarray:
         from lqrl.plants import fmu_compiled as fc
@@ -552,3 +610,25 @@ class FMUPlant(BoxedPlant):
                 set_real(self._hs_vr, self._nh, self._h_buf)
 
         self._call("initialise", functools.partial(self._driver.initialise, before, t))
+
+
+class BatchFMUPlant(FMUPlant):
+    """An :class:`FMUPlant` that also steps many states at once.
+
+    :class:`FMUPlant` makes its instances of this class when their FMU is stepped
+    by compiled code (:meth:`FMUPlant.compiled_fmu`) and has no hidden states,
+    so the next state is a function of the plant's state and input alone; it
+    then implements :class:`~lqrl.plants.capabilities.SupportsBatchSteps` for
+    solvers that need the transition of many states (value iteration).
+    """
+
+    def batch_step(self, x: np.ndarray, u: np.ndarray, t: float = 0.0) -> np.ndarray:
+        """The next states of the rows of ``x`` (M, n) under ``u`` (M, m) held for one
+        period from time ``t``, clipped to the state box.
+
+        Each row initialises a second instance of the FMU (opened on first use,
+        closed with the plant) at the row's state and time ``t`` and makes one
+        compiled step; the plant's own instance is untouched. States outside
+        the state box and inputs outside the input box are refused.
+        """
+        return self._batch_step(x, u, t)
