@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from lqrl._validation import as_matrix, check_positive, fail
+from lqrl._validation import as_matrix, check_int, check_positive, fail
 from lqrl.errors import InvalidParameterError
 from lqrl.plants.base import Plant
 from lqrl.plants.capabilities import LinearDynamics, SupportsBatchSteps, SupportsCompiledSteps
@@ -117,7 +117,7 @@ def score(problem: Problem, policy: Callable[[np.ndarray], np.ndarray],
 
 def learning_curve(problem: Problem, result: LearningResult, x0: np.ndarray | None = None,
                    tol: float = 0.1, plant: Plant | None = None,
-                   progress: bool = False) -> tuple[np.ndarray, np.ndarray]:
+                   progress: bool = False, workers: int = 1) -> tuple[np.ndarray, np.ndarray]:
     """Scores of every policy snapshot of a learning run.
 
     All snapshots are simulated together, as one batch of shape (snapshots,
@@ -129,12 +129,18 @@ def learning_curve(problem: Problem, result: LearningResult, x0: np.ndarray | No
     (:func:`lqrl.evaluation.batch.compiled_returns`), with the same results.
     On a plant that batch-steps
     (:class:`~lqrl.plants.capabilities.SupportsBatchSteps`) the batch is
-    numpy's; on any other plant each snapshot is scored by :func:`score`.
+    numpy's; on any other plant each snapshot is scored by :func:`score`,
+    on ``workers`` processes where ``workers > 1`` and the plant can be built
+    in them (:mod:`lqrl.evaluation.pool`: a plant with a picklable
+    ``factory()``, such as :class:`~lqrl.plants.fmu.FMUPlant`, or the
+    problem's own plant), each with its own plant instance; the scores are
+    the serial path's.
 
     Returns
     -------
     times, scores : ndarray, shape (S,)
     """
+    workers = check_int("workers", workers, 1)
     states = _initial_states(problem, x0)
     params = result.params                          # (S, P, N)
     prototype = result.prototype
@@ -169,6 +175,13 @@ def learning_curve(problem: Problem, result: LearningResult, x0: np.ndarray | No
         if _batch_steps(sim):                         # every snapshot and state at once
             returns = discounted_returns(problem, x_init, act, steps, sim)
             return result.times.copy(), returns.mean(axis=1)
+        from lqrl.evaluation.pool import plant_recipe, pooled_scores
+
+        recipe = plant_recipe(problem, plant) if workers > 1 else None
+        if recipe is not None:
+            policies = [result.policy(i) for i in range(len(result.times))]
+            return result.times.copy(), pooled_scores(problem, recipe, policies, states, tol,
+                                                       min(workers, len(policies)), progress)
         scores = [score(problem, result.policy(i), states, tol, plant=sim)
                   for i in _progress(range(len(result.times)), progress,
                                      "scoring on the plant")]
