@@ -28,6 +28,7 @@ from lqrl.problems.registry import get_problem
 from lqrl.reproduction.config import ReproduceConfig, run_seeds
 from lqrl.reproduction.outputs import write_outputs
 from lqrl.reproduction.runner import RunTask, execute, open_executor
+from lqrl.reproduction.shipping import fmu_payload
 from lqrl.reproduction.store import ResultsStore
 
 __all__ = ["OUTPUT_FILES", "ReproductionResult", "reproduce"]
@@ -167,8 +168,11 @@ def reproduce(config: ReproduceConfig | None = None, out: str | os.PathLike = "r
                 if on_run is not None:
                     on_run(record)
 
+            # a cluster's workers may not have the FMU file: it goes with the runs
+            fmu = None if info.get("executor") == "local process pool" else fmu_payload(
+                config.plant)
             try:
-                execute(ex, pending, finished)
+                execute(ex, pending, finished, fmu)
             finally:
                 bar.close()
     records = store.load_runs(config)

@@ -32,8 +32,10 @@ import numpy as np
 from lqrl._validation import check_int, check_positive, fail
 from lqrl.errors import ClusterError, DependencyError, InvalidParameterError, LqrlError
 from lqrl.reproduction.config import FORMAT_VERSION, ReproduceConfig
+from lqrl.reproduction.shipping import FMUPayload, materialise
 
-__all__ = ["ClusterError", "RunTask", "default_workers", "execute", "open_executor", "run_one"]
+__all__ = ["ClusterError", "DaskExecutor", "RunTask", "default_workers", "execute",
+           "open_executor", "run_one"]
 
 #: Install command printed when Dask is missing.
 DASK_INSTALL = 'pip install "lqrl[dask]"'
@@ -71,7 +73,7 @@ class RunTask:
 
 
 def run_one(settings: dict[str, Any], algorithm: str, run: int, entropy: int,
-            spawn_key: Sequence[int]) -> dict[str, Any]:
+            spawn_key: Sequence[int], fmu: FMUPayload | None = None) -> dict[str, Any]:
     """Learn and evaluate one run; the worker function of every executor.
 
     The plant is built here from ``settings["plant"]`` and closed after the run.
@@ -87,6 +89,11 @@ def run_one(settings: dict[str, Any], algorithm: str, run: int, entropy: int,
         Run index (recorded, and part of the seed through ``spawn_key``).
     entropy, spawn_key
         Reconstruct the run's :class:`numpy.random.SeedSequence`.
+    fmu : FMUPayload, optional
+        The FMU of an ``fmu:`` plant, sent along for a worker that does not have
+        the file: checked against its SHA-256 and written to this machine's
+        cache (:func:`lqrl.reproduction.shipping.materialise`), and the plant is
+        built from there.
 
     Returns
     -------
@@ -106,7 +113,8 @@ def run_one(settings: dict[str, Any], algorithm: str, run: int, entropy: int,
     config = ReproduceConfig.from_dict(settings)
     problem = get_problem(config.problem)
     seq = np.random.SeedSequence(entropy, spawn_key=tuple(spawn_key))
-    plant = other_plant(config.plant, problem)
+    spec = config.plant if fmu is None else materialise(config.plant, fmu)
+    plant = other_plant(spec, problem)
     try:
         result = run_experiment(config.train_config(algorithm), problem, plant, seed=seq)
     finally:
@@ -301,6 +309,28 @@ def _lost(address: str, exc: BaseException | None) -> ClusterError:
                         "runs are kept, continue with --resume")
 
 
+class DaskExecutor(Executor):
+    """The executor of a :class:`distributed.Client` that can also send an object to
+    every worker once (:meth:`ship`)."""
+
+    def __init__(self, client: Any) -> None:
+        self.client = client
+        self._executor = client.get_executor(pure=False)
+
+    def submit(self, fn: Callable[..., Any], /, *args: Any, **kwargs: Any) -> Any:
+        """Run ``fn(*args, **kwargs)`` on the cluster; a concurrent.futures Future."""
+        return self._executor.submit(fn, *args, **kwargs)
+
+    def ship(self, value: Any) -> Any:
+        """``value`` on every worker (scattered, broadcast): a Dask future that task
+        arguments may name."""
+        return self.client.scatter(value, broadcast=True)
+
+    def shutdown(self, wait: bool = True, *, cancel_futures: bool = False) -> None:
+        """Stop accepting tasks (the client stays open)."""
+        self._executor.shutdown(wait=wait)
+
+
 @contextmanager
 def _dask(address: str, timeout: float,
           worker_timeout: float = 60.0) -> Iterator[tuple[Executor, dict[str, Any]]]:
@@ -321,7 +351,7 @@ def _dask(address: str, timeout: float,
                 f"(no connection within {timeout:g} s: {msg})") from None
         try:
             n = _wait_for_workers(client, address, worker_timeout)
-            executor = client.get_executor(pure=False)
+            executor = DaskExecutor(client)
             try:
                 yield executor, {"executor": "dask.distributed", "scheduler": address,
                                  "workers": n}
@@ -399,15 +429,21 @@ def open_executor(workers: int | None = None, scheduler: str | None = None, *,
 
 
 def execute(executor: Executor, tasks: Sequence[RunTask],
-            on_result: Callable[[dict[str, Any]], None]) -> None:
+            on_result: Callable[[dict[str, Any]], None],
+            fmu: FMUPayload | None = None) -> None:
     """Compute ``tasks`` on ``executor``; call ``on_result(record)`` as each finishes.
 
     ``on_result`` runs in the calling thread, in completion order. If it or a
     run raises (or the user interrupts), the runs not yet started are cancelled
     and the exception propagates; finished runs already handed over are kept.
+    ``fmu`` goes with every run (sent once to each worker where the executor
+    can :meth:`DaskExecutor.ship` it).
     """
-    futures = [executor.submit(run_one, t.settings, t.algorithm, t.run, t.entropy, t.spawn_key)
-               for t in tasks]
+    ship = getattr(executor, "ship", None)
+    sent = ship(fmu) if fmu is not None and ship is not None else fmu
+    extra = () if fmu is None else (sent,)
+    futures = [executor.submit(run_one, t.settings, t.algorithm, t.run, t.entropy, t.spawn_key,
+                               *extra) for t in tasks]
     try:
         for future in as_completed(futures):
             on_result(future.result())
