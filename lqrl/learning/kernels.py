@@ -194,7 +194,8 @@ def features(xs: np.ndarray, xn: np.ndarray, centers: np.ndarray, inv_widths: np
 
 @numba.njit(cache=True)
 def run_segment_fmu(x0: np.ndarray, handle: np.ndarray, hidden_start: np.ndarray,
-                    clock: np.ndarray, dt: float, x_low: np.ndarray, x_high: np.ndarray,
+                    clock: np.ndarray, memory: np.ndarray, scratch: np.ndarray, dt: float,
+                    x_low: np.ndarray, x_high: np.ndarray,
                     actions: np.ndarray, explore: np.ndarray, random_actions: np.ndarray,
                     centers: np.ndarray, inv_widths: np.ndarray, offsets: np.ndarray,
                     periods: np.ndarray, kind: int, params: np.ndarray, gain: np.ndarray,
@@ -204,7 +205,8 @@ def run_segment_fmu(x0: np.ndarray, handle: np.ndarray, hidden_start: np.ndarray
     """:func:`run_segment` on an FMU: each step is :func:`lqrl.plants.fmu_compiled.step`.
 
     ``clock`` holds the plant's simulated time and step count, advanced as
-    :meth:`lqrl.plants.fmu.FMUPlant.step` advances them. Returns the steps
+    :meth:`lqrl.plants.fmu.FMUPlant.step` advances them; ``memory`` and
+    ``scratch`` are the model-exchange integrator's. Returns the steps
     made: all of them, or the index of the step that failed (``err`` says
     how; a failure of the re-initialisation after a clipped step has advanced
     the clock, as the plant's own step does).
@@ -228,7 +230,7 @@ def run_segment_fmu(x0: np.ndarray, handle: np.ndarray, hidden_start: np.ndarray
             ua[j] = actions[a, j]
         t = clock[0]
         if not fmu_compiled.step(handle, ua, t, dt, x_low, x_high, raw, flags, hidden,
-                                 hidden_start, out, err):
+                                 hidden_start, memory, scratch, out, err):
             if err[1] >= fmu_compiled.F_RESET and err[1] != fmu_compiled.F_NONFINITE and (
                     err[1] != fmu_compiled.F_TERMINATE):
                 clock[0], clock[1] = t + dt, clock[1] + 1

@@ -152,7 +152,8 @@ class CompiledFMUSteps(CompiledSteps):
         fmu = self._fmu
         done = self._kernels.run_segment_fmu(
             np.ascontiguousarray(x, dtype=float), fmu.handle, fmu.hidden_start, fmu.clock,
-            fmu.dt, fmu.state_low, fmu.state_high, self._acts, explore, random_actions,
+            fmu.memory, fmu.scratch, fmu.dt, fmu.state_low, fmu.state_high, self._acts,
+            explore, random_actions,
             *self._rbf, code, params, gain, self._lo, self._hi, xs, aa, xn, phi, phi_next,
             a_next, self._err)
         if done < count:

@@ -40,7 +40,9 @@ class CompiledFMU(NamedTuple):
     :mod:`lqrl.plants.fmu_compiled`); ``clock`` is the plant's own
     ``[time since the last reset, steps since the last reset]``, which the
     compiled steps advance; the state is clipped to ``[state_low,
-    state_high]`` after every step of ``dt``.
+    state_high]`` after every step of ``dt``; ``memory`` and ``scratch`` belong to
+    the integrator of a model-exchange FMU (its step size carried from period
+    to period, tolerances; working arrays).
     """
 
     handle: np.ndarray
@@ -49,6 +51,8 @@ class CompiledFMU(NamedTuple):
     dt: float
     state_low: np.ndarray
     state_high: np.ndarray
+    memory: np.ndarray
+    scratch: np.ndarray
 
 
 @runtime_checkable

@@ -40,7 +40,13 @@ from lqrl._validation import fail
 from lqrl.errors import PlantError
 from lqrl.plants.base import BoxedPlant
 from lqrl.plants.capabilities import CompiledFMU
-from lqrl.plants.fmu_drivers import FATAL, ME2Driver, SolverFailure, open_driver
+from lqrl.plants.fmu_drivers import (
+    FATAL,
+    DopriME2Driver,
+    ME2Driver,
+    SolverFailure,
+    open_driver,
+)
 from lqrl.plants.fmu_model import (
     REAL_TYPES,
     FMUModel,
@@ -127,6 +133,12 @@ class FMUPlant(BoxedPlant):
         the nominal values of the states); unused for co-simulation.
     instance_name : str
         Name of the FMU instance in its log messages.
+    integrator : {"cvode", "dopri5"}
+        Model exchange only: ``"cvode"`` (fmpy's CVode, BDF, events handled),
+        or ``"dopri5"``, an explicit Dormand-Prince 5(4) integrator with the
+        same tolerances in compiled code, for FMUs without event indicators
+        and time events; it also lets the compiled loop step the FMU (where
+        the plant's states are continuous states of the FMU).
 
     Raises
     ------
@@ -168,6 +180,7 @@ class FMUPlant(BoxedPlant):
         interface: str = "auto",
         tolerance: float = 1e-11,
         instance_name: str = "lqrl",
+        integrator: str = "cvode",
     ) -> None:
         super().__init__(dt, state_low, state_high, input_low, input_high)
         self._recipe = (Path(path), float(dt), self._slo.copy(), self._shi.copy(),
@@ -177,7 +190,7 @@ class FMUPlant(BoxedPlant):
                             start_parameters=start_parameters,
                             hidden_start_parameters=hidden_start_parameters, observe=observe,
                             actuate=actuate, interface=interface, tolerance=tolerance,
-                            instance_name=instance_name))
+                            instance_name=instance_name, integrator=integrator))
         self._slo_list, self._shi_list = self._slo.tolist(), self._shi.tolist()
         n, m = self._slo.size, self._ilo.size
         inputs, states = _names("input_names", input_names), _names("state_names", state_names)
@@ -187,6 +200,8 @@ class FMUPlant(BoxedPlant):
                 raise fail(option, "a callable or None", function)
         if not (isinstance(tolerance, (int, float)) and 0 < tolerance < 1):
             raise fail("tolerance", "a number in (0, 1)", tolerance)
+        if integrator not in ("cvode", "dopri5"):
+            raise fail("integrator", "'cvode' or 'dopri5'", integrator)
         if actuate is None and len(inputs) != m:
             raise fail("input_names", f"{m} names (one per input)", list(inputs))
         if (observe is None or start_parameters is None) and len(states) != n:
@@ -236,7 +251,13 @@ class FMUPlant(BoxedPlant):
         self._observe, self._actuate = observe, actuate
         self._hidden_start = [float(v.start) if v.start is not None else 0.0 for v in h_vars]
 
-        self._driver = open_driver(model, instance_name, float(tolerance))
+        if integrator == "dopri5" and model.interface == "me" and (
+                model.md.numberOfEventIndicators):
+            raise fail("integrator", "'cvode' for an FMU with event indicators ('dopri5' "
+                       "integrates FMUs without events)",
+                       f"'dopri5' for {model.identifier!r} with "
+                       f"{model.md.numberOfEventIndicators} event indicators")
+        self._driver = open_driver(model, instance_name, float(tolerance), integrator)
         self._finalizer = weakref.finalize(self, self._driver.close)
         driver = self._driver
         self._u_vr = _buffer(c_uint, [v.valueReference for v in in_vars])
@@ -343,8 +364,7 @@ class FMUPlant(BoxedPlant):
         except FMICallException as exc:
             raise self._error(exc.function, exc.status) from None
         except SolverFailure as exc:
-            where = "CVode" if isinstance(self._driver, ME2Driver) else "DoStep"
-            raise self._error(where, -1, str(exc)) from None
+            raise self._error(self._driver.integrator_name, -1, str(exc)) from None
         x = self._x_buf[:self._nx] if self._observe is None else self._observed().tolist()
         clipped = False
         for i, (value, low, high) in enumerate(zip(x, self._slo_list, self._shi_list)):
@@ -382,6 +402,9 @@ class FMUPlant(BoxedPlant):
         callbacks) and the Python callables are stepped by :meth:`step`.
         """
         acts = np.asarray(actions, dtype=float)
+        me = isinstance(self._driver, ME2Driver)
+        if me and (not isinstance(self._driver, DopriME2Driver) or self._direct is None):
+            return None
         if (self._observe is not None or self._actuate is not None or self.closed
                 or not self._driver.compiled_functions or self._driver.fatal
                 or acts.ndim != 2 or acts.shape[1] != self._nu
@@ -389,8 +412,10 @@ class FMUPlant(BoxedPlant):
             return None
         if self._handle is None:
             self._handle = self._build_handle()
+        memory, scratch = (self._driver.memory, self._driver.scratch) if me else (
+            np.zeros(1), np.empty((1, 1)))
         return CompiledFMU(self._handle, np.array([*self._hidden_start, 0.0]), self._clock,
-                           self._dt, self._slo, self._shi)
+                           self._dt, self._slo, self._shi, memory, scratch)
 
     def compiled_failure(self, err: np.ndarray) -> Exception:
         """The :class:`~lqrl.errors.PlantError` :meth:`step` raises for the failure a
@@ -399,6 +424,11 @@ class FMUPlant(BoxedPlant):
 
         status, code, index = (int(v) for v in err[:3])
         driver = self._driver
+        if code >= fc.F_DERIVATIVES and isinstance(driver, DopriME2Driver):
+            exc = driver.failure(err)
+            if isinstance(exc, SolverFailure):
+                return self._error(driver.integrator_name, -1, str(exc))
+            return self._error(exc.function, exc.status)
         if code == fc.F_NONFINITE:
             return self._error("GetReal", 0, f"non-finite output {self._names[1][index]} = "
                                f"{float(err[3])}")
@@ -447,7 +477,8 @@ class FMUPlant(BoxedPlant):
         return out
 
     def _batch_eligible(self) -> bool:
-        return not self._nh and self.compiled_fmu(self._ilo[None, :]) is not None
+        return not self._nh and self.interface == "cs" and self.compiled_fmu(
+            self._ilo[None, :]) is not None
 
     def factory(self) -> Callable[[], FMUPlant]:
         """A picklable callable that builds this plant anew (in another process:
@@ -464,8 +495,15 @@ class FMUPlant(BoxedPlant):
 
         driver = self._driver
         fns = [driver.address(f) if f else 0 for f in driver.compiled_functions]
-        h = np.zeros(fc.PARAMS + 4 * len(self._param_calls), dtype=np.int64)
+        h = np.zeros(fc.PARAMS + 4 * len(self._param_calls) + len(self._direct or ()),
+                     dtype=np.int64)
         h[fc.KIND] = fc.FMI2 if driver.prefix == "fmi2" else fc.FMI3
+        if isinstance(driver, DopriME2Driver):
+            h[fc.KIND] = fc.ME2
+            h[fc.ME_SET_TIME:fc.ME_COMPLETED + 1] = driver.handle[
+                fc.ME_SET_TIME:fc.ME_COMPLETED + 1]
+            h[fc.ME_INDEX] = fc.PARAMS + 4 * len(self._param_calls)
+            h[h[fc.ME_INDEX]:] = self._direct
         h[fc.COMP] = int(driver.c.value if hasattr(driver.c, "value") else driver.c)
         h[fc.SET_REAL:fc.EXIT + 1] = fns
         addr = ctypes.addressof

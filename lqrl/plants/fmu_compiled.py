@@ -40,22 +40,43 @@ import numpy as np
 from numba import types
 from numba.extending import intrinsic
 
-__all__ = ["FMI2", "FMI3", "FUNCTIONS", "OK", "batch", "step"]
+__all__ = ["FMI2", "FMI3", "FUNCTIONS", "ME2", "OK", "batch", "integrate", "step"]
 
-#: Handle kinds.
-FMI2, FMI3 = 0, 1
+#: Handle kinds: FMI 2.0 and 3.0 co-simulation, FMI 2.0 model exchange.
+FMI2, FMI3, ME2 = 0, 1, 2
 # handle slots
 KIND, COMP, SET_REAL, GET_REAL, DO_STEP, RESET, SETUP, ENTER, EXIT = range(9)
 U_VR, NU, X_VR, NX, H_VR, NH, XS_VR, HS_VR, N, HIDDEN_PARAMS, NPARAM = range(9, 20)
+#: Model exchange (kind ``ME2``): fmi2SetTime, fmi2SetContinuousStates,
+#: fmi2GetContinuousStates, fmi2GetDerivatives, the number of continuous states,
+#: fmi2CompletedIntegratorStep (0 if not needed), and the slot where the indices of
+#: the plant's states in the continuous-state vector start (after the parameters).
+ME_SET_TIME, ME_SET_X, ME_GET_X, ME_GET_DX, ME_NX, ME_COMPLETED, ME_INDEX = range(20, 27)
 #: First slot of the parameter quadruples (setter, value references, count, values).
-PARAMS = 20
+PARAMS = 27
 #: Status codes ``err[1]`` names: the FMI function that failed (``FUNCTIONS``).
 OK, F_SET_INPUT, F_DO_STEP, F_GET_STATE, F_RESET, F_SETUP, F_ENTER, F_EXIT = range(8)
 F_SET_PARAM, F_SET_START, F_GET_HIDDEN, F_NONFINITE, F_TERMINATE = range(8, 13)
+F_DERIVATIVES, F_SET_X, F_GET_X, F_INTEGRATOR, F_EVENT = range(13, 18)
 #: The FMI function (without the ``fmi2``/``fmi3`` prefix) of each failure code.
 FUNCTIONS = ("", "SetReal", "DoStep", "GetReal", "Reset", "SetupExperiment",
              "EnterInitializationMode", "ExitInitializationMode", "Set", "SetReal",
-             "GetReal", "GetReal", "DoStep")
+             "GetReal", "GetReal", "DoStep", "GetDerivatives", "SetContinuousStates",
+             "GetContinuousStates", "", "CompletedIntegratorStep")
+
+# Dormand-Prince 5(4) (Hairer, Norsett, Wanner, Solving ODEs I, table 5.2)
+_C2, _C3, _C4, _C5 = 1 / 5, 3 / 10, 4 / 5, 8 / 9
+_A21 = 1 / 5
+_A31, _A32 = 3 / 40, 9 / 40
+_A41, _A42, _A43 = 44 / 45, -56 / 15, 32 / 9
+_A51, _A52, _A53, _A54 = 19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729
+_A61, _A62, _A63, _A64, _A65 = 9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656
+_B1, _B3, _B4, _B5, _B6 = 35 / 384, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84
+# the error: 5th- minus 4th-order weights
+_E1, _E3, _E4 = 71 / 57600, -71 / 16695, 71 / 1920
+_E5, _E6, _E7 = -17253 / 339200, 22 / 525, -1 / 40
+#: Most integration steps in one sampling period.
+MAX_STEPS = 100_000
 
 
 def _codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
@@ -71,6 +92,18 @@ def _codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
 def _call1(typingctx, f, a):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
     """``f(a)`` for a C function pointer ``f`` (int64) returning an int32 status."""
     return types.int32(f, a), _codegen
+
+
+@intrinsic
+def _call2(typingctx, f, a, b):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
+    """``f(a, b)``."""
+    return types.int32(f, a, b), _codegen
+
+
+@intrinsic
+def _call3(typingctx, f, a, b, c):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """``f(a, b, c)``."""
+    return types.int32(f, a, b, c), _codegen
 
 
 @intrinsic
@@ -173,9 +206,125 @@ def initialise(h: np.ndarray, start: np.ndarray, hidden: np.ndarray,
 
 
 @numba.njit(cache=True)
+def _derivatives(h: np.ndarray, t: float, x: np.ndarray, dx: np.ndarray,
+                 err: np.ndarray) -> bool:  # pragma: no cover - compiled
+    """``dx = f(t, x)`` of a model-exchange FMU (time, states, derivatives)."""
+    c, nx = h[COMP], np.int64(h[ME_NX])
+    st = _call2(h[ME_SET_TIME], c, t)
+    if _failed(st):
+        return _fail(err, st, F_INTEGRATOR, 0)
+    st = _call3(h[ME_SET_X], c, x.ctypes.data, nx)
+    if _failed(st):
+        return _fail(err, st, F_SET_X, 0)
+    st = _call3(h[ME_GET_DX], c, dx.ctypes.data, nx)
+    if _failed(st):
+        return _fail(err, st, F_DERIVATIVES, 0)
+    return True
+
+
+@numba.njit(cache=True)
+def integrate(h: np.ndarray, t0: float, dt: float, rtol: float, atol: np.ndarray,
+              memory: np.ndarray, k: np.ndarray, err: np.ndarray) -> bool:  # pragma: no cover
+    """Integrate a model-exchange FMU without events from ``t0`` to ``t0 + dt``.
+
+    Dormand-Prince 5(4) with error control (``|e_i| <= atol_i + rtol
+    max(|x_i|, |x_i'|)`` in the RMS norm), the usual step-size controller
+    (safety 0.9, factors within [0.2, 5]) and first-same-as-last stages; the
+    step size proposed at the end of a period starts the next one
+    (``memory[0]``, 0: start with ``dt / 10``). ``k`` (9, nx) is scratch: the
+    seven stages, the state and the trial state. Calls
+    ``fmi2CompletedIntegratorStep`` after each accepted step where the FMU
+    needs it (an event it asks for is a failure: events need CVode). Leaves
+    the FMU at ``t0 + dt`` with the final state set.
+    """
+    c, nx = h[COMP], h[ME_NX]
+    x, y = k[7], k[8]
+    st = _call3(h[ME_GET_X], c, x.ctypes.data, np.int64(nx))
+    if _failed(st):
+        return _fail(err, st, F_GET_X, 0)
+    end = t0 + dt
+    hs = memory[0] if memory[0] > 0.0 else dt / 10.0
+    t = t0
+    if not _derivatives(h, t, x, k[0], err):
+        return False
+    flags = np.zeros(8, dtype=np.uint8)
+    for _ in range(MAX_STEPS):
+        last = t + hs >= end - 1e-12 * dt
+        step_h = end - t if last else hs
+        for i in range(nx):
+            y[i] = x[i] + step_h * _A21 * k[0, i]
+        if not _derivatives(h, t + _C2 * step_h, y, k[1], err):
+            return False
+        for i in range(nx):
+            y[i] = x[i] + step_h * (_A31 * k[0, i] + _A32 * k[1, i])
+        if not _derivatives(h, t + _C3 * step_h, y, k[2], err):
+            return False
+        for i in range(nx):
+            y[i] = x[i] + step_h * (_A41 * k[0, i] + _A42 * k[1, i] + _A43 * k[2, i])
+        if not _derivatives(h, t + _C4 * step_h, y, k[3], err):
+            return False
+        for i in range(nx):
+            y[i] = x[i] + step_h * (_A51 * k[0, i] + _A52 * k[1, i] + _A53 * k[2, i]
+                                    + _A54 * k[3, i])
+        if not _derivatives(h, t + _C5 * step_h, y, k[4], err):
+            return False
+        for i in range(nx):
+            y[i] = x[i] + step_h * (_A61 * k[0, i] + _A62 * k[1, i] + _A63 * k[2, i]
+                                    + _A64 * k[3, i] + _A65 * k[4, i])
+        if not _derivatives(h, t + step_h, y, k[5], err):
+            return False
+        for i in range(nx):
+            y[i] = x[i] + step_h * (_B1 * k[0, i] + _B3 * k[2, i] + _B4 * k[3, i]
+                                    + _B5 * k[4, i] + _B6 * k[5, i])
+        t_new = end if last else t + step_h
+        if not _derivatives(h, t_new, y, k[6], err):
+            return False
+        total = 0.0
+        for i in range(nx):
+            e = step_h * (_E1 * k[0, i] + _E3 * k[2, i] + _E4 * k[3, i] + _E5 * k[4, i]
+                          + _E6 * k[5, i] + _E7 * k[6, i])
+            scale = atol[i] + rtol * max(abs(x[i]), abs(y[i]))
+            total += (e / scale) ** 2
+        norm = np.sqrt(total / max(nx, 1))
+        if not np.isfinite(norm):
+            return _fail(err, np.int32(-1), F_INTEGRATOR, 0)
+        factor = 5.0 if norm == 0.0 else min(5.0, max(0.2, 0.9 * norm ** -0.2))
+        if norm <= 1.0:
+            t = t_new
+            for i in range(nx):
+                x[i] = y[i]
+                k[0, i] = k[6, i]
+            if h[ME_COMPLETED] != 0:
+                st = _call4(h[ME_COMPLETED], c, _ONE32, flags.ctypes.data,
+                            flags.ctypes.data + 4)
+                if _failed(st):
+                    return _fail(err, st, F_EVENT, 0)
+                if flags[0] != 0 or flags[4] != 0:
+                    return _fail(err, np.int32(-1), F_EVENT, 1)
+            if not last or step_h >= hs:
+                hs = step_h * factor
+            if last:
+                break
+        else:
+            hs = step_h * factor
+        if hs < 1e-14 * dt:
+            return _fail(err, np.int32(-1), F_INTEGRATOR, 1)
+    else:
+        return _fail(err, np.int32(-1), F_INTEGRATOR, 2)
+    memory[0] = hs
+    st = _call2(h[ME_SET_TIME], c, end)
+    if _failed(st):
+        return _fail(err, st, F_INTEGRATOR, 0)
+    st = _call3(h[ME_SET_X], c, x.ctypes.data, np.int64(nx))
+    if _failed(st):
+        return _fail(err, st, F_SET_X, 0)
+    return True
+
+
+@numba.njit(cache=True)
 def step(h: np.ndarray, u: np.ndarray, t: float, dt: float, x_low: np.ndarray,
          x_high: np.ndarray, raw: np.ndarray, flags: np.ndarray, hidden: np.ndarray,
-         hidden_start: np.ndarray, out: np.ndarray,
+         hidden_start: np.ndarray, memory: np.ndarray, k: np.ndarray, out: np.ndarray,
          err: np.ndarray) -> bool:  # pragma: no cover - compiled
     """One sampling period from time ``t`` with the input values ``u`` held.
 
@@ -183,13 +332,20 @@ def step(h: np.ndarray, u: np.ndarray, t: float, dt: float, x_low: np.ndarray,
     clipping changed it the FMU is re-initialised there at ``t + dt`` (hidden
     states carried over). ``raw`` (nx) receives the values read, ``flags``
     (4 bytes, FMI 3.0) the flags of ``fmi3DoStep``, with 8 more bytes for its
-    last successful time. False with ``err`` filled if a call failed, the FMU
-    asked to terminate or a state is not finite (``err[2]``: its index).
+    last successful time. Model exchange (kind ``ME2``): :func:`integrate` over
+    the period (``memory``: its step size, relative tolerance and absolute
+    tolerances; ``k`` its scratch), and a clipped state written into the
+    continuous-state vector. False with ``err`` filled if a call failed, the
+    FMU asked to terminate or a state is not finite (``err[2]``: its index).
     """
     st = _values(h, h[SET_REAL], h[U_VR], h[NU], u.ctypes.data)
     if _failed(st):
         return _fail(err, st, F_SET_INPUT, 0)
-    if h[KIND] == FMI2:
+    if h[KIND] == ME2:
+        if not integrate(h, t, dt, memory[1], memory[2:], memory, k, err):
+            return False
+        st = np.int32(0)
+    elif h[KIND] == FMI2:
         st = _call4(h[DO_STEP], h[COMP], t, dt, _ONE32)
     else:
         base = flags.ctypes.data
@@ -211,7 +367,18 @@ def step(h: np.ndarray, u: np.ndarray, t: float, dt: float, x_low: np.ndarray,
             v = x_low[i] if v < x_low[i] else x_high[i]
             clipped = True
         out[i] = v
-    if clipped:
+    if clipped and h[KIND] == ME2:
+        x = k[7]
+        c, n = h[COMP], np.int64(h[ME_NX])
+        st = _call3(h[ME_GET_X], c, x.ctypes.data, n)
+        if _failed(st):
+            return _fail(err, st, F_GET_X, 0)
+        for i in range(nx):
+            x[h[h[ME_INDEX] + i]] = out[i]
+        st = _call3(h[ME_SET_X], c, x.ctypes.data, n)
+        if _failed(st):
+            return _fail(err, st, F_SET_X, 0)
+    elif clipped:
         return initialise(h, out, hidden, hidden_start, t + dt, True, err)
     return True
 
@@ -226,6 +393,7 @@ def batch(h: np.ndarray, x: np.ndarray, u: np.ndarray, t: float, dt: float,
     raw, flags = np.empty(nx), np.zeros(16, dtype=np.uint8)
     hidden = np.empty(max(h[NH], 1))
     start, ui = np.empty(x.shape[1]), np.empty(u.shape[1])
+    memory, k = np.zeros(1), np.empty((1, 1))    # co-simulation only
     for r in range(x.shape[0]):
         for d in range(x.shape[1]):
             start[d] = x[r, d]
@@ -234,6 +402,6 @@ def batch(h: np.ndarray, x: np.ndarray, u: np.ndarray, t: float, dt: float,
         if not initialise(h, start, hidden, hidden_start, t, False, err):
             return r
         if not step(h, ui, t, dt, x_low, x_high, raw, flags, hidden, hidden_start,
-                    out[r], err):
+                    memory, k, out[r], err):
             return r
     return x.shape[0]

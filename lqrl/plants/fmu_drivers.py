@@ -50,6 +50,7 @@ from pathlib import Path
 from typing import Any
 
 import fmpy
+import numpy as np
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (
     FMU2Model,
@@ -81,6 +82,9 @@ class SolverFailure(Exception):
 
 class Driver:
     """What every interface shares: the folder, the log, freeing the instance."""
+
+    #: The integrator named in a failure of :meth:`advance`.
+    integrator_name = "DoStep"
 
     #: ``"fmi2"`` or ``"fmi3"``: the prefix of the FMI function names.
     prefix = "fmi2"
@@ -266,6 +270,8 @@ def _solver_class() -> type:
 class ME2Driver(_FMI2):
     """FMI 2.0 model exchange integrated by CVode (BDF) over each sampling period."""
 
+    integrator_name = "CVode"
+
     def _load(self, instance_name: str) -> None:
         self._instantiate(FMU2Model, instance_name)
         md = self.model.md
@@ -380,6 +386,83 @@ class ME2Driver(_FMI2):
         super().close()
 
 
+#: What a failure code of :func:`lqrl.plants.fmu_compiled.integrate` says.
+_INTEGRATOR_FAILURES = {0: "the step-size controller met a non-finite error estimate",
+                        1: "the step size fell below 1e-14 of the sampling period",
+                        2: "more than 100,000 steps in one sampling period"}
+
+
+class DopriME2Driver(ME2Driver):
+    """FMI 2.0 model exchange without events, integrated in compiled code.
+
+    Dormand-Prince 5(4) (:func:`lqrl.plants.fmu_compiled.integrate`) over each
+    sampling period, with the relative tolerance and CVode's absolute
+    tolerances (the nominal values of the states times it); its step size is
+    carried from period to period and starts afresh at each initialisation.
+    For FMUs without event indicators and without time events (an FMU that
+    defines a time event at initialisation is refused then).
+    """
+
+    integrator_name = "Dormand-Prince"
+    compiled_functions = ("SetReal", "GetReal", "", "Reset", "SetupExperiment",
+                          "EnterInitializationMode", "ExitInitializationMode")
+
+    def _load(self, instance_name: str) -> None:
+        super()._load(instance_name)
+        from lqrl.plants import fmu_compiled as fc
+
+        nx = max(self.nx, 1)
+        self.memory = np.zeros(2 + nx)
+        self.memory[1] = self.tolerance
+        self.scratch = np.zeros((9, nx))
+        self.err = np.zeros(4)
+        h = np.zeros(fc.PARAMS, dtype=np.int64)
+        h[fc.KIND], h[fc.COMP] = fc.ME2, int(self.c.value if hasattr(self.c, "value")
+                                              else self.c)
+        h[fc.ME_SET_TIME], h[fc.ME_SET_X] = self.address("SetTime"), self.address(
+            "SetContinuousStates")
+        h[fc.ME_GET_X], h[fc.ME_GET_DX] = self.address("GetContinuousStates"), self.address(
+            "GetDerivatives")
+        h[fc.ME_NX] = self.nx
+        h[fc.ME_COMPLETED] = self.address("CompletedIntegratorStep") if self.needs_step else 0
+        self.handle = h
+
+    def initialise(self, before: Callable[[], None], t: float) -> None:
+        self._setup(before, t)
+        self._event_iteration()
+        self.fmu.fmi2EnterContinuousTimeMode(self.c)
+        if self.next_event is not None:
+            raise SolverFailure(f"the FMU defines a time event at t = {self.next_event:g}; "
+                                "integrator='dopri5' integrates FMUs without events, use "
+                                "integrator='cvode'")
+        nominal = (c_double * max(self.nx, 1))()
+        self.fmu.fmi2GetNominalsOfContinuousStates(self.c, nominal, self.nx)
+        self.memory[0] = 0.0
+        self.memory[2:2 + self.nx] = np.array(nominal[:self.nx]) * self.tolerance
+
+    def advance(self, t: float, dt: float) -> None:
+        from lqrl.plants import fmu_compiled as fc
+
+        if not fc.integrate(self.handle, t, dt, self.memory[1], self.memory[2:], self.memory,
+                            self.scratch, self.err):
+            raise self.failure(self.err)
+
+    def failure(self, err: np.ndarray) -> Exception:
+        """The exception of a failure :func:`~lqrl.plants.fmu_compiled.integrate` recorded."""
+        from lqrl.plants import fmu_compiled as fc
+
+        status, code, index = (int(v) for v in err[:3])
+        if code == fc.F_INTEGRATOR and status < 0:
+            return SolverFailure(_INTEGRATOR_FAILURES.get(index, "failed"))
+        if code == fc.F_EVENT and status < 0:
+            return SolverFailure("the FMU asked for an event (fmi2CompletedIntegratorStep); "
+                                 "integrator='dopri5' integrates FMUs without events, use "
+                                 "integrator='cvode'")
+        self.failure_message = self.log[-1] if self.log else None
+        name = {fc.F_INTEGRATOR: "SetTime"}.get(code, fc.FUNCTIONS[code])
+        return FMICallException(function=self.prefix + name, status=status)
+
+
 _FMI3_CTYPES = {"Float64": c_double, "Float32": c_float, "Int8": c_int8, "UInt8": c_uint8,
                 "Int16": c_int16, "UInt16": c_uint16, "Int32": c_int32, "UInt32": c_uint32,
                 "Int64": c_int64, "UInt64": c_uint64, "Boolean": c_bool, "Enumeration": c_int64}
@@ -440,10 +523,14 @@ class CS3Driver(Driver):
         fmu.fmi3FreeInstance(fmu.component)
 
 
-def open_driver(model: FMUModel, instance_name: str, tolerance: float) -> Driver:
-    """The driver for ``model``'s chosen interface, loaded and instantiated."""
+def open_driver(model: FMUModel, instance_name: str, tolerance: float,
+                integrator: str = "cvode") -> Driver:
+    """The driver for ``model``'s chosen interface, loaded and instantiated
+    (model exchange: integrated by ``integrator``, ``"cvode"`` or ``"dopri5"``)."""
     if model.version == "3.0":
         return CS3Driver(model, instance_name, tolerance)
     if model.interface == "me":
+        if integrator == "dopri5":
+            return DopriME2Driver(model, instance_name, tolerance)
         return ME2Driver(model, instance_name, tolerance)
     return CS2Driver(model, instance_name, tolerance)
