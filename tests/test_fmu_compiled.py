@@ -44,6 +44,9 @@ KINDS = {
     "fmi2-inductance": ("fmi2", {"parameters": {"use_inductance": True, "J": 3.5e-5}}),
     "fmi2-no-hidden": ("fmi2", {"hidden_states": ()}),
     "fmi3": ("fmi3", {"hidden_states": ()}),
+    "me-dopri5": ("fmi2", {"interface": "me", "integrator": "dopri5"}),
+    "me-dopri5-inductance": ("fmi2", {"interface": "me", "integrator": "dopri5",
+                                      "parameters": {"use_inductance": True}}),
 }
 
 
@@ -90,7 +93,7 @@ def test_compiled_segments_are_the_python_steps_bit_for_bit(fmus, problem, kind)
     np.testing.assert_array_equal(a1, a0)
 
 
-@pytest.mark.parametrize("kind", ["fmi2-inductance", "fmi3"])
+@pytest.mark.parametrize("kind", ["fmi2-inductance", "fmi3", "me-dopri5"])
 def test_compiled_learning_run_equals_the_python_loop(fmus, problem, kind) -> None:
     results = []
     for compiled in (True, False):
@@ -102,13 +105,18 @@ def test_compiled_learning_run_equals_the_python_loop(fmus, problem, kind) -> No
     assert results[0].n_steps == results[1].n_steps
 
 
-@pytest.mark.parametrize("fault, words", [(1, "injected fault"), (2, "non-finite output")])
-def test_compiled_failures_carry_the_python_message(fmus, problem, fault, words) -> None:
+@pytest.mark.parametrize("kind, fault, words", [
+    ("fmi2", 1, "fmi2DoStep returned status 3 .* injected fault"),
+    ("fmi2", 2, "non-finite output"),
+    ("me-dopri5", 1, "fmi2GetDerivatives returned status 3"),
+    ("me-dopri5", 2, "Dormand-Prince failed|non-finite")])
+def test_compiled_failures_carry_the_python_message(fmus, problem, kind, fault,
+                                                    words) -> None:
     messages, counts = [], []
     explore = np.ones(40, dtype=bool)
     random_actions = np.full(40, 2)
     for which in (0, 1):
-        with _plant(fmus, "fmi2", problem,
+        with _plant(fmus, kind, problem,
                     parameters={"fault": fault, "fault_time": 0.0125}) as plant:
             steppers = _steppers(plant, problem)
             plant.reset(np.zeros(2))
@@ -117,7 +125,9 @@ def test_compiled_failures_carry_the_python_message(fmus, problem, fault, words)
             messages.append(str(info.value))
             counts.append(info.value.steps_in_segment)
     assert messages[0] == messages[1]
-    assert counts[0] == counts[1] == 3
+    # co-simulation fails in the first step that starts at t >= 0.0125 (index 3); model
+    # exchange in the step whose integration reaches it (index 2)
+    assert counts[0] == counts[1] == (2 if kind.startswith("me") else 3)
 
 
 def test_compiled_steps_only_where_step_does_no_more(fmus, problem) -> None:
@@ -175,3 +185,22 @@ def test_pooled_learning_curve_equals_the_serial_one(fmus, problem) -> None:
     np.testing.assert_array_equal(serial[1], pooled[1])
     with pytest.raises(ValueError, match="workers"):
         lqrl.learning_curve(problem, result, workers=0)
+
+
+def test_dopri5_follows_the_exact_model_closer_than_cvode_and_is_refused_elsewhere(
+        fmus, problem) -> None:
+    rng = np.random.default_rng(9)
+    us = rng.choice([-10.0, 0.0, 10.0], 400)[:, None]
+    x0 = np.array([0.3, 2.0])
+    linear = problem.plant()
+    exact = np.array([linear.reset(x0)] + [linear.step(u) for u in us])
+    errors = {}
+    for integrator in ("cvode", "dopri5"):
+        with FMUPlant.for_problem(fmus["fmi2"], problem, interface="me",
+                                  integrator=integrator) as plant:
+            xs = np.array([plant.reset(x0)] + [plant.step(u) for u in us])
+        errors[integrator] = float(np.max(np.abs(xs - exact) / np.max(np.abs(exact), axis=0)))
+    # the documented bound for model exchange at the default tolerance 1e-11
+    assert errors["dopri5"] <= 1e-9 and errors["cvode"] <= 1e-6
+    with pytest.raises(ValueError, match="integrator: expected 'cvode' or 'dopri5'"):
+        FMUPlant.for_problem(fmus["fmi2"], problem, interface="me", integrator="rk4")

@@ -231,8 +231,7 @@ def run_segment_fmu(x0: np.ndarray, handle: np.ndarray, hidden_start: np.ndarray
         t = clock[0]
         if not fmu_compiled.step(handle, ua, t, dt, x_low, x_high, raw, flags, hidden,
                                  hidden_start, memory, scratch, out, err):
-            if err[1] >= fmu_compiled.F_RESET and err[1] != fmu_compiled.F_NONFINITE and (
-                    err[1] != fmu_compiled.F_TERMINATE):
+            if fmu_compiled.after_period(err):
                 clock[0], clock[1] = t + dt, clock[1] + 1
             return k
         clock[0], clock[1] = t + dt, clock[1] + 1

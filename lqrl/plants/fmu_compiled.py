@@ -322,6 +322,15 @@ def integrate(h: np.ndarray, t0: float, dt: float, rtol: float, atol: np.ndarray
 
 
 @numba.njit(cache=True)
+def after_period(err: np.ndarray) -> bool:  # pragma: no cover - compiled
+    """Whether the failure in ``err`` came after the period was made (in the
+    re-initialisation or the write of a clipped state), when the plant's clock has
+    already moved on."""
+    code = err[1]
+    return (F_RESET <= code <= F_GET_HIDDEN) or (code in (F_GET_X, F_SET_X) and err[2] == 1)
+
+
+@numba.njit(cache=True)
 def step(h: np.ndarray, u: np.ndarray, t: float, dt: float, x_low: np.ndarray,
          x_high: np.ndarray, raw: np.ndarray, flags: np.ndarray, hidden: np.ndarray,
          hidden_start: np.ndarray, memory: np.ndarray, k: np.ndarray, out: np.ndarray,
@@ -372,12 +381,12 @@ def step(h: np.ndarray, u: np.ndarray, t: float, dt: float, x_low: np.ndarray,
         c, n = h[COMP], np.int64(h[ME_NX])
         st = _call3(h[ME_GET_X], c, x.ctypes.data, n)
         if _failed(st):
-            return _fail(err, st, F_GET_X, 0)
+            return _fail(err, st, F_GET_X, 1)        # index 1: after the period
         for i in range(nx):
             x[h[h[ME_INDEX] + i]] = out[i]
         st = _call3(h[ME_SET_X], c, x.ctypes.data, n)
         if _failed(st):
-            return _fail(err, st, F_SET_X, 0)
+            return _fail(err, st, F_SET_X, 1)
     elif clipped:
         return initialise(h, out, hidden, hidden_start, t + dt, True, err)
     return True

@@ -14,6 +14,7 @@ examples, is in ``docs/fmu.md``, "Plant specs"):
   per state / hidden state);
 - ``interface=``: ``auto`` (default), ``cs`` or ``me``;
 - ``tolerance=``: CVode's relative tolerance for model exchange;
+- ``integrator=``: ``cvode`` (default) or ``dopri5`` for model exchange;
 - any other key is an FMU parameter and its value the parameter's start
   value, e.g. ``fmu:dc_motor.fmu?use_inductance=true`` or
   ``fmu:motor.fmu?inputs=voltage&states=theta,omega&hidden=&start=theta0,omega0&tau_c=0.005``.
@@ -36,7 +37,7 @@ __all__ = ["SPEC_KEYS", "make_plant", "other_plant", "parse_fmu_spec", "resolve_
 _MAPPING = {"inputs": "input_names", "states": "state_names", "hidden": "hidden_states",
             "start": "start_parameters", "hidden_start": "hidden_start_parameters"}
 #: Options that take one value.
-_SCALARS = {"interface": "interface", "tolerance": "tolerance"}
+_SCALARS = {"interface": "interface", "tolerance": "tolerance", "integrator": "integrator"}
 #: Every key of an ``fmu:`` specification that is not an FMU parameter.
 SPEC_KEYS: tuple[str, ...] = (*_MAPPING, *_SCALARS)
 _FORM = "'linear' or 'fmu:PATH[?key=value&...]'"
@@ -51,7 +52,7 @@ def parse_fmu_spec(spec: str) -> tuple[str, dict[str, Any]]:
     options : dict
         ``input_names`` / ``state_names`` / ``hidden_states`` /
         ``start_parameters`` / ``hidden_start_parameters`` tuples,
-        ``interface`` (str) and ``tolerance`` (float) where given, and
+        ``interface`` and ``integrator`` (str) and ``tolerance`` (float) where given, and
         ``parameters`` (a dict of strings) if any other key was given.
     """
     if not isinstance(spec, str) or not spec.startswith("fmu:"):
@@ -76,7 +77,7 @@ def parse_fmu_spec(spec: str) -> tuple[str, dict[str, Any]]:
             except ValueError:
                 raise fail("plant", "tolerance=NUMBER (CVode's relative tolerance)",
                            item) from None
-        elif key == "interface":
+        elif key in ("interface", "integrator"):
             options[keyword] = value
         else:
             parameters[key] = value
