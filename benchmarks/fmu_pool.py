@@ -1,10 +1,12 @@
-"""A learning curve on an FMU plant with 1 and with N worker processes.
+"""A learning curve on a slow FMU plant with 1 and with N worker processes.
 
-Learns one monotone run on the DC motor FMU (``--duration`` simulated
-seconds, seed 0, snapshots every 5 s: 121 snapshots at 600 s), then scores
-every snapshot on the FMU with :func:`lqrl.learning_curve` (``plant=``, 45
-initial states each) serially and with ``workers=N`` (each worker builds its
-own FMU instance from :meth:`FMUPlant.factory`). Prints wall and CPU seconds
+Learns one monotone run on the DC motor FMU's model-exchange interface
+integrated by CVode (a plant the scorer steps in Python; co-simulation FMUs
+are scored in compiled code instead) for ``--duration`` simulated seconds,
+seed 0 (snapshots every 5 s: 121 at 600 s), then scores every snapshot on it
+with :func:`lqrl.learning_curve` (``plant=``, 45 initial states each)
+serially and with ``workers=N`` (each worker builds its own FMU instance
+from :meth:`FMUPlant.factory`). Prints wall and CPU seconds
 (this process plus its finished children, ``resource.getrusage``), the
 speed-up, and whether the scores are identical; writes
 ``benchmarks/fmu_pool.json``.
@@ -57,7 +59,7 @@ def main() -> None:
     problem = lqrl.dc_motor_problem()
     with tempfile.TemporaryDirectory() as tmp:
         path = args.fmu or build_fmu(Path(tmp) / "dc_motor.fmu")
-        with FMUPlant.for_problem(path, problem) as plant:
+        with FMUPlant.for_problem(path, problem, interface="me") as plant:
             result = lqrl.MonotoneOnlineLSPI(problem, plant=plant).learn(args.duration, seed=0)
             figures = {}
             curves = {}
@@ -73,7 +75,8 @@ def main() -> None:
     print(f"snapshots {len(result.times)}, states 45; speed-up with {args.workers} workers: "
           f"{speedup:.2f}x (wall); identical scores: {same}; load average "
           f"{os.getloadavg()[0]:.1f}")
-    report = {"fmu": str(args.fmu or "models/dc_motor (built)"), "duration_s": args.duration,
+    report = {"fmu": str(args.fmu or "models/dc_motor (built)"), "interface": "me (CVode)",
+              "duration_s": args.duration,
               "snapshots": len(result.times), "states": 45,
               "runs": {str(k): v for k, v in figures.items()}, "speedup_wall": speedup,
               "identical_scores": same, "final_score": float(curves[1][-1]),

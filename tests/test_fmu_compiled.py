@@ -175,8 +175,21 @@ def test_plants_with_hidden_states_do_not_batch_step(fmus, problem) -> None:
         assert not isinstance(plant, SupportsBatchSteps)
 
 
+@pytest.mark.parametrize("kind", ["fmi2-inductance", "fmi3"])
+def test_compiled_learning_curve_on_the_fmu_equals_the_python_scores(fmus, problem,
+                                                                     kind) -> None:
+    with _plant(fmus, kind, problem) as plant:
+        result = lqrl.MonotoneOnlineLSPI(problem, plant=plant).learn(20.0, seed=2)
+        _, fast = lqrl.learning_curve(problem, result, plant=plant)
+        python = [lqrl.score(problem, result.policy(i), plant=plant)
+                  for i in range(len(result.times))]
+    # the RBF values use the C library's exp rather than numpy's: equal to rounding
+    np.testing.assert_allclose(fast, python, rtol=1e-12)
+
+
 def test_pooled_learning_curve_equals_the_serial_one(fmus, problem) -> None:
-    with _plant(fmus, "fmi2-inductance", problem) as plant:
+    # model exchange with CVode: a plant the scorer steps in Python
+    with FMUPlant.for_problem(fmus["fmi2"], problem, interface="me") as plant:
         result = lqrl.MonotoneOnlineLSPI(problem, plant=plant).learn(10.0, seed=1)
         x0 = problem.eval_states[::4]
         serial = lqrl.learning_curve(problem, result, x0=x0, plant=plant, tol=1.0)

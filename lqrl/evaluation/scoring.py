@@ -19,7 +19,12 @@ import numpy as np
 from lqrl._validation import as_matrix, check_int, check_positive, fail
 from lqrl.errors import InvalidParameterError
 from lqrl.plants.base import Plant
-from lqrl.plants.capabilities import LinearDynamics, SupportsBatchSteps, SupportsCompiledSteps
+from lqrl.plants.capabilities import (
+    LinearDynamics,
+    SupportsBatchSteps,
+    SupportsCompiledFMUSteps,
+    SupportsCompiledSteps,
+)
 from lqrl.problems.problem import Problem, grid_states
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -127,7 +132,11 @@ def learning_curve(problem: Problem, result: LearningResult, x0: np.ndarray | No
     declaring :class:`~lqrl.plants.capabilities.SupportsCompiledSteps` -- and
     for a policy with a compiled form, the batch runs in compiled code
     (:func:`lqrl.evaluation.batch.compiled_returns`), with the same results.
-    On a plant that batch-steps
+    On an FMU whose steps compile
+    (:class:`~lqrl.plants.capabilities.SupportsCompiledFMUSteps`) and a policy
+    that acts continuously, each trajectory runs in compiled code
+    (:mod:`lqrl.evaluation.fmu_rollouts`; the Python path's returns to
+    rounding). On a plant that batch-steps
     (:class:`~lqrl.plants.capabilities.SupportsBatchSteps`) the batch is
     numpy's; on any other plant each snapshot is scored by :func:`score`,
     on ``workers`` processes where ``workers > 1`` and the plant can be built
@@ -170,6 +179,8 @@ def learning_curve(problem: Problem, result: LearningResult, x0: np.ndarray | No
         return result.times.copy(), returns.mean(axis=1)
     with _plant_for(problem, plant) as sim:
         fast = compiled(_linear_dynamics(problem, sim))
+        if fast is None:
+            fast = _compiled_fmu(problem, result, states, steps, sim)
         if fast is not None:
             return result.times.copy(), fast
         if _batch_steps(sim):                         # every snapshot and state at once
@@ -186,6 +197,24 @@ def learning_curve(problem: Problem, result: LearningResult, x0: np.ndarray | No
                   for i in _progress(range(len(result.times)), progress,
                                      "scoring on the plant")]
     return result.times.copy(), np.asarray(scores)
+
+
+def _compiled_fmu(problem: Problem, result: LearningResult, states: np.ndarray, steps: int,
+                  plant: Plant) -> np.ndarray | None:
+    """Mean returns of every snapshot on a plant whose FMU steps compile for every
+    input in the problem's box (:mod:`lqrl.evaluation.fmu_rollouts`), else None."""
+    if not isinstance(plant, SupportsCompiledFMUSteps):
+        return None
+    corners = grid_states(list(zip(problem.input_low, problem.input_high)))
+    fmu = plant.compiled_fmu(np.vstack([problem.actions, corners]))
+    if fmu is None or fmu.state_low.shape != (problem.nstates,) or not (
+            np.all(states >= fmu.state_low) and np.all(states <= fmu.state_high)):
+        return None
+    from lqrl.evaluation.fmu_rollouts import fmu_returns
+
+    returns = fmu_returns(problem, result.prototype, result.params, states, steps, fmu,
+                          plant.compiled_failure)
+    return None if returns is None else returns.mean(axis=1)
 
 
 def _batch_steps(plant: Plant) -> bool:

@@ -40,7 +40,8 @@ import numpy as np
 from numba import types
 from numba.extending import intrinsic
 
-__all__ = ["FMI2", "FMI3", "FUNCTIONS", "ME2", "OK", "batch", "integrate", "step"]
+__all__ = ["FMI2", "FMI3", "FUNCTIONS", "ME2", "OK", "after_period", "batch", "fail",
+           "initialise", "integrate", "read_state", "step"]
 
 #: Handle kinds: FMI 2.0 and 3.0 co-simulation, FMI 2.0 model exchange.
 FMI2, FMI3, ME2 = 0, 1, 2
@@ -319,6 +320,21 @@ def integrate(h: np.ndarray, t0: float, dt: float, rtol: float, atol: np.ndarray
     if _failed(st):
         return _fail(err, st, F_SET_X, 0)
     return True
+
+
+@numba.njit(cache=True)
+def read_state(h: np.ndarray, raw: np.ndarray, err: np.ndarray) -> bool:  # pragma: no cover
+    """The state variables' values into ``raw`` (``fmi2GetReal``/``fmi3GetFloat64``)."""
+    st = _values(h, h[GET_REAL], h[X_VR], h[NX], raw.ctypes.data)
+    if _failed(st):
+        return _fail(err, st, F_GET_STATE, 0)
+    return True
+
+
+@numba.njit(cache=True)
+def fail(err: np.ndarray, code: int, index: int, value: float) -> bool:  # pragma: no cover
+    """Record a failure the caller found (status 0) in ``err``; False."""
+    return _fail(err, np.int32(0), code, index, value)
 
 
 @numba.njit(cache=True)
