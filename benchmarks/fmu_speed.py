@@ -13,7 +13,8 @@ Prints the figures and writes ``benchmarks/fmu_speed.json``.
 Cases: ``linear`` (``problem.plant()``, compiled loop), ``cs2`` (FMI 2.0
 co-simulation, compiled FMU steps), ``cs2-python`` (the same with
 ``LSPIConfig(compiled=False)``), ``cs3`` (FMI 3.0 co-simulation), ``me``
-(FMI 2.0 model exchange, CVode through fmpy, the Python loop).
+(FMI 2.0 model exchange, CVode through fmpy, the Python loop), ``me-dopri5``
+(model exchange with ``integrator="dopri5"``, compiled).
 
 Usage::
 
@@ -42,7 +43,7 @@ for _name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
     os.environ.setdefault(_name, "1")
 
 HERE = Path(__file__).resolve().parent
-CASES = ("linear", "cs2", "cs2-python", "cs3", "me")
+CASES = ("linear", "cs2", "cs2-python", "cs3", "me", "me-dopri5")
 
 
 def child(case: str, fmus: Path, duration: float) -> None:
@@ -59,7 +60,8 @@ def child(case: str, fmus: Path, duration: float) -> None:
         plant = FMUPlant.for_problem(fmus / "dc_motor3.fmu", problem, hidden_states=())
     else:
         plant = FMUPlant.for_problem(fmus / "dc_motor.fmu", problem,
-                                     interface="me" if case == "me" else "cs")
+                                     interface="me" if case.startswith("me") else "cs",
+                                     integrator="dopri5" if case == "me-dopri5" else "cvode")
     with plant:
         result = lqrl.MonotoneOnlineLSPI(problem, plant=plant, config=config).learn(
             duration, seed=0)
@@ -83,7 +85,7 @@ def run_child(case: str, fmus: Path, duration: float) -> dict[str, float]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--child")
-    parser.add_argument("--cases", default="linear,cs2,cs3,me")
+    parser.add_argument("--cases", default="linear,cs2,cs3,me,me-dopri5")
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--duration", type=float, default=600.0)
     parser.add_argument("--fmus", type=Path)
