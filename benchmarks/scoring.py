@@ -5,7 +5,8 @@ learning result of 120 seeded random snapshots for each kind of policy (the
 monotone RBF policy, 625 parameters per input, and the greedy Q policy,
 3 actions x 625), and 625 initial states (a 5⁴ grid over the state box).
 Times :func:`lqrl.evaluation.scoring.learning_curve` in CPU seconds
-(``time.process_time``, best of ``--repeat``), on one thread, and the same for
+(``time.process_time`` over all threads, and wall seconds, best of ``--repeat``)
+on numba's threads (``NUMBA_NUM_THREADS``, default 1 here), and the same for
 the DC motor's learning curve of a reproduce-sized run (its own X0, 45
 states). Prints the figures and writes them to ``benchmarks/scoring.json``.
 
@@ -98,13 +99,20 @@ class _Opaque:
 
 
 def cpu_time(fn: Any, repeat: int) -> tuple[float, Any]:
-    """Best CPU time of ``repeat`` calls of ``fn`` and its last value."""
-    best, out = np.inf, None
+    """Best CPU time of ``repeat`` calls of ``fn`` and its last value (the best wall
+    time of the same calls in :data:`WALL`)."""
+    best, out, wall = np.inf, None, np.inf
     for _ in range(repeat):
-        t0 = time.process_time()
+        t0, w0 = time.process_time(), time.perf_counter()
         out = fn()
         best = min(best, time.process_time() - t0)
+        wall = min(wall, time.perf_counter() - w0)
+    WALL[0] = wall
     return best, out
+
+
+#: Wall seconds of the last :func:`cpu_time` (numba's threads share the CPU time).
+WALL = [0.0]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -118,10 +126,15 @@ def main(argv: list[str] | None = None) -> int:
                     help="a JSON report of this script from an earlier commit, to include")
     args = ap.parse_args(argv)
 
+    import numba
+
     from lqrl.evaluation.scoring import horizon, learning_curve
 
     report: dict[str, Any] = {"snapshots": args.snapshots, "repeat": args.repeat,
-                              "clock": "time.process_time, best of repeat", "cases": {}}
+                              "clock": "time.process_time (all threads) and perf_counter, "
+                                       "best of repeat",
+                              "numba_threads": numba.get_num_threads(),
+                              "load_average_1min": os.getloadavg()[0], "cases": {}}
     cp = PROBLEMS["cart_pole"].problem()
     x0 = grid_states([np.linspace(lo, hi, 5) for lo, hi in zip(cp.state_low, cp.state_high)])
     dc = PROBLEMS["dc_motor"].problem()
@@ -135,6 +148,7 @@ def main(argv: list[str] | None = None) -> int:
             m = len(problem.eval_states if states is None else states)
             entry: dict[str, Any] = {"states": m, "horizon": horizon(problem),
                                      "rbfs": int(np.prod(sizes)), "cpu_s": secs,
+                                     "wall_s": WALL[0],
                                      "mean_score": float(fast.mean())}
             if args.general:
                 g_secs, (_, slow) = cpu_time(
@@ -144,7 +158,7 @@ def main(argv: list[str] | None = None) -> int:
                 entry["max_rel_diff"] = float(np.max(np.abs(fast - slow) / np.abs(slow)))
             report["cases"][f"{name}/{kind}"] = entry
             print(f"{name:9s} {kind:8s} {args.snapshots} snapshots x {m} states, "
-                  f"K={entry['horizon']}: {secs:.3f} s CPU"
+                  f"K={entry['horizon']}: {secs:.3f} s CPU, {WALL[0]:.3f} s wall"
                   + (f"  (general path {entry['general_cpu_s']:.3f} s, max rel diff "
                      f"{entry['max_rel_diff']:.1e})" if args.general else ""), flush=True)
     if args.before is not None:
