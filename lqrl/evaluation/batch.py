@@ -200,36 +200,31 @@ def _quadratic(v: np.ndarray, M: np.ndarray, t: int) -> float:  # pragma: no cov
     return total
 
 
-@numba.njit(cache=True, nogil=True, error_model="numpy", parallel=True)
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def _step(g: np.ndarray, x: np.ndarray, u: np.ndarray, total: np.ndarray, disc: float,
           M: int, code: int, params: np.ndarray, gain: np.ndarray, actions: np.ndarray,
           p_low: np.ndarray, p_high: np.ndarray, u_low: np.ndarray, u_high: np.ndarray,
           A: np.ndarray, B: np.ndarray, x_low: np.ndarray, x_high: np.ndarray,
           wrap: np.ndarray, Q: np.ndarray, R: np.ndarray, centers: np.ndarray,
           widths: np.ndarray, offsets: np.ndarray, periods: np.ndarray,
-          shape_one: np.ndarray) -> None:  # pragma: no cover - compiled
+          one: np.ndarray, two: np.ndarray) -> None:  # pragma: no cover - compiled
     """One step of every rollout ``t`` (snapshot ``t // M``).
 
     ``g[t]`` holds ``exp`` of the exponents of the state ``x[t]``; the step
     writes the inputs to ``u``, adds ``disc · ρ(x, u)`` to ``total``, moves
-    ``x`` on and leaves the exponents of the new states in ``g``. Snapshots
-    run on numba's threads (``prange``); each touches only its own rows and
-    makes the same operations in the same order on any thread count, so the
-    returns do not depend on it. ``shape_one`` gives the shape (N, CHUNK) of
-    each thread's RBF buffers.
+    ``x`` on and leaves the exponents of the new states in ``g``.
     """
     T, n = x.shape
     P = params.shape[1]
     m = u.shape[1]
     chunk = CHUNK
     G = g.shape[1]
-    for s in numba.prange(T // M):     # snapshots on every thread: rows of their own
-        f = np.empty((G, chunk))
-        r8 = np.empty((8, chunk))
-        a0, a1 = np.empty(chunk), np.empty(chunk)
-        val = np.empty((P, chunk))
-        xn = np.empty(n)
-        one, two = np.empty_like(shape_one), np.empty_like(shape_one)
+    f = np.empty((G, chunk))
+    r8 = np.empty((8, chunk))
+    a0, a1 = np.empty(chunk), np.empty(chunk)
+    val = np.empty((P, chunk))
+    xn = np.empty(n)
+    for s in range(T // M):
         for t0 in range(s * M, (s + 1) * M, chunk):
             t1 = min(t0 + chunk, (s + 1) * M)
             cnt = t1 - t0
@@ -334,7 +329,7 @@ def compiled_returns(problem: Problem, prototype: Policy, params: np.ndarray,
     g = np.empty((S * M, centers.size))
     u = np.empty((S * M, m))
     total = np.zeros(S * M)
-    shape_one = np.empty((params.shape[2], CHUNK))
+    one, two = np.empty((params.shape[2], CHUNK)), np.empty((params.shape[2], CHUNK))
     if wrap is None:
         wrap = np.zeros(n, dtype=np.bool_)
     fixed = (M, int(code), np.ascontiguousarray(params, dtype=float),
@@ -348,7 +343,7 @@ def compiled_returns(problem: Problem, prototype: Policy, params: np.ndarray,
              np.ascontiguousarray(wrap, dtype=np.bool_),
              np.ascontiguousarray(problem.Q, dtype=float),
              np.ascontiguousarray(problem.R, dtype=float),
-             centers, widths, offsets, periods, shape_one)
+             centers, widths, offsets, periods, one, two)
     _exponents(x, 0, S * M, centers, widths, offsets, periods, g)
     disc, gamma = 1.0, problem.gamma
     for k in range(steps):
