@@ -15,10 +15,15 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from lqrl._validation import as_matrix, check_positive, fail
+from lqrl._validation import as_matrix, check_int, check_positive, fail
 from lqrl.errors import InvalidParameterError
 from lqrl.plants.base import Plant
-from lqrl.plants.capabilities import LinearDynamics, SupportsBatchSteps, SupportsCompiledSteps
+from lqrl.plants.capabilities import (
+    LinearDynamics,
+    SupportsBatchSteps,
+    SupportsCompiledFMUSteps,
+    SupportsCompiledSteps,
+)
 from lqrl.problems.problem import Problem, grid_states
 from lqrl.problems.returns import discounted_returns, horizon
 
@@ -76,14 +81,14 @@ def score(problem: Problem, policy: Callable[[np.ndarray], np.ndarray],
     if plant is None and problem.plant_is_model:
         return float(np.mean(discounted_returns(problem, states, act, steps)))
     with _plant_for(problem, plant) as sim:
-        if isinstance(sim, SupportsBatchSteps):
+        if _batch_steps(sim):
             return float(np.mean(discounted_returns(problem, states, act, steps, sim)))
         return float(np.mean(plant_returns(problem, sim, states, act, steps)))
 
 
 def learning_curve(problem: Problem, result: LearningResult, x0: np.ndarray | None = None,
                    tol: float = 0.1, plant: Plant | None = None,
-                   progress: bool = False) -> tuple[np.ndarray, np.ndarray]:
+                   progress: bool = False, workers: int = 1) -> tuple[np.ndarray, np.ndarray]:
     """Scores of every policy snapshot of a learning run.
 
     All snapshots are simulated together, as one batch of shape (snapshots,
@@ -93,9 +98,18 @@ def learning_curve(problem: Problem, result: LearningResult, x0: np.ndarray | No
     declaring :class:`~lqrl.plants.capabilities.SupportsCompiledSteps` -- and
     for a policy with a compiled form, the batch runs in compiled code
     (:func:`lqrl.evaluation.batch.compiled_returns`), with the same results.
-    On a plant that batch-steps
+    On an FMU whose steps compile
+    (:class:`~lqrl.plants.capabilities.SupportsCompiledFMUSteps`) and a policy
+    that acts continuously, each trajectory runs in compiled code
+    (:mod:`lqrl.evaluation.fmu_rollouts`; the Python path's returns to
+    rounding). On a plant that batch-steps
     (:class:`~lqrl.plants.capabilities.SupportsBatchSteps`) the batch is
-    numpy's; on any other plant each snapshot is scored by :func:`score`.
+    numpy's; on any other plant each snapshot is scored by :func:`score`,
+    on ``workers`` processes where ``workers > 1`` and the plant can be built
+    in them (:mod:`lqrl.evaluation.pool`: a plant with a picklable
+    ``factory()``, such as :class:`~lqrl.plants.fmu.FMUPlant`, or the
+    problem's own plant), each with its own plant instance; the scores are
+    the serial path's.
 
     Parameters
     ----------
@@ -116,6 +130,7 @@ def learning_curve(problem: Problem, result: LearningResult, x0: np.ndarray | No
     -------
     times, scores : ndarray, shape (S,)
     """
+    workers = check_int("workers", workers, 1)
     states = _initial_states(problem, x0)
     params = result.params                          # (S, P, N)
     prototype = result.prototype
@@ -145,15 +160,47 @@ def learning_curve(problem: Problem, result: LearningResult, x0: np.ndarray | No
         return result.times.copy(), returns.mean(axis=1)
     with _plant_for(problem, plant) as sim:
         fast = compiled(_linear_dynamics(problem, sim))
+        if fast is None:
+            fast = _compiled_fmu(problem, result, states, steps, sim)
         if fast is not None:
             return result.times.copy(), fast
-        if isinstance(sim, SupportsBatchSteps):       # every snapshot and state at once
+        if _batch_steps(sim):                         # every snapshot and state at once
             returns = discounted_returns(problem, x_init, act, steps, sim)
             return result.times.copy(), returns.mean(axis=1)
+        from lqrl.evaluation.pool import plant_recipe, pooled_scores
+
+        recipe = plant_recipe(problem, plant) if workers > 1 else None
+        if recipe is not None:
+            policies = [result.policy(i) for i in range(len(result.times))]
+            return result.times.copy(), pooled_scores(problem, recipe, policies, states, tol,
+                                                       min(workers, len(policies)), progress)
         scores = [score(problem, result.policy(i), states, tol, plant=sim)
                   for i in _progress(range(len(result.times)), progress,
                                      "scoring on the plant")]
     return result.times.copy(), np.asarray(scores)
+
+
+def _compiled_fmu(problem: Problem, result: LearningResult, states: np.ndarray, steps: int,
+                  plant: Plant) -> np.ndarray | None:
+    """Mean returns of every snapshot on a plant whose FMU steps compile for every
+    input in the problem's box (:mod:`lqrl.evaluation.fmu_rollouts`), else None."""
+    if not isinstance(plant, SupportsCompiledFMUSteps):
+        return None
+    corners = grid_states(list(zip(problem.input_low, problem.input_high)))
+    fmu = plant.compiled_fmu(np.vstack([problem.actions, corners]))
+    if fmu is None or fmu.state_low.shape != (problem.nstates,) or not (
+            np.all(states >= fmu.state_low) and np.all(states <= fmu.state_high)):
+        return None
+    from lqrl.evaluation.fmu_rollouts import fmu_returns
+
+    returns = fmu_returns(problem, result.prototype, result.params, states, steps, fmu,
+                          plant.compiled_failure)
+    return None if returns is None else returns.mean(axis=1)
+
+
+def _batch_steps(plant: Plant) -> bool:
+    """True if the plant's batch step is its step (not a re-initialising model of it)."""
+    return isinstance(plant, SupportsBatchSteps) and getattr(plant, "batch_step_is_step", True)
 
 
 def _linear_dynamics(problem: Problem, plant: Plant) -> LinearDynamics | None:

@@ -25,6 +25,7 @@ See ``docs/fmu.md`` for the variable mapping and the plant-spec grammar, and
 
 from __future__ import annotations
 
+import ctypes
 import functools
 import weakref
 from collections.abc import Callable, Mapping, Sequence
@@ -38,7 +39,14 @@ from fmpy.fmi1 import FMICallException
 from lqrl._validation import fail
 from lqrl.errors import PlantError
 from lqrl.plants.base import BoxedPlant
-from lqrl.plants.fmu_drivers import FATAL, ME2Driver, SolverFailure, open_driver
+from lqrl.plants.capabilities import CompiledFMU
+from lqrl.plants.fmu_drivers import (
+    FATAL,
+    DopriME2Driver,
+    ME2Driver,
+    SolverFailure,
+    open_driver,
+)
 from lqrl.plants.fmu_model import (
     REAL_TYPES,
     FMUModel,
@@ -49,7 +57,7 @@ from lqrl.plants.fmu_model import (
 )
 from lqrl.problems.problem import Problem
 
-__all__ = ["DC_MOTOR_HIDDEN", "DC_MOTOR_INPUTS", "DC_MOTOR_STATES", "FMUPlant"]
+__all__ = ["DC_MOTOR_HIDDEN", "DC_MOTOR_INPUTS", "DC_MOTOR_STATES", "BatchFMUPlant", "FMUPlant"]
 
 #: Default input mapping: the DC motor FMU's voltage.
 DC_MOTOR_INPUTS: tuple[str, ...] = ("u",)
@@ -125,6 +133,12 @@ class FMUPlant(BoxedPlant):
         the nominal values of the states); unused for co-simulation.
     instance_name : str
         Name of the FMU instance in its log messages.
+    integrator : {"cvode", "dopri5"}
+        Model exchange only: ``"cvode"`` (fmpy's CVode, BDF, events handled),
+        or ``"dopri5"``, an explicit Dormand-Prince 5(4) integrator with the
+        same tolerances in compiled code, for FMUs without event indicators
+        and time events; it also lets the compiled loop step the FMU (where
+        the plant's states are continuous states of the FMU).
 
     Raises
     ------
@@ -166,8 +180,17 @@ class FMUPlant(BoxedPlant):
         interface: str = "auto",
         tolerance: float = 1e-11,
         instance_name: str = "lqrl",
+        integrator: str = "cvode",
     ) -> None:
         super().__init__(dt, state_low, state_high, input_low, input_high)
+        self._recipe = (Path(path), float(dt), self._slo.copy(), self._shi.copy(),
+                        self._ilo.copy(), self._ihi.copy(), dict(
+                            input_names=input_names, state_names=state_names,
+                            hidden_states=hidden_states, parameters=dict(parameters or {}),
+                            start_parameters=start_parameters,
+                            hidden_start_parameters=hidden_start_parameters, observe=observe,
+                            actuate=actuate, interface=interface, tolerance=tolerance,
+                            instance_name=instance_name, integrator=integrator))
         self._slo_list, self._shi_list = self._slo.tolist(), self._shi.tolist()
         n, m = self._slo.size, self._ilo.size
         inputs, states = _names("input_names", input_names), _names("state_names", state_names)
@@ -177,6 +200,8 @@ class FMUPlant(BoxedPlant):
                 raise fail(option, "a callable or None", function)
         if not (isinstance(tolerance, (int, float)) and 0 < tolerance < 1):
             raise fail("tolerance", "a number in (0, 1)", tolerance)
+        if integrator not in ("cvode", "dopri5"):
+            raise fail("integrator", "'cvode' or 'dopri5'", integrator)
         if actuate is None and len(inputs) != m:
             raise fail("input_names", f"{m} names (one per input)", list(inputs))
         if (observe is None or start_parameters is None) and len(states) != n:
@@ -226,7 +251,13 @@ class FMUPlant(BoxedPlant):
         self._observe, self._actuate = observe, actuate
         self._hidden_start = [float(v.start) if v.start is not None else 0.0 for v in h_vars]
 
-        self._driver = open_driver(model, instance_name, float(tolerance))
+        if integrator == "dopri5" and model.interface == "me" and (
+                model.md.numberOfEventIndicators):
+            raise fail("integrator", "'cvode' for an FMU with event indicators ('dopri5' "
+                       "integrates FMUs without events)",
+                       f"'dopri5' for {model.identifier!r} with "
+                       f"{model.md.numberOfEventIndicators} event indicators")
+        self._driver = open_driver(model, instance_name, float(tolerance), integrator)
         self._finalizer = weakref.finalize(self, self._driver.close)
         driver = self._driver
         self._u_vr = _buffer(c_uint, [v.valueReference for v in in_vars])
@@ -241,6 +272,7 @@ class FMUPlant(BoxedPlant):
         self._h_buf = _buffer(c_double, self._hidden_start)
         self._n = n
         self._param_calls = []
+        self._param_kinds = list(by_type)
         for kind, pairs in by_type.items():
             setter, ctype = driver.setter(kind)
             self._param_calls.append((setter, _buffer(c_uint, [vr for vr, _ in pairs]),
@@ -254,7 +286,11 @@ class FMUPlant(BoxedPlant):
             index = model.state_index()
             if all(name in index for name in states):
                 self._direct = [index[name] for name in states]
-        self._t, self._k = 0.0, 0
+        #: [time since the last reset, steps since the last reset]; the compiled steps
+        #: advance it too (:class:`~lqrl.plants.capabilities.CompiledFMU`)
+        self._clock = np.zeros(2)
+        self._handle: np.ndarray | None = None
+        self._batch_twin: FMUPlant | None = None
         initial = np.array([float(v.start) if v.start is not None else 0.0
                             for v in (s_vars or x_vars)])
         try:
@@ -262,6 +298,8 @@ class FMUPlant(BoxedPlant):
         except BaseException:
             self.close()
             raise
+        if type(self) is FMUPlant and self._batch_eligible():
+            self.__class__ = BatchFMUPlant
 
     @staticmethod
     def _state_vars(model: FMUModel, option: str, names: tuple[str, ...],
@@ -307,7 +345,7 @@ class FMUPlant(BoxedPlant):
         x = self._checked_x0(x0)
         self._check_open()
         self._initialise(x, 0.0, carry=False)
-        self._t, self._k = 0.0, 0
+        self._clock[:] = 0.0
         self._call("GetReal", self._get_real, self._x_vr, self._nx, self._x_buf)
         got = self._observed()
         if not np.all(np.abs(got - x) <= _RESET_TOLERANCE * (1.0 + np.abs(x))):
@@ -328,7 +366,7 @@ class FMUPlant(BoxedPlant):
         if self._restart_on_change is not None and self._u_buf[:self._nu] != values:
             self._restart_on_change.restart = True  # the held input jumps: restart CVode
         self._u_buf[:self._nu] = values
-        t = self._t
+        t = float(self._clock[0])
         try:
             self._set_real(self._u_vr, self._nu, self._u_buf)
             self._advance(t, self._dt)
@@ -336,8 +374,7 @@ class FMUPlant(BoxedPlant):
         except FMICallException as exc:
             raise self._error(exc.function, exc.status) from None
         except SolverFailure as exc:
-            where = "CVode" if isinstance(self._driver, ME2Driver) else "DoStep"
-            raise self._error(where, -1, str(exc)) from None
+            raise self._error(self._driver.integrator_name, -1, str(exc)) from None
         x = self._x_buf[:self._nx] if self._observe is None else self._observed().tolist()
         clipped = False
         for i, (value, low, high) in enumerate(zip(x, self._slo_list, self._shi_list)):
@@ -347,18 +384,151 @@ class FMUPlant(BoxedPlant):
                     raise self._error("GetReal", 0, f"non-finite output {name} = {value}")
                 x[i] = low if value < low else high
                 clipped = True
-        self._t, self._k = t + self._dt, self._k + 1
+        t_next = t + self._dt
+        self._clock[0], self._clock[1] = t_next, self._clock[1] + 1.0
         state = np.array(x)
         if clipped:
             if self._direct is not None:
                 self._clip_continuous(state)
             else:
-                self._initialise(state, self._t, carry=True)
+                self._initialise(state, t_next, carry=True)
         return state
 
     def close(self) -> None:
         """Free the FMU instance and delete its extracted folder (idempotent)."""
+        twin, self._batch_twin, self._handle = self._batch_twin, None, None
+        if twin is not None:
+            twin.close()
         self._finalizer()
+
+    # -- compiled steps ----------------------------------------------------------------
+    def compiled_fmu(self, actions: np.ndarray) -> CompiledFMU | None:
+        """The FMU as compiled code steps it (:mod:`lqrl.plants.fmu_compiled`), or None.
+
+        Offered for co-simulation FMUs (FMI 2.0 and 3.0) without ``observe`` and
+        ``actuate`` when every row of ``actions`` lies in the input box: then a
+        compiled step makes the calls :meth:`step` makes, in its order, with the
+        same values. Model exchange (CVode drives the FMU through Python
+        callbacks) and the Python callables are stepped by :meth:`step`.
+        """
+        acts = np.asarray(actions, dtype=float)
+        me = isinstance(self._driver, ME2Driver)
+        if me and (not isinstance(self._driver, DopriME2Driver) or self._direct is None):
+            return None
+        if (self._observe is not None or self._actuate is not None or self.closed
+                or not self._driver.compiled_functions or self._driver.fatal
+                or acts.ndim != 2 or acts.shape[1] != self._nu
+                or not (np.all(acts >= self._ilo) and np.all(acts <= self._ihi))):
+            return None
+        if self._handle is None:
+            self._handle = self._build_handle()
+        memory, scratch = (self._driver.memory, self._driver.scratch) if me else (
+            np.zeros(1), np.empty((1, 1)))
+        return CompiledFMU(self._handle, np.array([*self._hidden_start, 0.0]), self._clock,
+                           self._dt, self._slo, self._shi, memory, scratch)
+
+    def compiled_failure(self, err: np.ndarray) -> Exception:
+        """The :class:`~lqrl.errors.PlantError` :meth:`step` raises for the failure a
+        compiled step recorded in ``err`` (status, failure code, index)."""
+        from lqrl.plants import fmu_compiled as fc
+
+        status, code, index = (int(v) for v in err[:3])
+        driver = self._driver
+        if code >= fc.F_DERIVATIVES and isinstance(driver, DopriME2Driver):
+            exc = driver.failure(err)
+            if isinstance(exc, SolverFailure):
+                return self._error(driver.integrator_name, -1, str(exc))
+            return self._error(exc.function, exc.status)
+        if code == fc.F_NONFINITE:
+            return self._error("GetReal", 0, f"non-finite output {self._names[1][index]} = "
+                               f"{float(err[3])}")
+        if code == fc.F_TERMINATE:
+            return self._error("DoStep", -1, "the FMU requested termination (fmi3DoStep)")
+        setter, getter = driver.compiled_functions[:2]
+        name = {fc.F_SET_INPUT: setter, fc.F_SET_START: setter, fc.F_GET_STATE: getter,
+                fc.F_GET_HIDDEN: getter}.get(code, fc.FUNCTIONS[code])
+        if code == fc.F_SET_PARAM:
+            name = driver.setter_name(self._param_kinds[index])
+        return self._error(driver.prefix + name, status)
+
+    #: The batch step re-initialises an FMU instance at every row: a model of
+    #: :meth:`step` (whose FMU may carry integrator state from step to step), not
+    #: :meth:`step` itself, so the scorer keeps simulating trajectories.
+    batch_step_is_step = False
+
+    def _batch_step(self, x: np.ndarray, u: np.ndarray, t: float = 0.0) -> np.ndarray:
+        """:meth:`BatchFMUPlant.batch_step`."""
+        from lqrl.plants import fmu_compiled as fc
+
+        x = np.ascontiguousarray(np.atleast_2d(x), dtype=float)
+        u = np.ascontiguousarray(np.atleast_2d(u), dtype=float)
+        if x.shape[1:] != (self._n,) or u.shape != (len(x), self._nu):
+            raise fail("x, u", f"arrays of shapes (M, {self._n}) and (M, {self._nu})",
+                       f"shapes {x.shape} and {u.shape}")
+        if not (np.all(x >= self._slo) and np.all(x <= self._shi)):
+            raise fail("x", "states inside the state box", x[np.any(
+                (x < self._slo) | (x > self._shi), axis=1)][:3])
+        if not (np.all(u >= self._ilo) and np.all(u <= self._ihi)):
+            raise fail("u", f"inputs inside [{self._ilo_l}, {self._ihi_l}]", u[np.any(
+                (u < self._ilo) | (u > self._ihi), axis=1)][:3])
+        self._check_open()
+        if self._batch_twin is None:
+            path, dt, slo, shi, ilo, ihi, options = self._recipe
+            self._batch_twin = FMUPlant(path, dt, slo, shi, ilo, ihi, **options)
+        twin = self._batch_twin
+        fmu = twin.compiled_fmu(u[:1])
+        assert fmu is not None
+        out, err = np.empty_like(x), np.zeros(4)
+        done = fc.batch(fmu.handle, x, u, float(t), fmu.dt, fmu.state_low, fmu.state_high,
+                        fmu.hidden_start, out, err)
+        if done < len(x):
+            twin._clock[:] = (float(t), 0.0)
+            raise twin.compiled_failure(err)
+        return out
+
+    def _batch_eligible(self) -> bool:
+        return not self._nh and self.interface == "cs" and self.compiled_fmu(
+            self._ilo[None, :]) is not None
+
+    def factory(self) -> Callable[[], FMUPlant]:
+        """A picklable callable that builds this plant anew (in another process:
+        the FMU file must be at the same path there), for process pools.
+
+        Raises :class:`TypeError` when pickled if ``observe`` or ``actuate`` is a
+        callable that does not pickle (a lambda).
+        """
+        path, dt, slo, shi, ilo, ihi, options = self._recipe
+        return functools.partial(FMUPlant, path, dt, slo, shi, ilo, ihi, **options)
+
+    def _build_handle(self) -> np.ndarray:
+        from lqrl.plants import fmu_compiled as fc
+
+        driver = self._driver
+        fns = [driver.address(f) if f else 0 for f in driver.compiled_functions]
+        h = np.zeros(fc.PARAMS + 4 * len(self._param_calls) + len(self._direct or ()),
+                     dtype=np.int64)
+        h[fc.KIND] = fc.FMI2 if driver.prefix == "fmi2" else fc.FMI3
+        if isinstance(driver, DopriME2Driver):
+            h[fc.KIND] = fc.ME2
+            h[fc.ME_SET_TIME:fc.ME_COMPLETED + 1] = driver.handle[
+                fc.ME_SET_TIME:fc.ME_COMPLETED + 1]
+            h[fc.ME_INDEX] = fc.PARAMS + 4 * len(self._param_calls)
+            h[h[fc.ME_INDEX]:] = self._direct
+        h[fc.COMP] = int(driver.c.value if hasattr(driver.c, "value") else driver.c)
+        h[fc.SET_REAL:fc.EXIT + 1] = fns
+        addr = ctypes.addressof
+        h[fc.U_VR], h[fc.NU] = addr(self._u_vr), self._nu
+        h[fc.X_VR], h[fc.NX] = addr(self._x_vr), self._nx
+        h[fc.H_VR], h[fc.NH] = addr(self._h_vr), self._nh
+        h[fc.XS_VR], h[fc.HS_VR], h[fc.N] = addr(self._xs_vr), addr(self._hs_vr), self._n
+        h[fc.HIDDEN_PARAMS] = int(self._starts[1] is not None)
+        h[fc.NPARAM] = len(self._param_calls)
+        for p, (kind, (_, vrs, count, values)) in enumerate(zip(self._param_kinds,
+                                                                 self._param_calls)):
+            q = fc.PARAMS + 4 * p
+            h[q:q + 4] = (driver.address(driver.setter_name(kind)), addr(vrs), count,
+                          addr(values))
+        return h
 
     # -- extras ------------------------------------------------------------------
     @property
@@ -445,8 +615,9 @@ class FMUPlant(BoxedPlant):
         what = f" ({what})" if what else ""
         returned = f" returned status {status} ({label})" if status >= 0 else " failed"
         return PlantError(
-            f"FMU {self._model.identifier!r}: {function}{returned}{what} at t = {self._t:.6g} s,"
-            f" step index {self._k} since the last reset{detail}")
+            f"FMU {self._model.identifier!r}: {function}{returned}{what} at "
+            f"t = {self._clock[0]:.6g} s, step index {int(self._clock[1])} since the last "
+            f"reset{detail}")
 
     def _call(self, function: str, call: Callable[..., Any], *args: Any) -> None:
         try:
@@ -487,3 +658,25 @@ class FMUPlant(BoxedPlant):
                 set_real(self._hs_vr, self._nh, self._h_buf)
 
         self._call("initialise", functools.partial(self._driver.initialise, before, t))
+
+
+class BatchFMUPlant(FMUPlant):
+    """An :class:`FMUPlant` that also steps many states at once.
+
+    :class:`FMUPlant` makes its instances of this class when their FMU is stepped
+    by compiled code (:meth:`FMUPlant.compiled_fmu`) and has no hidden states,
+    so the next state is a function of the plant's state and input alone; it
+    then implements :class:`~lqrl.plants.capabilities.SupportsBatchSteps` for
+    solvers that need the transition of many states (value iteration).
+    """
+
+    def batch_step(self, x: np.ndarray, u: np.ndarray, t: float = 0.0) -> np.ndarray:
+        """The next states of the rows of ``x`` (M, n) under ``u`` (M, m) held for one
+        period from time ``t``, clipped to the state box.
+
+        Each row initialises a second instance of the FMU (opened on first use,
+        closed with the plant) at the row's state and time ``t`` and makes one
+        compiled step; the plant's own instance is untouched. States outside
+        the state box and inputs outside the input box are refused.
+        """
+        return self._batch_step(x, u, t)
