@@ -1,0 +1,152 @@
+"""Data-driven redesign of the LQR: a linear model from transitions, and its discounted LQR.
+
+Certainty equivalence: the least-squares fit ``x' ≈ A x + B u (+ c)`` of a
+plant's transitions ``(x, u, x')`` is taken as the model, and the discounted
+LQR of that model (:func:`lqrl.control.lqr.discounted_lqr`, the problem's
+``Q``, ``R`` and ``γ``) is the redesigned controller. Transitions whose next
+state was saturated to the state box carry the box, not the dynamics, and
+are left out; a periodic state's change is unwrapped before the fit. The
+optional constant ``c`` absorbs an offset (a load torque, a biased sensor); it
+does not enter the gain.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Any
+
+import control
+import numpy as np
+
+from lqrl._validation import as_matrix, fail
+from lqrl.control.lqr import DEFAULT_SIGN_RTOL, LQRDesign, discounted_lqr
+from lqrl.errors import InvalidParameterError
+from lqrl.problems.problem import Problem
+
+__all__ = ["IdentifiedModel", "identify", "redesign_lqr"]
+
+#: A next state within this fraction of the box's span from a bound counts as saturated.
+SATURATION_RTOL: float = 1e-9
+
+
+@dataclass(frozen=True)
+class IdentifiedModel:
+    """A discrete linear model fitted to transitions (:func:`identify`).
+
+    Attributes
+    ----------
+    A : ndarray, shape (n, n)
+    B : ndarray, shape (n, m)
+    c : ndarray, shape (n,)
+        Constant term (zeros unless fitted with ``affine=True``).
+    dt : float
+        Sampling period of the transitions (s).
+    residual_rms : ndarray, shape (n,)
+        Root-mean-square one-step prediction error per state on the transitions used.
+    n_used : int
+        Transitions in the fit.
+    n_dropped : int
+        Transitions left out because their next state lay on the state box.
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    c: np.ndarray
+    dt: float
+    residual_rms: np.ndarray
+    n_used: int
+    n_dropped: int
+
+    def system(self) -> control.StateSpace:
+        """The model ``(A, B)`` as a discrete :class:`control.StateSpace` (outputs = states)."""
+        n, m = self.B.shape
+        return control.ss(self.A, self.B, np.eye(n), np.zeros((n, m)), self.dt)
+
+    def problem(self, problem: Problem) -> Problem:
+        """``problem`` with this model as its ``system`` (the certainty-equivalent problem)."""
+        return dataclasses.replace(problem, system=self.system())
+
+    def predict(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """One-step predictions ``A x + B u + c`` of states (M, n) under inputs (M, m)."""
+        return np.asarray(x) @ self.A.T + np.asarray(u) @ self.B.T + self.c
+
+
+def identify(problem: Problem, x: Any, u: Any, x_next: Any, *,
+             affine: bool = False) -> IdentifiedModel:
+    """Least-squares ``x' ≈ A x + B u (+ c)`` from transitions of ``problem``'s plant.
+
+    Parameters
+    ----------
+    problem : Problem
+        Supplies the sampling period, the state box (transitions whose next
+        state lies on its bound are left out) and the periodic states (whose
+        change is unwrapped).
+    x, u, x_next : array_like, shapes (M, n), (M, m), (M, n)
+        States, applied inputs and next states.
+    affine : bool
+        Also fit a constant term ``c``.
+
+    Returns
+    -------
+    IdentifiedModel
+
+    Raises
+    ------
+    InvalidParameterError
+        If the arrays have the wrong shapes or non-finite entries, or the
+        transitions left after the saturated ones do not determine the model
+        (fewer than ``n + m (+ 1)`` of them, or inputs and states that do not
+        excite every direction).
+    """
+    n, m = problem.nstates, problem.ninputs
+    xs = as_matrix("x", x, (None, n))
+    u = np.asarray(u, dtype=float)
+    us = as_matrix("u", u[:, None] if u.ndim == 1 and m == 1 else u, (len(xs), m))
+    xn = as_matrix("x_next", x_next, (len(xs), n))
+    span = problem.state_high - problem.state_low
+    wrap = np.array(problem.periodic, dtype=bool)
+    near = SATURATION_RTOL * span
+    on_box = ((xn <= problem.state_low + near) | (xn >= problem.state_high - near)) & ~wrap
+    keep = ~np.any(on_box, axis=1)
+    target = xn.copy()
+    if wrap.any():
+        delta = xn - xs
+        delta = np.where(wrap, (delta + span / 2) % span - span / 2, delta)
+        target = xs + delta
+    cols = n + m + (1 if affine else 0)
+    reg = np.hstack([xs, us] + ([np.ones((len(xs), 1))] if affine else []))[keep]
+    if reg.shape[0] < cols:
+        raise InvalidParameterError(
+            f"x, u, x_next: expected at least {cols} transitions off the state box, got "
+            f"{reg.shape[0]} of {len(xs)}")
+    theta, _, rank, sv = np.linalg.lstsq(reg, target[keep], rcond=None)
+    if rank < cols:
+        raise fail("x, u, x_next", f"transitions that excite all {cols} regressors "
+                   f"(states, inputs{', constant' if affine else ''})",
+                   f"rank {rank} (singular values {np.round(sv, 6).tolist()})")
+    resid = reg @ theta - target[keep]
+    A, B = theta[:n].T, theta[n:n + m].T
+    c = theta[n + m] if affine else np.zeros(n)
+    return IdentifiedModel(A=A, B=B, c=np.asarray(c, dtype=float), dt=problem.dt,
+                           residual_rms=np.sqrt(np.mean(resid**2, axis=0)),
+                           n_used=int(keep.sum()), n_dropped=int((~keep).sum()))
+
+
+def redesign_lqr(problem: Problem, model: IdentifiedModel, *,
+                 sign_rtol: float = DEFAULT_SIGN_RTOL) -> LQRDesign:
+    """The discounted LQR of the identified ``model`` with ``problem``'s ``Q``, ``R``, ``γ``.
+
+    Raises
+    ------
+    InvalidParameterError
+        If the identified model has no stabilising discounted LQR (as
+        :func:`~lqrl.control.lqr.discounted_lqr`).
+    """
+    if not isinstance(model, IdentifiedModel):
+        raise fail("model", "an IdentifiedModel (lqrl.control.identify.identify)",
+                   type(model).__name__)
+    if model.B.shape != (problem.nstates, problem.ninputs):
+        raise fail("model", f"a model of {problem.nstates} states and {problem.ninputs} inputs",
+                   f"B of shape {model.B.shape}")
+    return discounted_lqr(model.problem(problem), sign_rtol=sign_rtol)
