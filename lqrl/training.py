@@ -47,8 +47,10 @@ MAX_STEPS: int = 10**9
 #: Where :class:`TrainConfig` can score the snapshots.
 SCORE_ON: tuple[str, ...] = ("auto", "model", "plant", "both")
 
-#: Algorithm names accepted by :class:`TrainConfig`.
-ALGORITHMS: tuple[str, ...] = ("monotone", "online")
+#: Algorithm names accepted by :class:`TrainConfig`: Algorithm 2, Algorithm 1, and the
+#: guarded LQR redesign of :mod:`lqrl.learning.redesign`, alone or followed by the
+#: learned monotone correction.
+ALGORITHMS: tuple[str, ...] = ("monotone", "online", "redesign", "redesign+rbf")
 
 
 @dataclass(frozen=True)
@@ -57,8 +59,12 @@ class TrainConfig(ConfigDict):
 
     Attributes
     ----------
-    algorithm : {"monotone", "online"}
-        Algorithm 2 (monotone policies) or Algorithm 1 (original online LSPI).
+    algorithm : {"monotone", "online", "redesign", "redesign+rbf"}
+        Algorithm 2 (monotone policies), Algorithm 1 (original online LSPI), or
+        the LQR redesigned from the run's transitions and published only when
+        the guard's rollouts on the plant say it beats the model's LQR, alone
+        or followed by the learned monotone correction of the published gain
+        (:class:`lqrl.learning.redesign.LQRRedesign`).
     duration : float
         Simulated learning time (s); 600 in the paper.
     seed : int
@@ -234,8 +240,13 @@ def _alive(pid: int) -> bool:
 
 
 def make_learner(algorithm: str, problem: Problem, lspi: LSPIConfig,
-                 plant: Plant | None = None) -> MonotoneOnlineLSPI | OnlineLSPI:
-    """The learner for ``algorithm`` (``"monotone"`` or ``"online"``)."""
+                 plant: Plant | None = None) -> Any:
+    """The learner for ``algorithm`` (one of :data:`ALGORITHMS`)."""
+    if algorithm in ("redesign", "redesign+rbf"):
+        from lqrl.learning.redesign import LQRRedesign, RedesignConfig
+
+        return LQRRedesign(problem, lspi, RedesignConfig(correction=algorithm != "redesign"),
+                           plant=plant)
     if algorithm == "monotone":
         return MonotoneOnlineLSPI(problem, lspi, plant=plant)
     if algorithm == "online":
@@ -396,5 +407,8 @@ def _write_files(result: ExperimentResult, out: Path, written: list[Path]) -> No
         info["qp"] = lr.qp
     if lr.delta_mon is not None:
         info["delta_mon"] = np.asarray(lr.delta_mon).tolist()
+    summary = getattr(lr, "summary", None)
+    if callable(summary):                      # the redesign and guard of a redesign run
+        info["redesign"] = summary()
     written.append(out / "run.json")
     atomic_write_text(out / "run.json", json.dumps(info, indent=2) + "\n")   # last: complete

@@ -107,7 +107,8 @@ def identify(problem: Problem, x: Any, u: Any, x_next: Any, *,
     span = problem.state_high - problem.state_low
     wrap = np.array(problem.periodic, dtype=bool)
     near = SATURATION_RTOL * span
-    on_box = ((xn <= problem.state_low + near) | (xn >= problem.state_high - near)) & ~wrap
+    on_box = ((np.abs(xn - problem.state_low) <= near)
+              | (np.abs(xn - problem.state_high) <= near)) & ~wrap
     keep = ~np.any(on_box, axis=1)
     target = xn.copy()
     if wrap.any():

@@ -325,7 +325,8 @@ def compiled_returns(problem: Problem, prototype: Policy, params: np.ndarray,
     S, (M, n) = params.shape[0], x0.shape
     m = problem.ninputs
     centers, widths, offsets, periods = _layout(prototype)
-    x = np.ascontiguousarray(np.broadcast_to(x0, (S, M, n)).reshape(S * M, n), dtype=float)
+    # a copy: with one snapshot the reshape is a view of x0, which may be read-only
+    x = np.array(np.broadcast_to(x0, (S, M, n)).reshape(S * M, n), dtype=float, order="C")
     g = np.empty((S * M, centers.size))
     u = np.empty((S * M, m))
     total = np.zeros(S * M)

@@ -8,7 +8,8 @@ give the one-sided lower confidence bound
 
 ``LCB = mean(d) - t_{confidence, M-1} · std(d) / √M``
 
-and the candidate is published only if ``LCB > margin · |mean G_inc|``.
+and the candidate is published only if ``LCB > max(margin, 1e-9) · |mean G_inc|``
+(the floor keeps a candidate equal to the incumbent to rounding out).
 With the score states as test states and a deterministic plant, an accepted
 candidate therefore scores at least as well as the incumbent on the plant
 (the bound is below the exact mean difference); on a noisy plant the bound
@@ -29,10 +30,14 @@ from scipy import stats
 
 from lqrl._validation import check_positive, fail
 from lqrl.evaluation.scoring import discounted_returns, horizon, plant_returns
-from lqrl.plants.capabilities import SupportsBatchSteps
-from lqrl.problems.problem import Problem
+from lqrl.plants.capabilities import LinearDynamics, SupportsBatchSteps, SupportsCompiledSteps
+from lqrl.problems.problem import Problem, grid_states
 
-__all__ = ["GuardDecision", "guard", "policy_returns"]
+__all__ = ["ROUNDING", "GuardDecision", "guard", "policy_returns"]
+
+#: The least relative improvement the bound must show whatever the margin: a candidate
+#: that equals the incumbent to rounding is not published.
+ROUNDING: float = 1e-9
 
 
 @dataclass(frozen=True)
@@ -50,7 +55,7 @@ class GuardDecision:
     lower_bound : float
         One-sided lower confidence bound of the mean difference.
     threshold : float
-        What ``lower_bound`` had to exceed (``margin · |incumbent_mean|``).
+        What ``lower_bound`` had to exceed (``max(margin, ROUNDING) · |incumbent_mean|``).
     plant_seconds : float
         Plant time spent by this test's rollouts (the candidate's, plus the
         incumbent's when they were not given).
@@ -79,7 +84,8 @@ def policy_returns(problem: Problem, policy: Callable[[np.ndarray], np.ndarray],
     """Discounted returns of ``policy`` from each of ``states`` on ``plant``, and the plant
     seconds they took (``len(states) · K · dt``).
 
-    All states in one batch when the plant batch-steps
+    All states in one batch when the plant declares its linear dynamics
+    (:class:`~lqrl.plants.capabilities.SupportsCompiledSteps`) or batch-steps
     (:class:`~lqrl.plants.capabilities.SupportsBatchSteps`), else one rollout
     after the other (each a ``reset``); the same returns either way.
     """
@@ -89,11 +95,37 @@ def policy_returns(problem: Problem, policy: Callable[[np.ndarray], np.ndarray],
         u = np.asarray(policy(x), dtype=float).reshape(x.shape[0], problem.ninputs)
         return problem.saturate_input(u)
 
-    if isinstance(plant, SupportsBatchSteps):
+    linear = _linear_dynamics(problem, plant)
+    if linear is not None:
+        returns = discounted_returns(problem, states, act, steps, _Batched(linear))
+    elif isinstance(plant, SupportsBatchSteps):
         returns = discounted_returns(problem, states, act, steps, plant)
     else:
         returns = plant_returns(problem, plant, states, act, steps)
     return np.asarray(returns, dtype=float), len(states) * steps * problem.dt
+
+
+class _Batched:
+    """Batch steps of declared linear dynamics ``clip(A x + B u)``."""
+
+    def __init__(self, dynamics: LinearDynamics) -> None:
+        self.dynamics = dynamics
+
+    def batch_step(self, x: np.ndarray, u: np.ndarray, t: float = 0.0) -> np.ndarray:
+        A, B, low, high = self.dynamics
+        return np.clip(x @ A.T + u @ B.T, low, high)
+
+
+def _linear_dynamics(problem: Problem, plant: Any) -> LinearDynamics | None:
+    """The plant's declared linear dynamics for every input of the problem's box, or None."""
+    if not isinstance(plant, SupportsCompiledSteps):
+        return None
+    corners = grid_states(list(zip(problem.input_low, problem.input_high)))
+    dyn = plant.compiled_dynamics(np.vstack([problem.actions, corners]))
+    n, m = problem.nstates, problem.ninputs
+    if dyn is None or np.shape(dyn.A) != (n, n) or np.shape(dyn.B) != (n, m):
+        return None
+    return dyn
 
 
 def guard(problem: Problem, plant: Any, incumbent: Callable[[np.ndarray], np.ndarray],
@@ -144,7 +176,7 @@ def guard(problem: Problem, plant: Any, incumbent: Callable[[np.ndarray], np.nda
     d = cand - inc
     half = stats.t.ppf(confidence, len(d) - 1) * d.std(ddof=1) / math.sqrt(len(d))
     lcb = float(d.mean() - half)
-    threshold = margin * abs(float(inc.mean()))
+    threshold = max(margin, ROUNDING) * abs(float(inc.mean()))
     return GuardDecision(accepted=bool(np.isfinite(lcb) and lcb > threshold),
                          incumbent_mean=float(inc.mean()), candidate_mean=float(cand.mean()),
                          mean_difference=float(d.mean()), lower_bound=lcb, threshold=threshold,
