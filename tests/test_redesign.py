@@ -44,6 +44,32 @@ def test_identify_recovers_a_linear_model_to_rounding() -> None:
     np.testing.assert_allclose(shifted.A, prob.A, rtol=0, atol=1e-12)
 
 
+def test_identify_recovers_coulomb_friction_in_input_units(problem: lqrl.Problem) -> None:
+    from lqrl.control.identify import friction_compensation
+    from lqrl.learning.basis import RBFGrid
+
+    rng = np.random.default_rng(5)
+    x = rng.uniform(-1, 1, size=(300, 2)) * np.array([3.0, 40.0])
+    u = rng.uniform(-10, 10, size=(300, 1))
+    level = 0.9
+    xn = x @ problem.A.T + (u - level * np.sign(x[:, [1]])) @ problem.B.T
+    model = identify(problem, x, u, xn, coulomb=1)
+    np.testing.assert_allclose(model.coulomb, [level], rtol=1e-9)
+    np.testing.assert_allclose(model.A, problem.A, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(model.predict(x, u), xn, rtol=0, atol=1e-9)
+    grid = RBFGrid(problem.state_low, problem.state_high, (9, 9))
+    samples = rng.uniform(problem.state_low, problem.state_high, size=(2000, 2))
+    comp = grid(samples) @ friction_compensation(model, grid, samples).T
+    # the smooth fit of the step f sign(v): its sign and, on average, its level away
+    # from zero speed (farther than two RBF widths)
+    fast = np.abs(samples[:, 1]) > 2 * grid.widths[1]
+    assert np.all(np.sign(comp[fast, 0]) == np.sign(samples[fast, 1]))
+    assert np.mean(comp[fast, 0] * np.sign(samples[fast, 1])) == pytest.approx(level, rel=0.1)
+    assert friction_compensation(identify(problem, x, u, xn), grid, x) is None
+    with pytest.raises(lqrl.InvalidParameterError, match="coulomb"):
+        identify(problem, x, u, xn, coulomb=2)
+
+
 def test_identify_drops_transitions_saturated_to_the_box(problem: lqrl.Problem) -> None:
     rng = np.random.default_rng(2)
     with LinearPlant(problem.system, problem.state_low, problem.state_high,
@@ -182,3 +208,19 @@ def test_redesign_refuses_checkpoints_by_name() -> None:
         learner.learn(3.0, asynchronous=True)
     with pytest.raises(lqrl.InvalidParameterError, match="exploration"):
         RedesignConfig(exploration=1.5)
+    with pytest.raises(lqrl.InvalidParameterError, match=r"redesign\.coulomb"):
+        LQRRedesign(dc_motor_problem(), lqrl.LSPIConfig(), RedesignConfig(coulomb=2))
+
+
+def test_friction_compensation_is_published_only_past_the_guard() -> None:
+    prob = mismatched_motor()
+    res = LQRRedesign(prob, lqrl.LSPIConfig(), RedesignConfig(coulomb=1)).learn(5.0, seed=3)
+    assert set(res.decisions) == {"redesign", "compensation"}
+    # the identified friction is of the plant's order (5 mN m = 0.89 V) and of its sign
+    assert 0.2 < res.model.coulomb[0] < 1.2
+    final = lqrl.score(prob, res.policy())
+    seed = res.decisions["redesign"].incumbent_mean
+    assert final >= seed
+    best = max(d.candidate_mean if d.accepted else d.incumbent_mean
+               for d in res.decisions.values())
+    assert final == pytest.approx(best, rel=1e-12)

@@ -7,7 +7,11 @@ LQR of that model (:func:`lqrl.control.lqr.discounted_lqr`, the problem's
 state was saturated to the state box carry the box, not the dynamics, and
 are left out; a periodic state's change is unwrapped before the fit. The
 optional constant ``c`` absorbs an offset (a load torque, a biased sensor); it
-does not enter the gain.
+does not enter the gain. With ``coulomb=v``, a Coulomb friction term
+``-B f sign(x_v)`` (friction levels ``f`` in input units, acting like an input
+held over the step against the velocity state ``v``) is fitted too; it does not
+enter the gain either, but gives the friction compensation
+``u_c(x) = f sign(x_v)`` of :func:`friction_compensation`.
 """
 
 from __future__ import annotations
@@ -24,7 +28,7 @@ from lqrl.control.lqr import DEFAULT_SIGN_RTOL, LQRDesign, discounted_lqr
 from lqrl.errors import InvalidParameterError
 from lqrl.problems.problem import Problem
 
-__all__ = ["IdentifiedModel", "identify", "redesign_lqr"]
+__all__ = ["IdentifiedModel", "friction_compensation", "identify", "redesign_lqr"]
 
 #: A next state within this fraction of the box's span from a bound counts as saturated.
 SATURATION_RTOL: float = 1e-9
@@ -48,6 +52,10 @@ class IdentifiedModel:
         Transitions in the fit.
     n_dropped : int
         Transitions left out because their next state lay on the state box.
+    coulomb : ndarray, shape (m,), or None
+        Identified Coulomb friction levels per input (input units), if fitted.
+    coulomb_state : int or None
+        The velocity state the friction opposes.
     """
 
     A: np.ndarray
@@ -57,6 +65,8 @@ class IdentifiedModel:
     residual_rms: np.ndarray
     n_used: int
     n_dropped: int
+    coulomb: np.ndarray | None = None
+    coulomb_state: int | None = None
 
     def system(self) -> control.StateSpace:
         """The model ``(A, B)`` as a discrete :class:`control.StateSpace` (outputs = states)."""
@@ -68,12 +78,17 @@ class IdentifiedModel:
         return dataclasses.replace(problem, system=self.system())
 
     def predict(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """One-step predictions ``A x + B u + c`` of states (M, n) under inputs (M, m)."""
-        return np.asarray(x) @ self.A.T + np.asarray(u) @ self.B.T + self.c
+        """One-step predictions ``A x + B u + c (- B f sign(x_v))`` of states (M, n)
+        under inputs (M, m)."""
+        x = np.asarray(x, dtype=float)
+        out = x @ self.A.T + np.asarray(u) @ self.B.T + self.c
+        if self.coulomb is not None:
+            out = out - np.sign(x[:, [self.coulomb_state]]) * (self.B @ self.coulomb)
+        return out
 
 
 def identify(problem: Problem, x: Any, u: Any, x_next: Any, *,
-             affine: bool = False) -> IdentifiedModel:
+             affine: bool = False, coulomb: int | None = None) -> IdentifiedModel:
     """Least-squares ``x' ≈ A x + B u (+ c)`` from transitions of ``problem``'s plant.
 
     Parameters
@@ -86,6 +101,10 @@ def identify(problem: Problem, x: Any, u: Any, x_next: Any, *,
         States, applied inputs and next states.
     affine : bool
         Also fit a constant term ``c``.
+    coulomb : int, optional
+        Index of a velocity state: also fit Coulomb friction ``-B f sign(x_v)``
+        against it (``f`` in input units, the least-squares projection of the
+        fitted term on the columns of ``B``).
 
     Returns
     -------
@@ -115,8 +134,13 @@ def identify(problem: Problem, x: Any, u: Any, x_next: Any, *,
         delta = xn - xs
         delta = np.where(wrap, (delta + span / 2) % span - span / 2, delta)
         target = xs + delta
-    cols = n + m + (1 if affine else 0)
-    reg = np.hstack([xs, us] + ([np.ones((len(xs), 1))] if affine else []))[keep]
+    if coulomb is not None and (isinstance(coulomb, bool) or not isinstance(
+            coulomb, (int, np.integer)) or not 0 <= coulomb < n):
+        raise fail("coulomb", f"the index of a velocity state in [0, {n}) or None", coulomb)
+    extra = ([np.ones((len(xs), 1))] if affine else []) + (
+        [-np.sign(xs[:, [coulomb]])] if coulomb is not None else [])
+    cols = n + m + len(extra)
+    reg = np.hstack([xs, us, *extra])[keep]
     if reg.shape[0] < cols:
         raise InvalidParameterError(
             f"x, u, x_next: expected at least {cols} transitions off the state box, got "
@@ -124,14 +148,35 @@ def identify(problem: Problem, x: Any, u: Any, x_next: Any, *,
     theta, _, rank, sv = np.linalg.lstsq(reg, target[keep], rcond=None)
     if rank < cols:
         raise fail("x, u, x_next", f"transitions that excite all {cols} regressors "
-                   f"(states, inputs{', constant' if affine else ''})",
+                   f"(states, inputs{', constant' if affine else ''}"
+                   f"{', friction' if coulomb is not None else ''})",
                    f"rank {rank} (singular values {np.round(sv, 6).tolist()})")
     resid = reg @ theta - target[keep]
     A, B = theta[:n].T, theta[n:n + m].T
     c = theta[n + m] if affine else np.zeros(n)
+    levels = None
+    if coulomb is not None:          # the friction term as inputs: B f ≈ fitted column
+        levels = np.linalg.lstsq(B, theta[-1], rcond=None)[0]
     return IdentifiedModel(A=A, B=B, c=np.asarray(c, dtype=float), dt=problem.dt,
                            residual_rms=np.sqrt(np.mean(resid**2, axis=0)),
-                           n_used=int(keep.sum()), n_dropped=int((~keep).sum()))
+                           n_used=int(keep.sum()), n_dropped=int((~keep).sum()),
+                           coulomb=levels, coulomb_state=coulomb)
+
+
+def friction_compensation(model: IdentifiedModel, grid: Any,
+                          samples: np.ndarray) -> np.ndarray | None:
+    """RBF parameters ``ϑ`` (m, N) of the friction compensation ``f sign(x_v)``.
+
+    The least-squares fit on ``grid`` (an :class:`~lqrl.learning.basis.RBFGrid`) at
+    the states ``samples`` of the identified friction's compensation: added to an
+    LQR gain (:class:`~lqrl.policies.LQRPlusRBFPolicy`) it cancels the friction
+    the model identified, as far as the RBFs can represent a step. None if the
+    model has no friction term.
+    """
+    if model.coulomb is None:
+        return None
+    target = np.sign(samples[:, [model.coulomb_state]]) * model.coulomb[None, :]
+    return np.linalg.lstsq(grid(samples), target, rcond=None)[0].T
 
 
 def redesign_lqr(problem: Problem, model: IdentifiedModel, *,

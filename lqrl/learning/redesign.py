@@ -9,7 +9,11 @@ A run of :class:`LQRRedesign` on a plant:
 2. **Redesign**: the least-squares model of those transitions and its
    discounted LQR (:mod:`lqrl.control.identify`, certainty equivalence).
 3. **Guard**: the redesigned LQR is published only if the paired rollouts of
-   :func:`lqrl.learning.guard.guard` say it beats the seed on the plant.
+   :func:`lqrl.learning.guard.guard` say it beats the seed on the plant. With
+   ``coulomb=v`` the identification also fits Coulomb friction against the
+   velocity state ``v``, and the redesigned LQR plus the RBF fit of its
+   compensation ``f sign(x_v)`` is the next candidate, published only if it
+   beats the incumbent in turn.
 4. Optionally (``correction=True``), **the learned monotone RBF correction**
    seeded with the published gain: Algorithm 2 with an
    :class:`~lqrl.policies.LQRPlusRBFPolicy` for the rest of the duration, on
@@ -34,7 +38,12 @@ from typing import Any
 import numpy as np
 
 from lqrl._validation import check_positive, check_seed, fail
-from lqrl.control.identify import IdentifiedModel, identify, redesign_lqr
+from lqrl.control.identify import (
+    IdentifiedModel,
+    friction_compensation,
+    identify,
+    redesign_lqr,
+)
 from lqrl.control.lqr import discounted_lqr
 from lqrl.errors import InvalidParameterError
 from lqrl.io.config_dict import ConfigDict
@@ -64,6 +73,9 @@ class RedesignConfig(ConfigDict):
         instead of the seed's (0.5).
     affine : bool
         Fit a constant term in the model (an offset); it does not enter the gain.
+    coulomb : int or None
+        Index of the velocity state whose Coulomb friction is identified and
+        compensated (a candidate of its own); None: no friction term.
     correction : bool
         Then learn the monotone RBF correction on the published gain (Algorithm 2).
     confidence : float
@@ -77,6 +89,7 @@ class RedesignConfig(ConfigDict):
     identification_time: float | None = None
     exploration: float = 0.5
     affine: bool = False
+    coulomb: int | None = None
     correction: bool = False
     confidence: float = 0.95
     margin: float = 0.0
@@ -87,6 +100,9 @@ class RedesignConfig(ConfigDict):
             check_positive("identification_time", self.identification_time)
         if not (isinstance(self.exploration, (int, float)) and 0 <= self.exploration <= 1):
             raise fail("exploration", "a probability in [0, 1]", self.exploration)
+        if self.coulomb is not None and (isinstance(self.coulomb, bool) or not isinstance(
+                self.coulomb, int) or self.coulomb < 0):
+            raise fail("coulomb", "the index (>= 0) of a velocity state, or None", self.coulomb)
         for name in ("affine", "correction"):
             if not isinstance(getattr(self, name), bool):
                 raise fail(name, "True or False", getattr(self, name))
@@ -114,10 +130,11 @@ class RedesignResult(LearningResult):
     model : IdentifiedModel or None
         The identified model (None if identification failed; see ``notes``).
     decisions : dict of str to GuardDecision
-        ``"redesign"`` (redesigned LQR against the seed) and ``"correction"``
-        (the learned policy against the incumbent), where tested.
+        ``"redesign"`` (redesigned LQR against the seed), ``"compensation"``
+        (with the friction compensation, against the incumbent) and
+        ``"correction"`` (the learned policy against the incumbent), where tested.
     published : str
-        ``"seed"``, ``"redesign"`` or ``"correction"``.
+        ``"seed"``, ``"redesign"``, ``"compensation"`` or ``"correction"``.
     identification_seconds : float
         Plant time of the identification trials.
     guard_plant_seconds : float
@@ -222,6 +239,9 @@ class LQRRedesign:
                        list(config.sizes))
         if plant is not None and abs(plant.dt - problem.dt) > 1e-12 * problem.dt:
             raise fail("plant", f"a plant with dt = {problem.dt} (the problem's)", f"dt={plant.dt}")
+        if redesign.coulomb is not None and redesign.coulomb >= problem.nstates:
+            raise fail("redesign.coulomb", f"a state index in [0, {problem.nstates})",
+                       redesign.coulomb)
         self.problem, self.plant, self.redesign = problem, plant, redesign
         self.config = dataclasses.replace(config, policy="lqr+rbf")
         self.grid = RBFGrid(problem.state_low, problem.state_high, self.config.sizes,
@@ -319,7 +339,7 @@ class LQRRedesign:
             inc_returns = None
             gain, ce_problem = seed_gain, prob
             try:
-                model = identify(prob, x, u, xn, affine=rd.affine)
+                model = identify(prob, x, u, xn, affine=rd.affine, coulomb=rd.coulomb)
                 design = redesign_lqr(prob, model)
             except InvalidParameterError as exc:
                 notes.append(f"no redesign: {exc}")
@@ -331,6 +351,17 @@ class LQRRedesign:
                 if dec.accepted:
                     incumbent, published, gain = candidate, "redesign", design.L
                     ce_problem = model.problem(prob)
+                if model.coulomb is not None:
+                    samples = rng.uniform(prob.state_low, prob.state_high,
+                                          size=(self.config.n_samples, prob.nstates))
+                    theta = friction_compensation(model, self.grid, samples)
+                    candidate = self._policy(design.L, theta)
+                    dec = self._guard(plant, incumbent, candidate, inc_returns)
+                    decisions["compensation"], guard_s = dec, guard_s + dec.plant_seconds
+                    inc_returns = dec.candidate_returns if dec.accepted else dec.incumbent_returns
+                    if dec.accepted:
+                        incumbent, published, gain = candidate, "compensation", design.L
+                        ce_problem = model.problem(prob)
             result_extra: dict[str, Any] = {}
             times, params = np.array([len(x) * prob.dt]), incumbent.parameters[None].copy()
             n_steps, n_impr = len(x), 0
