@@ -51,7 +51,8 @@ class IdentifiedModel:
     n_used : int
         Transitions in the fit.
     n_dropped : int
-        Transitions left out because their next state lay on the state box.
+        Transitions left out: their next state lay on the state box (or, with
+        a friction term, their velocity changed sign).
     coulomb : ndarray, shape (m,), or None
         Identified Coulomb friction levels per input (input units), if fitted.
     coulomb_state : int or None
@@ -104,7 +105,9 @@ def identify(problem: Problem, x: Any, u: Any, x_next: Any, *,
     coulomb : int, optional
         Index of a velocity state: also fit Coulomb friction ``-B f sign(x_v)``
         against it (``f`` in input units, the least-squares projection of the
-        fitted term on the columns of ``B``).
+        fitted term on the columns of ``B``). Transitions in which ``x_v``
+        changes sign or starts at 0 are then left out: the friction's sign over
+        them is not known.
 
     Returns
     -------
@@ -137,6 +140,8 @@ def identify(problem: Problem, x: Any, u: Any, x_next: Any, *,
     if coulomb is not None and (isinstance(coulomb, bool) or not isinstance(
             coulomb, (int, np.integer)) or not 0 <= coulomb < n):
         raise fail("coulomb", f"the index of a velocity state in [0, {n}) or None", coulomb)
+    if coulomb is not None:     # the friction's sign over a step is known if v keeps its sign
+        keep &= np.sign(xs[:, coulomb]) * np.sign(target[:, coulomb]) > 0
     extra = ([np.ones((len(xs), 1))] if affine else []) + (
         [-np.sign(xs[:, [coulomb]])] if coulomb is not None else [])
     cols = n + m + len(extra)
