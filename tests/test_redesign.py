@@ -82,6 +82,35 @@ def test_identify_drops_transitions_saturated_to_the_box(problem: lqrl.Problem) 
     np.testing.assert_allclose(model.B, problem.B, rtol=0, atol=1e-10)
 
 
+class _OneAtATime:
+    """A plant that only steps (no batch stepping): the mismatched motor's, wrapped."""
+
+    def __init__(self, plant) -> None:
+        self.inner, self.dt = plant, plant.dt
+
+    def reset(self, x0):
+        return self.inner.reset(x0)
+
+    def step(self, u):
+        return self.inner.step(u)
+
+
+def test_collect_transitions_batched_equals_one_trial_after_the_other() -> None:
+    prob = mismatched_motor()
+    lqr = _saturated_lqr(prob, lqrl.discounted_lqr(prob).L)
+    with prob.plant() as plant:
+        batched = collect_transitions(prob, plant, lqr, 2.2, 0.5, 0.5,
+                                      np.random.default_rng(6))
+        single = collect_transitions(prob, _OneAtATime(plant), lqr, 2.2, 0.5, 0.5,
+                                     np.random.default_rng(6))
+    assert batched[0].shape == (440, 2)
+    for a, b in zip(batched, single):
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)
+    # trials: each starts where the previous left off only within a trial
+    x, _, xn = batched
+    np.testing.assert_array_equal(x[1:100], xn[:99])
+
+
 def test_identify_refuses_data_that_do_not_excite_the_input(problem: lqrl.Problem) -> None:
     x = np.random.default_rng(3).uniform(-1, 1, size=(50, 2))
     with pytest.raises(lqrl.InvalidParameterError, match="excite"):

@@ -52,7 +52,9 @@ from lqrl.learning.config import LSPIConfig
 from lqrl.learning.guard import GuardDecision, guard
 from lqrl.learning.results import LearningResult
 from lqrl.learning.run_size import RunSize, estimate_run_size
+from lqrl.learning.trials import check_finite_transitions
 from lqrl.plants.base import Plant
+from lqrl.plants.capabilities import SupportsBatchSteps
 from lqrl.policies import LQRPlusRBFPolicy
 from lqrl.problems.problem import Problem
 
@@ -175,33 +177,51 @@ def collect_transitions(problem: Problem, plant: Plant,
                         rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Transitions ``(x, u, x')`` of ``duration`` seconds of trials on ``plant``.
 
-    Each trial of ``trial_length`` seconds starts from a uniformly random state
-    of the box (``plant.reset``); each step applies, with probability
-    ``exploration``, a uniformly random input of the input box, else
-    ``policy``'s input saturated to the box. Draws per trial, in this order:
-    the initial state, the exploration coins, the random inputs.
+    Each trial of ``trial_length`` seconds (the last one shorter if need be)
+    starts from a uniformly random state of the box; each step applies, with
+    probability ``exploration``, a uniformly random input of the input box,
+    else ``policy``'s input saturated to the box. The draws come first, in this
+    order: every trial's initial state, the exploration coins of every step,
+    the random inputs of every step. A plant that batch-steps
+    (:class:`~lqrl.plants.capabilities.SupportsBatchSteps`) runs all trials at
+    once; any other one trial after the other (``reset``, then ``step``). The
+    transitions are the same either way, in trial order.
     """
     dt = problem.dt
     n_steps = max(1, round(duration / dt))
     trial = max(1, min(round(trial_length / dt), n_steps))
-    xs, us, xn = [], [], []
-    done = 0
-    while done < n_steps:
-        k = min(trial, n_steps - done)
-        x = np.asarray(plant.reset(rng.uniform(problem.state_low, problem.state_high)),
-                       dtype=float)
-        coins = rng.random(k) < exploration
-        random_u = rng.uniform(problem.input_low, problem.input_high, size=(k, problem.ninputs))
-        for j in range(k):
-            u = random_u[j] if coins[j] else problem.saturate_input(
-                np.asarray(policy(x[None, :]), dtype=float).reshape(problem.ninputs))
-            x_next = np.asarray(plant.step(u), dtype=float)
-            xs.append(x)
-            us.append(u)
-            xn.append(x_next)
-            x = x_next
-        done += k
-    return np.array(xs), np.array(us), np.array(xn)
+    n_trials = -(-n_steps // trial)
+    n, m = problem.nstates, problem.ninputs
+    starts = rng.uniform(problem.state_low, problem.state_high, size=(n_trials, n))
+    coins = rng.random((n_trials, trial)) < exploration
+    random_u = rng.uniform(problem.input_low, problem.input_high, size=(n_trials, trial, m))
+    xs = np.empty((n_trials, trial, n))
+    us = np.empty((n_trials, trial, m))
+    xn = np.empty((n_trials, trial, n))
+
+    def inputs(x: np.ndarray, k: int) -> np.ndarray:
+        greedy = problem.saturate_input(np.asarray(policy(x), dtype=float).reshape(len(x), m))
+        return np.where(coins[:len(x), k, None], random_u[:len(x), k], greedy)
+
+    if isinstance(plant, SupportsBatchSteps):
+        x = starts.copy()
+        for k in range(trial):
+            u = inputs(x, k)
+            nxt = np.asarray(plant.batch_step(x, u, k * dt), dtype=float)
+            check_finite_transitions(nxt, k)
+            xs[:, k], us[:, k], xn[:, k] = x, u, nxt
+            x = nxt
+    else:
+        for i in range(n_trials):
+            x = np.asarray(plant.reset(starts[i]), dtype=float)
+            for k in range(min(trial, n_steps - i * trial)):
+                u = np.where(coins[i, k], random_u[i, k], problem.saturate_input(
+                    np.asarray(policy(x[None, :]), dtype=float).reshape(m)))
+                nxt = np.asarray(plant.step(u), dtype=float)
+                xs[i, k], us[i, k], xn[i, k] = x, u, nxt
+                x = nxt
+    keep = np.arange(n_trials * trial) < n_steps           # the last trial's tail is unused
+    return (xs.reshape(-1, n)[keep], us.reshape(-1, m)[keep], xn.reshape(-1, n)[keep])
 
 
 class LQRRedesign:
