@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import dataclasses
 import functools
 import hashlib
 import io
@@ -31,6 +32,7 @@ from lqrl.io.checkpoint import LearnerState, save_state
 from lqrl.io.config_dict import ConfigDict
 from lqrl.learning.algorithms import MonotoneOnlineLSPI, OnlineLSPI
 from lqrl.learning.config import LSPIConfig
+from lqrl.learning.redesign import RedesignConfig
 from lqrl.learning.results import LearningResult
 from lqrl.plants.base import Plant
 from lqrl.plants.linear import LinearPlant
@@ -85,6 +87,9 @@ class TrainConfig(ConfigDict):
     plant : str
         The plant spec it was learned on (``linear`` or ``fmu:PATH``), recorded
         for reports and resume.
+    redesign : RedesignConfig
+        Settings of the ``redesign`` algorithms (identification, friction term,
+        guard); its ``correction`` is set by the algorithm's name.
     score_on : {"auto", "model", "plant", "both"}
         Where the snapshots are scored: on the problem's own dynamics
         (``model``), on the plant learned on (``plant``), or both; ``auto``
@@ -102,10 +107,13 @@ class TrainConfig(ConfigDict):
     problem: str = "dc_motor"
     plant: str = "linear"
     score_on: str = "auto"
+    redesign: RedesignConfig = field(default_factory=RedesignConfig)
 
     def __post_init__(self) -> None:
         if not isinstance(self.lspi, LSPIConfig):
             raise fail("lspi", "an LSPIConfig", type(self.lspi).__name__)
+        if not isinstance(self.redesign, RedesignConfig):
+            raise fail("redesign", "a RedesignConfig", type(self.redesign).__name__)
         if self.algorithm not in ALGORITHMS:
             raise fail("algorithm", f"one of {list(ALGORITHMS)}", self.algorithm)
         check_duration("duration", self.duration, self.problem)
@@ -240,13 +248,15 @@ def _alive(pid: int) -> bool:
 
 
 def make_learner(algorithm: str, problem: Problem, lspi: LSPIConfig,
-                 plant: Plant | None = None) -> Any:
-    """The learner for ``algorithm`` (one of :data:`ALGORITHMS`)."""
+                 plant: Plant | None = None, redesign: RedesignConfig | None = None) -> Any:
+    """The learner for ``algorithm`` (one of :data:`ALGORITHMS`); ``redesign`` holds
+    the settings of the ``redesign`` algorithms."""
     if algorithm in ("redesign", "redesign+rbf"):
-        from lqrl.learning.redesign import LQRRedesign, RedesignConfig
+        from lqrl.learning.redesign import LQRRedesign
 
-        return LQRRedesign(problem, lspi, RedesignConfig(correction=algorithm != "redesign"),
-                           plant=plant)
+        settings = dataclasses.replace(redesign or RedesignConfig(),
+                                       correction=algorithm != "redesign")
+        return LQRRedesign(problem, lspi, settings, plant=plant)
     if algorithm == "monotone":
         return MonotoneOnlineLSPI(problem, lspi, plant=plant)
     if algorithm == "online":
@@ -294,7 +304,7 @@ def run_experiment(config: TrainConfig, problem: Problem | None = None,
         from lqrl.problems.registry import get_problem  # here: the registry imports the learners
 
         problem = get_problem(config.problem)
-    learner = make_learner(config.algorithm, problem, config.lspi, plant)
+    learner = make_learner(config.algorithm, problem, config.lspi, plant, config.redesign)
     source = config.seed if seed is None else np.random.default_rng(seed)
     writer = None
     if checkpoint is not None:

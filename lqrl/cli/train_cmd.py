@@ -17,6 +17,7 @@ from lqrl.cli.options import add_config_options, config_from_args
 from lqrl.errors import InvalidParameterError, ResultsError
 from lqrl.io.checkpoint import LearnerState, load_state
 from lqrl.learning.config import LSPIConfig
+from lqrl.learning.redesign import RedesignConfig
 from lqrl.plants.spec import other_plant, resolve_spec
 from lqrl.problems.registry import DEFAULT_PROBLEM, get_entry, problem_names
 from lqrl.training import (
@@ -68,6 +69,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    "(other options are ignored) and write the results into DIR")
     add_config_options(p, LSPIConfig, title="learner settings (default: the problem's "
                        "recommended ones, the paper's for the DC motor)")
+    add_config_options(p, RedesignConfig, exclude=("correction",),
+                       title="redesign settings (--algorithm redesign, redesign+rbf; see "
+                       "docs/lqr-redesign.md)")
     p.set_defaults(run=run)
 
 
@@ -145,12 +149,13 @@ def run(args: argparse.Namespace) -> int:
         lspi = config_from_args(get_entry(args.problem).recommended_config(), args)
         # the FMU path made absolute: a checkpoint resumes the same from any folder
         config = TrainConfig(algorithm=args.algorithm, duration=args.duration, seed=args.seed,
-                             lspi=lspi, asynchronous=args.asynchronous, pace=pace,
+                             lspi=lspi, redesign=config_from_args(RedesignConfig(), args),
+                             asynchronous=args.asynchronous, pace=pace,
                              problem=args.problem, plant=resolve_spec(args.plant),
                              score_on=args.score_on)
         out, every = Path(args.out), args.checkpoint_every
     problem = get_entry(config.problem).problem()
-    learner = make_learner(config.algorithm, problem, config.lspi)
+    learner = make_learner(config.algorithm, problem, config.lspi, redesign=config.redesign)
     learner.validate_run(config.duration, asynchronous=config.asynchronous, pace=config.pace,
                          checkpoint=(lambda state: None) if every is not None else None,
                          checkpoint_every=every, resume=resume)
