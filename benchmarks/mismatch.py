@@ -17,7 +17,8 @@ from :mod:`lqrl.problems.mismatch`, and the friction FMU of ``docs/fmu.md``
 state at a time), then ``--seeds`` runs of
 :class:`lqrl.learning.redesign.LQRRedesign` (``--algorithm redesign``: the
 redesign and its guard, with the Coulomb friction of the speed identified and
-compensated unless ``--coulomb -1``; ``redesign+rbf``: then the guarded
+compensated unless ``--coulomb -1``, and a dead zone unless ``--no-dead-zone``,
+both compensated on a 17 × 17 RBF grid (``--sizes``); ``redesign+rbf``: then the guarded
 monotone correction) of ``--duration`` seconds of plant time, with seeds from
 ``numpy.random.SeedSequence(0).spawn``. Reported: mean final score on the
 plant with its 95 % Student-t interval, the worst run relative to the seed,
@@ -31,6 +32,7 @@ seconds of identification and of the guard. Figures measured on a loaded
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import os
@@ -62,6 +64,20 @@ VOLTS = TAU_C * DCMotorParameters().R / DCMotorParameters().K   # the same frict
 TOLERANCE = 5e-4
 
 
+class _BoxedResets:
+    """A plant whose ``reset`` clips the state to the box first (the DP's grid nodes on
+    the box can lie outside it by rounding, which an FMU's reset refuses)."""
+
+    def __init__(self, plant: Any) -> None:
+        self._plant = plant
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._plant, name)
+
+    def reset(self, x0: np.ndarray) -> np.ndarray:
+        return self._plant.reset(np.clip(x0, self._plant.state_low, self._plant.state_high))
+
+
 def plants() -> dict[str, Callable[[], tuple[lqrl.Problem, Any, Callable[[], None]]]]:
     """Name -> builder of ``(problem, plant, cleanup)``; the problem's model is nominal."""
     def variant(make: Callable[[lqrl.Problem], lqrl.Problem]) -> Callable[[], Any]:
@@ -83,6 +99,7 @@ def plants() -> dict[str, Callable[[], tuple[lqrl.Problem, Any, Callable[[], Non
         prob = lqrl.dc_motor_problem()
         plant = make_plant(spec, prob)
         return prob, plant, plant.close
+
 
     return {
         "mismatched_motor": variant(lambda p: mm.mismatched_motor(p)),
@@ -111,7 +128,8 @@ def study(name: str, build: Callable[[], Any], args: argparse.Namespace) -> dict
         zero = lqrl.score(prob, lambda x: np.zeros((len(x), prob.ninputs)), plant=plant)
         grid = args.fmu_dp_grid if name == "friction_fmu" else args.dp_grid
         t0 = time.process_time()
-        dp = lqrl.optimal(prob, plant=plant, grid=grid, levels=args.dp_levels, check=False,
+        dp_plant = plant if hasattr(plant, "batch_step") else _BoxedResets(plant)
+        dp = lqrl.optimal(prob, plant=dp_plant, grid=grid, levels=args.dp_levels, check=False,
                           progress=False).report
         dp_cpu = time.process_time() - t0
         headroom = dp.dp - seed_score
@@ -120,8 +138,10 @@ def study(name: str, build: Callable[[], Any], args: argparse.Namespace) -> dict
               flush=True)
         cfg = RedesignConfig(correction=args.algorithm == "redesign+rbf",
                              identification_time=args.identification_time,
-                             coulomb=None if args.coulomb < 0 else args.coulomb)
-        lspi = lqrl.LSPIConfig.for_problem(prob)
+                             coulomb=None if args.coulomb < 0 else args.coulomb,
+                             dead_zone=args.dead_zone)
+        lspi = dataclasses.replace(lqrl.LSPIConfig.for_problem(prob), sizes=tuple(args.sizes),
+                                   n_samples=args.n_samples)
         runs = []
         for i, ss in enumerate(np.random.SeedSequence(0).spawn(args.seeds)):
             t0 = time.process_time()
@@ -169,6 +189,12 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     p.add_argument("--coulomb", type=int, default=1,
                    help="velocity state whose Coulomb friction is identified and compensated "
                    "(default 1, the motor's speed; -1: none)")
+    p.add_argument("--dead-zone", action=argparse.BooleanOptionalAction, default=True,
+                   help="identify and compensate an actuator dead zone (default on)")
+    p.add_argument("--sizes", type=int, nargs="+", default=[17, 17],
+                   help="RBF grid of the compensation (default 17 17)")
+    p.add_argument("--n-samples", type=int, default=2000,
+                   help="states of the compensation's least-squares fit (default 2000)")
     p.add_argument("--plants", nargs="*", default=None, choices=list(plants()))
     p.add_argument("--dp-grid", type=int, default=301)
     p.add_argument("--dp-levels", type=int, default=41)
@@ -177,7 +203,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     args = p.parse_args(argv)
     chosen = {k: v for k, v in plants().items() if args.plants is None or k in args.plants}
     out: dict[str, Any] = {"algorithm": args.algorithm, "duration_s": args.duration,
-                           "coulomb": args.coulomb,
+                           "coulomb": args.coulomb, "dead_zone": args.dead_zone,
+                           "sizes": list(args.sizes), "n_samples": args.n_samples,
                            "identification_time": args.identification_time,
                            "seeds": args.seeds, "tolerance": TOLERANCE,
                            "host": platform.node(), "versions": package_versions(),
@@ -185,8 +212,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     path = Path(args.out)
     if path.is_file():                  # keep the other plants' figures of an earlier run
         old = json.loads(path.read_text())
-        if all(old.get(k) == out[k] for k in ("algorithm", "duration_s", "coulomb",
-                                                "identification_time")):
+        if all(old.get(k) == out[k] for k in ("algorithm", "duration_s", "coulomb", "dead_zone",
+                                                "sizes", "n_samples", "identification_time")):
             out["plants"].update(old.get("plants", {}))
     for name, build in chosen.items():
         out["plants"][name] = study(name, build, args)

@@ -70,6 +70,28 @@ def test_identify_recovers_coulomb_friction_in_input_units(problem: lqrl.Problem
         identify(problem, x, u, xn, coulomb=2)
 
 
+def test_identify_recovers_a_dead_zone(problem: lqrl.Problem) -> None:
+    from lqrl.control.identify import dead_zone_compensation
+    from lqrl.learning.basis import RBFGrid
+
+    rng = np.random.default_rng(8)
+    x = rng.uniform(-1, 1, size=(400, 2)) * np.array([3.0, 40.0])
+    u = rng.uniform(-10, 10, size=(400, 1))
+    width = 2.0
+    acting = np.sign(u) * np.maximum(np.abs(u) - width, 0.0)
+    xn = x @ problem.A.T + acting @ problem.B.T
+    model = identify(problem, x, u, xn, dead_zone=True)
+    # exact on the second fit, which leaves the inputs inside the first estimate out
+    np.testing.assert_allclose(model.dead_zone, [width], rtol=1e-9)
+    np.testing.assert_allclose(model.B, problem.B, rtol=1e-9)
+    np.testing.assert_allclose(model.predict(x, u), xn, rtol=0, atol=1e-9)
+    grid = RBFGrid(problem.state_low, problem.state_high, (9, 9))
+    gain = lqrl.discounted_lqr(problem).L
+    comp = grid(x) @ dead_zone_compensation(model, grid, x, gain).T
+    far = np.abs(x @ gain.T)[:, 0] > 30          # far from the switching line L x = 0
+    assert np.all(np.sign(comp[far, 0]) == np.sign((x @ gain.T)[far, 0]))
+
+
 def test_identify_drops_transitions_saturated_to_the_box(problem: lqrl.Problem) -> None:
     rng = np.random.default_rng(2)
     with LinearPlant(problem.system, problem.state_low, problem.state_high,

@@ -11,7 +11,10 @@ does not enter the gain. With ``coulomb=v``, a Coulomb friction term
 ``-B f sign(x_v)`` (friction levels ``f`` in input units, acting like an input
 held over the step against the velocity state ``v``) is fitted too; it does not
 enter the gain either, but gives the friction compensation
-``u_c(x) = f sign(x_v)`` of :func:`friction_compensation`.
+``u_c(x) = f sign(x_v)`` of :func:`friction_compensation`. With
+``dead_zone=True``, an actuator dead zone ``-B w sign(u)`` (width ``w`` per
+input, for inputs outside the zone) is fitted too, and
+:func:`dead_zone_compensation` gives its inverse ``w sign(L x)``.
 """
 
 from __future__ import annotations
@@ -28,7 +31,12 @@ from lqrl.control.lqr import DEFAULT_SIGN_RTOL, LQRDesign, discounted_lqr
 from lqrl.errors import InvalidParameterError
 from lqrl.problems.problem import Problem
 
-__all__ = ["IdentifiedModel", "friction_compensation", "identify", "redesign_lqr"]
+__all__ = ["IdentifiedModel", "dead_zone_compensation", "friction_compensation", "identify",
+           "redesign_lqr"]
+
+#: Fits at most of a dead zone, each without the transitions whose input lies inside the
+#: previous fit's zone (the estimate rises to the width as they leave the fit).
+DEAD_ZONE_ITERATIONS: int = 50
 
 #: A next state within this fraction of the box's span from a bound counts as saturated.
 SATURATION_RTOL: float = 1e-9
@@ -57,6 +65,8 @@ class IdentifiedModel:
         Identified Coulomb friction levels per input (input units), if fitted.
     coulomb_state : int or None
         The velocity state the friction opposes.
+    dead_zone : ndarray, shape (m,), or None
+        Identified dead-zone widths per input (input units), if fitted.
     """
 
     A: np.ndarray
@@ -68,6 +78,7 @@ class IdentifiedModel:
     n_dropped: int
     coulomb: np.ndarray | None = None
     coulomb_state: int | None = None
+    dead_zone: np.ndarray | None = None
 
     def system(self) -> control.StateSpace:
         """The model ``(A, B)`` as a discrete :class:`control.StateSpace` (outputs = states)."""
@@ -85,11 +96,16 @@ class IdentifiedModel:
         out = x @ self.A.T + np.asarray(u) @ self.B.T + self.c
         if self.coulomb is not None:
             out = out - np.sign(x[:, [self.coulomb_state]]) * (self.B @ self.coulomb)
+        if self.dead_zone is not None:
+            u = np.asarray(u, dtype=float)
+            acting = np.sign(u) * np.maximum(np.abs(u) - self.dead_zone, 0.0)
+            out = out + (acting - u) @ self.B.T
         return out
 
 
 def identify(problem: Problem, x: Any, u: Any, x_next: Any, *,
-             affine: bool = False, coulomb: int | None = None) -> IdentifiedModel:
+             affine: bool = False, coulomb: int | None = None,
+             dead_zone: bool = False) -> IdentifiedModel:
     """Least-squares ``x' ≈ A x + B u (+ c)`` from transitions of ``problem``'s plant.
 
     Parameters
@@ -108,6 +124,12 @@ def identify(problem: Problem, x: Any, u: Any, x_next: Any, *,
         fitted term on the columns of ``B``). Transitions in which ``x_v``
         changes sign or starts at 0 are then left out: the friction's sign over
         them is not known.
+    dead_zone : bool
+        Also fit an actuator dead zone ``-B w sign(u)`` (width ``w`` per input,
+        the projection of each fitted column on its column of ``B``); the fit
+        is repeated without the transitions whose input lies inside the
+        previous estimate of the zone until they no longer change (at most
+        :data:`DEAD_ZONE_ITERATIONS` fits).
 
     Returns
     -------
@@ -142,9 +164,27 @@ def identify(problem: Problem, x: Any, u: Any, x_next: Any, *,
         raise fail("coulomb", f"the index of a velocity state in [0, {n}) or None", coulomb)
     if coulomb is not None:     # the friction's sign over a step is known if v keeps its sign
         keep &= np.sign(xs[:, coulomb]) * np.sign(target[:, coulomb]) > 0
+    widths, used = None, None
+    for _ in range(DEAD_ZONE_ITERATIONS if dead_zone else 1):
+        use = keep if widths is None else keep & np.all(np.abs(us) > widths, axis=1)
+        if used is not None and np.array_equal(use, used):
+            break                    # the same transitions: the same fit
+        A, B, c, levels, widths, resid, used = _fit(xs, us, target, use, affine, coulomb,
+                                                    dead_zone)
+    return IdentifiedModel(A=A, B=B, c=np.asarray(c, dtype=float), dt=problem.dt,
+                           residual_rms=np.sqrt(np.mean(resid**2, axis=0)),
+                           n_used=int(used.sum()), n_dropped=int((~used).sum()),
+                           coulomb=levels, coulomb_state=coulomb, dead_zone=widths)
+
+
+def _fit(xs: np.ndarray, us: np.ndarray, target: np.ndarray, keep: np.ndarray, affine: bool,
+         coulomb: int | None, dead_zone: bool) -> tuple[Any, ...]:
+    """One least-squares fit on the transitions ``keep``."""
+    n, m = xs.shape[1], us.shape[1]
     extra = ([np.ones((len(xs), 1))] if affine else []) + (
-        [-np.sign(xs[:, [coulomb]])] if coulomb is not None else [])
-    cols = n + m + len(extra)
+        [-np.sign(xs[:, [coulomb]])] if coulomb is not None else []) + (
+        [-np.sign(us)] if dead_zone else [])
+    cols = n + m + sum(e.shape[1] for e in extra)
     reg = np.hstack([xs, us, *extra])[keep]
     if reg.shape[0] < cols:
         raise InvalidParameterError(
@@ -154,18 +194,24 @@ def identify(problem: Problem, x: Any, u: Any, x_next: Any, *,
     if rank < cols:
         raise fail("x, u, x_next", f"transitions that excite all {cols} regressors "
                    f"(states, inputs{', constant' if affine else ''}"
-                   f"{', friction' if coulomb is not None else ''})",
+                   f"{', friction' if coulomb is not None else ''}"
+                   f"{', dead zone' if dead_zone else ''})",
                    f"rank {rank} (singular values {np.round(sv, 6).tolist()})")
     resid = reg @ theta - target[keep]
     A, B = theta[:n].T, theta[n:n + m].T
-    c = theta[n + m] if affine else np.zeros(n)
+    k = n + m
+    c = theta[k] if affine else np.zeros(n)
+    k += 1 if affine else 0
     levels = None
     if coulomb is not None:          # the friction term as inputs: B f ≈ fitted column
-        levels = np.linalg.lstsq(B, theta[-1], rcond=None)[0]
-    return IdentifiedModel(A=A, B=B, c=np.asarray(c, dtype=float), dt=problem.dt,
-                           residual_rms=np.sqrt(np.mean(resid**2, axis=0)),
-                           n_used=int(keep.sum()), n_dropped=int((~keep).sum()),
-                           coulomb=levels, coulomb_state=coulomb)
+        levels = np.linalg.lstsq(B, theta[k], rcond=None)[0]
+        k += 1
+    widths = None
+    if dead_zone:                    # column j ≈ B[:, j] w_j
+        cols_dz = theta[k:k + m].T   # (n, m)
+        widths = np.maximum(np.einsum("ij,ij->j", B, cols_dz) / np.einsum("ij,ij->j", B, B),
+                            0.0)
+    return A, B, c, levels, widths, resid, keep
 
 
 def friction_compensation(model: IdentifiedModel, grid: Any,
@@ -181,6 +227,21 @@ def friction_compensation(model: IdentifiedModel, grid: Any,
     if model.coulomb is None:
         return None
     target = np.sign(samples[:, [model.coulomb_state]]) * model.coulomb[None, :]
+    return np.linalg.lstsq(grid(samples), target, rcond=None)[0].T
+
+
+def dead_zone_compensation(model: IdentifiedModel, grid: Any, samples: np.ndarray,
+                           gain: np.ndarray) -> np.ndarray | None:
+    """RBF parameters ``ϑ`` (m, N) of the dead-zone inverse ``w sign(L x)`` for ``gain`` L.
+
+    The least-squares fit on ``grid`` at the states ``samples``; added to the
+    gain (:class:`~lqrl.policies.LQRPlusRBFPolicy`) it pushes the LQR's input
+    out of the identified dead zone, as far as the RBFs can represent a step.
+    None if the model has no dead-zone term.
+    """
+    if model.dead_zone is None:
+        return None
+    target = np.sign(samples @ np.atleast_2d(gain).T) * model.dead_zone[None, :]
     return np.linalg.lstsq(grid(samples), target, rcond=None)[0].T
 
 

@@ -11,9 +11,10 @@ A run of :class:`LQRRedesign` on a plant:
 3. **Guard**: the redesigned LQR is published only if the paired rollouts of
    :func:`lqrl.learning.guard.guard` say it beats the seed on the plant. With
    ``coulomb=v`` the identification also fits Coulomb friction against the
-   velocity state ``v``, and the redesigned LQR plus the RBF fit of its
-   compensation ``f sign(x_v)`` is the next candidate, published only if it
-   beats the incumbent in turn.
+   velocity state ``v``, with ``dead_zone=True`` an actuator dead zone, and
+   the redesigned LQR plus the RBF fit of their compensation (``f sign(x_v)``,
+   ``w sign(L x)``) is the next candidate, published only if it beats the
+   incumbent in turn.
 4. Optionally (``correction=True``), **the learned monotone RBF correction**
    seeded with the published gain: Algorithm 2 with an
    :class:`~lqrl.policies.LQRPlusRBFPolicy` for the rest of the duration, on
@@ -40,6 +41,7 @@ import numpy as np
 from lqrl._validation import check_positive, check_seed, fail
 from lqrl.control.identify import (
     IdentifiedModel,
+    dead_zone_compensation,
     friction_compensation,
     identify,
     redesign_lqr,
@@ -78,6 +80,9 @@ class RedesignConfig(ConfigDict):
     coulomb : int or None
         Index of the velocity state whose Coulomb friction is identified and
         compensated (a candidate of its own); None: no friction term.
+    dead_zone : bool
+        Identify an actuator dead zone and compensate it (its inverse, in the
+        same candidate as the friction compensation).
     correction : bool
         Then learn the monotone RBF correction on the published gain (Algorithm 2).
     confidence : float
@@ -92,6 +97,7 @@ class RedesignConfig(ConfigDict):
     exploration: float = 0.5
     affine: bool = False
     coulomb: int | None = None
+    dead_zone: bool = False
     correction: bool = False
     confidence: float = 0.95
     margin: float = 0.0
@@ -105,7 +111,7 @@ class RedesignConfig(ConfigDict):
         if self.coulomb is not None and (isinstance(self.coulomb, bool) or not isinstance(
                 self.coulomb, int) or self.coulomb < 0):
             raise fail("coulomb", "the index (>= 0) of a velocity state, or None", self.coulomb)
-        for name in ("affine", "correction"):
+        for name in ("affine", "dead_zone", "correction"):
             if not isinstance(getattr(self, name), bool):
                 raise fail(name, "True or False", getattr(self, name))
         if not (isinstance(self.confidence, (int, float)) and 0.5 <= self.confidence < 1):
@@ -359,7 +365,8 @@ class LQRRedesign:
             inc_returns = None
             gain, ce_problem = seed_gain, prob
             try:
-                model = identify(prob, x, u, xn, affine=rd.affine, coulomb=rd.coulomb)
+                model = identify(prob, x, u, xn, affine=rd.affine, coulomb=rd.coulomb,
+                                 dead_zone=rd.dead_zone)
                 design = redesign_lqr(prob, model)
             except InvalidParameterError as exc:
                 notes.append(f"no redesign: {exc}")
@@ -371,10 +378,12 @@ class LQRRedesign:
                 if dec.accepted:
                     incumbent, published, gain = candidate, "redesign", design.L
                     ce_problem = model.problem(prob)
-                if model.coulomb is not None:
+                if model.coulomb is not None or model.dead_zone is not None:
                     samples = rng.uniform(prob.state_low, prob.state_high,
                                           size=(self.config.n_samples, prob.nstates))
-                    theta = friction_compensation(model, self.grid, samples)
+                    parts = [friction_compensation(model, self.grid, samples),
+                             dead_zone_compensation(model, self.grid, samples, design.L)]
+                    theta = sum(p for p in parts if p is not None)
                     candidate = self._policy(design.L, theta)
                     dec = self._guard(plant, incumbent, candidate, inc_returns)
                     decisions["compensation"], guard_s = dec, guard_s + dec.plant_seconds
