@@ -75,7 +75,7 @@ class _BoxedResets:
         return getattr(self._plant, name)
 
     def reset(self, x0: np.ndarray) -> np.ndarray:
-        return self._plant.reset(np.clip(x0, self._plant.state_low, self._plant.state_high))
+        return self._plant.reset(np.clip(x0, *self._plant.state_bounds))
 
 
 def plants() -> dict[str, Callable[[], tuple[lqrl.Problem, Any, Callable[[], None]]]]:
