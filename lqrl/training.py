@@ -31,10 +31,10 @@ from lqrl.io.config_dict import ConfigDict
 from lqrl.io.folders import check_output_name
 from lqrl.learning.config import LSPIConfig
 from lqrl.problems.record import ProblemRecord
+from lqrl.redesign.config import RedesignConfig
 
 if TYPE_CHECKING:     # the learners, the plants and the scorer are imported where used
     from lqrl.io.checkpoint import LearnerState
-    from lqrl.learning.algorithms import MonotoneOnlineLSPI, OnlineLSPI
     from lqrl.learning.results import LearningResult
     from lqrl.plants.base import Plant
     from lqrl.problems.problem import Problem
@@ -50,8 +50,10 @@ MAX_STEPS: int = 10**9
 #: Where :class:`TrainConfig` can score the snapshots.
 SCORE_ON: tuple[str, ...] = ("auto", "model", "plant", "both")
 
-#: Algorithm names accepted by :class:`TrainConfig`.
-ALGORITHMS: tuple[str, ...] = ("monotone", "online")
+#: Algorithm names accepted by :class:`TrainConfig`: Algorithm 2, Algorithm 1, and the
+#: guarded LQR redesign of :mod:`lqrl.redesign`, alone or followed by the
+#: learned monotone correction.
+ALGORITHMS: tuple[str, ...] = ("monotone", "online", "redesign", "redesign+rbf")
 
 
 @dataclass(frozen=True)
@@ -60,8 +62,12 @@ class TrainConfig(ConfigDict):
 
     Attributes
     ----------
-    algorithm : {"monotone", "online"}
-        Algorithm 2 (monotone policies) or Algorithm 1 (original online LSPI).
+    algorithm : {"monotone", "online", "redesign", "redesign+rbf"}
+        Algorithm 2 (monotone policies), Algorithm 1 (original online LSPI), or
+        the LQR redesigned from the run's transitions and published only when
+        the guard's rollouts on the plant say it beats the model's LQR, alone
+        or followed by the learned monotone correction of the published gain
+        (:class:`lqrl.redesign.LQRRedesign`).
     duration : float
         Simulated learning time (s); 600 in the paper.
     seed : int
@@ -84,6 +90,9 @@ class TrainConfig(ConfigDict):
         The plant spec it was learned on (``problem``: the problem's own plant,
         ``linear``: its linear model, or ``fmu:PATH``; see
         :mod:`lqrl.plants.spec`), recorded for reports and resume.
+    redesign : RedesignConfig
+        Settings of the ``redesign`` algorithms (identification, friction term,
+        guard); its ``correction`` is set by the algorithm's name.
     score_on : {"auto", "model", "plant", "both"}
         Where the snapshots are scored: on the problem's own dynamics
         (``model``), on the plant learned on (``plant``), or both; ``auto``
@@ -101,10 +110,13 @@ class TrainConfig(ConfigDict):
     problem: str = "dc_motor"
     plant: str = "problem"
     score_on: str = "auto"
+    redesign: RedesignConfig = field(default_factory=RedesignConfig)
 
     def __post_init__(self) -> None:
         if not isinstance(self.lspi, LSPIConfig):
             raise fail("lspi", "an LSPIConfig", type(self.lspi).__name__)
+        if not isinstance(self.redesign, RedesignConfig):
+            raise fail("redesign", "a RedesignConfig", type(self.redesign).__name__)
         if self.algorithm not in ALGORITHMS:
             raise fail("algorithm", f"one of {list(ALGORITHMS)}", self.algorithm)
         check_duration("duration", self.duration, self.problem)
@@ -242,8 +254,15 @@ def _alive(pid: int) -> bool:
 
 
 def make_learner(algorithm: str, problem: Problem, lspi: LSPIConfig,
-                 plant: Plant | None = None) -> MonotoneOnlineLSPI | OnlineLSPI:
-    """The learner for ``algorithm`` (``"monotone"`` or ``"online"``)."""
+                 plant: Plant | None = None, redesign: RedesignConfig | None = None) -> Any:
+    """The learner for ``algorithm`` (one of :data:`ALGORITHMS`); ``redesign`` holds
+    the settings of the ``redesign`` algorithms."""
+    if algorithm in ("redesign", "redesign+rbf"):
+        from lqrl.redesign.learner import LQRRedesign
+
+        settings = dataclasses.replace(redesign or RedesignConfig(),
+                                       correction=algorithm != "redesign")
+        return LQRRedesign(problem, lspi, settings, plant=plant)
     from lqrl.learning.algorithms import MonotoneOnlineLSPI, OnlineLSPI
 
     if algorithm == "monotone":
@@ -303,7 +322,7 @@ def run_experiment(config: TrainConfig, problem: Problem | None = None,
         raise fail("problem", "an lqrl.Problem or None", type(problem).__name__)
     elif problem.name != config.problem:
         config = dataclasses.replace(config, problem=problem.name)
-    learner = make_learner(config.algorithm, problem, config.lspi, plant)
+    learner = make_learner(config.algorithm, problem, config.lspi, plant, config.redesign)
     source = config.seed if seed is None else np.random.default_rng(seed)
     writer = None
     if checkpoint is not None:
@@ -420,5 +439,8 @@ def _write_files(result: ExperimentResult, out: Path, written: list[Path]) -> No
         info["qp"] = lr.qp
     if lr.delta_mon is not None:
         info["delta_mon"] = np.asarray(lr.delta_mon).tolist()
+    summary = getattr(lr, "summary", None)
+    if callable(summary):                      # the redesign and guard of a redesign run
+        info["redesign"] = summary()
     written.append(out / "run.json")
     atomic_write_text(out / "run.json", json.dumps(info, indent=2) + "\n")   # last: complete

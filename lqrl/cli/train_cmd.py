@@ -17,6 +17,7 @@ from lqrl.errors import InvalidParameterError, ResultsError
 from lqrl.io.folders import check_output_folder, check_output_name
 from lqrl.learning.config import LSPIConfig
 from lqrl.problems.registry import DEFAULT_PROBLEM, get_entry, problem_names
+from lqrl.redesign.config import RedesignConfig
 from lqrl.training import (
     ALGORITHMS,
     SCORE_ON,
@@ -69,6 +70,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    "(other options are ignored) and write the results into DIR")
     add_config_options(p, LSPIConfig, title="learner settings (default: the problem's "
                        "recommended ones, the paper's for the DC motor)")
+    add_config_options(p, RedesignConfig, exclude=("correction",),
+                       title="redesign settings (--algorithm redesign, redesign+rbf; see "
+                       "docs/lqr-redesign.md)")
     p.set_defaults(run=run)
 
 
@@ -154,12 +158,13 @@ def run(args: argparse.Namespace) -> int:
         lspi = config_from_args(get_entry(args.problem).recommended_config(), args)
         # the FMU path made absolute: a checkpoint resumes the same from any folder
         config = TrainConfig(algorithm=args.algorithm, duration=args.duration, seed=args.seed,
-                             lspi=lspi, asynchronous=args.asynchronous, pace=pace,
+                             lspi=lspi, redesign=config_from_args(RedesignConfig(), args),
+                             asynchronous=args.asynchronous, pace=pace,
                              problem=args.problem, plant=resolve_spec(args.plant),
                              score_on=args.score_on)
         out, every = check_output_name(args.out), args.checkpoint_every
     problem = get_entry(config.problem).problem()
-    learner = make_learner(config.algorithm, problem, config.lspi)
+    learner = make_learner(config.algorithm, problem, config.lspi, redesign=config.redesign)
     learner.validate_run(config.duration, asynchronous=config.asynchronous, pace=config.pace,
                          checkpoint=(lambda state: None) if every is not None else None,
                          checkpoint_every=every, resume=resume)
