@@ -64,20 +64,6 @@ VOLTS = TAU_C * DCMotorParameters().R / DCMotorParameters().K   # the same frict
 TOLERANCE = 5e-4
 
 
-class _BoxedResets:
-    """A plant whose ``reset`` clips the state to the box first (the DP's grid nodes on
-    the box can lie outside it by rounding, which an FMU's reset refuses)."""
-
-    def __init__(self, plant: Any) -> None:
-        self._plant = plant
-
-    def __getattr__(self, name: str) -> Any:
-        return getattr(self._plant, name)
-
-    def reset(self, x0: np.ndarray) -> np.ndarray:
-        return self._plant.reset(np.clip(x0, *self._plant.state_bounds))
-
-
 def plants() -> dict[str, Callable[[], tuple[lqrl.Problem, Any, Callable[[], None]]]]:
     """Name -> builder of ``(problem, plant, cleanup)``; the problem's model is nominal."""
     def variant(make: Callable[[lqrl.Problem], lqrl.Problem]) -> Callable[[], Any]:
@@ -128,8 +114,7 @@ def study(name: str, build: Callable[[], Any], args: argparse.Namespace) -> dict
         zero = lqrl.score(prob, lambda x: np.zeros((len(x), prob.ninputs)), plant=plant)
         grid = args.fmu_dp_grid if name == "friction_fmu" else args.dp_grid
         t0 = time.process_time()
-        dp_plant = plant if hasattr(plant, "batch_step") else _BoxedResets(plant)
-        dp = lqrl.optimal(prob, plant=dp_plant, grid=grid, levels=args.dp_levels, check=False,
+        dp = lqrl.optimal(prob, plant=plant, grid=grid, levels=args.dp_levels, check=False,
                           progress=False).report
         dp_cpu = time.process_time() - t0
         headroom = dp.dp - seed_score

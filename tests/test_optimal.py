@@ -51,6 +51,16 @@ def test_multilinear_interpolation_is_exact_on_multiaffine_functions() -> None:
                                f(np.array([[1.0, 0.0, 5.0]])))
 
 
+@pytest.mark.parametrize("sizes", [(301, 7), (41, 301), (3, 1001)])
+def test_nodes_of_a_bounded_axis_lie_inside_the_box(sizes: tuple[int, int]) -> None:
+    # bounds whose step does not add up exactly: low + step·(N-1) overshoots by rounding
+    low, high = np.array([-np.pi, -16 * np.pi]), np.array([np.pi, 0.3])
+    nodes = StateGrid(low, high, sizes).nodes()
+    assert np.all(nodes >= low) and np.all(nodes <= high)
+    np.testing.assert_array_equal(nodes.min(axis=0), low)
+    np.testing.assert_array_equal(nodes.max(axis=0), high)
+
+
 def test_periodic_axis_wraps_round_the_circle() -> None:
     grid = StateGrid([-math.pi, 0.0], [math.pi, 1.0], [12, 2], (True, False))
     assert grid.centers_1d[0][-1] < math.pi               # no node at high (it is low)

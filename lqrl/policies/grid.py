@@ -63,8 +63,11 @@ class StateGrid:
         per = np.array(self.periodic)
         self.periods = np.where(per, self.high - self.low, 0.0)
         self.widths = (self.high - self.low) / np.where(per, n, n - 1)
-        self.centers_1d = [lo + w * np.arange(s) for lo, w, s in
-                           zip(self.low, self.widths, self.sizes)]
+        # linspace puts the last node of a bounded axis exactly on its upper bound
+        # (lo + w·(N-1) can lie above it by rounding, where a plant refuses to reset)
+        self.centers_1d = [lo + w * np.arange(s) if wrap else np.linspace(lo, hi, s)
+                           for lo, hi, w, s, wrap in
+                           zip(self.low, self.high, self.widths, self.sizes, self.periodic)]
         for arr in (self.low, self.high, self.widths, self.periods, *self.centers_1d):
             arr.setflags(write=False)
         self._strides = np.array([int(np.prod(self.sizes[d + 1:])) for d in range(self.ndim)],
