@@ -232,8 +232,12 @@ def test_energy_swingup_rejects_bad_settings(kwargs: dict, name: str) -> None:
 
 @pytest.fixture(scope="module")
 def short_run(problem: lqrl.Problem) -> ExperimentResult:
+    # monotone only in the region about the upright that for_problem derives (the
+    # angle is periodic: monotonicity round the whole circle is refused)
+    derived = lqrl.LSPIConfig.for_problem(problem, sizes=(11, 11))
     lspi = lqrl.LSPIConfig(sizes=(11, 11), trial_length=3.0, epsilon_final_time=100.0,
-                           policy="lqr+rbf", snapshot_interval=3.0)
+                           policy="lqr+rbf", snapshot_interval=3.0, region=derived.region,
+                           region_margin=derived.region_margin)
     config = TrainConfig(algorithm="monotone", duration=6.0, lspi=lspi,
                          problem="pendulum_swingup", score_on="plant")
     with problem.plant() as plant:

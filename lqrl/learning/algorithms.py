@@ -16,7 +16,7 @@ from lqrl.learning.loop import OnlineLearner
 from lqrl.learning.monotone_fit import MonotonePolicyFit
 from lqrl.plants.base import Plant
 from lqrl.policies import GreedyQPolicy, LQRPlusRBFPolicy, MonotoneRBFPolicy, Policy
-from lqrl.policies.constraints import check_delta, region_mask
+from lqrl.policies.constraints import check_delta, check_periodic_monotonicity, region_mask
 from lqrl.problems.problem import Problem
 
 __all__ = ["MonotoneOnlineLSPI", "OnlineLSPI"]
@@ -87,6 +87,9 @@ class MonotoneOnlineLSPI(OnlineLearner):
         imposed only between RBF neighbours whose centres both lie inside it,
         widened by ``region_margin`` grid steps (regional monotonicity, the
         paper's conclusion). Default: ``config.region`` (everywhere if None).
+        Along a periodic state with a non-zero ``delta_mon`` it must exclude the
+        wrap; otherwise the learner refuses to start
+        (:func:`lqrl.policies.check_periodic_monotonicity`).
     region_margin : float
         Grid steps by which the constrained set extends past ``region`` so that
         the policy is monotone inside the region itself (see
@@ -127,6 +130,8 @@ class MonotoneOnlineLSPI(OnlineLearner):
             region, region_margin = self.config.region, self.config.region_margin
         self.inside = None if region is None else region_mask(self.grid, *region,
                                                               margin=region_margin)
+        check_periodic_monotonicity(self.grid, self.delta_mon, self.inside, "delta_mon",
+                                    list(problem.system.state_labels))
 
     @property
     def param_shape(self) -> tuple[int, int]:

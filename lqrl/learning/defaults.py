@@ -68,8 +68,8 @@ from lqrl.learning.lstdq import ITERATIVE_SIZE
 from lqrl.learning.run_size import estimate_run_size
 from lqrl.problems.problem import Problem, grid_states
 
-__all__ = ["config_for_problem", "default_policy", "score_state_grid", "settling_time",
-           "solve_flops"]
+__all__ = ["config_for_problem", "default_policy", "default_region", "score_state_grid",
+           "settling_time", "solve_flops"]
 
 #: The paper's settings, from which the others are scaled.
 _PAPER = LSPIConfig()
@@ -78,6 +78,11 @@ _PAPER_TRIALS = 400       # 600 s of 1.5-s trials
 _PAPER_BASIS = 243          # 3 actions × 9 × 9 RBFs on the DC motor
 _MAX_PER_STATE = 9
 _MIN_PER_STATE = 3
+#: Half-width of the derived monotone region along a periodic state, as a fraction of
+#: its period: π/4 for an angle, where sin α is within 10 % of α.
+_PERIODIC_REGION = 1.0 / 8.0
+#: Grid steps by which a derived region is widened (region_margin).
+_REGION_MARGIN = 1.0
 
 
 def solve_flops(n: int, k_theta: int) -> float:
@@ -153,6 +158,54 @@ def default_policy(problem: Problem, algorithm: str = "monotone") -> str:
     radius = float(np.max(np.abs(np.linalg.eigvals(problem.A))))
     # an integrator (the DC motor's angle) is not unstable: a margin for rounding
     return "lqr+rbf" if radius > 1.0 + 1e-9 else "rbf"
+
+
+def default_region(problem: Problem, sizes: tuple[int, ...],
+                   delta_mon: np.ndarray | None = None
+                   ) -> tuple[tuple[tuple[float, ...], tuple[float, ...]], float] | None:
+    """The regional prior :func:`config_for_problem` derives for Algorithm 2 (rule:
+    module docstring), as ``(region, region_margin)``; None where monotonicity may hold
+    on the whole box.
+
+    Parameters
+    ----------
+    problem : Problem
+    sizes : tuple of int
+        The RBF grid the region's margin is measured on.
+    delta_mon : array_like, optional
+        Monotonicity directions; default those of the problem's discounted LQR.
+
+    Returns
+    -------
+    ((low, high), margin) or None
+        None when no periodic state has a non-zero direction. Otherwise the box with
+        every periodic state restricted to ``±period/8`` about the equilibrium (the
+        origin) and the other states free, widened by one grid step, or by none
+        where one step would reach the wrap.
+    """
+    from lqrl.control.lqr import discounted_lqr
+    from lqrl.learning.basis import RBFGrid
+    from lqrl.policies.constraints import check_delta, region_mask
+
+    delta = check_delta(discounted_lqr(problem).delta_mon if delta_mon is None else delta_mon,
+                        problem.nstates, "delta_mon")
+    constrained = [bool(per and np.any(delta[:, d])) for d, per in enumerate(problem.periodic)]
+    if not any(constrained):
+        return None
+    low = np.array(problem.state_low, dtype=float)
+    high = np.array(problem.state_high, dtype=float)
+    for d, on in enumerate(constrained):
+        if on:
+            half = _PERIODIC_REGION * (high[d] - low[d])
+            low[d], high[d] = max(low[d], -half), min(high[d], half)
+    grid = RBFGrid(problem.state_low, problem.state_high, sizes, periodic=problem.periodic)
+    margin = _REGION_MARGIN
+    mask = region_mask(grid, low, high, margin)
+    for d, on in enumerate(constrained):
+        along = mask.any(axis=tuple(k for k in range(grid.ndim) if k != d))
+        if on and along[0] and along[-1]:
+            margin = 0.0
+    return (tuple(low.tolist()), tuple(high.tolist())), margin
 
 
 def _paper_settling() -> float:
@@ -246,6 +299,10 @@ def config_for_problem(problem: Problem, *, duration: float = 600.0,
         "n_samples": max(_PAPER.n_samples, 2 * n_rbf),
         "policy": policy,
     }
+    if algorithm == "monotone" and "region" not in overrides:
+        derived = default_region(problem, tuple(sizes))
+        if derived is not None:
+            settings["region"], settings["region_margin"] = derived
     settings.update(overrides)
     return LSPIConfig(**settings)
 

@@ -30,7 +30,11 @@ from lqrl._validation import as_matrix, fail
 from lqrl.errors import InvalidParameterError, SolverError
 from lqrl.learning.active_set import ActiveSetShortcut, DifferenceActiveSet, PlateauActiveSet
 from lqrl.learning.basis import RBFGrid
-from lqrl.policies.constraints import check_delta, monotonicity_constraints
+from lqrl.policies.constraints import (
+    check_delta,
+    check_periodic_monotonicity,
+    monotonicity_constraints,
+)
 
 __all__ = ["DEFAULT_QP_SOLVER", "LARGE_FIT_SIZE", "MonotonePolicyFit", "QPStats"]
 
@@ -144,7 +148,9 @@ class MonotonePolicyFit:
         Options passed to :func:`casadi.conic`, replacing lqrl's defaults.
     inside : ndarray of bool, shape ``grid.sizes``, optional
         Impose monotonicity only between neighbours whose centres are both
-        inside (see :func:`lqrl.policies.monotonicity_constraints`).
+        inside (see :func:`lqrl.policies.monotonicity_constraints`). Along a
+        periodic dimension of ``grid`` with a non-zero direction it must
+        exclude the wrap (:func:`lqrl.policies.check_periodic_monotonicity`).
     reuse_active_set : bool
         Re-solve each QP on the previous solution's active set first and call
         the solver only if that candidate is not optimal (see
@@ -175,6 +181,7 @@ class MonotonePolicyFit:
         gram = 2.0 * self._phi.T @ self._phi
         hessian = sp.kron(sp.identity(m), sp.csr_matrix(gram))
         self._h = _to_dm(hessian)
+        check_periodic_monotonicity(grid, self.delta, inside, "delta")
         self.constraints = monotonicity_constraints(grid.sizes, self.delta, inside)
         self._large = None
         if reuse_active_set and m * grid.size > LARGE_FIT_SIZE and self.constraints.shape[0]:

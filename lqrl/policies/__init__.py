@@ -8,6 +8,7 @@
 from lqrl.policies.base import CompiledPolicy, Policy, RBFPolicy, nearest_action
 from lqrl.policies.constraints import (
     check_delta,
+    check_periodic_monotonicity,
     constraint_count,
     monotonicity_constraints,
     region_mask,
@@ -18,5 +19,6 @@ from lqrl.policies.lqr_plus import LQRPlusRBFPolicy
 from lqrl.policies.monotone import MonotoneRBFPolicy
 
 __all__ = ["CompiledPolicy", "GreedyQPolicy", "LQRPlusRBFPolicy", "MonotoneRBFPolicy", "Policy",
-           "RBFPolicy", "check_delta", "constraint_count", "load_policy",
-           "monotonicity_constraints", "nearest_action", "region_mask", "save_policy"]
+           "RBFPolicy", "check_delta", "check_periodic_monotonicity", "constraint_count",
+           "load_policy", "monotonicity_constraints", "nearest_action", "region_mask",
+           "save_policy"]

@@ -2,6 +2,11 @@
 
 ``C @ vartheta <= 0`` orders the parameters of neighbouring RBF centres along
 every state dimension whose direction ``delta_mon`` is non-zero.
+
+Along a periodic state (an angle) the grid's first and last centres are
+neighbours across the wrap, and no policy can be monotone all round a circle:
+:func:`check_periodic_monotonicity` refuses a constrained set that spans the
+wrap, and :func:`region_mask` measures a region's margin the short way round.
 """
 
 from __future__ import annotations
@@ -13,7 +18,8 @@ from lqrl._validation import as_bounds, fail
 from lqrl.errors import InvalidParameterError
 from lqrl.learning.basis import RBFGrid
 
-__all__ = ["check_delta", "constraint_count", "monotonicity_constraints", "region_mask"]
+__all__ = ["check_delta", "check_periodic_monotonicity", "constraint_count",
+           "monotonicity_constraints", "region_mask"]
 
 
 def check_delta(delta: np.ndarray | list, ndim: int, name: str = "delta") -> np.ndarray:
@@ -68,16 +74,81 @@ def region_mask(grid: RBFGrid, low: np.ndarray, high: np.ndarray,
     targets, the largest increase of a decreasing policy inside the region
     measured 0.13 (margin 1), 3e-3 (margin 2) and 7e-6 (margin 3) for actions
     of magnitude 10.
+
+    Along a periodic dimension of ``grid`` the grid step is the period over
+    ``N_d`` and the widened interval wraps round: a margin that reaches past
+    ``low`` takes in the centres just below ``high`` (its neighbours across the
+    wrap), as the RBFs themselves do.
     """
     if not (np.isfinite(margin) and margin >= 0):
         raise fail("margin", "a number of grid steps >= 0", margin)
     lo, hi = as_bounds("region", low, high, grid.ndim, names=("region low", "region high"))
-    steps = (grid.high - grid.low) / (np.asarray(grid.sizes) - 1)
-    axes = _region_axes(grid, (lo - margin * steps, hi + margin * steps))
+    sizes = np.asarray(grid.sizes)
+    periodic = np.asarray(grid.periodic)
+    steps = (grid.high - grid.low) / np.where(periodic, sizes, sizes - 1)
+    wide_lo, wide_hi = lo - margin * steps, hi + margin * steps
+    axes = _region_axes(grid, (wide_lo, wide_hi))
+    for d in np.flatnonzero(periodic):
+        period = grid.periods[d]
+        span = wide_hi[d] - wide_lo[d]
+        offset = np.mod(grid.centers_1d[d] - wide_lo[d], period)
+        axes[d] = np.ones(sizes[d], dtype=bool) if span >= period else offset <= span
     mask = axes[0]
     for a in axes[1:]:
         mask = np.logical_and.outer(mask, a)
     return mask.reshape(grid.sizes)
+
+
+def check_periodic_monotonicity(grid: RBFGrid, delta: np.ndarray | list,
+                                inside: np.ndarray | None = None,
+                                name: str = "delta_mon",
+                                state_names: list[str] | None = None) -> None:
+    """Refuse monotonicity along a periodic dimension whose constrained centres span the wrap.
+
+    The constraints of eq. (10) order the centres ``0, 1, ..., N_d - 1`` along
+    ``d``; on a periodic dimension centre ``N_d - 1`` is also the neighbour of
+    centre ``0`` across the wrap, where an ordered ``ϑ`` jumps back and the RBF
+    policy, which blends the two, is not monotone. So along a periodic
+    dimension with ``δ_d ≠ 0`` the constrained centres (those of ``inside``,
+    all without it) must leave out the first or the last centre: a region
+    that excludes the wrap.
+
+    Parameters
+    ----------
+    grid : RBFGrid
+    delta : array_like, shape (ninputs, D) or (D,)
+    inside : ndarray of bool, shape ``grid.sizes``, optional
+        The constrained centres (:func:`region_mask`); None: all.
+    name : str
+        The name of ``delta`` in the message.
+    state_names : list of str, optional
+        Names of the states, for the message.
+
+    Raises
+    ------
+    InvalidParameterError
+        Naming the periodic state and the remedies.
+    """
+    d = check_delta(delta, grid.ndim, name)
+    for dim in np.flatnonzero(np.asarray(grid.periodic)):
+        if not np.any(d[:, dim]):
+            continue
+        if inside is None:
+            along = np.ones(grid.sizes[dim], dtype=bool)
+        else:
+            along = np.asarray(inside, dtype=bool).any(
+                axis=tuple(k for k in range(grid.ndim) if k != dim))
+        if along[0] and along[-1]:
+            label = (f"state {dim} ({state_names[dim]!r})" if state_names
+                     and dim < len(state_names) else f"state {dim}")
+            where = "the whole box" if inside is None else "a region that spans the wrap"
+            raise InvalidParameterError(
+                f"{name}: expected no monotonicity along the periodic {label} unless a region "
+                f"excludes its wrap at {grid.low[dim]:.6g} ≡ {grid.high[dim]:.6g} (a policy "
+                f"cannot be monotone round a circle), got direction {d[:, dim].tolist()} "
+                f"imposed on {where}; give a region (LSPIConfig region=(low, high), widened "
+                f"by region_margin grid steps) that leaves out the centres next to the wrap, "
+                f"or set {name}[:, {dim}] = 0")
 
 
 def monotonicity_constraints(sizes: tuple[int, ...], delta: np.ndarray | list,
