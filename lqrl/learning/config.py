@@ -67,6 +67,17 @@ class LSPIConfig(ConfigDict):
         linearisation's LQR is a good prior); None: everywhere. Algorithm 2 only.
     region_margin : float
         Grid steps by which the constrained set extends past ``region`` (3).
+    hold : int
+        Samples for which each chosen action (greedy or exploratory) is held
+        (1, the paper's: a decision every sample). With ``hold = k`` the learner
+        decides every ``k · dt`` and learns the Q-function of held actions
+        (:mod:`lqrl.learning.hold`); ``k_theta`` then counts decisions, and the
+        learned policy is applied every sample when it is scored or deployed.
+    action_levels : int or None
+        Discrete actions of the Q-function: this many equidistant levels per
+        input between the problem's smallest and largest action of that input
+        (:func:`lqrl.learning.decisions.with_action_levels`); None (the default):
+        the problem's own actions.
     """
 
     sizes: tuple[int, ...] = (9, 9)
@@ -86,6 +97,8 @@ class LSPIConfig(ConfigDict):
     policy: str = "rbf"
     region: tuple[tuple[float, ...], tuple[float, ...]] | None = None
     region_margin: float = 3.0
+    hold: int = 1
+    action_levels: int | None = None
 
     @classmethod
     def for_problem(cls, problem: Any, **options: Any) -> LSPIConfig:
@@ -136,6 +149,9 @@ class LSPIConfig(ConfigDict):
             object.__setattr__(self, "region", (lo, hi))
         if not (isinstance(self.region_margin, (int, float)) and self.region_margin >= 0):
             raise fail("region_margin", "a number of grid steps >= 0", self.region_margin)
+        check_int("hold", self.hold, 1)
+        if self.action_levels is not None:
+            check_int("action_levels", self.action_levels, 2)
 
 
 def exploration_schedule(config: LSPIConfig, dt: float) -> tuple[float, float]:

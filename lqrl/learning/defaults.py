@@ -68,8 +68,8 @@ from lqrl.learning.lstdq import ITERATIVE_SIZE
 from lqrl.learning.run_size import estimate_run_size
 from lqrl.problems.problem import Problem, grid_states
 
-__all__ = ["config_for_problem", "default_policy", "default_region", "score_state_grid",
-           "settling_time", "solve_flops"]
+__all__ = ["config_for_problem", "default_decisions", "default_policy", "default_region",
+           "score_state_grid", "settling_time", "solve_flops"]
 
 #: The paper's settings, from which the others are scaled.
 _PAPER = LSPIConfig()
@@ -83,6 +83,9 @@ _MIN_PER_STATE = 3
 _PERIODIC_REGION = 1.0 / 8.0
 #: Grid steps by which a derived region is widened (region_margin).
 _REGION_MARGIN = 1.0
+#: The paper's discount per decision (the DC motor's γ): a learner on a plant that is
+#: not its model decides at most as often as keeps its discount per decision at this.
+_PAPER_GAMMA = 0.95
 
 
 def solve_flops(n: int, k_theta: int) -> float:
@@ -158,6 +161,29 @@ def default_policy(problem: Problem, algorithm: str = "monotone") -> str:
     radius = float(np.max(np.abs(np.linalg.eigvals(problem.A))))
     # an integrator (the DC motor's angle) is not unstable: a margin for rounding
     return "lqr+rbf" if radius > 1.0 + 1e-9 else "rbf"
+
+
+def default_decisions(problem: Problem) -> tuple[int, int | None]:
+    """``(hold, action_levels)`` that :func:`config_for_problem` derives (rule: module
+    docstring).
+
+    Parameters
+    ----------
+    problem : Problem
+
+    Returns
+    -------
+    (int, int or None)
+        ``(1, None)`` (a decision every sample among the problem's actions) when the
+        plant is the problem's own linear model or ``γ <= 0.95``; otherwise ``hold =
+        ⌈ln 0.95 / ln γ⌉`` and ``2 L - 1`` levels per input (``L`` the most levels
+        any input has among the problem's actions: their midpoints added).
+    """
+    if problem.plant_is_model or problem.gamma <= _PAPER_GAMMA:
+        return 1, None
+    hold = math.ceil(round(math.log(_PAPER_GAMMA) / math.log(problem.gamma), 9))
+    levels = max(np.unique(problem.actions[:, j]).size for j in range(problem.ninputs))
+    return hold, 2 * levels - 1
 
 
 def default_region(problem: Problem, sizes: tuple[int, ...],
@@ -264,11 +290,15 @@ def config_for_problem(problem: Problem, *, duration: float = 600.0,
     time_budget = check_positive("time_budget", time_budget)
     policy = default_policy(problem, algorithm)
     flops = check_positive("flops", flops)
-    n_improvements = duration / (problem.dt * _PAPER.k_theta)
+    hold, levels = default_decisions(problem)
+    hold = overrides.get("hold", hold)
+    levels = overrides.get("action_levels", levels)
+    n_actions = problem.n_actions if levels is None else levels ** problem.ninputs
+    n_improvements = duration / (problem.dt * hold * _PAPER.k_theta)
 
     def fits(s: tuple[int, ...]) -> bool:
         n_rbf = int(np.prod(s))
-        size = estimate_run_size(s, problem.n_actions, problem.ninputs,
+        size = estimate_run_size(s, n_actions, problem.ninputs,
                                  max(_PAPER.n_samples, 2 * n_rbf),
                                  int(duration / _PAPER.snapshot_interval) + 2, True)
         n = size.n_q_basis
@@ -285,7 +315,7 @@ def config_for_problem(problem: Problem, *, duration: float = 600.0,
             grid[i] -= 1
         sizes = tuple(grid)
     n_rbf = int(np.prod(sizes))
-    n_basis = problem.n_actions * n_rbf
+    n_basis = n_actions * n_rbf
 
     ratio = settling_time(problem) / _paper_settling()
     trial = math.ceil(round(_PAPER.trial_length * ratio / 0.5, 9)) * 0.5
@@ -298,6 +328,8 @@ def config_for_problem(problem: Problem, *, duration: float = 600.0,
         "epsilon_final_time": eps_time,
         "n_samples": max(_PAPER.n_samples, 2 * n_rbf),
         "policy": policy,
+        "hold": hold,
+        "action_levels": levels,
     }
     if algorithm == "monotone" and "region" not in overrides:
         derived = default_region(problem, tuple(sizes))

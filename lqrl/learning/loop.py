@@ -27,6 +27,7 @@ from lqrl.errors import PlantError
 from lqrl.io.checkpoint import LearnerState
 from lqrl.learning.basis import RBFGrid, StateActionBasis
 from lqrl.learning.config import LSPIConfig, exploration_schedule
+from lqrl.learning.decisions import HeldInputPlant, learner_problem
 from lqrl.learning.executors import Asynchronous, Executor, RunHooks, RunPlan, Synchronous
 from lqrl.learning.lstdq import LSTDQ
 from lqrl.learning.results import LearningResult, RunRecord
@@ -55,9 +56,13 @@ class OnlineLearner:
         if len(self.config.sizes) != problem.nstates:
             raise fail("config.sizes", f"{problem.nstates} grid sizes (one per state)",
                        list(self.config.sizes))
-        self.plant = plant
         if plant is not None and abs(plant.dt - problem.dt) > 1e-12 * problem.dt:
             raise fail("plant", f"a plant with dt = {problem.dt} (the problem's)", f"dt={plant.dt}")
+        # the learner's own view: its action levels, decisions every config.hold samples
+        self.problem = problem = learner_problem(problem, self.config)
+        if plant is not None and self.config.hold > 1:
+            plant = HeldInputPlant(plant, self.config.hold)
+        self.plant = plant
         self.grid = RBFGrid(problem.state_low, problem.state_high, self.config.sizes,
                             periodic=problem.periodic)
         self.basis = StateActionBasis(self.grid, problem.actions)
