@@ -46,6 +46,7 @@ from scipy import stats  # noqa: E402
 
 import lqrl  # noqa: E402
 from lqrl.evaluation import holds_equilibrium  # noqa: E402
+from lqrl.learning.decisions import learner_problem  # noqa: E402
 from lqrl.problems.pendulum import pendulum_swingup_problem  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
@@ -135,8 +136,9 @@ def main(argv: list[str] | None = None) -> int:
     config = lqrl.LSPIConfig.for_problem(problem, duration=args.duration,
                                          algorithm=args.algorithm, **overrides)
     label = args.label or ("derived" if not overrides and actions is None else "route")
+    levels = learner_problem(problem, config).actions[:, 0].tolist()
     print(f"{label}: {args.seeds} runs × {args.duration:g} s, {args.algorithm}, "
-          f"actions {problem.actions[:, 0].tolist()}\n  {config}", flush=True)
+          f"learner's actions {levels}\n  {config}", flush=True)
     seeds = np.random.SeedSequence(0).spawn(args.seeds)
     tasks = [(config.to_dict(), args.algorithm, actions, args.duration, s) for s in seeds]
     runs: list[dict[str, Any]] = []
@@ -155,7 +157,7 @@ def main(argv: list[str] | None = None) -> int:
     data: dict[str, Any] = json.loads(args.out.read_text()) if args.out.exists() else {}
     data.setdefault("variants", {})[label] = {
         "algorithm": args.algorithm, "duration_s": args.duration,
-        "actions": problem.actions[:, 0].tolist(), "overrides": overrides,
+        "actions": levels, "overrides": overrides,
         "config": config.to_dict(), "summary": summary, "runs": runs}
     data["references"] = REFERENCES
     data["goals"] = {"mean": GOAL_MEAN, "swing_ups_fraction": GOAL_SWINGUPS,

@@ -50,6 +50,30 @@ it depends on, so that the DC motor gets exactly the paper's settings:
   plant, periodic states) keeps the RBF policy, since the linearisation's
   gain may be a poor prior away from its equilibrium. Online LSPI
   (``algorithm="online"``) has no explicit policy and always gets ``"rbf"``.
+* **decisions** (``hold``, ``action_levels``): where the plant is not the
+  problem's own linear model and ``γ > 0.95`` (the paper's), a decision every
+  ``⌈ln 0.95 / ln γ⌉`` samples, so that the discount per decision is at most
+  the paper's, among ``2 L - 1`` levels per input (``L`` the most levels of
+  any input among the problem's actions: their midpoints added); otherwise a
+  decision every sample among the problem's actions. The Q-values of two
+  actions at a state differ by what one decision changes, about
+  ``1 - γ^hold`` of their scale, while the error of the RBF fit does not
+  shrink with the sampling period; on a nonlinear plant, whose ``Q`` is far
+  from the LQR's quadratic, the greedy policy then follows the fit error.
+  Holding each action widens the gap (:mod:`lqrl.learning.decisions`), and
+  the midpoints give a held input the intermediate values a continuous input
+  takes. On the pendulum swing-up (γ = 0.98): 3 samples, 5 levels; offline
+  LSPI on 60,000 uniform transitions reaches −1489 on the 28-state grid
+  deciding every sample, −1468 every 3 samples, −1452 with 5 levels too
+  (``docs/nonlinear.md``).
+* **regional prior** (Algorithm 2, ``region``, ``region_margin``): along a
+  periodic state whose monotonicity direction (the discounted LQR's) is
+  non-zero, monotone only within ``±period/8`` of the equilibrium (the
+  origin; ``±π/4`` for an angle, where ``sin α`` is within 10 % of ``α``),
+  the other states free, widened by one grid step (none where one step would
+  reach the wrap): a policy cannot be monotone round a circle, and the
+  learner refuses monotonicity along a periodic state whose constrained
+  centres span the wrap (:func:`lqrl.policies.check_periodic_monotonicity`).
 
 :func:`score_state_grid` gives a score grid of tractable size for problems
 without one.
