@@ -13,10 +13,10 @@ variant) in a ``ProcessPoolExecutor``:
 ``pendulum``
     ``pendulum_swingup`` learned and scored on its nonlinear plant: plain
     online LSPI, the monotone learner with monotonicity imposed only near the
-    upright (regional prior), LQR-plus-learning with the same regional prior,
-    and LQR-plus-learning and the monotone learner with monotonicity everywhere
-    (controls), against
-    u = 0, the saturated LQR and the energy swing-up of
+    upright (regional prior) and LQR-plus-learning with the same regional
+    prior (monotonicity everywhere is refused: the angle is periodic), with the
+    study's settings (3-s trials, a decision every sample), against u = 0, the
+    saturated LQR and the energy swing-up of
     :func:`lqrl.problems.pendulum.energy_swingup_policy`.
 ``motor``
     The paper's DC motor problem (nominal model) learned and scored on a
@@ -85,8 +85,6 @@ def pendulum_variants(duration: float) -> dict[str, tuple[str, lqrl.LSPIConfig]]
         "monotone_regional": ("monotone", lqrl.LSPIConfig(**base, **regional)),
         "lqr_plus_regional": ("monotone", lqrl.LSPIConfig(**base, **regional,
                                                            policy="lqr+rbf")),
-        "lqr_plus_everywhere": ("monotone", lqrl.LSPIConfig(**base, policy="lqr+rbf")),
-        "monotone_everywhere": ("monotone", lqrl.LSPIConfig(**base)),
     }
 
 
@@ -249,7 +247,7 @@ def _difference_ci(a: list[dict[str, Any]], b: list[dict[str, Any]], fraction: f
 
 #: Pairs whose times to 5 % / 1 % of the final value are compared (first minus second).
 TIME_PAIRS: tuple[tuple[str, str], ...] = (
-    ("monotone_regional", "monotone_everywhere"), ("monotone_regional", "online"),
+    ("monotone_regional", "online"),
     ("lqr_plus_regional", "online"), ("lqr_plus_regional", "monotone_regional"))
 
 

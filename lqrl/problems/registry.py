@@ -130,7 +130,8 @@ PROBLEMS: Mapping[str, ProblemEntry] = MappingProxyType({
     "two_inertia": ProblemEntry("two_inertia", "Two-inertia drive", two_inertia_problem,
                                 (5, 5, 5)),
     # 11 x 11: the swing-up policy is bang-bang with switching curves across the
-    # whole box; an odd count puts a centre on the upright equilibrium
+    # whole box; an odd count puts a centre on zero speed (the periodic angle's 11
+    # centres are spread round the circle from -pi, none on the upright)
     "pendulum_swingup": ProblemEntry("pendulum_swingup", "Inverted pendulum swing-up",
                                      pendulum_swingup_problem, (11, 11)),
     # 5^4 = 625 RBFs, 1,875 Q-function basis functions: a 600-s run fits 1 GiB
