@@ -125,6 +125,9 @@ def learning_curve(problem: Problem, result: LearningResult, x0: np.ndarray | No
         Score on this plant instead of the problem's model.
     progress : bool
         Show a progress bar (scoring on a plant one snapshot at a time).
+    workers : int
+        Processes that score the snapshots on a plant stepped in Python (1: in
+        this process); the scores are the same for any number.
 
     Returns
     -------

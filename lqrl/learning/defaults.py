@@ -51,6 +51,30 @@ it depends on, so that the DC motor gets exactly the paper's settings:
   plant, periodic states) keeps the RBF policy, since the linearisation's
   gain may be a poor prior away from its equilibrium. Online LSPI
   (``algorithm="online"``) has no explicit policy and always gets ``"rbf"``.
+* **decisions** (``hold``, ``action_levels``): where the plant is not the
+  problem's own linear model and ``γ > 0.95`` (the paper's), a decision every
+  ``⌈ln 0.95 / ln γ⌉`` samples, so that the discount per decision is at most
+  the paper's, among ``2 L - 1`` levels per input (``L`` the most levels of
+  any input among the problem's actions: their midpoints added); otherwise a
+  decision every sample among the problem's actions. The Q-values of two
+  actions at a state differ by what one decision changes, about
+  ``1 - γ^hold`` of their scale, while the error of the RBF fit does not
+  shrink with the sampling period; on a nonlinear plant, whose ``Q`` is far
+  from the LQR's quadratic, the greedy policy then follows the fit error.
+  Holding each action widens the gap (:mod:`lqrl.learning.decisions`), and
+  the midpoints give a held input the intermediate values a continuous input
+  takes. On the pendulum swing-up (γ = 0.98): 3 samples, 5 levels; offline
+  LSPI on 60,000 uniform transitions reaches −1489 on the 28-state grid
+  deciding every sample, −1468 every 3 samples, −1452 with 5 levels too
+  (``docs/nonlinear.md``).
+* **regional prior** (Algorithm 2, ``region``, ``region_margin``): along a
+  periodic state whose monotonicity direction (the discounted LQR's) is
+  non-zero, monotone only within ``±period/8`` of the equilibrium (the
+  origin; ``±π/4`` for an angle, where ``sin α`` is within 10 % of ``α``),
+  the other states free, widened by one grid step (none where one step would
+  reach the wrap): a policy cannot be monotone round a circle, and the
+  learner refuses monotonicity along a periodic state whose constrained
+  centres span the wrap (:func:`lqrl.policies.check_periodic_monotonicity`).
 
 :func:`score_state_grid` gives a score grid of tractable size for problems
 without one.
@@ -69,8 +93,8 @@ from lqrl.learning.lstdq import ITERATIVE_SIZE
 from lqrl.learning.run_size import estimate_run_size
 from lqrl.problems.problem import Problem, grid_states
 
-__all__ = ["config_for_problem", "default_policy", "score_state_grid", "settling_time",
-           "solve_flops"]
+__all__ = ["config_for_problem", "default_decisions", "default_policy", "default_region",
+           "score_state_grid", "settling_time", "solve_flops"]
 
 #: The paper's settings, from which the others are scaled.
 _PAPER = LSPIConfig()
@@ -79,6 +103,14 @@ _PAPER_TRIALS = 400       # 600 s of 1.5-s trials
 _PAPER_BASIS = 243          # 3 actions × 9 × 9 RBFs on the DC motor
 _MAX_PER_STATE = 9
 _MIN_PER_STATE = 3
+#: Half-width of the derived monotone region along a periodic state, as a fraction of
+#: its period: π/4 for an angle, where sin α is within 10 % of α.
+_PERIODIC_REGION = 1.0 / 8.0
+#: Grid steps by which a derived region is widened (region_margin).
+_REGION_MARGIN = 1.0
+#: The paper's discount per decision (the DC motor's γ): a learner on a plant that is
+#: not its model decides at most as often as keeps its discount per decision at this.
+_PAPER_GAMMA = 0.95
 
 
 def solve_flops(n: int, k_theta: int) -> float:
@@ -156,6 +188,77 @@ def default_policy(problem: Problem, algorithm: str = "monotone") -> str:
     return "lqr+rbf" if radius > 1.0 + 1e-9 else "rbf"
 
 
+def default_decisions(problem: Problem) -> tuple[int, int | None]:
+    """``(hold, action_levels)`` that :func:`config_for_problem` derives (rule: module
+    docstring).
+
+    Parameters
+    ----------
+    problem : Problem
+
+    Returns
+    -------
+    (int, int or None)
+        ``(1, None)`` (a decision every sample among the problem's actions) when the
+        plant is the problem's own linear model or ``γ <= 0.95``; otherwise ``hold =
+        ⌈ln 0.95 / ln γ⌉`` and ``2 L - 1`` levels per input (``L`` the most levels
+        any input has among the problem's actions: their midpoints added).
+    """
+    if problem.plant_is_model or problem.gamma <= _PAPER_GAMMA:
+        return 1, None
+    hold = math.ceil(round(math.log(_PAPER_GAMMA) / math.log(problem.gamma), 9))
+    levels = max(np.unique(problem.actions[:, j]).size for j in range(problem.ninputs))
+    return hold, 2 * levels - 1
+
+
+def default_region(problem: Problem, sizes: tuple[int, ...],
+                   delta_mon: np.ndarray | None = None
+                   ) -> tuple[tuple[tuple[float, ...], tuple[float, ...]], float] | None:
+    """The regional prior :func:`config_for_problem` derives for Algorithm 2 (rule:
+    module docstring), as ``(region, region_margin)``; None where monotonicity may hold
+    on the whole box.
+
+    Parameters
+    ----------
+    problem : Problem
+    sizes : tuple of int
+        The RBF grid the region's margin is measured on.
+    delta_mon : array_like, optional
+        Monotonicity directions; default those of the problem's discounted LQR.
+
+    Returns
+    -------
+    ((low, high), margin) or None
+        None when no periodic state has a non-zero direction. Otherwise the box with
+        every periodic state restricted to ``±period/8`` about the equilibrium (the
+        origin) and the other states free, widened by one grid step, or by none
+        where one step would reach the wrap.
+    """
+    from lqrl.control.lqr import discounted_lqr
+    from lqrl.learning.basis import RBFGrid
+    from lqrl.policies.constraints import check_delta, region_mask
+
+    delta = check_delta(discounted_lqr(problem).delta_mon if delta_mon is None else delta_mon,
+                        problem.nstates, "delta_mon")
+    constrained = [bool(per and np.any(delta[:, d])) for d, per in enumerate(problem.periodic)]
+    if not any(constrained):
+        return None
+    low = np.array(problem.state_low, dtype=float)
+    high = np.array(problem.state_high, dtype=float)
+    for d, on in enumerate(constrained):
+        if on:
+            half = _PERIODIC_REGION * (high[d] - low[d])
+            low[d], high[d] = max(low[d], -half), min(high[d], half)
+    grid = RBFGrid(problem.state_low, problem.state_high, sizes, periodic=problem.periodic)
+    margin = _REGION_MARGIN
+    mask = region_mask(grid, low, high, margin)
+    for d, on in enumerate(constrained):
+        along = mask.any(axis=tuple(k for k in range(grid.ndim) if k != d))
+        if on and along[0] and along[-1]:
+            margin = 0.0
+    return (tuple(low.tolist()), tuple(high.tolist())), margin
+
+
 def _paper_settling() -> float:
     from lqrl.problems.dc_motor import dc_motor_problem
 
@@ -209,13 +312,17 @@ def config_for_problem(problem: Problem, *, duration: float = 600.0,
     shape = LSPIConfig(**{k: v for k, v in overrides.items()
                           if k in ("k_theta", "snapshot_interval", "n_samples")})
     k_theta = shape.k_theta
-    n_improvements = duration / (problem.dt * k_theta)
+    hold, levels = default_decisions(problem)
+    hold = overrides.get("hold", hold)
+    levels = overrides.get("action_levels", levels)
+    n_actions = problem.n_actions if levels is None else levels ** problem.ninputs
+    n_improvements = duration / (problem.dt * hold * k_theta)
 
     def samples(n_rbf: int) -> int:
         return int(overrides.get("n_samples", max(_PAPER.n_samples, 2 * n_rbf)))
 
     def fits(s: tuple[int, ...]) -> bool:
-        size = estimate_run_size(s, problem.n_actions, problem.ninputs,
+        size = estimate_run_size(s, n_actions, problem.ninputs,
                                  samples(int(np.prod(s))),
                                  int(duration / shape.snapshot_interval) + 2, True)
         n = size.n_q_basis
@@ -232,7 +339,7 @@ def config_for_problem(problem: Problem, *, duration: float = 600.0,
             grid[i] -= 1
         sizes = tuple(grid)
     n_rbf = int(np.prod(sizes))
-    n_basis = problem.n_actions * n_rbf
+    n_basis = n_actions * n_rbf
 
     ratio = settling_time(problem) / _paper_settling()
     trial = math.ceil(round(_PAPER.trial_length * ratio / 0.5, 9)) * 0.5
@@ -245,7 +352,13 @@ def config_for_problem(problem: Problem, *, duration: float = 600.0,
         "epsilon_final_time": eps_time,
         "n_samples": max(_PAPER.n_samples, 2 * n_rbf),
         "policy": policy,
+        "hold": hold,
+        "action_levels": levels,
     }
+    if algorithm == "monotone" and "region" not in overrides:
+        derived = default_region(problem, tuple(sizes))
+        if derived is not None:
+            settings["region"], settings["region_margin"] = derived
     settings.update(overrides)
     return LSPIConfig(**settings)
 

@@ -410,6 +410,11 @@ class FMUPlant(BoxedPlant):
         compiled step makes the calls :meth:`step` makes, in its order, with the
         same values. Model exchange (CVode drives the FMU through Python
         callbacks) and the Python callables are stepped by :meth:`step`.
+
+        Parameters
+        ----------
+        actions : ndarray, shape (n_actions, ninputs)
+            The inputs the compiled steps will apply.
         """
         acts = np.asarray(actions, dtype=float)
         me = isinstance(self._driver, ME2Driver)
@@ -429,7 +434,13 @@ class FMUPlant(BoxedPlant):
 
     def compiled_failure(self, err: np.ndarray) -> Exception:
         """The :class:`~lqrl.errors.PlantError` :meth:`step` raises for the failure a
-        compiled step recorded in ``err`` (status, failure code, index)."""
+        compiled step recorded in ``err``.
+
+        Parameters
+        ----------
+        err : ndarray
+            The compiled step's failure record: status, failure code, index and value.
+        """
         from lqrl.plants import fmu_compiled as fc
 
         status, code, index = (int(v) for v in err[:3])

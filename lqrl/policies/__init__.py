@@ -14,6 +14,7 @@ _API: dict[str, str] = {
     "RBFPolicy": "lqrl.policies.base",
     "nearest_action": "lqrl.policies.base",
     "check_delta": "lqrl.policies.constraints",
+    "check_periodic_monotonicity": "lqrl.policies.constraints",
     "constraint_count": "lqrl.policies.constraints",
     "monotonicity_constraints": "lqrl.policies.constraints",
     "region_mask": "lqrl.policies.constraints",

@@ -129,7 +129,8 @@ PROBLEMS: Mapping[str, ProblemEntry] = MappingProxyType({
     "two_inertia": ProblemEntry("two_inertia", "Two-inertia drive",
                                 "lqrl.problems.two_inertia:two_inertia_problem", (5, 5, 5)),
     # 11 x 11: the swing-up policy is bang-bang with switching curves across the
-    # whole box; an odd count puts a centre on the upright equilibrium
+    # whole box; an odd count puts a centre on zero speed (the periodic angle's 11
+    # centres are spread round the circle from -pi, none on the upright)
     "pendulum_swingup": ProblemEntry("pendulum_swingup", "Inverted pendulum swing-up",
                                      "lqrl.problems.pendulum:pendulum_swingup_problem",
                                      (11, 11)),
