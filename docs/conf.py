@@ -1,13 +1,15 @@
-"""Sphinx configuration for lqrl's API reference.
+"""Sphinx configuration of lqrl's documentation site.
 
-The reference is generated from the numpydoc docstrings: ``docs/api/index.rst``
-runs ``autosummary`` recursively over the package, so a new module appears in
-the reference without an edit here. The hand-written guides stay Markdown
-files next to this one (``docs/*.md``); Sphinx reads only ``.rst`` sources.
+One site: the Markdown guides (``docs/*.md``, read by MyST), the API reference
+generated from the numpydoc docstrings (``docs/api/index.rst`` runs
+``autosummary`` recursively over the package, so a new module appears without
+an edit here), the command-line reference generated from the argparse parsers
+(``sphinx-argparse``) and the examples gallery (``sphinx-gallery``), which
+executes ``examples/*.py`` at build time and shows their output and figures.
 
-Build (warnings are errors)::
+Build (warnings are errors, cross-references checked)::
 
-    python -m sphinx -W --keep-going -b html docs docs/_build/html
+    python -m sphinx -W --keep-going -n -b html docs docs/_build/html
 """
 
 from __future__ import annotations
@@ -29,12 +31,41 @@ extensions = [
     "sphinx.ext.autosummary",
     "sphinx.ext.mathjax",
     "numpydoc",
+    "myst_parser",
+    "sphinxarg.ext",
+    "sphinx_gallery.gen_gallery",
 ]
 
-root_doc = "api/index"
-source_suffix = {".rst": "restructuredtext"}
+root_doc = "index"
+source_suffix = {".rst": "restructuredtext", ".md": "markdown"}
 templates_path = ["api/_templates"]
-exclude_patterns = ["_build", "figures", "**/.ipynb_checkpoints"]
+exclude_patterns = ["_build", "figures", "**/.ipynb_checkpoints", "auto_examples/*.ipynb",
+                    "auto_examples/*.py", "auto_examples/*.zip", "auto_examples/*.json",
+                    "auto_examples/*.md5", "sg_execution_times.rst"]
+
+# -- MyST: the guides are Markdown; $...$ is math, headings get anchors -------------
+myst_enable_extensions = ["dollarmath", "colon_fence"]
+myst_heading_anchors = 3
+# A link to a file outside the site (CHANGELOG.md, a README of models/) is a warning,
+# and warnings are errors: the guides link pages of the site, name files as `code`.
+# Markdown links resolve against the site's documents and the Python and standard
+# domains only (not sphinx-argparse's command domain, which cannot resolve them).
+myst_ref_domains = ["std", "py", "math"]
+
+# -- the examples gallery: every examples/*.py runs at build time ------------------
+sphinx_gallery_conf = {
+    "examples_dirs": ["../examples"],
+    "gallery_dirs": ["auto_examples"],
+    "filename_pattern": r".*\.py$",        # execute every example ...
+    "ignore_pattern": r"compare_deep_rl\.py$",   # ... but the deep-RL one (SAC, ~1,500 CPU-s)
+    "within_subsection_order": "FileNameSortKey",
+    "download_all_examples": False,
+    "remove_config_comments": True,
+    "abort_on_example_error": False,      # every failing example is reported, then the build fails
+    "only_warn_on_example_error": False,
+    "show_memory": False,
+    "matplotlib_animations": False,
+}
 
 # One stub page per module, written at build time into docs/api/generated/.
 autosummary_generate = True
@@ -50,7 +81,7 @@ numpydoc_class_members_toctree = False
 numpydoc_xref_param_type = False
 
 html_theme = "alabaster"
-html_title = f"lqrl {release} API reference"
+html_title = f"lqrl {release}"
 
 
 def _exports(package: ModuleType) -> list[str]:

@@ -1,22 +1,23 @@
-"""Online LSPI with and without monotone policies on the paper's DC motor.
+"""
+The DC motor: online LSPI with and without monotone policies
+============================================================
 
-The script builds the DC motor problem, computes its discounted LQR gain and
-the monotonicity directions δ_mon from the gain's signs, learns with online
-LSPI with monotone policies (Algorithm 2) and with the original online LSPI
-(Algorithm 1), and saves two figures into ``--out``:
+The paper's DC motor problem, its discounted LQR gain and the monotonicity
+directions δ_mon from the gain's signs; one run of online LSPI with monotone
+policies (Algorithm 2) and one of the original online LSPI (Algorithm 1); their
+learning curves next to the saturated LQR and u = 0, and the learned policies
+as heat maps u(x1, x2).
 
-- ``learning_curves.png``: the score of the policy snapshots against simulated
-  time, with the scores of the saturated LQR policy and of u = 0 as references;
-- ``policies.png``: the learned policies over the state space, u(x1, x2) in V.
+The run here is 60 s of simulated time per algorithm (a few seconds of
+computing). The full-length experiment is the paper's 600 s: over 20 seeds
+(``lqrl reproduce``, :doc:`/reproduction`) the monotone variant ends at a mean
+score of −227.9 [−228.1, −227.7] and is within 1 % of it after about 25 s; the
+original online LSPI ends at −240.3 [−248.6, −232.0] and needs about 400 s to
+get there. The saturated LQR scores −226.8.
 
-The default ``--duration 600`` is the paper's experiment length: the original
-online LSPI needs a few hundred seconds of simulated time to settle, the
-monotone variant a few tens. It computes in well under a minute (about 15 s
-on a 2-core machine); ``--duration 30`` gives a first look in seconds.
+Usage (``--out`` also writes the figures as PNG files)::
 
-Usage::
-
-    python examples/dc_motor.py --duration 30 --out dc_motor_figures
+    python examples/dc_motor.py --duration 600 --out dc_motor_figures
 """
 
 from __future__ import annotations
@@ -35,12 +36,14 @@ import lqrl
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     """Command-line options of the example."""
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--duration", type=float, default=600.0,
-                        help="simulated learning time per algorithm in s (default 600)")
+    parser = argparse.ArgumentParser(description="Online LSPI with and without monotone "
+                                     "policies on the paper's DC motor.")
+    parser.add_argument("--duration", type=float, default=60.0,
+                        help="simulated learning time per algorithm in s (default 60; the "
+                        "paper's 600)")
     parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    parser.add_argument("--out", type=Path, default=Path("dc_motor_figures"),
-                        help="directory for the PNG files (default dc_motor_figures)")
+    parser.add_argument("--out", type=Path, default=None,
+                        help="directory for the PNG files (default: none written)")
     parser.add_argument("--show", action="store_true", help="also open the figures")
     return parser.parse_args(argv)
 
@@ -52,7 +55,7 @@ def has_display() -> bool:
 
 
 def plot_learning_curves(curves: dict[str, tuple[np.ndarray, np.ndarray]],
-                         references: dict[str, float], path: Path) -> None:
+                         references: dict[str, float], path: Path | None) -> None:
     """Score against simulated time for each algorithm, with reference scores as lines."""
     fig, ax = plt.subplots(figsize=(6.4, 4.0))
     for name, (times, scores) in curves.items():
@@ -66,11 +69,13 @@ def plot_learning_curves(curves: dict[str, tuple[np.ndarray, np.ndarray]],
     ax.legend(loc="lower right")
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    fig.savefig(path, dpi=150)
+    if path is not None:
+        fig.savefig(path, dpi=150)
 
 
 def plot_policies(problem: lqrl.Problem,
-                  policies: dict[str, Callable[[np.ndarray], np.ndarray]], path: Path) -> None:
+                  policies: dict[str, Callable[[np.ndarray], np.ndarray]],
+                  path: Path | None) -> None:
     """Heat maps u(x1, x2) of the policies over the state box."""
     x1 = np.linspace(problem.state_low[0], problem.state_high[0], 201)
     x2 = np.linspace(problem.state_low[1], problem.state_high[1], 201)
@@ -87,7 +92,8 @@ def plot_policies(problem: lqrl.Problem,
         ax.set_ylabel("x2, angular velocity [rad/s]")
         ax.set_title(name)
     fig.tight_layout()
-    fig.savefig(path, dpi=150)
+    if path is not None:
+        fig.savefig(path, dpi=150)
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -115,11 +121,14 @@ def main(argv: list[str] | None = None) -> None:
         print(f"{name}: final score {scores[-1]:.2f} after {args.duration:g} s simulated "
               f"({result.wall_time_s:.1f} s wall, {result.n_improvements} improvements)")
 
-    args.out.mkdir(parents=True, exist_ok=True)
     references = {"saturated LQR": lqr_score, "u = 0": zero_score}
-    plot_learning_curves(curves, references, args.out / "learning_curves.png")
-    plot_policies(problem, policies, args.out / "policies.png")
-    print(f"wrote {args.out / 'learning_curves.png'} and {args.out / 'policies.png'}")
+    out = args.out
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+    plot_learning_curves(curves, references, None if out is None else out / "learning_curves.png")
+    plot_policies(problem, policies, None if out is None else out / "policies.png")
+    if out is not None:
+        print(f"wrote {out / 'learning_curves.png'} and {out / 'policies.png'}")
     if args.show:
         plt.show()
 

@@ -35,6 +35,7 @@ from lqrl.learning.results import LearningResult
 from lqrl.plants.base import Plant
 from lqrl.plants.linear import LinearPlant
 from lqrl.problems.problem import Problem
+from lqrl.watch.base import RunWatcher, epsilon_at, snapshot_callback
 
 __all__ = ["ALGORITHMS", "MAX_STEPS", "ExperimentResult", "TrainConfig", "check_duration",
            "make_learner", "package_versions", "plant_identity", "remove_stale_temporaries",
@@ -251,7 +252,8 @@ def run_experiment(config: TrainConfig, problem: Problem | None = None,
                    checkpoint_every: float | None = None,
                    resume: LearnerState | None = None,
                    meta: dict[str, Any] | None = None,
-                   progress: bool = False) -> ExperimentResult:
+                   progress: bool = False,
+                   watcher: RunWatcher | None = None) -> ExperimentResult:
     """Learn with ``config`` and score every snapshot.
 
     Parameters
@@ -278,6 +280,11 @@ def run_experiment(config: TrainConfig, problem: Problem | None = None,
         name and plant spec a command line needs to resume).
     progress : bool
         Show a progress bar while scoring on the plant.
+    watcher : RunWatcher, optional
+        Told of the run's events (:mod:`lqrl.watch`, e.g. a
+        :class:`~lqrl.watch.tensorboard.TensorBoardWriter`): the LQR reference
+        at the start, each snapshot's score on the model and ε while the run
+        goes on, the plant scores and QP times when it ends.
     """
     if problem is None:
         from lqrl.problems.registry import get_problem  # here: the registry imports the learners
@@ -293,12 +300,31 @@ def run_experiment(config: TrainConfig, problem: Problem | None = None,
             state.meta = info
             save_state(state, checkpoint)
 
-    learning = learner.learn(config.duration, seed=source, callback=callback,
-                             asynchronous=config.asynchronous, pace=config.pace,
-                             checkpoint=writer, checkpoint_every=checkpoint_every,
-                             resume=resume)
-    t0 = time.perf_counter()
     on_model, on_plant = score_targets(config, problem, plant)
+    reported: set[int] = set()          # the snapshot steps the watcher was told of live
+    if watcher is not None:
+        watcher.on_start(dt=problem.dt, description=json.dumps(config.to_dict()),
+                         references={"lqr_model": _lqr_score(problem, config)} if on_model
+                         else {})
+        shown = callback
+
+        def then(done: int, total: int) -> None:
+            reported.add(done)
+            if shown is not None:
+                shown(done, total)
+
+        callback = snapshot_callback(learner, watcher, tol=config.eval_tol,
+                                     score_model=on_model, then=then)
+    try:
+        learning = learner.learn(config.duration, seed=source, callback=callback,
+                                 asynchronous=config.asynchronous, pace=config.pace,
+                                 checkpoint=writer, checkpoint_every=checkpoint_every,
+                                 resume=resume)
+    except BaseException:
+        if watcher is not None:
+            watcher.on_end()             # what was written so far stays readable
+        raise
+    t0 = time.perf_counter()
     times, scores = learning_curve(problem, learning, tol=config.eval_tol) if on_model else (
         learning.times.copy(), None)
     scores_plant = learning_curve(problem, learning, tol=config.eval_tol, plant=plant,
@@ -307,8 +333,42 @@ def run_experiment(config: TrainConfig, problem: Problem | None = None,
         used: int | dict[str, Any] = {"entropy": seed.entropy, "spawn_key": list(seed.spawn_key)}
     else:
         used = config.seed if seed is None else int(seed)
-    return ExperimentResult(config, learning, times, scores, time.perf_counter() - t0, used,
-                            scores_plant)
+    result = ExperimentResult(config, learning, times, scores, time.perf_counter() - t0, used,
+                              scores_plant)
+    if watcher is not None:
+        _report_end(watcher, result, problem, plant, reported)
+    return result
+
+
+def _lqr_score(problem: Problem, config: TrainConfig, plant: Plant | None = None) -> float:
+    """The saturated discounted LQR's score on the model (or on ``plant``)."""
+    from lqrl.control.lqr import discounted_lqr
+    from lqrl.evaluation.scoring import score
+
+    design = discounted_lqr(problem)
+    return score(problem, lambda x: design.policy(x, problem), tol=config.eval_tol, plant=plant)
+
+
+def _report_end(watcher: RunWatcher, result: ExperimentResult, problem: Problem,
+                plant: Plant | None, reported: set[int]) -> None:
+    """Tell ``watcher`` what it could not be told while the run went on: the snapshots
+    not reported live (the first, a final partial one, those before a resume), the
+    plant scores with the LQR's plant score, the QP times; then end it."""
+    lr, dt = result.learning, problem.dt
+    steps = [round(t / dt) for t in result.times]
+    if result.scores_plant is not None:
+        watcher.on_reference("lqr_plant", _lqr_score(problem, result.config, plant))
+    for i, step in enumerate(steps):
+        live = step in reported
+        watcher.on_snapshot(
+            step, epsilon=None if live else epsilon_at(lr.config, dt, step),
+            score=None if live or result.scores is None else float(result.scores[i]),
+            score_plant=None if result.scores_plant is None else float(result.scores_plant[i]))
+    qp_ms = np.asarray(lr.qp_solve_ms, dtype=float)
+    every = lr.config.k_theta if len(qp_ms) == lr.n_improvements else 1
+    for i, ms in enumerate(qp_ms):
+        watcher.on_improvement((i + 1) * every, float(ms))
+    watcher.on_end()
 
 
 def score_targets(config: TrainConfig, problem: Problem,

@@ -30,7 +30,7 @@ MARKDOWN = [ROOT / "README.md", ROOT / "CHANGELOG.md", *sorted(DOCS.glob("*.md")
 GUIDES = [ROOT / "README.md"] + [DOCS / f"{name}.md" for name in (
     "index", "architecture", "getting-started", "method", "lqr-convention", "cli",
     "reproduction", "advanced", "errors", "performance", "export", "deep-rl", "plants",
-    "nonlinear", "fmu", "errors-reliability")]
+    "nonlinear", "fmu", "errors-reliability", "problems", "watching", "files")]
 
 #: Top-level folders a backticked repository path may start with.
 REPO_FOLDERS = ("lqrl/", "tests/", "benchmarks/", "examples/", "docs/", "models/", ".ci/")

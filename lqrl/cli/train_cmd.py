@@ -66,6 +66,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--resume", default=None, metavar="DIR",
                    help=f"continue the run checkpointed in DIR/{CHECKPOINT} with its settings "
                    "(other options are ignored) and write the results into DIR")
+    p.add_argument("--tensorboard", default=None, metavar="DIR",
+                   help="write the run as TensorBoard scalars into DIR while it goes on: each "
+                   "snapshot's score on the model and the plant, epsilon, the QP times, the "
+                   "LQR reference (needs pip install \"lqrl[tensorboard]\"); watch with "
+                   "tensorboard --logdir DIR")
     add_config_options(p, LSPIConfig, title="learner settings (default: the problem's "
                        "recommended ones, the paper's for the DC motor)")
     p.set_defaults(run=run)
@@ -163,6 +168,16 @@ def run(args: argparse.Namespace) -> int:
         if plant is not None:
             plant.close()
         raise
+    watcher = None
+    if args.tensorboard is not None:
+        from lqrl.watch.tensorboard import TensorBoardWriter
+
+        try:
+            watcher = TensorBoardWriter(args.tensorboard)
+        except BaseException:
+            if plant is not None:
+                plant.close()
+            raise
     print(f"{config.problem}, {config.algorithm}: {size.describe()}", file=sys.stderr)
     bar = tqdm(total=round(config.duration), unit="sim-s", desc=f"train {config.algorithm}",
                disable=None, leave=False)
@@ -176,7 +191,7 @@ def run(args: argparse.Namespace) -> int:
             checkpoint=out / CHECKPOINT if every is not None else None,
             checkpoint_every=every, resume=resume,
             meta={"checkpoint_every": every, "plant": identity},
-            progress=sys.stderr.isatty())
+            progress=sys.stderr.isatty(), watcher=watcher)
     finally:
         bar.close()
         if plant is not None:

@@ -1,0 +1,87 @@
+"""The events of a learning run, and the callback that reports them while it runs."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+from lqrl._validation import fail
+from lqrl.learning.config import LSPIConfig, exploration_schedule
+
+__all__ = ["RunWatcher", "epsilon_at", "snapshot_callback"]
+
+
+class RunWatcher:
+    """What a watched learning run reports, one method per event (all do nothing here).
+
+    Steps are sample indices: the snapshot after ``k`` transitions has step
+    ``k`` and simulated time ``k · dt``. A run reports :meth:`on_start` first,
+    :meth:`on_end` last; the snapshots of the model come while the run goes
+    on, those on another plant and the improvements' QP times when it ends
+    (the plant is in use until then).
+    """
+
+    def on_start(self, *, dt: float, references: dict[str, float] | None = None,
+                 description: str = "") -> None:
+        """The run starts: its sampling period, reference scores (``"lqr_model"``,
+        ``"lqr_plant"``, drawn as lines) and a text describing it."""
+
+    def on_reference(self, name: str, value: float) -> None:
+        """A reference score known only later (e.g. the LQR's score on the plant)."""
+
+    def on_snapshot(self, step: int, *, epsilon: float | None = None,
+                    score: float | None = None, score_plant: float | None = None) -> None:
+        """The policy snapshot after ``step`` transitions: its score on the model
+        and/or on the plant, and the exploration rate ε at that step."""
+
+    def on_improvement(self, step: int, qp_ms: float) -> None:
+        """A policy improvement after ``step`` transitions whose QP took ``qp_ms``."""
+
+    def on_end(self) -> None:
+        """The run has ended: flush and release what the watcher holds."""
+
+
+def epsilon_at(config: LSPIConfig, dt: float, step: int) -> float:
+    """The exploration rate ε of ``config`` at sample ``step`` (``ε_0 ρ^k``,
+    :func:`lqrl.learning.config.exploration_schedule`)."""
+    eps0, decay = exploration_schedule(config, dt)
+    return float(eps0 * decay ** step) if decay else (float(eps0) if step == 0 else 0.0)
+
+
+def snapshot_callback(learner: Any, watcher: RunWatcher, *, tol: float = 0.1,
+                      score_model: bool = True,
+                      then: Callable[[int, int], None] | None = None
+                      ) -> Callable[[int, int], None]:
+    """A ``callback(steps_done, n_steps)`` for ``learner.learn`` that reports each
+    snapshot to ``watcher``: its step, ε and (with ``score_model``) the score of
+    the learner's current policy on the problem's model.
+
+    In the paper's synchronous loop the current policy at a snapshot is that
+    snapshot, so the score equals the learning curve's; in an asynchronous run
+    it is the policy acting at that moment.
+
+    Parameters
+    ----------
+    learner : OnlineLearner
+        The learner whose ``learn`` gets the callback.
+    watcher : RunWatcher
+    tol : float
+        Truncation tolerance of the score (:func:`lqrl.score`).
+    score_model : bool
+        Score each snapshot on the model (False: report ε only).
+    then : callable, optional
+        Another ``callback(steps_done, n_steps)`` called afterwards (a progress bar).
+    """
+    from lqrl.evaluation.scoring import score
+
+    if not isinstance(watcher, RunWatcher):
+        raise fail("watcher", "an lqrl.watch.RunWatcher", type(watcher).__name__)
+    problem, config = learner.problem, learner.config
+
+    def callback(done: int, total: int) -> None:
+        value = score(problem, learner.policy, tol=tol) if score_model else None
+        watcher.on_snapshot(done, epsilon=epsilon_at(config, problem.dt, done), score=value)
+        if then is not None:
+            then(done, total)
+
+    return callback

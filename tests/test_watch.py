@@ -1,0 +1,219 @@
+"""Learning runs you can watch: TensorBoard event files read back against curve.csv,
+and the Jupyter live curve.
+
+TensorBoard stores scalars as float32, so a logged value equals the file's to
+float32 rounding: ``|v - fl32(v)| <= 2^-24 |v|``.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import lqrl
+from lqrl.cli import main
+from lqrl.errors import DependencyError, ResultsError
+from lqrl.plants.linear import LinearPlant
+from lqrl.training import TrainConfig, run_experiment
+from lqrl.watch import RunWatcher, epsilon_at, snapshot_callback
+from lqrl.watch.live import LiveCurve
+
+pytest.importorskip("tensorboardX")
+from lqrl.watch.tensorboard import TensorBoardWriter, read_scalars  # noqa: E402
+
+F32 = 2.0**-24
+
+
+def f32_close(a: float, b: float) -> bool:
+    return abs(a - b) <= 2 * F32 * max(abs(a), abs(b))
+
+
+def read_curve(path: Path) -> dict[str, list[float]]:
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    return {k: [float(r[k]) for r in rows] for k in rows[0]}
+
+
+def as_dict(pairs: list[tuple[int, float]]) -> dict[int, float]:
+    steps = [s for s, _ in pairs]
+    assert len(steps) == len(set(steps)), f"a step logged twice: {steps}"
+    return dict(pairs)
+
+
+@pytest.fixture(scope="module")
+def train_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    root = tmp_path_factory.mktemp("tb_train")
+    # 12 s: snapshots at 0, 5, 10 s live and a final partial one at 12 s
+    code = main(["train", "--duration", "12", "--seed", "3", "--out", str(root / "out"),
+                 "--tensorboard", str(root / "tb")])
+    assert code == 0
+    return root / "out", root / "tb"
+
+
+def test_train_scores_match_curve_csv(train_run: tuple[Path, Path]) -> None:
+    out, tb = train_run
+    curve = read_curve(out / "curve.csv")
+    logged = as_dict(read_scalars(tb)["score/model"])
+    dt = lqrl.dc_motor_problem().dt
+    steps = [round(t / dt) for t in curve["time_s"]]
+    assert sorted(logged) == steps == [0, 1000, 2000, 2400]
+    for step, value in zip(steps, curve["score"]):
+        assert f32_close(logged[step], value), (step, logged[step], value)
+
+
+def test_train_logs_epsilon_lqr_line_and_qp_times(train_run: tuple[Path, Path]) -> None:
+    out, tb = train_run
+    scalars = read_scalars(tb)
+    info = json.loads((out / "run.json").read_text())
+    problem = lqrl.dc_motor_problem()
+    config = lqrl.LSPIConfig()
+    for step, eps in as_dict(scalars["exploration/epsilon"]).items():
+        # the paper's schedule: 1 at 0 s, 0.1 at 200 s, exponential per sample
+        assert f32_close(eps, 0.1 ** (step * problem.dt / 200.0)), (step, eps)
+        assert f32_close(eps, epsilon_at(config, problem.dt, step))
+    design = lqrl.discounted_lqr(problem)
+    lqr = lqrl.score(problem, lambda x: design.policy(x, problem))
+    line = as_dict(scalars["reference/lqr_model"])
+    assert sorted(line) == sorted(as_dict(scalars["score/model"]))
+    assert all(f32_close(v, lqr) for v in line.values())
+    qp = scalars["qp/solve_ms"]
+    assert len(qp) == info["n_improvements"]
+    assert [s for s, _ in qp] == [100 * (i + 1) for i in range(len(qp))]
+    ms = np.array([v for _, v in qp])
+    assert np.all(ms > 0)
+    assert abs(np.median(ms) - info["qp"]["median_ms"]) <= 2 * F32 * info["qp"]["max_ms"]
+    assert f32_close(ms.max(), info["qp"]["max_ms"])
+
+
+class Recorder(RunWatcher):
+    """Every event, in order."""
+
+    def __init__(self) -> None:
+        self.events: list[tuple] = []
+
+    def on_start(self, *, dt, references=None, description=""):
+        self.events.append(("start", dt, dict(references or {})))
+
+    def on_reference(self, name, value):
+        self.events.append(("reference", name, value))
+
+    def on_snapshot(self, step, *, epsilon=None, score=None, score_plant=None):
+        self.events.append(("snapshot", step, epsilon, score, score_plant))
+
+    def on_improvement(self, step, qp_ms):
+        self.events.append(("improvement", step, qp_ms))
+
+    def on_end(self):
+        self.events.append(("end",))
+
+
+def heavier_motor(problem: lqrl.Problem) -> LinearPlant:
+    """The DC motor with twice the inertia: a plant that is not the model."""
+    J, b, K, R = 3.24e-5, 3.0e-6, 53.6e-3, 9.50
+    import control
+
+    cont = control.ss([[0, 1], [0, -(b / (2 * J) + K**2 / (R * 2 * J))]],
+                      [[0], [K / (R * 2 * J)]], np.eye(2), np.zeros((2, 1)))
+    return LinearPlant(control.c2d(cont, problem.dt), problem.state_low, problem.state_high,
+                       problem.input_low, problem.input_high)
+
+
+def test_plant_scores_come_at_the_end_and_match(tmp_path: Path) -> None:
+    problem = lqrl.dc_motor_problem()
+    plant = heavier_motor(problem)
+    recorder = Recorder()
+    writer = TensorBoardWriter(tmp_path / "tb")
+
+    class Both(RunWatcher):        # one run, two watchers
+        def __getattribute__(self, name):
+            if name.startswith("on_"):
+                return lambda *a, **k: [getattr(w, name)(*a, **k) for w in (recorder, writer)]
+            return object.__getattribute__(self, name)
+
+    result = run_experiment(TrainConfig(duration=10.0, seed=1), problem, plant, watcher=Both())
+    kinds = [e[0] for e in recorder.events]
+    assert kinds[0] == "start" and kinds[-1] == "end"
+    live = [e for e in recorder.events[:kinds.index("reference")] if e[0] == "snapshot"]
+    assert [e[1] for e in live] == [1000, 2000] and all(e[4] is None for e in live)
+    design = lqrl.discounted_lqr(problem)
+    lqr_plant = lqrl.score(problem, lambda x: design.policy(x, problem), plant=plant)
+    assert ("reference", "lqr_plant", lqr_plant) in recorder.events
+    scalars = read_scalars(tmp_path / "tb")
+    plant_scores = as_dict(scalars["score/plant"])
+    assert sorted(plant_scores) == [0, 1000, 2000]
+    for i, step in enumerate(sorted(plant_scores)):
+        assert f32_close(plant_scores[step], result.scores_plant[i])
+        assert f32_close(as_dict(scalars["score/model"])[step], result.scores[i])
+    assert not np.allclose(result.scores_plant, result.scores)   # another system indeed
+    assert all(f32_close(v, lqr_plant) for _, v in scalars["reference/lqr_plant"])
+
+
+def test_reproduce_writes_one_run_per_folder(tmp_path: Path) -> None:
+    code = main(["reproduce", "--runs", "2", "--duration", "6", "--workers", "1",
+                 "--out", str(tmp_path / "out"), "--tensorboard", str(tmp_path / "tb")])
+    assert code == 0
+    folders = sorted(p.relative_to(tmp_path / "tb").as_posix()
+                     for p in (tmp_path / "tb").glob("*/*"))
+    assert folders == ["monotone/run-000", "monotone/run-001", "online/run-000",
+                       "online/run-001"]
+    dt = lqrl.dc_motor_problem().dt
+    for folder in folders:
+        variant, run = folder.split("/")
+        record = json.loads((tmp_path / "out" / "runs" /
+                             f"{variant}-{run[4:]}.json").read_text())
+        logged = as_dict(read_scalars(tmp_path / "tb" / folder)["score/model"])
+        assert sorted(logged) == [round(t / dt) for t in record["times"]]
+        for t, value in zip(record["times"], record["scores"]):
+            assert f32_close(logged[round(t / dt)], value)
+
+
+def test_reader_refuses_a_folder_without_events(tmp_path: Path) -> None:
+    with pytest.raises(ResultsError, match="expected event files"):
+        read_scalars(tmp_path)
+
+
+def test_missing_tensorboardx_names_the_extra(monkeypatch: pytest.MonkeyPatch,
+                                               tmp_path: Path) -> None:
+    monkeypatch.setitem(sys.modules, "tensorboardX", None)
+    with pytest.raises(DependencyError, match=r'pip install "lqrl\[tensorboard\]"'):
+        TensorBoardWriter(tmp_path)
+
+
+def test_live_curve_redraws_in_place(monkeypatch: pytest.MonkeyPatch) -> None:
+    shown: list[tuple[str, object]] = []
+
+    class Handle:
+        def update(self, obj: object) -> None:
+            shown.append(("update", obj))
+
+    def display(obj: object, display_id: bool = False) -> Handle:
+        assert display_id is True
+        shown.append(("display", obj))
+        return Handle()
+
+    import IPython.display
+
+    monkeypatch.setattr(IPython.display, "display", display)
+    problem = lqrl.dc_motor_problem()
+    live = LiveCurve(problem.dt, reference=-226.8, display=True)
+    learner = lqrl.MonotoneOnlineLSPI(problem)
+    result = learner.learn(15.0, seed=0, callback=snapshot_callback(learner, live))
+    # one output area, created once and then updated with the same figure
+    assert [kind for kind, _ in shown] == ["display", "update", "update"]
+    assert all(obj is live.figure for _, obj in shown)
+    times, scores = lqrl.learning_curve(problem, result)
+    assert live.times == pytest.approx(times[1:].tolist())
+    assert live.scores == pytest.approx(scores[1:].tolist(), rel=1e-12)
+    line = live.axes.get_lines()[0]
+    assert np.allclose(line.get_ydata(), scores[1:])
+
+
+def test_snapshot_callback_refuses_a_non_watcher() -> None:
+    learner = lqrl.OnlineLSPI(lqrl.dc_motor_problem())
+    with pytest.raises(lqrl.InvalidParameterError, match="watcher"):
+        snapshot_callback(learner, print)
