@@ -16,9 +16,13 @@ from __future__ import annotations
 
 import importlib
 import pkgutil
+import sys
+from pathlib import Path
 from types import ModuleType
 
 import lqrl
+
+sys.path.insert(0, str(Path(__file__).parent / "_ext"))
 
 project = "lqrl"
 author = "lqrl developers"
@@ -34,6 +38,7 @@ extensions = [
     "myst_parser",
     "sphinxarg.ext",
     "sphinx_gallery.gen_gallery",
+    "lqrl_schemas",   # docs/_ext: the curve.csv and run.json tables, from the writer
 ]
 
 root_doc = "index"

@@ -37,7 +37,8 @@ from lqrl.plants.linear import LinearPlant
 from lqrl.problems.problem import Problem
 from lqrl.watch.base import RunWatcher, epsilon_at, snapshot_callback
 
-__all__ = ["ALGORITHMS", "MAX_STEPS", "ExperimentResult", "TrainConfig", "check_duration",
+__all__ = ["ALGORITHMS", "CURVE_COLUMNS", "MAX_STEPS", "QP_FIELDS", "RUN_JSON_FIELDS",
+           "TIMING_FIELDS", "ExperimentResult", "TrainConfig", "check_duration",
            "make_learner", "package_versions", "plant_identity", "remove_stale_temporaries",
            "run_experiment", "write_run"]
 
@@ -50,6 +51,66 @@ SCORE_ON: tuple[str, ...] = ("auto", "model", "plant", "both")
 
 #: Algorithm names accepted by :class:`TrainConfig`.
 ALGORITHMS: tuple[str, ...] = ("monotone", "online")
+
+
+#: The columns of ``curve.csv`` in their order, and what each holds (:func:`write_run`;
+#: the documentation's table is generated from this and from a file the writer wrote).
+CURVE_COLUMNS: dict[str, str] = {
+    "time_s": "simulated time of the snapshot (s): 0, every `snapshot_interval` (5 s), "
+              "and the final time if the duration is not a multiple of it",
+    "score": "mean discounted return of the snapshot's policy from the problem's score "
+             "states on the problem's model, learning and exploration off, truncated within "
+             "`eval_tol` (higher is better); absent with `score_on=\"plant\"`",
+    "score_plant": "the same on the plant learned on; only when scored there (`--score-on "
+                   "plant|both`, or `auto` with a plant other than the model)",
+}
+
+#: The keys of ``run.json`` and what each holds (:func:`write_run`).
+RUN_JSON_FIELDS: dict[str, str] = {
+    "config": "the run's configuration (`TrainConfig.to_dict`): `algorithm`, `duration`, "
+              "`seed`, `lspi` with every learner setting, `eval_tol`, `asynchronous`, `pace`, "
+              "`problem`, `plant`, `score_on`",
+    "algorithm": "`monotone` or `online`",
+    "seed": "the seed used (an integer, or the `entropy` and `spawn_key` of a spawned "
+            "SeedSequence)",
+    "wall_time_s": "wall-clock time of the learning (s)",
+    "eval_time_s": "wall-clock time of scoring the snapshots (s)",
+    "n_steps": "transitions simulated (duration / dt)",
+    "n_improvements": "policy improvements made",
+    "final_score": "the last snapshot's score on the model (None when not scored there)",
+    "final_score_plant": "the last snapshot's score on the plant (None when not scored there)",
+    "versions": "Python and the versions of lqrl and the packages it relies on",
+    "timing": "asynchronous and paced runs only: improvement lags and step latencies "
+              "(the keys below)",
+    "qp": "monotone only: the improvement QPs (the keys below)",
+    "delta_mon": "monotone only: the monotonicity directions used, one row per input",
+}
+
+#: The keys of ``run.json``'s ``qp`` (:meth:`lqrl.learning.monotone_fit.QPStats.summary`).
+QP_FIELDS: dict[str, str] = {
+    "median_ms": "median QP solve time (ms)",
+    "p99_ms": "99th percentile of the QP solve times (ms)",
+    "max_ms": "largest QP solve time (ms)",
+    "failures": "QPs that failed (the previous policy was kept)",
+    "cold_restarts": "QPs solved only on a fresh solver instance",
+    "reused": "QPs solved on the previous active set without calling the solver",
+    "count": "QPs timed",
+}
+
+#: The keys of ``run.json``'s ``timing`` (:meth:`lqrl.learning.results.TimingReport.to_dict`).
+TIMING_FIELDS: dict[str, str] = {
+    "improvements_published": "improvements published (one lag each)",
+    "lag_steps_median": "median steps from the last transition an improvement used to the "
+                        "first step acting with it",
+    "lag_steps_max": "largest such lag (steps)",
+    "deadline_misses": "paced runs: steps whose work finished after the next sampling "
+                       "instant (None unpaced)",
+    "worst_step_latency_ms": "paced runs: largest time from a sampling instant to the end of "
+                             "its step's work (ms; None unpaced)",
+    "p99_step_latency_ms": "paced runs: 99th percentile of that latency (ms; None unpaced)",
+    "merged_blocks": "blocks that arrived while the worker was busy and were merged into a "
+                     "later improvement",
+}
 
 
 @dataclass(frozen=True)

@@ -24,7 +24,7 @@ from lqrl.watch import RunWatcher, epsilon_at, snapshot_callback
 from lqrl.watch.live import LiveCurve
 
 pytest.importorskip("tensorboardX")
-from lqrl.watch.tensorboard import TensorBoardWriter, read_scalars  # noqa: E402
+from lqrl.watch.tensorboard import TensorBoardWriter, read_scalars
 
 F32 = 2.0**-24
 
@@ -203,9 +203,11 @@ def test_live_curve_redraws_in_place(monkeypatch: pytest.MonkeyPatch) -> None:
     live = LiveCurve(problem.dt, reference=-226.8, display=True)
     learner = lqrl.MonotoneOnlineLSPI(problem)
     result = learner.learn(15.0, seed=0, callback=snapshot_callback(learner, live))
-    # one output area, created once and then updated with the same figure
+    # one output area, created once and then updated, each time with the figure's PNG
     assert [kind for kind, _ in shown] == ["display", "update", "update"]
-    assert all(obj is live.figure for _, obj in shown)
+    assert all(isinstance(obj, IPython.display.Image) and obj.data[:8] == b"\x89PNG\r\n\x1a\n"
+               for _, obj in shown)
+    assert shown[-1][1].data == live.png()
     times, scores = lqrl.learning_curve(problem, result)
     assert live.times == pytest.approx(times[1:].tolist())
     assert live.scores == pytest.approx(scores[1:].tolist(), rel=1e-12)

@@ -2,8 +2,8 @@
 
 :class:`LiveCurve` is a :class:`~lqrl.watch.RunWatcher` that draws the
 snapshot scores against simulated time with matplotlib and shows the figure
-through IPython's display machinery: one output area, updated in place (no
-new dependency, no interactive backend needed). Outside IPython it only
+through IPython's display machinery as a PNG image: one output area, updated
+in place (no new dependency, no interactive backend needed). Outside IPython it only
 collects the points (``curve.times``, ``curve.scores``).
 
 Examples
@@ -17,6 +17,7 @@ In a notebook cell::
 
 from __future__ import annotations
 
+import io
 from typing import Any
 
 from lqrl.watch.base import RunWatcher
@@ -90,12 +91,19 @@ class LiveCurve(RunWatcher):
         ax.legend(loc="lower right")
         if not self._display:
             return
-        from IPython.display import display
+        from IPython.display import Image, display
 
+        image = Image(data=self.png(), format="png")
         if self._handle is None:
-            self._handle = display(self.figure, display_id=True)
+            self._handle = display(image, display_id=True)
         else:
-            self._handle.update(self.figure)
+            self._handle.update(image)
+
+    def png(self) -> bytes:
+        """The figure as PNG bytes (what the notebook shows)."""
+        buffer = io.BytesIO()
+        self.figure.savefig(buffer, format="png", dpi=100)
+        return buffer.getvalue()
 
 
 def _in_ipython() -> bool:
