@@ -30,6 +30,7 @@ from lqrl.errors import (
     ResultsError,
     RunFailedError,
     SolverError,
+    StateFeedbackWarning,
 )
 from lqrl.evaluation.scoring import horizon, learning_curve, rollout, score
 from lqrl.learning.algorithms import MonotoneOnlineLSPI, OnlineLSPI
@@ -78,6 +79,7 @@ __all__ = [
     "ResultsError",
     "RunFailedError",
     "SolverError",
+    "StateFeedbackWarning",
     "TrainConfig",
     "__version__",
     "check_plant",

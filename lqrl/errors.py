@@ -61,6 +61,16 @@ class LqrlWarning(UserWarning):
     """Root of all warnings issued by lqrl."""
 
 
+class StateFeedbackWarning(LqrlWarning):
+    """A model's outputs are not used: lqrl learns a state feedback on the full state.
+
+    Issued when a :class:`~lqrl.problems.problem.Problem` is built from a
+    ``StateSpace`` whose ``C`` is not the identity: the problem keeps ``A``,
+    ``B`` and the state names and learns on the states; ``C`` and ``D`` are
+    dropped.
+    """
+
+
 class MonotonicityWarning(LqrlWarning):
     """Prior knowledge about monotonicity is weaker than requested.
 

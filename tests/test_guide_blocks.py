@@ -10,8 +10,10 @@ The rules (also in docs/architecture.md, "Documentation that runs"):
 - in ``bash``/``sh`` blocks every line that starts with ``lqrl `` is run (a
   trailing ``\\`` continues it), with durations capped at
   :data:`MAX_DURATION` simulated seconds and ``--runs`` at :data:`MAX_RUNS`,
-  so a 600-s example is checked in seconds; other lines (installs, benchmark
-  scripts, tools) are not run;
+  so a 600-s example is checked in seconds; so are ``cc ...`` and ``./PROGRAM``
+  lines; other lines (installs, benchmark scripts, tools) are not run;
+- a ``c`` block with ``file=NAME`` in its info string is written to ``NAME``
+  (e.g. the ``main.c`` a later ``cc`` line compiles);
 - a block whose info string holds ``notest`` (```` ```python notest ````) is
   not run: it needs what CI has not (a cluster, a third-party FMU, a process
   killed half-way) or shows a synopsis with placeholders. ``text`` blocks
@@ -23,6 +25,7 @@ from __future__ import annotations
 import re
 import shlex
 import shutil
+import subprocess
 import warnings
 from pathlib import Path
 
@@ -41,7 +44,10 @@ MAX_DURATION = 3.0
 MAX_RUNS = 1
 
 #: Fence languages that run, and as what.
-LANGUAGES = {"python": "python", "py": "python", "bash": "shell", "sh": "shell"}
+LANGUAGES = {"python": "python", "py": "python", "bash": "shell", "sh": "shell", "c": "file"}
+
+#: Shell commands besides ``lqrl`` that run (a C compiler and the program it built).
+COMMANDS = ("cc ", "./")
 
 
 def _fences(page: Path) -> list[tuple[int, str, str]]:
@@ -50,7 +56,12 @@ def _fences(page: Path) -> list[tuple[int, str, str]]:
     for token in MarkdownIt().parse(page.read_text(encoding="utf-8")):
         info = token.info.split() if token.type == "fence" else []
         if info and info[0] in LANGUAGES and "notest" not in info[1:]:
-            out.append((token.map[0] + 1, LANGUAGES[info[0]], token.content))
+            kind = LANGUAGES[info[0]]
+            name = next((o[5:] for o in info[1:] if o.startswith("file=")), None)
+            if kind == "file" and name is None:
+                continue                    # a C fragment, not a file
+            out.append((token.map[0] + 1, kind if name is None else f"file={name}",
+                        token.content))
     return out
 
 
@@ -61,7 +72,7 @@ def _cli_lines(code: str) -> list[str]:
         if joined.endswith("\\"):
             joined = joined[:-1] + " "
             continue
-        if joined.lstrip().startswith("lqrl "):
+        if joined.lstrip().startswith(("lqrl ", *COMMANDS)):
             lines.append(joined.strip())
         joined = ""
     return lines
@@ -84,7 +95,7 @@ def _capped(args: list[str]) -> list[str]:
 
 
 BLOCKS = [(p, b) for p in PAGES if (b := [f for f in _fences(p)
-                                            if f[1] == "python" or _cli_lines(f[2])])]
+                                            if f[1] != "shell" or _cli_lines(f[2])])]
 
 
 @pytest.fixture(scope="session")
@@ -121,8 +132,17 @@ def test_blocks_run(page: Path, blocks: list[tuple[int, str, str]], workdir: Pat
                 if language == "python":
                     exec(compile(code, f"{page.name}, block at line {line}", "exec"), namespace)
                     continue
+                if language.startswith("file="):
+                    (workdir / language[5:]).write_text(code)
+                    continue
                 for call in _cli_lines(code):
-                    args = _capped(shlex.split(call, comments=True)[1:])
+                    words = shlex.split(call, comments=True)
+                    if words[0] != "lqrl":
+                        done = subprocess.run(words, capture_output=True, text=True, check=False)
+                        assert done.returncode == 0, (f"{page.name}, block at line {line}: "
+                                                      f"{call!r}: {done.stderr}")
+                        continue
+                    args = _capped(words[1:])
                     assert main(args) == 0, (f"{page.name}, block at line {line}: {call!r} "
                                              f"(run as lqrl {shlex.join(args)})")
     finally:
@@ -137,5 +157,5 @@ def test_collector_finds_the_blocks() -> None:
     assert len(python) >= 30 and sum(c.startswith("lqrl train") for c in shell) >= 5
     assert _capped(["train", "--duration", "600"]) == ["train", "--duration", "3"]
     assert _capped(["reproduce"]) == ["reproduce", "--duration", "3", "--runs", "1"]
-    assert _cli_lines("lqrl cosim --a \\\n    --b  # c\npip x\n") == ["lqrl cosim --a --b  # c"]
+    assert _cli_lines("lqrl cosim --a \\\n    --b  # c\npip x\n") == ["lqrl cosim --a  --b  # c"]
     assert re.search("notest", Path(__file__).read_text())

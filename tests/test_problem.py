@@ -86,15 +86,32 @@ def _linear_kwargs(**kw: object) -> dict:
     return {**base, **kw}
 
 
-def test_system_whose_outputs_are_not_the_states_is_refused() -> None:
-    sys = control.ss([[1.0, 0.1], [0.0, 0.9]], [[0.0], [0.1]], [[1.0, 0.0]], [[0.0]], 0.1)
-    with pytest.raises(lqrl.InvalidParameterError,
-                       match=r"^system\.C: expected the \(2, 2\) identity \(lqrl learns on the "
-                             r"full state"):
-        lqrl.Problem(**_linear_kwargs(system=sys))
+def test_system_with_outputs_learns_on_its_states() -> None:
+    """A model with sensor outputs (C != I) is accepted, with a warning: the problem
+    keeps A, B and the state names, drops C and D, and is the state-feedback problem."""
+    sys = control.ss([[1.0, 0.1], [0.0, 0.9]], [[0.0], [0.1]], [[1.0, 0.0]], [[0.0]], 0.1,
+                     states=["position", "speed"], inputs=["force"], outputs=["y"])
+    with pytest.warns(lqrl.StateFeedbackWarning, match=r"^system: its 1 output\(s\) "
+                      r"\(C of shape \(1, 2\), not the \(2, 2\) identity\) are not used"):
+        problem = lqrl.Problem(**_linear_kwargs(system=sys))
+    full = lqrl.Problem(**_linear_kwargs(system=control.ss(sys.A, sys.B, np.eye(2),
+                                                           np.zeros((2, 1)), 0.1)))
+    np.testing.assert_array_equal(problem.system.C, np.eye(2))
+    np.testing.assert_array_equal(problem.A, full.A)
+    np.testing.assert_array_equal(problem.B, full.B)
+    assert problem.system.state_labels == ["position", "speed"]
+    assert problem.system.output_labels == ["position", "speed"]
+    assert problem.system.input_labels == ["force"]
+    np.testing.assert_array_equal(lqrl.discounted_lqr(problem).L, lqrl.discounted_lqr(full).L)
+    x = np.array([0.5, -0.2])
+    with problem.plant() as a, full.plant() as b:
+        a.reset(x)
+        b.reset(x)
+        np.testing.assert_array_equal(a.step(np.array([1.0])), b.step(np.array([1.0])))
     scaled = control.ss(sys.A, sys.B, 2 * np.eye(2), np.zeros((2, 1)), 0.1)
-    with pytest.raises(lqrl.InvalidParameterError, match=r"^system\.C"):
-        lqrl.Problem(**_linear_kwargs(system=scaled))
+    with pytest.warns(lqrl.StateFeedbackWarning):
+        np.testing.assert_array_equal(lqrl.Problem(**_linear_kwargs(system=scaled)).system.C,
+                                      np.eye(2))
 
 
 @pytest.mark.parametrize("periodic", [[True], (True, False, False), "ab", [1, 0], 3])

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import functools
 import itertools
+import warnings
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -18,7 +19,7 @@ import control
 import numpy as np
 
 from lqrl._validation import as_bounds, as_matrix, check_gamma, fail
-from lqrl.errors import InvalidParameterError
+from lqrl.errors import InvalidParameterError, StateFeedbackWarning
 
 __all__ = ["Problem", "grid_states"]
 
@@ -70,8 +71,12 @@ class Problem:
 
     Notes
     -----
-    The system's ``C`` matrix must be the identity: lqrl learns on the full
-    state, so the outputs must be the states (``D`` is not used).
+    lqrl learns a state feedback: the learner, the plant and the reward work
+    on the full state. A ``system`` whose ``C`` is not the identity (a model
+    with sensor outputs) is accepted with a
+    :class:`~lqrl.errors.StateFeedbackWarning`: its ``A``, ``B`` and state
+    names are kept, ``C`` and ``D`` are dropped, and :attr:`system` is the
+    model with the states as outputs.
     """
 
     system: control.StateSpace
@@ -97,11 +102,17 @@ class Problem:
         n, m = sys.nstates, sys.ninputs
         if not (np.all(np.isfinite(sys.A)) and np.all(np.isfinite(sys.B))):
             raise fail("system", "finite A and B matrices", "a model with inf or NaN entries")
+        setter = object.__setattr__
         C = np.asarray(sys.C, dtype=float)
         if C.shape != (n, n) or not np.array_equal(C, np.eye(n)):
-            raise fail("system.C", f"the ({n}, {n}) identity (lqrl learns on the full state, "
-                       "so the outputs must be the states)", C)
-        setter = object.__setattr__
+            warnings.warn(StateFeedbackWarning(
+                f"system: its {sys.noutputs} output(s) (C of shape {C.shape}, not the "
+                f"({n}, {n}) identity) are not used: lqrl learns a state feedback on the "
+                f"{n} states, so the plant must give every state"), stacklevel=3)
+            sys = control.ss(sys.A, sys.B, np.eye(n), np.zeros((n, m)), sys.dt,
+                             states=sys.state_labels, inputs=sys.input_labels,
+                             outputs=sys.state_labels, name=sys.name)
+            setter(self, "system", sys)
         from lqrl.plants.nonlinear import check_periodic
 
         setter(self, "periodic", check_periodic(self.periodic, n))
