@@ -86,8 +86,21 @@ def test_relative_links_point_at_files(path: Path) -> None:
 
 
 def test_link_check_sees_links() -> None:
-    # The README links to the docs: if the pattern found nothing, the check above is empty.
-    assert "docs/index.md" in _relative_links(ROOT / "README.md")
+    # If the pattern found nothing, the check above would be empty.
+    assert "CHANGELOG.md" in _relative_links(ROOT / "README.md")
+    assert "getting-started.md" in _relative_links(DOCS / "index.md")
+
+
+def test_readme_names_pages_the_site_has() -> None:
+    """The README's documentation section names built pages (``X.html``) of the site,
+    each made from a source under docs/ (or the gallery from examples/)."""
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    section = text.split("## Documentation", 1)[1].split("\n## ", 1)[0]
+    pages = re.findall(r"`([\w/-]+)\.html`", section)
+    assert {"index", "getting-started", "auto_examples/index", "api/index"} <= set(pages)
+    missing = [p for p in pages if not (p == "auto_examples/index" or any(
+        (DOCS / f"{p}{suffix}").exists() for suffix in (".md", ".rst")))]
+    assert missing == [], f"README names pages the site does not have: {missing}"
 
 
 @pytest.mark.parametrize("path", GUIDES, ids=lambda p: str(p.relative_to(ROOT)))
