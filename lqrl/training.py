@@ -62,7 +62,7 @@ CURVE_COLUMNS: dict[str, str] = {
              "states on the problem's model, learning and exploration off, truncated within "
              "`eval_tol` (higher is better); absent with `score_on=\"plant\"`",
     "score_plant": "the same on the plant learned on; only when scored there (`--score-on "
-                   "plant|both`, or `auto` with a plant other than the model)",
+                   "plant` or `both`, or `auto` with a plant other than the model)",
 }
 
 #: The keys of ``run.json`` and what each holds (:func:`write_run`).
