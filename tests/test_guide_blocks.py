@@ -9,7 +9,8 @@ The rules (also in docs/architecture.md, "Documentation that runs"):
   per page;
 - in ``bash``/``sh`` blocks every line that starts with ``lqrl `` is run (a
   trailing ``\\`` continues it), with durations capped at
-  :data:`MAX_DURATION` simulated seconds and ``--runs`` at :data:`MAX_RUNS`,
+  :data:`MAX_DURATION` simulated seconds, ``--runs`` at :data:`MAX_RUNS` and
+  ``lqrl reproduce`` on one worker process,
   so a 600-s example is checked in seconds; so are ``cc ...`` and ``./PROGRAM``
   lines; other lines (installs, benchmark scripts, tools) are not run;
 - a ``c`` block with ``file=NAME`` in its info string is written to ``NAME``
@@ -91,6 +92,8 @@ def _capped(args: list[str]) -> list[str]:
         out += ["--duration", f"{MAX_DURATION:g}"]
     if out[:1] == ["reproduce"] and "--runs" not in out:
         out += ["--runs", str(MAX_RUNS)]
+    if out[:1] == ["reproduce"] and "--workers" not in out and "--scheduler" not in out:
+        out += ["--workers", "1"]            # one worker process to start, not one per core
     return out
 
 
@@ -156,6 +159,7 @@ def test_collector_finds_the_blocks() -> None:
              for c in _cli_lines(f[2])]
     assert len(python) >= 30 and sum(c.startswith("lqrl train") for c in shell) >= 5
     assert _capped(["train", "--duration", "600"]) == ["train", "--duration", "3"]
-    assert _capped(["reproduce"]) == ["reproduce", "--duration", "3", "--runs", "1"]
+    assert _capped(["reproduce"]) == ["reproduce", "--duration", "3", "--runs", "1",
+                                       "--workers", "1"]
     assert _cli_lines("lqrl cosim --a \\\n    --b  # c\npip x\n") == ["lqrl cosim --a  --b  # c"]
     assert re.search("notest", Path(__file__).read_text())
