@@ -78,11 +78,28 @@ def _resolve(dotted: str) -> object:
     raise ModuleNotFoundError(dotted)
 
 
+def _exists(path: Path, target: str) -> bool:
+    """Whether ``target`` (relative to ``path``) exists, or is a page the examples
+    gallery generates from ``examples/`` (``docs/auto_examples/NAME``)."""
+    file = (path.parent / target.split("#", 1)[0]).resolve()
+    gallery = (DOCS / "auto_examples").resolve()
+    if file.parent == gallery:
+        source = "GALLERY_HEADER.rst" if file.stem == "index" else f"{file.stem}.py"
+        return (ROOT / "examples" / source).exists()
+    return file.exists()
+
+
 @pytest.mark.parametrize("path", MARKDOWN, ids=lambda p: str(p.relative_to(ROOT)))
 def test_relative_links_point_at_files(path: Path) -> None:
-    missing = [t for t in _relative_links(path)
-               if not (path.parent / t.split("#", 1)[0]).exists()]
+    missing = [t for t in _relative_links(path) if not _exists(path, t)]
     assert missing == [], f"{path.name} links to files that do not exist: {missing}"
+
+
+def test_gallery_links_need_their_example(tmp_path: Path) -> None:
+    assert _exists(DOCS / "index.md", "auto_examples/index.rst")
+    assert _exists(DOCS / "index.md", "auto_examples/dc_motor.rst")
+    assert not _exists(DOCS / "index.md", "auto_examples/no_such_example.rst")
+    assert not _exists(DOCS / "index.md", "no_such_page.md")
 
 
 def test_link_check_sees_links() -> None:
