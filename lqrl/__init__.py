@@ -37,6 +37,7 @@ _API: dict[str, str] = {
     "ResultsError": "lqrl.errors",
     "RunFailedError": "lqrl.errors",
     "SolverError": "lqrl.errors",
+    "StateFeedbackWarning": "lqrl.errors",
     "LQRDesign": "lqrl.control.lqr",
     "discounted_lqr": "lqrl.control.lqr",
     "monotonicity_from_gain": "lqrl.control.lqr",

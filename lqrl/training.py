@@ -32,6 +32,7 @@ from lqrl.io.folders import check_output_name
 from lqrl.learning.config import LSPIConfig
 from lqrl.problems.record import ProblemRecord
 from lqrl.redesign.config import RedesignConfig
+from lqrl.watch.base import RunWatcher, epsilon_at, snapshot_callback
 
 if TYPE_CHECKING:     # the learners, the plants and the scorer are imported where used
     from lqrl.io.checkpoint import LearnerState
@@ -39,7 +40,8 @@ if TYPE_CHECKING:     # the learners, the plants and the scorer are imported whe
     from lqrl.plants.base import Plant
     from lqrl.problems.problem import Problem
 
-__all__ = ["ALGORITHMS", "MAX_STEPS", "ExperimentResult", "TrainConfig", "check_duration",
+__all__ = ["ALGORITHMS", "CURVE_COLUMNS", "MAX_STEPS", "QP_FIELDS", "RUN_JSON_FIELDS",
+           "TIMING_FIELDS", "ExperimentResult", "TrainConfig", "check_duration",
            "make_learner", "package_versions", "plant_identity", "remove_stale_temporaries",
            "run_experiment", "write_run"]
 
@@ -54,6 +56,66 @@ SCORE_ON: tuple[str, ...] = ("auto", "model", "plant", "both")
 #: guarded LQR redesign of :mod:`lqrl.redesign`, alone or followed by the
 #: learned monotone correction.
 ALGORITHMS: tuple[str, ...] = ("monotone", "online", "redesign", "redesign+rbf")
+
+
+#: The columns of ``curve.csv`` in their order, and what each holds (:func:`write_run`;
+#: the documentation's table is generated from this and from a file the writer wrote).
+CURVE_COLUMNS: dict[str, str] = {
+    "time_s": "simulated time of the snapshot (s): 0, every `snapshot_interval` (5 s), "
+              "and the final time if the duration is not a multiple of it",
+    "score": "mean discounted return of the snapshot's policy from the problem's score "
+             "states on the problem's model, learning and exploration off, truncated within "
+             "`eval_tol` (higher is better); absent with `score_on=\"plant\"`",
+    "score_plant": "the same on the plant learned on; only when scored there (`--score-on "
+                   "plant` or `both`, or `auto` with a plant other than the model)",
+}
+
+#: The keys of ``run.json`` and what each holds (:func:`write_run`).
+RUN_JSON_FIELDS: dict[str, str] = {
+    "config": "the run's configuration (`TrainConfig.to_dict`): `algorithm`, `duration`, "
+              "`seed`, `lspi` with every learner setting, `eval_tol`, `asynchronous`, `pace`, "
+              "`problem`, `plant`, `score_on`",
+    "algorithm": "`monotone` or `online`",
+    "seed": "the seed used (an integer, or the `entropy` and `spawn_key` of a spawned "
+            "SeedSequence)",
+    "wall_time_s": "wall-clock time of the learning (s)",
+    "eval_time_s": "wall-clock time of scoring the snapshots (s)",
+    "n_steps": "transitions simulated (duration / dt)",
+    "n_improvements": "policy improvements made",
+    "final_score": "the last snapshot's score on the model (None when not scored there)",
+    "final_score_plant": "the last snapshot's score on the plant (None when not scored there)",
+    "versions": "Python and the versions of lqrl and the packages it relies on",
+    "timing": "asynchronous and paced runs only: improvement lags and step latencies "
+              "(the keys below)",
+    "qp": "monotone only: the improvement QPs (the keys below)",
+    "delta_mon": "monotone only: the monotonicity directions used, one row per input",
+}
+
+#: The keys of ``run.json``'s ``qp`` (:meth:`lqrl.learning.monotone_fit.QPStats.summary`).
+QP_FIELDS: dict[str, str] = {
+    "median_ms": "median QP solve time (ms)",
+    "p99_ms": "99th percentile of the QP solve times (ms)",
+    "max_ms": "largest QP solve time (ms)",
+    "failures": "QPs that failed (the previous policy was kept)",
+    "cold_restarts": "QPs solved only on a fresh solver instance",
+    "reused": "QPs solved on the previous active set without calling the solver",
+    "count": "QPs timed",
+}
+
+#: The keys of ``run.json``'s ``timing`` (:meth:`lqrl.learning.results.TimingReport.to_dict`).
+TIMING_FIELDS: dict[str, str] = {
+    "improvements_published": "improvements published (one lag each)",
+    "lag_steps_median": "median steps from the last transition an improvement used to the "
+                        "first step acting with it",
+    "lag_steps_max": "largest such lag (steps)",
+    "deadline_misses": "paced runs: steps whose work finished after the next sampling "
+                       "instant (None unpaced)",
+    "worst_step_latency_ms": "paced runs: largest time from a sampling instant to the end of "
+                             "its step's work (ms; None unpaced)",
+    "p99_step_latency_ms": "paced runs: 99th percentile of that latency (ms; None unpaced)",
+    "merged_blocks": "blocks that arrived while the worker was busy and were merged into a "
+                     "later improvement",
+}
 
 
 @dataclass(frozen=True)
@@ -280,7 +342,8 @@ def run_experiment(config: TrainConfig, problem: Problem | None = None,
                    checkpoint_every: float | None = None,
                    resume: LearnerState | None = None,
                    meta: dict[str, Any] | None = None,
-                   progress: bool = False) -> ExperimentResult:
+                   progress: bool = False,
+                   watcher: RunWatcher | None = None) -> ExperimentResult:
     """Learn with ``config`` and score every snapshot.
 
     Parameters
@@ -309,6 +372,11 @@ def run_experiment(config: TrainConfig, problem: Problem | None = None,
         name and plant spec a command line needs to resume).
     progress : bool
         Show a progress bar while scoring on the plant.
+    watcher : RunWatcher, optional
+        Told of the run's events (:mod:`lqrl.watch`, e.g. a
+        :class:`~lqrl.watch.tensorboard.TensorBoardWriter`): the LQR reference
+        at the start, each snapshot's score on the model and ε while the run
+        goes on, the plant scores and QP times when it ends.
     """
     from lqrl.evaluation.scoring import learning_curve
     from lqrl.io.checkpoint import save_state
@@ -332,12 +400,31 @@ def run_experiment(config: TrainConfig, problem: Problem | None = None,
             state.meta = info
             save_state(state, checkpoint)
 
-    learning = learner.learn(config.duration, seed=source, callback=callback,
-                             asynchronous=config.asynchronous, pace=config.pace,
-                             checkpoint=writer, checkpoint_every=checkpoint_every,
-                             resume=resume)
-    t0 = time.perf_counter()
     on_model, on_plant = score_targets(config, problem, plant)
+    reported: set[int] = set()          # the snapshot steps the watcher was told of live
+    if watcher is not None:
+        watcher.on_start(dt=problem.dt, description=json.dumps(config.to_dict()),
+                         references={"lqr_model": _lqr_score(problem, config)} if on_model
+                         else {})
+        shown = callback
+
+        def then(done: int, total: int) -> None:
+            reported.add(done)
+            if shown is not None:
+                shown(done, total)
+
+        callback = snapshot_callback(learner, watcher, tol=config.eval_tol,
+                                     score_model=on_model, then=then)
+    try:
+        learning = learner.learn(config.duration, seed=source, callback=callback,
+                                 asynchronous=config.asynchronous, pace=config.pace,
+                                 checkpoint=writer, checkpoint_every=checkpoint_every,
+                                 resume=resume)
+    except BaseException:
+        if watcher is not None:
+            watcher.on_end()             # what was written so far stays readable
+        raise
+    t0 = time.perf_counter()
     times, scores = learning_curve(problem, learning, tol=config.eval_tol) if on_model else (
         learning.times.copy(), None)
     scores_plant = learning_curve(problem, learning, tol=config.eval_tol, plant=plant,
@@ -346,8 +433,42 @@ def run_experiment(config: TrainConfig, problem: Problem | None = None,
         used: int | dict[str, Any] = {"entropy": seed.entropy, "spawn_key": list(seed.spawn_key)}
     else:
         used = config.seed if seed is None else int(seed)
-    return ExperimentResult(config, learning, times, scores, time.perf_counter() - t0, used,
-                            scores_plant, problem.record())
+    result = ExperimentResult(config, learning, times, scores, time.perf_counter() - t0, used,
+                              scores_plant, problem.record())
+    if watcher is not None:
+        _report_end(watcher, result, problem, plant, reported)
+    return result
+
+
+def _lqr_score(problem: Problem, config: TrainConfig, plant: Plant | None = None) -> float:
+    """The saturated discounted LQR's score on the model (or on ``plant``)."""
+    from lqrl.control.lqr import discounted_lqr
+    from lqrl.evaluation.scoring import score
+
+    design = discounted_lqr(problem)
+    return score(problem, lambda x: design.policy(x, problem), tol=config.eval_tol, plant=plant)
+
+
+def _report_end(watcher: RunWatcher, result: ExperimentResult, problem: Problem,
+                plant: Plant | None, reported: set[int]) -> None:
+    """Tell ``watcher`` what it could not be told while the run went on: the snapshots
+    not reported live (the first, a final partial one, those before a resume), the
+    plant scores with the LQR's plant score, the QP times; then end it."""
+    lr, dt = result.learning, problem.dt
+    steps = [round(t / dt) for t in result.times]
+    if result.scores_plant is not None:
+        watcher.on_reference("lqr_plant", _lqr_score(problem, result.config, plant))
+    for i, step in enumerate(steps):
+        live = step in reported
+        watcher.on_snapshot(
+            step, epsilon=None if live else epsilon_at(lr.config, dt, step),
+            score=None if live or result.scores is None else float(result.scores[i]),
+            score_plant=None if result.scores_plant is None else float(result.scores_plant[i]))
+    qp_ms = np.asarray(lr.qp_solve_ms, dtype=float)
+    every = lr.config.k_theta if len(qp_ms) == lr.n_improvements else 1
+    for i, ms in enumerate(qp_ms):
+        watcher.on_improvement((i + 1) * every, float(ms))
+    watcher.on_end()
 
 
 def score_targets(config: TrainConfig, problem: Problem,

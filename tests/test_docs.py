@@ -30,7 +30,8 @@ MARKDOWN = [ROOT / "README.md", ROOT / "CHANGELOG.md", *sorted(DOCS.glob("*.md")
 GUIDES = [ROOT / "README.md"] + [DOCS / f"{name}.md" for name in (
     "index", "architecture", "getting-started", "method", "lqr-convention", "cli",
     "reproduction", "advanced", "errors", "performance", "export", "deep-rl", "plants",
-    "nonlinear", "fmu", "errors-reliability", "beyond-lqr")]
+    "nonlinear", "fmu", "errors-reliability", "beyond-lqr", "lqr-redesign", "problems",
+    "watching", "files")]
 
 #: Top-level folders a backticked repository path may start with.
 REPO_FOLDERS = ("lqrl/", "tests/", "benchmarks/", "examples/", "docs/", "models/", ".ci/")
@@ -78,16 +79,46 @@ def _resolve(dotted: str) -> object:
     raise ModuleNotFoundError(dotted)
 
 
+def _exists(path: Path, target: str) -> bool:
+    """Whether ``target`` (relative to ``path``) exists, or is a page the examples
+    gallery generates from ``examples/`` (``docs/auto_examples/NAME``)."""
+    file = (path.parent / target.split("#", 1)[0]).resolve()
+    gallery = (DOCS / "auto_examples").resolve()
+    if file.parent == gallery:
+        source = "GALLERY_HEADER.rst" if file.stem == "index" else f"{file.stem}.py"
+        return (ROOT / "examples" / source).exists()
+    return file.exists()
+
+
 @pytest.mark.parametrize("path", MARKDOWN, ids=lambda p: str(p.relative_to(ROOT)))
 def test_relative_links_point_at_files(path: Path) -> None:
-    missing = [t for t in _relative_links(path)
-               if not (path.parent / t.split("#", 1)[0]).exists()]
+    missing = [t for t in _relative_links(path) if not _exists(path, t)]
     assert missing == [], f"{path.name} links to files that do not exist: {missing}"
 
 
+def test_gallery_links_need_their_example(tmp_path: Path) -> None:
+    assert _exists(DOCS / "index.md", "auto_examples/index.rst")
+    assert _exists(DOCS / "index.md", "auto_examples/dc_motor.rst")
+    assert not _exists(DOCS / "index.md", "auto_examples/no_such_example.rst")
+    assert not _exists(DOCS / "index.md", "no_such_page.md")
+
+
 def test_link_check_sees_links() -> None:
-    # The README links to the docs: if the pattern found nothing, the check above is empty.
-    assert "docs/index.md" in _relative_links(ROOT / "README.md")
+    # If the pattern found nothing, the check above would be empty.
+    assert "CHANGELOG.md" in _relative_links(ROOT / "README.md")
+    assert "getting-started.md" in _relative_links(DOCS / "index.md")
+
+
+def test_readme_names_pages_the_site_has() -> None:
+    """The README's documentation section names built pages (``X.html``) of the site,
+    each made from a source under docs/ (or the gallery from examples/)."""
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    section = text.split("## Documentation", 1)[1].split("\n## ", 1)[0]
+    pages = re.findall(r"`([\w/-]+)\.html`", section)
+    assert {"index", "getting-started", "auto_examples/index", "api/index"} <= set(pages)
+    missing = [p for p in pages if not (p == "auto_examples/index" or any(
+        (DOCS / f"{p}{suffix}").exists() for suffix in (".md", ".rst")))]
+    assert missing == [], f"README names pages the site does not have: {missing}"
 
 
 @pytest.mark.parametrize("path", GUIDES, ids=lambda p: str(p.relative_to(ROOT)))

@@ -29,8 +29,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "saturated LQR, with the half-resolution check) and, for 2 states, solution.png.")
     p.add_argument("--problem", choices=problem_names(), default=DEFAULT_PROBLEM,
                    help=f"benchmark problem (default {DEFAULT_PROBLEM})")
-    p.add_argument("--plant", default="linear",
-                   help="'linear' (the problem's own plant, default), 'model' (its linear "
+    p.add_argument("--plant", default="problem",
+                   help="'problem' (the problem's own plant, default), 'linear' (its linear "
                    "model) or 'fmu:PATH[?OPTIONS]' (stepped one state at a time)")
     p.add_argument("--grid", type=int, nargs="+", default=None, metavar="N",
                    help="nodes per state: one number for all or one per state (default "
@@ -59,7 +59,7 @@ def run(args: argparse.Namespace) -> int:
     problem = entry.problem()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    plant = "model" if args.plant == "model" else other_plant(args.plant, problem)
+    plant = other_plant(args.plant, problem)
     grid = None if args.grid is None else (args.grid[0] if len(args.grid) == 1 else args.grid)
     levels = args.levels[0] if len(args.levels) == 1 else args.levels
     try:
@@ -67,7 +67,7 @@ def run(args: argparse.Namespace) -> int:
                          actions=problem.actions if args.learner_actions else None,
                          tol=args.tol, check=not args.no_check, progress=None)
     finally:
-        if plant is not None and plant != "model":
+        if plant is not None:
             plant.close()
     buf = io.BytesIO()
     np.savez(buf, value=result.value, levels=result.levels,
