@@ -122,8 +122,34 @@ PLANTS: list[PlantCase] = [
     PlantCase("two_inertia", "model"),
 ]
 
-#: The learner rows: add a learner with one entry (filled by the learners' owners).
-LEARNERS: list[Learner] = []
+def _online_derived(problem: lqrl.Problem, plant: Any, seed: np.random.SeedSequence) -> Any:
+    """Online LSPI, 300 s, with the settings ``LSPIConfig.for_problem`` derives."""
+    config = lqrl.LSPIConfig.for_problem(problem, duration=300.0, algorithm="online")
+    return lqrl.OnlineLSPI(problem, config, plant=plant).learn(
+        300.0, seed=np.random.default_rng(seed))
+
+
+def _guarded_redesign(problem: lqrl.Problem, plant: Any, seed: np.random.SeedSequence) -> Any:
+    """The guarded LQR redesign with friction and dead-zone terms (30 s of plant data),
+    the settings ``docs/lqr-redesign.md`` recommends."""
+    import dataclasses
+
+    from lqrl.redesign import LQRRedesign, RedesignConfig
+
+    lspi = dataclasses.replace(lqrl.LSPIConfig.for_problem(problem), sizes=(17, 17),
+                               n_samples=2000)
+    cfg = RedesignConfig(correction=False, coulomb=1, dead_zone=True)
+    return LQRRedesign(problem, lspi, cfg, plant=plant).learn(
+        30.0, seed=np.random.default_rng(seed))
+
+
+#: The learner rows: add a learner with one entry.
+LEARNERS: list[Learner] = [
+    Learner("online LSPI, derived settings, 300 s", (("pendulum_swingup", "nonlinear"),),
+            _online_derived),
+    Learner("guarded LQR redesign, 30 s", (("dc_motor", "J x 5, Coulomb 5 mN m"),),
+            _guarded_redesign),
+]
 
 
 def saturated_lqr(problem: lqrl.Problem, gain_of: lqrl.Problem | None = None) -> Policyish:
