@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import dataclasses
 import logging
-import os
 import sys
 import time
 from collections.abc import Sequence
@@ -25,10 +24,11 @@ from lqrl.dp.result import OptimalReport, OptimalResult, headroom
 from lqrl.dp.transitions import Dynamics, build_transitions, dynamics_of, table_bytes
 from lqrl.dp.value_iteration import value_iteration
 from lqrl.errors import InvalidParameterError
+from lqrl.learning.run_size import available_memory
 from lqrl.policies.grid import StateGrid
 from lqrl.problems.problem import Problem, grid_states
 
-__all__ = ["DEFAULT_GRID", "MAX_STATES", "available_memory", "input_levels", "optimal"]
+__all__ = ["DEFAULT_GRID", "MAX_STATES", "input_levels", "optimal"]
 
 _log = logging.getLogger("lqrl.dp")
 
@@ -39,21 +39,6 @@ MAX_STATES: int = 4
 #: Rough CPU seconds per table entry (node x level x corner) of a whole solve, measured on
 #: a 2-core machine; only for the printed estimate.
 _SECONDS_PER_ENTRY = 1.5e-7
-
-
-def available_memory() -> int | None:
-    """Bytes of memory available to a new allocation (Linux ``MemAvailable``), or None."""
-    try:
-        with open("/proc/meminfo", encoding="ascii") as f:
-            for line in f:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except (OSError, ValueError, IndexError):
-        pass
-    try:
-        return int(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
-    except (ValueError, OSError, AttributeError):
-        return None
 
 
 def _gib(n: float) -> str:
