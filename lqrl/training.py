@@ -75,7 +75,9 @@ RUN_JSON_FIELDS: dict[str, str] = {
     "config": "the run's configuration (`TrainConfig.to_dict`): `algorithm`, `duration`, "
               "`seed`, `lspi` with every learner setting, `eval_tol`, `asynchronous`, `pace`, "
               "`problem`, `plant`, `score_on`",
-    "algorithm": "`monotone` or `online`",
+    "algorithm": "`monotone`, `online`, `redesign` or `redesign+rbf`",
+    "problem": "the problem the run learned on (`Problem.record`): `name`, `dt`, the state and "
+               "input boxes, names and units, from which `lqrl export` takes them",
     "seed": "the seed used (an integer, or the `entropy` and `spawn_key` of a spawned "
             "SeedSequence)",
     "wall_time_s": "wall-clock time of the learning (s)",
