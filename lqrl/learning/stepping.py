@@ -46,6 +46,14 @@ class Segment(NamedTuple):
     features: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
 
+def _segment_buffers(count: int, n: int, size: int) -> tuple[np.ndarray, ...]:
+    """Uninitialised ``xs, aa, xn, phi, phi_next, a_next`` of a ``count``-step segment."""
+    xs, xn = np.empty((count, n)), np.empty((count, n))
+    aa, a_next = np.empty(count, dtype=np.int64), np.empty(count, dtype=np.int64)
+    phi, phi_next = np.empty((count, size)), np.empty((count, size))
+    return xs, aa, xn, phi, phi_next, a_next
+
+
 class PythonSteps:
     """Steps through :meth:`Plant.step` and the policy's single-state :meth:`Policy.act`."""
 
@@ -98,14 +106,11 @@ class CompiledSteps:
                  random_actions: np.ndarray) -> tuple[np.ndarray, Segment]:
         """Act from ``x`` for ``len(explore)`` steps; the last state and the segment."""
         code, params, gain = policy.compiled()
-        count, n, size = len(explore), self._n, self._size
-        xs, xn = np.empty((count, n)), np.empty((count, n))
-        aa, a_next = np.empty(count, dtype=np.int64), np.empty(count, dtype=np.int64)
-        phi, phi_next = np.empty((count, size)), np.empty((count, size))
+        xs, aa, xn, phi, phi_next, a_next = _segment_buffers(len(explore), self._n, self._size)
         self._kernels.run_segment(x, *self._linear, self._acts, explore, random_actions,
                                   *self._rbf, code, params, gain, self._lo, self._hi, xs, aa,
                                   xn, phi, phi_next, a_next)
-        self._sync(xn[-1], count)
+        self._sync(xn[-1], len(explore))
         return xn[-1].copy(), Segment(xs, aa, xn, (phi, phi_next, a_next))
 
     def features(self, policy: Policy, x: np.ndarray,
@@ -145,10 +150,7 @@ class CompiledFMUSteps(CompiledSteps):
                  random_actions: np.ndarray) -> tuple[np.ndarray, Segment]:
         """Act from ``x`` for ``len(explore)`` steps; the last state and the segment."""
         code, params, gain = policy.compiled()
-        count, n, size = len(explore), self._n, self._size
-        xs, xn = np.empty((count, n)), np.empty((count, n))
-        aa, a_next = np.empty(count, dtype=np.int64), np.empty(count, dtype=np.int64)
-        phi, phi_next = np.empty((count, size)), np.empty((count, size))
+        xs, aa, xn, phi, phi_next, a_next = _segment_buffers(len(explore), self._n, self._size)
         fmu = self._fmu
         done = self._kernels.run_segment_fmu(
             np.ascontiguousarray(x, dtype=float), fmu.handle, fmu.hidden_start, fmu.clock,
@@ -156,7 +158,7 @@ class CompiledFMUSteps(CompiledSteps):
             explore, random_actions,
             *self._rbf, code, params, gain, self._lo, self._hi, xs, aa, xn, phi, phi_next,
             a_next, self._err)
-        if done < count:
+        if done < len(explore):
             exc = self._failure(self._err)
             exc.steps_in_segment = done  # type: ignore[attr-defined]
             raise exc

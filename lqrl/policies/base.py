@@ -339,6 +339,32 @@ COMPILED_METHODS = ("__call__", "stacked_inputs", "act", "action_index",
                     "action_index_at_features")
 
 
+def grid_fields(data: dict[str, np.ndarray], path: Path
+                ) -> tuple[list[int], tuple[bool, ...] | None]:
+    """The grid sizes and the optional periodic flags a ``policy.npz`` records.
+
+    Parameters
+    ----------
+    data : dict
+        The file's arrays.
+    path : Path
+        The file, named in the error.
+
+    Returns
+    -------
+    sizes : list of int
+    periodic : tuple of bool or None
+    """
+    sizes = np.asarray(data["sizes"])
+    if sizes.ndim != 1 or not np.issubdtype(sizes.dtype, np.integer):
+        raise ResultsError(f"{path}: sizes must be a vector of integers, got "
+                           f"{sizes.dtype} array {sizes.tolist()}")
+    periodic = None
+    if "periodic" in data:
+        periodic = tuple(bool(v) for v in np.asarray(data["periodic"]).reshape(-1))
+    return [int(s) for s in sizes], periodic
+
+
 def _compile_is_own(cls: type) -> bool:
     """True unless ``cls`` or a class between it and the one defining ``_compile``
     (in the method resolution order) defines one of :data:`COMPILED_METHODS`."""
@@ -368,15 +394,8 @@ class RBFPolicy(Policy):
 
     @staticmethod
     def _grid_from(data: dict[str, np.ndarray], path: Path) -> RBFGrid:
-        sizes = np.asarray(data["sizes"])
-        if sizes.ndim != 1 or not np.issubdtype(sizes.dtype, np.integer):
-            raise ResultsError(f"{path}: sizes must be a vector of integers, got "
-                               f"{sizes.dtype} array {sizes.tolist()}")
-        periodic = None
-        if "periodic" in data:
-            periodic = tuple(bool(v) for v in np.asarray(data["periodic"]).reshape(-1))
-        return RBFGrid(data["low"], data["high"], [int(s) for s in sizes], data["widths"],
-                       periodic)
+        sizes, periodic = grid_fields(data, path)
+        return RBFGrid(data["low"], data["high"], sizes, data["widths"], periodic)
 
     def _identity_arrays(self) -> list[np.ndarray]:
         g = self.grid

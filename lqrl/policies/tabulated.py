@@ -15,8 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from lqrl._validation import as_bounds, as_matrix, fail
-from lqrl.errors import ResultsError
-from lqrl.policies.base import Policy, frozen_copy, nearest_action
+from lqrl.policies.base import Policy, frozen_copy, grid_fields, nearest_action
 from lqrl.policies.grid import StateGrid
 
 __all__ = ["TabulatedPolicy"]
@@ -113,13 +112,7 @@ class TabulatedPolicy(Policy):
 
     @classmethod
     def _from_arrays(cls, data: dict[str, np.ndarray], path: Path) -> TabulatedPolicy:
-        sizes = np.asarray(data["sizes"])
-        if sizes.ndim != 1 or not np.issubdtype(sizes.dtype, np.integer):
-            raise ResultsError(f"{path}: sizes must be a vector of integers, got "
-                               f"{sizes.dtype} array {sizes.tolist()}")
-        periodic = None
-        if "periodic" in data:
-            periodic = tuple(bool(v) for v in np.asarray(data["periodic"]).reshape(-1))
-        grid = StateGrid(data["low"], data["high"], [int(s) for s in sizes], periodic)
+        sizes, periodic = grid_fields(data, path)
+        grid = StateGrid(data["low"], data["high"], sizes, periodic)
         acts = data["actions"] if data["actions"].size else None
         return cls(grid, data["params"], data["input_low"], data["input_high"], acts)
