@@ -29,9 +29,14 @@ import numpy as np
 from scipy import stats
 
 from lqrl._validation import check_positive, fail
-from lqrl.evaluation.scoring import discounted_returns, horizon, plant_returns
-from lqrl.plants.capabilities import LinearDynamics, SupportsBatchSteps, SupportsCompiledSteps
-from lqrl.problems.problem import Problem, grid_states
+from lqrl.evaluation.scoring import (
+    discounted_returns,
+    horizon,
+    plant_linear_dynamics,
+    plant_returns,
+)
+from lqrl.plants.capabilities import LinearDynamics, SupportsBatchSteps
+from lqrl.problems.problem import Problem
 
 __all__ = ["ROUNDING", "GuardDecision", "guard", "policy_returns"]
 
@@ -95,7 +100,7 @@ def policy_returns(problem: Problem, policy: Callable[[np.ndarray], np.ndarray],
         u = np.asarray(policy(x), dtype=float).reshape(x.shape[0], problem.ninputs)
         return problem.saturate_input(u)
 
-    linear = _linear_dynamics(problem, plant)
+    linear = plant_linear_dynamics(problem, plant)
     if linear is not None:
         returns = discounted_returns(problem, states, act, steps, _Batched(linear))
     elif isinstance(plant, SupportsBatchSteps):
@@ -114,18 +119,6 @@ class _Batched:
     def batch_step(self, x: np.ndarray, u: np.ndarray, t: float = 0.0) -> np.ndarray:
         A, B, low, high = self.dynamics
         return np.clip(x @ A.T + u @ B.T, low, high)
-
-
-def _linear_dynamics(problem: Problem, plant: Any) -> LinearDynamics | None:
-    """The plant's declared linear dynamics for every input of the problem's box, or None."""
-    if not isinstance(plant, SupportsCompiledSteps):
-        return None
-    corners = grid_states(list(zip(problem.input_low, problem.input_high)))
-    dyn = plant.compiled_dynamics(np.vstack([problem.actions, corners]))
-    n, m = problem.nstates, problem.ninputs
-    if dyn is None or np.shape(dyn.A) != (n, n) or np.shape(dyn.B) != (n, m):
-        return None
-    return dyn
 
 
 def guard(problem: Problem, plant: Any, incumbent: Callable[[np.ndarray], np.ndarray],

@@ -30,7 +30,8 @@ from lqrl.problems.returns import discounted_returns, horizon
 if TYPE_CHECKING:  # pragma: no cover
     from lqrl.learning.results import LearningResult
 
-__all__ = ["discounted_returns", "horizon", "learning_curve", "plant_returns", "rollout", "score"]
+__all__ = ["discounted_returns", "horizon", "learning_curve", "plant_linear_dynamics",
+           "plant_returns", "rollout", "score"]
 
 
 def _initial_states(problem: Problem, x0: np.ndarray | None) -> np.ndarray:
@@ -162,7 +163,7 @@ def learning_curve(problem: Problem, result: LearningResult, x0: np.ndarray | No
         returns = discounted_returns(problem, x_init, act, steps)
         return result.times.copy(), returns.mean(axis=1)
     with _plant_for(problem, plant) as sim:
-        fast = compiled(_linear_dynamics(problem, sim))
+        fast = compiled(plant_linear_dynamics(problem, sim))
         if fast is None:
             fast = _compiled_fmu(problem, result, states, steps, sim)
         if fast is not None:
@@ -206,9 +207,17 @@ def _batch_steps(plant: Plant) -> bool:
     return isinstance(plant, SupportsBatchSteps) and getattr(plant, "batch_step_is_step", True)
 
 
-def _linear_dynamics(problem: Problem, plant: Plant) -> LinearDynamics | None:
+def plant_linear_dynamics(problem: Problem, plant: Plant) -> LinearDynamics | None:
     """The plant's :class:`LinearDynamics` for any input in the problem's input box (and
-    its discrete actions), if it declares them; else None."""
+    its discrete actions), if it declares them; else None.
+
+    Parameters
+    ----------
+    problem : Problem
+        Gives the input box, the discrete actions and the expected shapes.
+    plant : Plant
+        Any plant; only one declaring ``SupportsCompiledSteps`` can answer.
+    """
     if not isinstance(plant, SupportsCompiledSteps):
         return None
     corners = grid_states(list(zip(problem.input_low, problem.input_high)))
