@@ -44,6 +44,16 @@ def _num(v: float) -> str:
     return text if any(ch in text for ch in ".en") else text + ".0"
 
 
+def _box_arrays(spec: PolicySpec) -> str:
+    """The C definitions of the state and input boxes every exported policy carries."""
+    rows = [("lqrl_state_low", "LQRL_NSTATES", spec.state_low),
+            ("lqrl_state_high", "LQRL_NSTATES", spec.state_high),
+            ("lqrl_input_low", "LQRL_NINPUTS", spec.input_low),
+            ("lqrl_input_high", "LQRL_NINPUTS", spec.input_high)]
+    return "\n".join(f"const double {name}[{size}] = {{\n{_array(values)}\n}};"
+                      for name, size, values in rows)
+
+
 def _array(values: Iterable[float], per_line: int = 4, indent: str = "    ") -> str:
     vals = [_num(v) for v in values]
     lines = [", ".join(vals[i:i + per_line]) for i in range(0, len(vals), per_line)]
@@ -110,18 +120,7 @@ def _tabulated_source(spec: PolicySpec) -> str:
 #define NNODES {int(np.prod(sizes))}
 #define NCORNERS {1 << spec.nstates}
 
-const double lqrl_state_low[LQRL_NSTATES] = {{
-{_array(spec.state_low)}
-}};
-const double lqrl_state_high[LQRL_NSTATES] = {{
-{_array(spec.state_high)}
-}};
-const double lqrl_input_low[LQRL_NINPUTS] = {{
-{_array(spec.input_low)}
-}};
-const double lqrl_input_high[LQRL_NINPUTS] = {{
-{_array(spec.input_high)}
-}};
+{_box_arrays(spec)}
 
 /* Grid: nodes per dimension, first node, step, period (0: not periodic). */
 static const int SIZES[NDIM] = {{ {", ".join(map(str, sizes))} }};
@@ -206,18 +205,7 @@ def c_source(spec: PolicySpec) -> str:
 #define NCENTERS {int(sum(sizes))}
 #define NROWS {n_rows} /* {'discrete actions' if greedy else 'inputs'} */
 
-const double lqrl_state_low[LQRL_NSTATES] = {{
-{_array(spec.state_low)}
-}};
-const double lqrl_state_high[LQRL_NSTATES] = {{
-{_array(spec.state_high)}
-}};
-const double lqrl_input_low[LQRL_NINPUTS] = {{
-{_array(spec.input_low)}
-}};
-const double lqrl_input_high[LQRL_NINPUTS] = {{
-{_array(spec.input_high)}
-}};
+{_box_arrays(spec)}
 
 /* RBF grid: sizes, offsets into CENTERS, centres per dimension, widths. */
 static const int SIZES[NDIM] = {{ {", ".join(map(str, sizes))} }};
