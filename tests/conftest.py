@@ -6,6 +6,8 @@ several test modules are made once per session. Every run has a fixed seed.
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, settings
@@ -23,6 +25,24 @@ settings.register_profile(
     database=None,
 )
 settings.load_profile("lqrl")
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_cmdline_main(config: pytest.Config) -> None:
+    """Run the whole suite on every core when pytest-xdist is installed.
+
+    Only a run of the whole suite (no test paths given, no ``-n`` option) is
+    spread over the cores; a run of chosen tests stays in one process, and
+    without pytest-xdist the suite runs in one process as before. ``-n 0``
+    forces one process.
+    """
+    whole_suite = config.args_source == pytest.Config.ArgsSource.TESTPATHS
+    if not whole_suite or not config.pluginmanager.hasplugin("xdist"):
+        return
+    if config.option.numprocesses is None and not hasattr(config, "workerinput"):
+        cores = (len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
+                 else os.cpu_count() or 1)
+        config.option.numprocesses = min(4, cores)
 
 #: Simulated length (s) of the short learning runs shared by the tests.
 SHORT_RUN_S = 30.0

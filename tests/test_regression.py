@@ -62,19 +62,43 @@ def test_learning_run_matches_the_pinned_reference(name: str) -> None:
     _assert_close_to_rounding(scores, REFERENCE[f"{name}/scores"], SCORE_RTOL)
 
 
+def _rows(path: Path) -> list[dict[str, str]]:
+    with open(path) as fh:
+        return list(csv.DictReader(fh))
+
+
+def _close_scores(got: object, ref: object, where: str) -> None:
+    """``got`` equals ``ref`` (numbers within SCORE_RTOL, all else exactly)."""
+    if isinstance(ref, dict):
+        assert isinstance(got, dict) and got.keys() == ref.keys(), where
+        for key in ref:
+            _close_scores(got[key], ref[key], f"{where}.{key}")
+    elif isinstance(ref, float):
+        assert isinstance(got, float), where
+        assert abs(got - ref) <= SCORE_RTOL * max(abs(ref), 1.0), (where, got, ref)
+    else:
+        assert got == ref, where
+
+
 def test_reproduce_matches_the_pinned_reference(tmp_path: Path) -> None:
     from lqrl.reproduction import ReproduceConfig, reproduce
 
     out = tmp_path / "r"
     reproduce(ReproduceConfig(runs=2, duration=10.0), out, workers=1, progress=False)
-    assert (out / "curves.csv").read_bytes() == (HERE / "reproduce_curves.csv").read_bytes()
-    got = json.loads((out / "summary.json").read_text())
-    ref = json.loads((HERE / "reproduce_summary.json").read_text())
+    # the same rows and columns; scores within rounding (the byte-identity of two
+    # runs in one environment is tested in test_reproduce.py)
+    got, ref = _rows(out / "curves.csv"), _rows(HERE / "reproduce_curves.csv")
+    assert len(got) == len(ref) == 12
+    for g, r in zip(got, ref, strict=True):
+        assert g.keys() == r.keys()
+        assert (g["algorithm"], g["run"], g["time_s"]) == (r["algorithm"], r["run"], r["time_s"])
+        _close_scores(float(g["score"]), float(r["score"]), f"curves.csv {r}")
+    summary = json.loads((out / "summary.json").read_text())
+    pinned = json.loads((HERE / "reproduce_summary.json").read_text())
     for alg in ("monotone", "online"):
         for key in ("final_score", "score_at_0s", "score_at_10s", "time_to_within_1pct_s"):
-            assert got["algorithms"][alg][key] == ref["algorithms"][alg][key], (alg, key)
-    with open(out / "curves.csv") as fh:
-        assert len(list(csv.DictReader(fh))) == 12
+            _close_scores(summary["algorithms"][alg][key], pinned["algorithms"][alg][key],
+                          f"{alg}.{key}")
 
 
 def test_moved_names_and_modules_still_resolve_with_a_deprecation_warning() -> None:
