@@ -28,6 +28,7 @@ compiled form is wrong).
 
 from __future__ import annotations
 
+import math
 import warnings
 
 import numpy as np
@@ -126,56 +127,82 @@ def _normalize(f: np.ndarray, lo: int, hi: int, r: np.ndarray,
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def _dot(phi: np.ndarray, w: np.ndarray, a0: np.ndarray, a1: np.ndarray,
-         out: np.ndarray) -> None:  # pragma: no cover - compiled
-    """``out[b] = φ[:, b] · w`` for every column ``b``, accumulated as ``numpy.einsum``
-    does: two lanes (even, odd entries), four pairs per pass, multiply then add."""
-    n = w.size
-    for b in range(CHUNK):
-        a0[b] = 0.0
-        a1[b] = 0.0
-    i = 0
-    while i + 8 <= n:
-        w0, w1, w2, w3 = w[i], w[i + 1], w[i + 2], w[i + 3]
-        w4, w5, w6, w7 = w[i + 4], w[i + 5], w[i + 6], w[i + 7]
-        for b in range(CHUNK):
-            a0[b] = phi[i, b] * w0 + (phi[i + 2, b] * w2 + (phi[i + 4, b] * w4 + (
-                phi[i + 6, b] * w6 + a0[b])))
-            a1[b] = phi[i + 1, b] * w1 + (phi[i + 3, b] * w3 + (phi[i + 5, b] * w5 + (
-                phi[i + 7, b] * w7 + a1[b])))
-        i += 8
-    while i < n:
-        for b in range(CHUNK):
-            a0[b] = phi[i, b] * w[i] + a0[b]
-        if i + 1 < n:
-            for b in range(CHUNK):
-                a1[b] = phi[i + 1, b] * w[i + 1] + a1[b]
-        i += 2
-    for b in range(CHUNK):
-        out[b] = 0.0 + (a0[b] + a1[b])
+def _leading(f: np.ndarray, offsets: np.ndarray, one: np.ndarray,
+             two: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
+    """The Kronecker product (C order) of the columns' factors of every dimension but the
+    last, in ``one`` or ``two`` (returned); a single row of ones for one dimension.
 
-
-@numba.njit(cache=True, nogil=True, error_model="numpy")
-def _kron(f: np.ndarray, offsets: np.ndarray, one: np.ndarray,
-          two: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
-    """The normalized RBF vectors ``⊗_d f_d`` (C order) of the columns, in ``one`` or
-    ``two`` (returned): the running product times the next factor, as numpy forms it."""
+    The running product times the next factor, as numpy forms the RBF vector, so
+    that one more product with the last factor gives its entries to the bit."""
     src, dst = one, two
-    nd0 = offsets[1] - offsets[0]
-    for i in range(nd0):
-        for b in range(CHUNK):
-            src[i, b] = f[i, b]
-    length = nd0
-    for d in range(1, offsets.size - 1):
+    for b in range(CHUNK):
+        src[0, b] = 1.0
+    length = 1
+    for d in range(offsets.size - 2):
         lo = offsets[d]
         nd = offsets[d + 1] - lo
-        for i in range(length):
+        if d == 0:
             for j in range(nd):
                 for b in range(CHUNK):
-                    dst[i * nd + j, b] = src[i, b] * f[lo + j, b]
+                    dst[j, b] = f[lo + j, b]
+        else:
+            for i in range(length):
+                for j in range(nd):
+                    for b in range(CHUNK):
+                        dst[i * nd + j, b] = src[i, b] * f[lo + j, b]
         length *= nd
         src, dst = dst, src
     return src
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _contract(f: np.ndarray, offsets: np.ndarray, lead: np.ndarray, w: np.ndarray,
+              ph: np.ndarray, a0: np.ndarray, a1: np.ndarray,
+              val: np.ndarray) -> None:  # pragma: no cover - compiled
+    """``val[p, b] = φ[:, b] · w[p]`` with the RBF vector ``φ`` formed on the fly.
+
+    Entry ``k`` of ``φ`` is ``lead[k // N_D] · f_D[k % N_D]`` (the Kronecker
+    product's last factor), made eight at a time and never stored; each row
+    ``p`` accumulates as ``numpy.einsum`` does: two lanes (even, odd entries),
+    four pairs per pass, multiply then add."""
+    P, n = w.shape
+    D = offsets.size - 1
+    lo = offsets[D - 1]
+    nd = offsets[D] - lo
+    for p in range(P):
+        for b in range(CHUNK):
+            a0[p, b] = 0.0
+            a1[p, b] = 0.0
+    i = 0
+    while i + 8 <= n:
+        for q in range(8):
+            r, c = divmod(i + q, nd)
+            for b in range(CHUNK):
+                ph[q, b] = lead[r, b] * f[lo + c, b]
+        for p in range(P):
+            w0, w1, w2, w3 = w[p, i], w[p, i + 1], w[p, i + 2], w[p, i + 3]
+            w4, w5, w6, w7 = w[p, i + 4], w[p, i + 5], w[p, i + 6], w[p, i + 7]
+            for b in range(CHUNK):
+                a0[p, b] = ph[0, b] * w0 + (ph[2, b] * w2 + (ph[4, b] * w4 + (
+                    ph[6, b] * w6 + a0[p, b])))
+                a1[p, b] = ph[1, b] * w1 + (ph[3, b] * w3 + (ph[5, b] * w5 + (
+                    ph[7, b] * w7 + a1[p, b])))
+        i += 8
+    while i < n:
+        for q in range(min(2, n - i)):
+            r, c = divmod(i + q, nd)
+            for b in range(CHUNK):
+                ph[q, b] = lead[r, b] * f[lo + c, b]
+        for p in range(P):
+            for b in range(CHUNK):
+                a0[p, b] = ph[0, b] * w[p, i] + a0[p, b]
+            if i + 1 < n:
+                for b in range(CHUNK):
+                    a1[p, b] = ph[1, b] * w[p, i + 1] + a1[p, b]
+        i += 2
+    for p in range(P):
+        for b in range(CHUNK):
+            val[p, b] = 0.0 + (a0[p, b] + a1[p, b])
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -201,75 +228,144 @@ def _quadratic(v: np.ndarray, M: np.ndarray, t: int) -> float:  # pragma: no cov
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def _step(g: np.ndarray, x: np.ndarray, u: np.ndarray, total: np.ndarray, disc: float,
-          M: int, code: int, params: np.ndarray, gain: np.ndarray, actions: np.ndarray,
+def _snapshot_step(s: int, k: int, g: np.ndarray, x: np.ndarray, u: np.ndarray,
+                   total: np.ndarray, ids: np.ndarray, live: np.ndarray, out: np.ndarray,
+                   discs: np.ndarray, M: int, code: int, params: np.ndarray,
+                   gain: np.ndarray, actions: np.ndarray, p_low: np.ndarray,
+                   p_high: np.ndarray, u_low: np.ndarray, u_high: np.ndarray, A: np.ndarray,
+                   B: np.ndarray, x_low: np.ndarray, x_high: np.ndarray, wrap: np.ndarray,
+                   Q: np.ndarray, R: np.ndarray, centers: np.ndarray, widths: np.ndarray,
+                   offsets: np.ndarray, periods: np.ndarray) -> None:  # pragma: no cover
+    """Step ``k`` of snapshot ``s``'s live rollouts: slots ``s M`` to ``s M + live[s]``.
+
+    Slot ``t`` holds rollout ``ids[t]``; ``g[t]`` holds ``exp`` of the
+    exponents of its state ``x[t]``. The step writes the inputs to
+    ``u[ids[t]]``, adds ``discs[k] · ρ(x, u)`` to ``total[t]``, moves ``x`` on
+    and leaves the exponents of the new states in ``g``. A rollout whose state
+    the step left unchanged (to the bit: clipped in a corner of the box, or at
+    a fixed point of the closed loop) repeats this step's reward to the
+    horizon; its return is finished in ``out[ids[t]]`` with the same
+    additions, and the live slots are compacted, in order.
+    """
+    n = x.shape[1]
+    G = g.shape[1]
+    P = params.shape[1]
+    m = u.shape[1]
+    f = np.empty((G, CHUNK))
+    r8 = np.empty((8, CHUNK))
+    a0, a1 = np.empty((P, CHUNK)), np.empty((P, CHUNK))
+    ph = np.empty((8, CHUNK))
+    val = np.empty((P, CHUNK))
+    lead_rows = max(1, params.shape[2] // (offsets[-1] - offsets[-2]))
+    one, two = np.empty((lead_rows, CHUNK)), np.empty((lead_rows, CHUNK))
+    xn = np.empty(n)
+    base, count = s * M, live[s]
+    still = np.zeros(count, dtype=np.bool_)
+    reward = np.empty(count)
+    for t0 in range(base, base + count, CHUNK):
+        t1 = min(t0 + CHUNK, base + count)
+        cnt = t1 - t0
+        for b in range(cnt):                 # the chunk's factors as columns
+            for i in range(G):
+                f[i, b] = g[t0 + b, i]
+        for b in range(cnt, CHUNK):          # columns past the snapshot's states
+            for i in range(G):
+                f[i, b] = 1.0
+        for d in range(offsets.size - 1):
+            _normalize(f, offsets[d], offsets[d + 1], r8, a0[0])
+        lead = _leading(f, offsets, one, two)
+        _contract(f, offsets, lead, params[s], ph, a0, a1, val)
+        for b in range(cnt):
+            t = t0 + b
+            r = ids[t]
+            if code == kernels.GREEDY:
+                best, arg = val[0, b], 0
+                for p in range(1, P):
+                    if val[p, b] > best:
+                        best, arg = val[p, b], p
+                for j in range(m):
+                    u[r, j] = min(max(actions[arg, j], u_low[j]), u_high[j])
+            else:
+                for j in range(m):
+                    v = val[j, b]
+                    if code == kernels.LQR_PLUS:
+                        v = v + _matvec(gain, j, x, t)
+                    v = min(max(v, p_low[j]), p_high[j])
+                    u[r, j] = min(max(v, u_low[j]), u_high[j])
+            # the reward -xᵀQx - uᵀRu
+            rho = -_quadratic(x, Q, t) - _quadratic(u, R, r)
+            reward[t - base] = rho
+            total[t] = total[t] + discs[k] * rho
+            for d in range(n):
+                xn[d] = _matvec(A, d, x, t) + _matvec(B, d, u, r)
+            same = True
+            for d in range(n):
+                v = xn[d]
+                lo_d, hi_d = x_low[d], x_high[d]
+                if wrap[d]:
+                    v = lo_d + (v - lo_d) % (hi_d - lo_d)
+                    if v >= hi_d:
+                        v = lo_d
+                else:
+                    v = min(max(v, lo_d), hi_d)
+                # equal, zeros of one sign too: the next step repeats this one to the bit
+                same = same and v == x[t, d] and (
+                    math.copysign(1.0, v) == math.copysign(1.0, x[t, d]))
+                x[t, d] = v
+            still[t - base] = same
+        _exponents(x, t0, t1, centers, widths, offsets, periods, g)
+    # finish the rollouts that stand still, keep the others in order
+    w = base
+    for t in range(base, base + count):
+        if still[t - base]:
+            acc, rho = total[t], reward[t - base]
+            for j in range(k + 1, discs.size):
+                acc = acc + discs[j] * rho
+            out[ids[t]] = acc
+        else:
+            if w != t:
+                ids[w] = ids[t]
+                total[w] = total[t]
+                for d in range(n):
+                    x[w, d] = x[t, d]
+                for i in range(G):
+                    g[w, i] = g[t, i]
+            w += 1
+    live[s] = w - base
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _step(k: int, g: np.ndarray, x: np.ndarray, u: np.ndarray, total: np.ndarray,
+          ids: np.ndarray, live: np.ndarray, out: np.ndarray, discs: np.ndarray, M: int,
+          code: int, params: np.ndarray, gain: np.ndarray, actions: np.ndarray,
           p_low: np.ndarray, p_high: np.ndarray, u_low: np.ndarray, u_high: np.ndarray,
           A: np.ndarray, B: np.ndarray, x_low: np.ndarray, x_high: np.ndarray,
           wrap: np.ndarray, Q: np.ndarray, R: np.ndarray, centers: np.ndarray,
-          widths: np.ndarray, offsets: np.ndarray, periods: np.ndarray,
-          one: np.ndarray, two: np.ndarray) -> None:  # pragma: no cover - compiled
-    """One step of every rollout ``t`` (snapshot ``t // M``).
+          widths: np.ndarray, offsets: np.ndarray,
+          periods: np.ndarray) -> None:  # pragma: no cover - compiled
+    """:func:`_snapshot_step` of every snapshot, one after the other."""
+    for s in range(live.size):
+        _snapshot_step(s, k, g, x, u, total, ids, live, out, discs, M, code, params, gain,
+                       actions, p_low, p_high, u_low, u_high, A, B, x_low, x_high, wrap, Q,
+                       R, centers, widths, offsets, periods)
 
-    ``g[t]`` holds ``exp`` of the exponents of the state ``x[t]``; the step
-    writes the inputs to ``u``, adds ``disc · ρ(x, u)`` to ``total``, moves
-    ``x`` on and leaves the exponents of the new states in ``g``.
-    """
-    T, n = x.shape
-    P = params.shape[1]
-    m = u.shape[1]
-    chunk = CHUNK
-    G = g.shape[1]
-    f = np.empty((G, chunk))
-    r8 = np.empty((8, chunk))
-    a0, a1 = np.empty(chunk), np.empty(chunk)
-    val = np.empty((P, chunk))
-    xn = np.empty(n)
-    for s in range(T // M):
-        for t0 in range(s * M, (s + 1) * M, chunk):
-            t1 = min(t0 + chunk, (s + 1) * M)
-            cnt = t1 - t0
-            for b in range(cnt):                 # the chunk's factors as columns
-                for i in range(G):
-                    f[i, b] = g[t0 + b, i]
-            for b in range(cnt, CHUNK):          # columns past the snapshot's states
-                for i in range(G):
-                    f[i, b] = 1.0
-            for d in range(offsets.size - 1):
-                _normalize(f, offsets[d], offsets[d + 1], r8, a0)
-            phi = _kron(f, offsets, one, two)
-            for p in range(P):
-                _dot(phi, params[s, p], a0, a1, val[p])
-            for b in range(cnt):
-                t = t0 + b
-                if code == kernels.GREEDY:
-                    best, arg = val[0, b], 0
-                    for p in range(1, P):
-                        if val[p, b] > best:
-                            best, arg = val[p, b], p
-                    for j in range(m):
-                        u[t, j] = min(max(actions[arg, j], u_low[j]), u_high[j])
-                else:
-                    for j in range(m):
-                        v = val[j, b]
-                        if code == kernels.LQR_PLUS:
-                            v = v + _matvec(gain, j, x, t)
-                        v = min(max(v, p_low[j]), p_high[j])
-                        u[t, j] = min(max(v, u_low[j]), u_high[j])
-                # the reward -xᵀQx - uᵀRu
-                total[t] = total[t] + disc * (-_quadratic(x, Q, t) - _quadratic(u, R, t))
-                for d in range(n):
-                    xn[d] = _matvec(A, d, x, t) + _matvec(B, d, u, t)
-                for d in range(n):
-                    v = xn[d]
-                    lo_d, hi_d = x_low[d], x_high[d]
-                    if wrap[d]:
-                        v = lo_d + (v - lo_d) % (hi_d - lo_d)
-                        if v >= hi_d:
-                            v = lo_d
-                    else:
-                        v = min(max(v, lo_d), hi_d)
-                    x[t, d] = v
-            _exponents(x, t0, t1, centers, widths, offsets, periods, g)
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", parallel=True)
+def _step_parallel(k: int, g: np.ndarray, x: np.ndarray, u: np.ndarray, total: np.ndarray,
+                   ids: np.ndarray, live: np.ndarray, out: np.ndarray, discs: np.ndarray,
+                   M: int, code: int, params: np.ndarray, gain: np.ndarray,
+                   actions: np.ndarray, p_low: np.ndarray, p_high: np.ndarray,
+                   u_low: np.ndarray, u_high: np.ndarray, A: np.ndarray, B: np.ndarray,
+                   x_low: np.ndarray, x_high: np.ndarray, wrap: np.ndarray, Q: np.ndarray,
+                   R: np.ndarray, centers: np.ndarray, widths: np.ndarray,
+                   offsets: np.ndarray,
+                   periods: np.ndarray) -> None:  # pragma: no cover - compiled
+    """:func:`_snapshot_step` of every snapshot on numba's threads: each snapshot in one
+    thread, its slots its own, so the results do not depend on the threads."""
+    for s in numba.prange(live.size):
+        _snapshot_step(s, k, g, x, u, total, ids, live, out, discs, M, code, params, gain,
+                       actions, p_low, p_high, u_low, u_high, A, B, x_low, x_high, wrap, Q,
+                       R, centers, widths, offsets, periods)
 
 
 def _layout(policy: RBFPolicy) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -282,11 +378,25 @@ def _layout(policy: RBFPolicy) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.n
             np.ascontiguousarray(grid.periods, dtype=float))
 
 
+def _discounts(gamma: float, steps: int) -> np.ndarray:
+    """``γ^k`` for ``k < steps`` as repeated products (``d ← d γ`` from 1)."""
+    out = np.empty(steps)
+    d = 1.0
+    for k in range(steps):
+        out[k] = d
+        d *= gamma
+    return out
+
+
 def compiled_returns(problem: Problem, prototype: Policy, params: np.ndarray,
                      actions: np.ndarray, x0: np.ndarray, steps: int,
                      dynamics: LinearDynamics,
                      wrap: np.ndarray | None = None) -> np.ndarray | None:
     """Discounted returns of every snapshot from every initial state, or None.
+
+    Snapshots run on numba's threads (:func:`numba.get_num_threads`, set by
+    ``NUMBA_NUM_THREADS`` or :func:`numba.set_num_threads`) when there are
+    more than one; the returns are the same for any number.
 
     Parameters
     ----------
@@ -330,10 +440,13 @@ def compiled_returns(problem: Problem, prototype: Policy, params: np.ndarray,
     g = np.empty((S * M, centers.size))
     u = np.empty((S * M, m))
     total = np.zeros(S * M)
-    one, two = np.empty((params.shape[2], CHUNK)), np.empty((params.shape[2], CHUNK))
+    out = np.zeros(S * M)
+    ids = np.arange(S * M)                      # slot -> rollout (slots compact as they end)
+    live = np.full(S, M, dtype=np.int64)
     if wrap is None:
         wrap = np.zeros(n, dtype=np.bool_)
-    fixed = (M, int(code), np.ascontiguousarray(params, dtype=float),
+    fixed = (_discounts(problem.gamma, steps), M, int(code),
+             np.ascontiguousarray(params, dtype=float),
              np.ascontiguousarray(gain, dtype=float),
              np.ascontiguousarray(actions, dtype=float).reshape(-1, m),
              np.asarray(prototype.input_low, dtype=float),
@@ -344,20 +457,29 @@ def compiled_returns(problem: Problem, prototype: Policy, params: np.ndarray,
              np.ascontiguousarray(wrap, dtype=np.bool_),
              np.ascontiguousarray(problem.Q, dtype=float),
              np.ascontiguousarray(problem.R, dtype=float),
-             centers, widths, offsets, periods, one, two)
+             centers, widths, offsets, periods)
+    step = _step_parallel if numba.get_num_threads() > 1 and S > 1 else _step
     _exponents(x, 0, S * M, centers, widths, offsets, periods, g)
-    disc, gamma = 1.0, problem.gamma
     for k in range(steps):
-        np.exp(g, out=g)
-        _step(g, x, u, total, disc, *fixed)
+        if live.sum() == S * M:
+            np.exp(g, out=g)
+        else:
+            for s in np.flatnonzero(live):
+                rows = g[s * M:s * M + live[s]]
+                np.exp(rows, out=rows)
+        step(k, g, x, u, total, ids, live, out, *fixed)
         if k == 0 and not _agrees(problem, prototype, params, x0, u.reshape(S, M, m)):
             cls = type(prototype)
             warnings.warn(f"{cls.__module__}.{cls.__qualname__}: the compiled form's inputs "
                           "are not those of stacked_inputs at the initial states; scoring "
                           "by the numpy path", RuntimeWarning, stacklevel=2)
             return None
-        disc *= gamma
-    return total.reshape(S, M)
+        if not live.any():
+            break
+    for s in range(S):                          # the rollouts that ran to the horizon
+        slots = slice(s * M, s * M + live[s])
+        out[ids[slots]] = total[slots]
+    return out.reshape(S, M)
 
 
 def _agrees(problem: Problem, prototype: Policy, params: np.ndarray, x0: np.ndarray,
