@@ -28,8 +28,10 @@ compiled form is wrong).
 
 from __future__ import annotations
 
+import itertools
 import math
 import warnings
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
@@ -335,37 +337,21 @@ def _snapshot_step(s: int, k: int, g: np.ndarray, x: np.ndarray, u: np.ndarray,
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def _step(k: int, g: np.ndarray, x: np.ndarray, u: np.ndarray, total: np.ndarray,
-          ids: np.ndarray, live: np.ndarray, out: np.ndarray, discs: np.ndarray, M: int,
-          code: int, params: np.ndarray, gain: np.ndarray, actions: np.ndarray,
-          p_low: np.ndarray, p_high: np.ndarray, u_low: np.ndarray, u_high: np.ndarray,
-          A: np.ndarray, B: np.ndarray, x_low: np.ndarray, x_high: np.ndarray,
-          wrap: np.ndarray, Q: np.ndarray, R: np.ndarray, centers: np.ndarray,
-          widths: np.ndarray, offsets: np.ndarray,
+def _step(k: int, s0: int, s1: int, g: np.ndarray, x: np.ndarray, u: np.ndarray,
+          total: np.ndarray, ids: np.ndarray, live: np.ndarray, out: np.ndarray,
+          discs: np.ndarray, M: int, code: int, params: np.ndarray, gain: np.ndarray,
+          actions: np.ndarray, p_low: np.ndarray, p_high: np.ndarray, u_low: np.ndarray,
+          u_high: np.ndarray, A: np.ndarray, B: np.ndarray, x_low: np.ndarray,
+          x_high: np.ndarray, wrap: np.ndarray, Q: np.ndarray, R: np.ndarray,
+          centers: np.ndarray, widths: np.ndarray, offsets: np.ndarray,
           periods: np.ndarray) -> None:  # pragma: no cover - compiled
-    """:func:`_snapshot_step` of every snapshot, one after the other."""
-    for s in range(live.size):
-        _snapshot_step(s, k, g, x, u, total, ids, live, out, discs, M, code, params, gain,
-                       actions, p_low, p_high, u_low, u_high, A, B, x_low, x_high, wrap, Q,
-                       R, centers, widths, offsets, periods)
-
-
-@numba.njit(cache=True, nogil=True, error_model="numpy", parallel=True)
-def _step_parallel(k: int, g: np.ndarray, x: np.ndarray, u: np.ndarray, total: np.ndarray,
-                   ids: np.ndarray, live: np.ndarray, out: np.ndarray, discs: np.ndarray,
-                   M: int, code: int, params: np.ndarray, gain: np.ndarray,
-                   actions: np.ndarray, p_low: np.ndarray, p_high: np.ndarray,
-                   u_low: np.ndarray, u_high: np.ndarray, A: np.ndarray, B: np.ndarray,
-                   x_low: np.ndarray, x_high: np.ndarray, wrap: np.ndarray, Q: np.ndarray,
-                   R: np.ndarray, centers: np.ndarray, widths: np.ndarray,
-                   offsets: np.ndarray,
-                   periods: np.ndarray) -> None:  # pragma: no cover - compiled
-    """:func:`_snapshot_step` of every snapshot on numba's threads: each snapshot in one
-    thread, its slots its own, so the results do not depend on the threads."""
-    for s in numba.prange(live.size):
-        _snapshot_step(s, k, g, x, u, total, ids, live, out, discs, M, code, params, gain,
-                       actions, p_low, p_high, u_low, u_high, A, B, x_low, x_high, wrap, Q,
-                       R, centers, widths, offsets, periods)
+    """:func:`_snapshot_step` of snapshots ``s0`` to ``s1``, one after the other (without
+    the GIL: blocks of snapshots run on threads)."""
+    for s in range(s0, s1):
+        if live[s]:
+            _snapshot_step(s, k, g, x, u, total, ids, live, out, discs, M, code, params,
+                           gain, actions, p_low, p_high, u_low, u_high, A, B, x_low, x_high,
+                           wrap, Q, R, centers, widths, offsets, periods)
 
 
 def _layout(policy: RBFPolicy) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -394,9 +380,10 @@ def compiled_returns(problem: Problem, prototype: Policy, params: np.ndarray,
                      wrap: np.ndarray | None = None) -> np.ndarray | None:
     """Discounted returns of every snapshot from every initial state, or None.
 
-    Snapshots run on numba's threads (:func:`numba.get_num_threads`, set by
-    ``NUMBA_NUM_THREADS`` or :func:`numba.set_num_threads`) when there are
-    more than one; the returns are the same for any number.
+    Blocks of snapshots run on as many threads as numba's setting
+    ``NUMBA_NUM_THREADS`` says (the kernels release the GIL); each snapshot's
+    rollouts are made in one thread, so the returns are the same for any
+    number.
 
     Parameters
     ----------
@@ -458,24 +445,37 @@ def compiled_returns(problem: Problem, prototype: Policy, params: np.ndarray,
              np.ascontiguousarray(problem.Q, dtype=float),
              np.ascontiguousarray(problem.R, dtype=float),
              centers, widths, offsets, periods)
-    step = _step_parallel if numba.get_num_threads() > 1 and S > 1 else _step
     _exponents(x, 0, S * M, centers, widths, offsets, periods, g)
-    for k in range(steps):
-        if live.sum() == S * M:
-            np.exp(g, out=g)
-        else:
-            for s in np.flatnonzero(live):
-                rows = g[s * M:s * M + live[s]]
+
+    def advance(block: tuple[int, int], k0: int, k1: int) -> None:
+        """Steps ``k0`` to ``k1`` of the snapshots ``block[0]`` to ``block[1]``."""
+        s0, s1 = block
+        for k in range(k0, k1):
+            if live[s0:s1].sum() == (s1 - s0) * M:
+                rows = g[s0 * M:s1 * M]
                 np.exp(rows, out=rows)
-        step(k, g, x, u, total, ids, live, out, *fixed)
-        if k == 0 and not _agrees(problem, prototype, params, x0, u.reshape(S, M, m)):
-            cls = type(prototype)
-            warnings.warn(f"{cls.__module__}.{cls.__qualname__}: the compiled form's inputs "
-                          "are not those of stacked_inputs at the initial states; scoring "
-                          "by the numpy path", RuntimeWarning, stacklevel=2)
-            return None
-        if not live.any():
-            break
+            elif live[s0:s1].any():
+                for s in range(s0, s1):
+                    rows = g[s * M:s * M + live[s]]
+                    np.exp(rows, out=rows)
+            else:
+                return
+            _step(k, s0, s1, g, x, u, total, ids, live, out, *fixed)
+
+    advance((0, S), 0, min(1, steps))
+    if steps and not _agrees(problem, prototype, params, x0, u.reshape(S, M, m)):
+        cls = type(prototype)
+        warnings.warn(f"{cls.__module__}.{cls.__qualname__}: the compiled form's inputs "
+                      "are not those of stacked_inputs at the initial states; scoring "
+                      "by the numpy path", RuntimeWarning, stacklevel=2)
+        return None
+    threads = min(int(numba.config.NUMBA_NUM_THREADS), S)  # read: launches no threads
+    if threads > 1:        # blocks of a few snapshots, taken by the threads as they finish
+        edges = np.linspace(0, S, min(S, 4 * threads) + 1).round().astype(int)
+        with ThreadPoolExecutor(threads) as pool:
+            list(pool.map(lambda b: advance(b, 1, steps), itertools.pairwise(edges)))
+    else:
+        advance((0, S), 1, steps)
     for s in range(S):                          # the rollouts that ran to the horizon
         slots = slice(s * M, s * M + live[s])
         out[ids[slots]] = total[slots]

@@ -13,6 +13,7 @@ _API: dict[str, str] = {
     "Policy": "lqrl.policies.base",
     "RBFPolicy": "lqrl.policies.base",
     "nearest_action": "lqrl.policies.base",
+    "registered_kinds": "lqrl.policies.base",
     "check_delta": "lqrl.policies.constraints",
     "check_periodic_monotonicity": "lqrl.policies.constraints",
     "constraint_count": "lqrl.policies.constraints",

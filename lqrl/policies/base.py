@@ -29,7 +29,8 @@ from lqrl.io.npz import read_npz
 from lqrl.learning.basis import RBFGrid
 
 __all__ = ["EXPORTER", "GREEDY", "LQR_PLUS", "MONOTONE", "CompiledPolicy", "Policy",
-           "RBFPolicy", "frozen_copy", "nearest_action", "set_exporter"]
+           "RBFPolicy", "frozen_copy", "nearest_action", "registered_kinds",
+           "set_exporter"]
 
 #: The ``policy.npz`` format this lqrl writes (key ``format_version``). Files without the
 #: key are of format 1 too (written before it was recorded); a larger number is refused.
@@ -305,6 +306,16 @@ class Policy(ABC):
 
         """
         return _exporter()(self, format, out, **options)
+
+
+def registered_kinds() -> dict[str, type[Policy]]:
+    """Every registered kind of policy: its :attr:`Policy.kind` and its class.
+
+    lqrl's own kinds and every subclass defined so far that sets a ``kind``
+    (a class registers itself when it is defined).
+    """
+    _import_builtin_kinds()
+    return dict(Policy._kinds)
 
 
 def _import_builtin_kinds() -> None:
