@@ -1,12 +1,13 @@
 """What every export needs to know about a policy, in one plain record.
 
-:func:`describe` turns a :class:`~lqrl.policies.GreedyQPolicy`, a
-:class:`~lqrl.policies.MonotoneRBFPolicy` or a
-:class:`~lqrl.policies.TabulatedPolicy` (through their public attributes
-only) and an optional :class:`~lqrl.problems.problem.Problem` into a
-:class:`PolicySpec`: the RBF grid, the parameters, the bounds, the variable
-names and units, and the provenance every generated file records (lqrl
-version, parameter hash, problem name).
+:func:`describe` turns any lqrl policy that declares its evaluation
+(:meth:`lqrl.policies.Policy.pieces`, a
+:class:`~lqrl.policies.pieces.PolicyPieces`) and an optional
+:class:`~lqrl.problems.problem.Problem` into a :class:`PolicySpec`: the
+features (normalized RBFs or a table) and their grid, the parameters, the
+output (argmax or saturation), the bounds, the variable names and units, and
+the provenance every generated file records (lqrl version, parameter hash,
+problem name). The exporters branch on the pieces, never on the kind's name.
 """
 
 from __future__ import annotations
@@ -19,10 +20,11 @@ from typing import Any
 import numpy as np
 
 from lqrl._validation import fail
+from lqrl.policies.base import Policy, registered_kinds
+from lqrl.policies.pieces import PolicyPieces
 
 __all__ = ["PolicySpec", "describe", "policy_hash"]
 
-_KINDS = ("greedy-q", "monotone-rbf", "lqr-plus-rbf", "tabulated")
 _DEFAULT_LABEL = re.compile(r"^[xu]\[\d+\]$")
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_.]*$")
 
@@ -34,7 +36,12 @@ class PolicySpec:
     Attributes
     ----------
     kind : str
-        ``"greedy-q"``, ``"monotone-rbf"``, ``"lqr-plus-rbf"`` or ``"tabulated"``.
+        The policy's kind (:attr:`lqrl.policies.Policy.kind`), recorded in the files.
+    features : {"rbf", "table"}
+        Normalized RBFs on the grid, or multilinear interpolation of a table on
+        its nodes (:mod:`lqrl.policies.pieces`).
+    output : {"argmax", "saturate"}
+        The action of the largest row, or the saturated rows plus ``gain · x``.
     centers : list of ndarray
         The 1-D RBF centres (a tabulated policy's grid nodes) per state dimension.
     widths : ndarray, shape (D,)
@@ -59,8 +66,8 @@ class PolicySpec:
     sha256 : str
         :func:`policy_hash` of the policy.
     gain : ndarray, shape (ninputs, D)
-        The state feedback ``L`` added before saturation (``lqr-plus-rbf``;
-        zeros otherwise).
+        The state feedback ``L`` added before saturation (zeros if the policy
+        has none).
     periods : ndarray, shape (D,)
         The period of each periodic state dimension, 0 for the others.
     """
@@ -84,6 +91,8 @@ class PolicySpec:
     sha256: str
     gain: np.ndarray | None = None
     periods: np.ndarray | None = None
+    features: str = "rbf"
+    output: str = "saturate"
 
     def __post_init__(self) -> None:
         if self.gain is None:
@@ -108,7 +117,7 @@ class PolicySpec:
 
     def provenance(self) -> list[str]:
         """Lines recording where the export comes from, for file headers."""
-        what = "grid" if self.kind == "tabulated" else "RBF grid"
+        what = "grid" if self.features == "table" else "RBF grid"
         units = ", ".join(f"{n} [{u or '-'}]" for n, u in zip(self.state_names,
                                                               self.state_units))
         iunits = ", ".join(f"{n} [{u or '-'}]" for n, u in zip(self.input_names,
@@ -123,16 +132,15 @@ class PolicySpec:
         ]
 
 
-def _grid_arrays(policy: Any) -> tuple[Any, np.ndarray, np.ndarray | None, str]:
-    kind = getattr(policy, "kind", None)
-    if kind in ("monotone-rbf", "lqr-plus-rbf", "tabulated"):
-        return policy.grid, np.asarray(policy.params, dtype=float), (
-            None if policy.actions is None else np.asarray(policy.actions, dtype=float)), kind
-    if kind == "greedy-q":
-        return (policy.basis.grid, np.asarray(policy.theta, dtype=float),
-                np.asarray(policy.basis.actions, dtype=float), kind)
-    raise fail("policy", f"an lqrl policy of kind {' or '.join(_KINDS)}",
-               f"{type(policy).__name__} (kind {kind!r})")
+def _pieces(policy: Any) -> PolicyPieces:
+    """The policy's :class:`PolicyPieces`, or an error naming what it is."""
+    pieces = policy.pieces() if isinstance(policy, Policy) else None
+    if pieces is None:
+        raise fail("policy", "an lqrl policy that declares its evaluation (Policy.pieces: "
+                   f"one of the kinds {sorted(registered_kinds())} or a subclass "
+                   "returning its pieces)",
+                   f"{type(policy).__name__} (kind {getattr(policy, 'kind', None)!r})")
+    return pieces
 
 
 def policy_hash(policy: Any) -> str:
@@ -148,7 +156,7 @@ def policy_hash(policy: Any) -> str:
     InvalidParameterError
         Not an lqrl policy.
     """
-    _grid_arrays(policy)
+    _pieces(policy)
     return str(policy.parameter_hash())
 
 
@@ -211,11 +219,14 @@ def describe(policy: Any, problem: Any = None, *, state_names: Sequence[str] | N
     """
     from lqrl import __version__
 
-    grid, params, actions, kind = _grid_arrays(policy)
+    pieces = _pieces(policy)
+    grid = pieces.grid
+    params = np.asarray(pieces.params, dtype=float)
+    actions = None if pieces.actions is None else np.asarray(pieces.actions, dtype=float)
     n = int(grid.ndim)
-    if kind != "greedy-q":
-        ilo = np.asarray(policy.input_low, dtype=float)
-        ihi = np.asarray(policy.input_high, dtype=float)
+    if pieces.output != "argmax":
+        ilo = np.asarray(pieces.input_low, dtype=float)
+        ihi = np.asarray(pieces.input_high, dtype=float)
     elif problem is not None:
         ilo, ihi = np.asarray(problem.input_low), np.asarray(problem.input_high)
     else:
@@ -236,7 +247,8 @@ def describe(policy: Any, problem: Any = None, *, state_names: Sequence[str] | N
         slo, shi = np.asarray(problem.state_low), np.asarray(problem.state_high)
         name, dt = str(problem.name), float(problem.dt)
     return PolicySpec(
-        kind=kind, centers=[np.asarray(c, dtype=float) for c in grid.centers_1d],
+        kind=str(policy.kind), features=pieces.features, output=pieces.output,
+        centers=[np.asarray(c, dtype=float) for c in grid.centers_1d],
         widths=np.asarray(grid.widths, dtype=float), params=params, actions=actions,
         input_low=ilo.astype(float), input_high=ihi.astype(float),
         state_low=slo.astype(float), state_high=shi.astype(float),
@@ -245,5 +257,5 @@ def describe(policy: Any, problem: Any = None, *, state_names: Sequence[str] | N
         state_units=_units("state_units", state_units, sunits, n),
         input_units=_units("input_units", input_units, iunits, m),
         problem=name, dt=dt, version=__version__, sha256=policy_hash(policy),
-        gain=(np.asarray(policy.gain, dtype=float) if kind == "lqr-plus-rbf" else None),
+        gain=None if pieces.gain is None else np.asarray(pieces.gain, dtype=float),
         periods=np.asarray(getattr(grid, "periods", np.zeros(n)), dtype=float))

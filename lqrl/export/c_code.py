@@ -187,13 +187,13 @@ void lqrl_policy(const double *x, double *u) {{
 
 def c_source(spec: PolicySpec) -> str:
     """The source implementing ``lqrl_policy`` (includes :data:`HEADER_NAME`)."""
-    if spec.kind == "tabulated":
+    if spec.features == "table":
         return _tabulated_source(spec)
     sizes = spec.sizes
     offsets = np.concatenate([[0], np.cumsum(sizes)])[:-1]
     n_rbf = int(np.prod(sizes))
     n_rows = spec.params.shape[0]
-    greedy = spec.kind == "greedy-q"
+    greedy = spec.output == "argmax"
     head = _comment(spec, "lqrl policy: generated C99 source (edit the policy, not this file)")
     parts = [head, f"""
 #include <math.h>

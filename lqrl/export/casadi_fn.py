@@ -67,7 +67,7 @@ def policy_function(spec: PolicySpec) -> Any:
     """The policy as a ``casadi.Function`` from ``x`` (nstates,) to ``u`` (ninputs,)."""
     ca = _casadi()
     x = ca.SX.sym("x", spec.nstates)
-    if spec.kind == "tabulated":
+    if spec.features == "table":
         u = ca.fmin(ca.fmax(_tabulated(ca, spec, x), ca.DM(spec.input_low)),
                     ca.DM(spec.input_high))
         return ca.Function(FUNCTION_NAME, [x], [u], ["x"], ["u"], {"cse": True})
@@ -83,7 +83,7 @@ def policy_function(spec: PolicySpec) -> Any:
         f = g / ca.sum1(g)
         phi = f if phi is None else ca.kron(phi, f)
     out = ca.mtimes(ca.DM(spec.params), phi)
-    if spec.kind == "greedy-q":
+    if spec.output == "argmax":
         assert spec.actions is not None
         best, u = out[0], ca.DM(spec.actions[0])
         for a in range(1, spec.actions.shape[0]):

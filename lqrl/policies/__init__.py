@@ -10,6 +10,7 @@ from lqrl._lazy import lazy_attributes
 
 _API: dict[str, str] = {
     "CompiledPolicy": "lqrl.policies.base",
+    "PolicyPieces": "lqrl.policies.pieces",
     "Policy": "lqrl.policies.base",
     "RBFPolicy": "lqrl.policies.base",
     "nearest_action": "lqrl.policies.base",

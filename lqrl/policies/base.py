@@ -27,9 +27,10 @@ from lqrl.errors import ResultsError
 from lqrl.io.atomic import atomic_write_bytes
 from lqrl.io.npz import read_npz
 from lqrl.learning.basis import RBFGrid
+from lqrl.policies.pieces import GREEDY, LQR_PLUS, MONOTONE, PolicyPieces, compiled_form
 
 __all__ = ["EXPORTER", "GREEDY", "LQR_PLUS", "MONOTONE", "CompiledPolicy", "Policy",
-           "RBFPolicy", "frozen_copy", "nearest_action", "registered_kinds",
+           "PolicyPieces", "RBFPolicy", "frozen_copy", "nearest_action", "registered_kinds",
            "set_exporter"]
 
 #: The ``policy.npz`` format this lqrl writes (key ``format_version``). Files without the
@@ -41,11 +42,9 @@ FILE_KEYS = frozenset({"kind", "low", "high", "sizes", "widths", "params", "acti
                        "input_low", "input_high"})
 
 
-#: The compiled per-step loop's policy codes (:attr:`CompiledPolicy.code`): greedy in a
-#: Q-function, a saturated monotone RBF policy, an LQR gain plus an RBF correction.
-GREEDY = 0
-MONOTONE = 1
-LQR_PLUS = 2
+# GREEDY, MONOTONE, LQR_PLUS: the compiled per-step loop's policy codes
+# (:attr:`CompiledPolicy.code`), defined in lqrl.policies.pieces with the pieces they
+# are derived from.
 
 
 class CompiledPolicy(NamedTuple):
@@ -202,6 +201,28 @@ class Policy(ABC):
     def _compile(self) -> CompiledPolicy | None:
         """The compiled form (subclasses with a kernel kind override this)."""
         return None
+
+    def pieces(self) -> PolicyPieces | None:
+        """What the policy's inputs are made of (:class:`~lqrl.policies.pieces.PolicyPieces`),
+        or None: then only its Python methods evaluate it.
+
+        The exports, the compiled loop and the compiled scorer read the pieces,
+        never the kind's name. None for a subclass that overrides one of the
+        evaluating methods below the class defining ``_pieces`` (it would
+        inherit pieces that describe its parent's inputs, as :meth:`compiled`
+        explains); a subclass that changes the inputs overrides ``_pieces`` too.
+        """
+        return self._pieces() if _hook_is_own(type(self), "_pieces") else None
+
+    def _pieces(self) -> PolicyPieces | None:
+        """The kind's pieces (subclasses made of them override this)."""
+        return None
+
+    def _compiled_from_pieces(self) -> CompiledPolicy | None:
+        """The compiled form :func:`~lqrl.policies.pieces.compiled_form` derives from
+        :meth:`_pieces` (what a kind's ``_compile`` returns)."""
+        form = compiled_form(self._pieces())
+        return None if form is None else CompiledPolicy(*form)
 
     def describe(self) -> str:
         """One line: kind, sizes, the policy's hash."""
@@ -379,8 +400,14 @@ def grid_fields(data: dict[str, np.ndarray], path: Path
 def _compile_is_own(cls: type) -> bool:
     """True unless ``cls`` or a class between it and the one defining ``_compile``
     (in the method resolution order) defines one of :data:`COMPILED_METHODS`."""
+    return _hook_is_own(cls, "_compile")
+
+
+def _hook_is_own(cls: type, hook: str) -> bool:
+    """True unless ``cls`` or a class between it and the one defining ``hook`` (in the
+    method resolution order) defines one of :data:`COMPILED_METHODS`."""
     for klass in cls.__mro__:
-        if "_compile" in vars(klass):
+        if hook in vars(klass):
             return True
         if any(name in vars(klass) for name in COMPILED_METHODS):
             return False
@@ -414,7 +441,8 @@ class RBFPolicy(Policy):
         actions = getattr(self, "actions", None)
         if actions is not None:
             arrays.append(np.asarray(actions, dtype=float))
-        if self.kind != "greedy-q":     # a greedy policy's actions ignore its input box
+        pieces = self._pieces()
+        if pieces is None or pieces.output != "argmax":  # argmax ignores the input box
             arrays += [self.input_low, self.input_high]
         gain = getattr(self, "gain", None)
         if gain is not None:

@@ -9,7 +9,7 @@ import numpy as np
 from lqrl._validation import as_bounds, as_matrix
 from lqrl.errors import InvalidParameterError
 from lqrl.learning.basis import StateActionBasis
-from lqrl.policies.base import GREEDY, CompiledPolicy, RBFPolicy, frozen_copy
+from lqrl.policies.base import CompiledPolicy, PolicyPieces, RBFPolicy, frozen_copy
 
 __all__ = ["GreedyQPolicy"]
 
@@ -105,9 +105,12 @@ class GreedyQPolicy(RBFPolicy):
         """``Q̂(x, a)`` for states ``x`` (M, n) and every action, shape (M, n_actions)."""
         return self.features(x) @ self.theta.T
 
-    def _compile(self) -> CompiledPolicy:
-        return CompiledPolicy(GREEDY, np.array(self.theta, order="C"),
-                              np.zeros((1, self.nstates)))
+    def _pieces(self) -> PolicyPieces:
+        return PolicyPieces("rbf", self.grid, self.theta, "argmax", self.basis.actions,
+                            self.input_low, self.input_high)
+
+    def _compile(self) -> CompiledPolicy | None:
+        return self._compiled_from_pieces()
 
     def _to_arrays(self) -> dict[str, np.ndarray]:
         return {**self._grid_arrays(), "params": self.theta, "actions": self.basis.actions,

@@ -9,7 +9,7 @@ import numpy as np
 from lqrl._validation import as_matrix, fail
 from lqrl.errors import ResultsError
 from lqrl.learning.basis import RBFGrid
-from lqrl.policies.base import LQR_PLUS, CompiledPolicy, frozen_copy
+from lqrl.policies.base import CompiledPolicy, PolicyPieces, frozen_copy
 from lqrl.policies.monotone import MonotoneRBFPolicy
 
 __all__ = ["LQRPlusRBFPolicy"]
@@ -85,11 +85,12 @@ class LQRPlusRBFPolicy(MonotoneRBFPolicy):
         raw = np.einsum("smn,spn->smp", phi, params) + x @ self.gain.T
         return np.clip(raw, self.input_low, self.input_high)
 
+    def _pieces(self) -> PolicyPieces:
+        return PolicyPieces("rbf", self.grid, self.params, "saturate", self.actions,
+                            self.input_low, self.input_high, self.gain)
+
     def _compile(self) -> CompiledPolicy | None:
-        if self.actions is None:
-            return None
-        return CompiledPolicy(LQR_PLUS, np.array(self.params, order="C"),
-                              np.ascontiguousarray(self.gain))
+        return self._compiled_from_pieces()
 
     def _to_arrays(self) -> dict[str, np.ndarray]:
         return {**super()._to_arrays(), "gain": np.asarray(self.gain)}

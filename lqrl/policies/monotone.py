@@ -10,7 +10,13 @@ import numpy as np
 from lqrl._validation import as_bounds, as_matrix
 from lqrl.errors import InvalidParameterError
 from lqrl.learning.basis import RBFGrid
-from lqrl.policies.base import MONOTONE, CompiledPolicy, RBFPolicy, frozen_copy, nearest_action
+from lqrl.policies.base import (
+    CompiledPolicy,
+    PolicyPieces,
+    RBFPolicy,
+    frozen_copy,
+    nearest_action,
+)
 
 __all__ = ["MonotoneRBFPolicy"]
 
@@ -147,11 +153,12 @@ class MonotoneRBFPolicy(RBFPolicy):
         return np.clip(np.einsum("smn,spn->smp", phi, params), self.input_low,
                        self.input_high)
 
+    def _pieces(self) -> PolicyPieces:
+        return PolicyPieces("rbf", self.grid, self.params, "saturate", self.actions,
+                            self.input_low, self.input_high)
+
     def _compile(self) -> CompiledPolicy | None:
-        if self.actions is None:
-            return None
-        return CompiledPolicy(MONOTONE, np.array(self.params, order="C"),
-                              np.zeros((self.ninputs, self.nstates)))
+        return self._compiled_from_pieces()
 
     def _to_arrays(self) -> dict[str, np.ndarray]:
         acts = np.empty((0, self.params.shape[0])) if self.actions is None else self.actions

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from lqrl._validation import as_bounds, as_matrix, fail
-from lqrl.policies.base import Policy, frozen_copy, grid_fields, nearest_action
+from lqrl.policies.base import Policy, PolicyPieces, frozen_copy, grid_fields, nearest_action
 from lqrl.policies.grid import StateGrid
 
 __all__ = ["TabulatedPolicy"]
@@ -98,6 +98,10 @@ class TabulatedPolicy(Policy):
 
     def stacked_inputs(self, params: np.ndarray, x: np.ndarray) -> np.ndarray:
         return np.stack([self._inputs(p, xs) for p, xs in zip(params, x)])
+
+    def _pieces(self) -> PolicyPieces:
+        return PolicyPieces("table", self.grid, self.params, "saturate", self.actions,
+                            self.input_low, self.input_high)
 
     def _to_arrays(self) -> dict[str, np.ndarray]:
         g = self.grid
