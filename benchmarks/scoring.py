@@ -6,19 +6,25 @@ monotone RBF policy, 625 parameters per input, and the greedy Q policy,
 3 actions x 625), and 625 initial states (a 5⁴ grid over the state box).
 Times :func:`lqrl.evaluation.scoring.learning_curve` in CPU seconds
 (``time.process_time`` over all threads, and wall seconds, best of ``--repeat``)
-on numba's threads (``NUMBA_NUM_THREADS``, default 1 here), and the same for
-the DC motor's learning curve of a reproduce-sized run (its own X0, 45
-states). Prints the figures and writes them to ``benchmarks/scoring.json``.
+on ``NUMBA_NUM_THREADS`` threads (default 1 here; the scorer runs blocks of
+snapshots on that many threads), and the same for the DC motor's learning
+curve of a reproduce-sized run (its own X0, 45 states). The goal is the
+cart-pole case in at most 5 s on this 2-core machine. Records the 1-minute
+load average before and after (the machine may be shared). Prints the figures
+and writes them to ``benchmarks/scoring.json``.
 
 Usage::
 
     python benchmarks/scoring.py [--snapshots 120] [--repeat 3] [--general]
-                                 [--before OLD.json]
+                                 [--before OLD.json] [--route NAME=RUN.json ...]
 
 ``--general`` also times the general (numpy, step-by-step) path on the same
 data, forced by scoring on a plant without the compiled capability; it takes
 minutes on the cart-pole. ``--before`` copies the figures of an earlier run of
-this script (e.g. at the commit before the compiled scorer) into the report.
+this script (e.g. at the commit before the compiled scorer) into the report;
+each ``--route NAME=RUN.json`` copies another run (a variant of the scorer, or
+another thread count) under ``routes[NAME]``, so one file holds the figures
+measured one after the other under the same load.
 """
 
 from __future__ import annotations
@@ -124,7 +130,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=HERE / "scoring.json")
     ap.add_argument("--before", type=Path, default=None,
                     help="a JSON report of this script from an earlier commit, to include")
+    ap.add_argument("--route", action="append", default=[], metavar="NAME=RUN.json",
+                    help="include another run of this script under routes[NAME]")
+    ap.add_argument("--note", default="", help="what this run measures (kept in the report)")
     args = ap.parse_args(argv)
+    routes = {}
+    for item in args.route:
+        name, sep, path = item.partition("=")
+        if not sep or not name:
+            ap.error(f"--route: expected NAME=RUN.json, got {item!r}")
+        routes[name] = json.loads(Path(path).read_text())
 
     import numba
 
@@ -133,7 +148,8 @@ def main(argv: list[str] | None = None) -> int:
     report: dict[str, Any] = {"snapshots": args.snapshots, "repeat": args.repeat,
                               "clock": "time.process_time (all threads) and perf_counter, "
                                        "best of repeat",
-                              "numba_threads": numba.get_num_threads(),
+                              "numba_threads": int(numba.config.NUMBA_NUM_THREADS),
+                              "note": args.note, "goal": "cart_pole 120 x 625 <= 5 s",
                               "load_average_1min": os.getloadavg()[0], "cases": {}}
     cp = PROBLEMS["cart_pole"].problem()
     x0 = grid_states([np.linspace(lo, hi, 5) for lo, hi in zip(cp.state_low, cp.state_high)])
@@ -161,8 +177,11 @@ def main(argv: list[str] | None = None) -> int:
                   f"K={entry['horizon']}: {secs:.3f} s CPU, {WALL[0]:.3f} s wall"
                   + (f"  (general path {entry['general_cpu_s']:.3f} s, max rel diff "
                      f"{entry['max_rel_diff']:.1e})" if args.general else ""), flush=True)
+    report["load_average_1min_after"] = os.getloadavg()[0]
     if args.before is not None:
         report["before"] = json.loads(args.before.read_text())
+    if routes:
+        report["routes"] = routes
     args.out.write_text(json.dumps(report, indent=2) + "\n")
     print(f"wrote {args.out}")
     return 0

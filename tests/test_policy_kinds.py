@@ -195,8 +195,10 @@ def _assert_close(got: np.ndarray, want: np.ndarray, tol: float, what: str) -> N
 # -- the registry ------------------------------------------------------------------------
 
 def test_every_registered_kind_has_a_case() -> None:
-    assert set(registered_kinds()) == set(BUILDERS)
-    for kind, cls in registered_kinds().items():
+    own = {kind: cls for kind, cls in registered_kinds().items()
+           if cls.__module__.startswith("lqrl.")}          # not kinds other tests define
+    assert set(own) == set(BUILDERS)
+    for kind, cls in own.items():
         assert cls.kind == kind
 
 
