@@ -121,6 +121,40 @@ def cpu_time(fn: Any, repeat: int) -> tuple[float, Any]:
 WALL = [0.0]
 
 
+def thread_pairs(problem: Problem, x0: np.ndarray, count: int, pairs: int) -> dict[str, Any]:
+    """The cart-pole cases on 1 then 2 threads, ``pairs`` times in turn: CPU and wall
+    seconds of each call and the median ratio of the wall times (1 thread / 2)."""
+    import numba
+
+    from lqrl.evaluation.scoring import learning_curve
+
+    out: dict[str, Any] = {}
+    saved = numba.config.NUMBA_NUM_THREADS
+    try:
+        for kind in ("monotone", "greedy"):
+            result = snapshots(problem, (5, 5, 5, 5), kind, count)
+            rows = []
+            for _ in range(pairs):
+                row: dict[str, float] = {}
+                for threads in (1, 2):
+                    # the scorer reads this setting; setting it launches no threads
+                    numba.config.NUMBA_NUM_THREADS = threads
+                    row[f"cpu_s_{threads}"] = cpu_time(
+                        lambda r=result: learning_curve(problem, r, x0=x0), 1)[0]
+                    row[f"wall_s_{threads}"] = WALL[0]
+                row["load_average_1min"] = os.getloadavg()[0]
+                rows.append(row)
+                print(f"cart_pole {kind:8s} 1 thread {row['wall_s_1']:.3f} s wall "
+                      f"({row['cpu_s_1']:.3f} s CPU), 2 threads {row['wall_s_2']:.3f} s wall "
+                      f"({row['cpu_s_2']:.3f} s CPU), load {row['load_average_1min']:.1f}",
+                      flush=True)
+            ratios = [r["wall_s_1"] / r["wall_s_2"] for r in rows]
+            out[kind] = {"pairs": rows, "median_wall_ratio": float(np.median(ratios))}
+    finally:
+        numba.config.NUMBA_NUM_THREADS = saved
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--snapshots", type=int, default=120)
@@ -133,6 +167,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--route", action="append", default=[], metavar="NAME=RUN.json",
                     help="include another run of this script under routes[NAME]")
     ap.add_argument("--note", default="", help="what this run measures (kept in the report)")
+    ap.add_argument("--pairs", type=int, default=0,
+                    help="also time the cart-pole cases on 1 and on 2 threads, alternately, "
+                         "this many times (same invocation: the ratio under the same load)")
     args = ap.parse_args(argv)
     routes = {}
     for item in args.route:
@@ -177,6 +214,8 @@ def main(argv: list[str] | None = None) -> int:
                   f"K={entry['horizon']}: {secs:.3f} s CPU, {WALL[0]:.3f} s wall"
                   + (f"  (general path {entry['general_cpu_s']:.3f} s, max rel diff "
                      f"{entry['max_rel_diff']:.1e})" if args.general else ""), flush=True)
+    if args.pairs:
+        report["threads_1_vs_2"] = thread_pairs(cp, x0, args.snapshots, args.pairs)
     report["load_average_1min_after"] = os.getloadavg()[0]
     if args.before is not None:
         report["before"] = json.loads(args.before.read_text())

@@ -8,6 +8,17 @@ makes those ``S · M`` rollouts in numba, one call per step over all of them,
 instead of one numpy pass per step that forms every RBF vector of every
 rollout in memory.
 
+Each snapshot's rollouts step in lock-step, 64 at a time: the 1-D factors of
+each dimension once per rollout and step, the Kronecker product of all but
+the last dimension, and the entries of the RBF vector formed eight at a time
+inside the contraction with the parameters (never stored). A rollout whose
+step left its state unchanged to the bit (clipped in a corner of the box, or
+at a fixed point of the closed loop) would repeat that step to the horizon:
+its return is finished with the same additions, without stepping. Blocks of
+snapshots run on ``NUMBA_NUM_THREADS`` threads (the kernels release the GIL);
+a snapshot's rollouts are all made in one thread, so the returns do not
+depend on the number.
+
 Every operation is the one the numpy path makes, in the same order, so the
 returns are the numpy path's to the last bit on the machines the order was
 checked on: the RBF exponents are formed as
