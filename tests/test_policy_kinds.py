@@ -380,3 +380,44 @@ def test_controller_fmu_is_the_policy(tmp_path: Path, controller_fmus, problems,
     x = states(problem, seed=8, count=300)
     got = _step_fmu(controller_fmus[kind, pname], tmp_path / "unzip", x, problem.dt)
     _assert_close(got, policy(x), tolerance(policy, problem, x), "controller FMU")
+
+
+# -- the pieces ----------------------------------------------------------------------------
+
+def test_a_subclass_changing_the_inputs_has_no_pieces_and_is_not_exported(
+        tmp_path: Path, problems, policies) -> None:
+    """Inherited pieces would describe the parent's inputs: exports must refuse it."""
+    parent = policies["monotone-rbf", "box"]
+
+    class Halved(MonotoneRBFPolicy):
+        def __call__(self, x: np.ndarray) -> np.ndarray:
+            return super().__call__(x) / 2
+
+    child = Halved(parent.grid, parent.params, parent.input_low, parent.input_high,
+                   parent.actions)
+    assert parent.pieces() is not None and child.pieces() is None
+    assert child.compiled() is None
+    with pytest.raises(lqrl.InvalidParameterError, match=r"policy: expected an lqrl policy "
+                       r"that declares its evaluation.*Halved"):
+        export_policy(child, "c", tmp_path / "c")
+
+
+def test_pieces_outside_the_supported_combinations_are_refused(policies) -> None:
+    from lqrl.policies.pieces import PolicyPieces
+
+    tab = policies["tabulated", "box"].pieces()
+    assert tab is not None
+    with pytest.raises(lqrl.InvalidParameterError, match=r"pieces: expected features and "
+                       r"output among .*'table', 'argmax'"):
+        PolicyPieces("table", tab.grid, tab.params, "argmax", tab.actions, tab.input_low,
+                     tab.input_high)
+    with pytest.raises(lqrl.InvalidParameterError, match=r"gain: expected None for "
+                       r"tabulated features"):
+        PolicyPieces("table", tab.grid, tab.params, "saturate", tab.actions, tab.input_low,
+                     tab.input_high, np.zeros((2, 3)))
+    greedy = policies["greedy-q", "box"].pieces()
+    assert greedy is not None
+    with pytest.raises(lqrl.InvalidParameterError, match=r"actions: expected 6 discrete "
+                       r"actions \(one per row of params\)"):
+        PolicyPieces("rbf", greedy.grid, greedy.params, "argmax", greedy.actions[:2],
+                     greedy.input_low, greedy.input_high)
