@@ -10,9 +10,11 @@ from lqrl._lazy import lazy_attributes
 
 _API: dict[str, str] = {
     "CompiledPolicy": "lqrl.policies.base",
+    "PolicyPieces": "lqrl.policies.pieces",
     "Policy": "lqrl.policies.base",
     "RBFPolicy": "lqrl.policies.base",
     "nearest_action": "lqrl.policies.base",
+    "registered_kinds": "lqrl.policies.base",
     "check_delta": "lqrl.policies.constraints",
     "check_periodic_monotonicity": "lqrl.policies.constraints",
     "constraint_count": "lqrl.policies.constraints",
