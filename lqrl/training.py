@@ -32,7 +32,7 @@ from lqrl.io.folders import check_output_name
 from lqrl.learning.config import LSPIConfig
 from lqrl.problems.record import ProblemRecord
 from lqrl.redesign.config import RedesignConfig
-from lqrl.watch.base import RunWatcher, epsilon_at, snapshot_callback
+from lqrl.watch.base import RunWatcher, epsilon_at
 
 if TYPE_CHECKING:     # the learners, the plants and the scorer are imported where used
     from lqrl.io.checkpoint import LearnerState
@@ -339,13 +339,14 @@ def make_learner(algorithm: str, problem: Problem, lspi: LSPIConfig,
 def run_experiment(config: TrainConfig, problem: Problem | None = None,
                    plant: Plant | None = None,
                    seed: int | np.random.SeedSequence | None = None,
-                   callback: Callable[[int, int], None] | None = None,
+                   callback: Any = None,
                    checkpoint: str | os.PathLike | None = None,
                    checkpoint_every: float | None = None,
                    resume: LearnerState | None = None,
                    meta: dict[str, Any] | None = None,
                    progress: bool = False,
-                   watcher: RunWatcher | None = None) -> ExperimentResult:
+                   watcher: RunWatcher | None = None,
+                   eval_plant: str | Callable[[], Plant] | None = None) -> ExperimentResult:
     """Learn with ``config`` and score every snapshot.
 
     Parameters
@@ -360,12 +361,14 @@ def run_experiment(config: TrainConfig, problem: Problem | None = None,
     seed : int or SeedSequence, optional
         Overrides ``config.seed`` as the source of randomness (used by
         ``lqrl reproduce`` to hand each run its own spawned sequence).
-    callback : callable, optional
-        Progress callback ``callback(steps_done, n_steps)``, see
-        :meth:`lqrl.learning.loop.OnlineLSPI.learn`.
+    callback : BaseCallback, list or callable, optional
+        The run's callback (:mod:`lqrl.learning.callbacks`; a plain
+        ``callback(steps_done, n_steps)`` drives a progress bar), see
+        :meth:`lqrl.learning.loop.OnlineLearner.learn`.
     checkpoint : path, optional
         Write the run's state to this file (atomically) every
-        ``checkpoint_every`` simulated seconds.
+        ``checkpoint_every`` simulated seconds (a
+        :class:`~lqrl.learning.callbacks.CheckpointCallback` after ``callback``).
     checkpoint_every : float, optional
     resume : LearnerState, optional
         Continue from a checkpoint (see :mod:`lqrl.io.checkpoint`).
@@ -376,12 +379,21 @@ def run_experiment(config: TrainConfig, problem: Problem | None = None,
         Show a progress bar while scoring on the plant.
     watcher : RunWatcher, optional
         Told of the run's events (:mod:`lqrl.watch`, e.g. a
-        :class:`~lqrl.watch.tensorboard.TensorBoardWriter`): the LQR reference
-        at the start, each snapshot's score on the model and ε while the run
-        goes on, the plant scores and QP times when it ends.
+        :class:`~lqrl.watch.tensorboard.TensorBoardWriter`) while the run goes
+        on (a :class:`~lqrl.watch.callbacks.WatcherCallback`): the LQR
+        references at the start, each snapshot's score on the model and ε, each
+        improvement's QP time and, where a second instance of the plant can be
+        built (``eval_plant``, or the FMU spec ``config.plant``), each
+        snapshot's score on the plant; what was not reported live (the plant
+        scores without such an instance, the snapshots before a resume) when
+        the run ends.
+    eval_plant : str or callable, optional
+        Where the watcher's live plant scores come from: a plant spec or a
+        factory of a new instance of the plant learned on (the run's own
+        instance is busy). Default: ``config.plant`` when it names an FMU.
     """
     from lqrl.evaluation.scoring import learning_curve
-    from lqrl.io.checkpoint import save_state
+    from lqrl.learning.callbacks import CheckpointCallback
     from lqrl.problems.problem import Problem
 
     if problem is None:
@@ -394,34 +406,20 @@ def run_experiment(config: TrainConfig, problem: Problem | None = None,
         config = dataclasses.replace(config, problem=problem.name)
     learner = make_learner(config.algorithm, problem, config.lspi, plant, config.redesign)
     source = config.seed if seed is None else np.random.default_rng(seed)
-    writer = None
+    events: list[Any] = [] if callback is None else [callback]
     if checkpoint is not None:
         info = {"config": config.to_dict(), **(meta or {})}
-
-        def writer(state: LearnerState) -> None:
-            state.meta = info
-            save_state(state, checkpoint)
-
+        events.append(CheckpointCallback(checkpoint, checkpoint_every, meta=info))
+        checkpoint_every = None                  # said by the callback
     on_model, on_plant = score_targets(config, problem, plant)
-    reported: set[int] = set()          # the snapshot steps the watcher was told of live
+    live = None
     if watcher is not None:
-        watcher.on_start(dt=problem.dt, description=json.dumps(config.to_dict()),
-                         references={"lqr_model": _lqr_score(problem, config)} if on_model
-                         else {})
-        shown = callback
-
-        def then(done: int, total: int) -> None:
-            reported.add(done)
-            if shown is not None:
-                shown(done, total)
-
-        callback = snapshot_callback(learner, watcher, tol=config.eval_tol,
-                                     score_model=on_model, then=then)
+        live = _watcher_callback(watcher, config, plant, on_model, on_plant, eval_plant)
+        events.insert(0, live)
     try:
-        learning = learner.learn(config.duration, seed=source, callback=callback,
+        learning = learner.learn(config.duration, seed=source, callback=events,
                                  asynchronous=config.asynchronous, pace=config.pace,
-                                 checkpoint=writer, checkpoint_every=checkpoint_every,
-                                 resume=resume)
+                                 checkpoint_every=checkpoint_every, resume=resume)
     except BaseException:
         if watcher is not None:
             watcher.on_end()             # what was written so far stays readable
@@ -437,9 +435,31 @@ def run_experiment(config: TrainConfig, problem: Problem | None = None,
         used = config.seed if seed is None else int(seed)
     result = ExperimentResult(config, learning, times, scores, time.perf_counter() - t0, used,
                               scores_plant, problem.record())
-    if watcher is not None:
-        _report_end(watcher, result, problem, plant, reported)
+    if live is not None:
+        _report_end(live, result, problem, plant)
     return result
+
+
+def _watcher_callback(watcher: RunWatcher, config: TrainConfig, plant: Plant | None,
+                      on_model: bool, on_plant: bool,
+                      eval_plant: str | Callable[[], Plant] | None) -> Any:
+    """The callback telling ``watcher`` of the run live: model scores where the run
+    is scored on the model, plant scores where it is scored on a plant that can be
+    built a second time (the model itself when the run's plant is the problem's)."""
+    from lqrl.plants.spec import OWN_SPECS
+    from lqrl.watch.callbacks import EvalCallback, WatcherCallback
+
+    tol = config.eval_tol
+    on = None
+    if on_plant:
+        if plant is None:                   # "plant" scores of the problem's own plant
+            on = EvalCallback(None, tol=tol)
+        elif eval_plant is not None:
+            on = EvalCallback(eval_plant, tol=tol)
+        elif config.plant not in OWN_SPECS:
+            on = EvalCallback(config.plant, tol=tol)
+    return WatcherCallback(watcher, model=on_model, plant=on, tol=tol,
+                           description=json.dumps(config.to_dict()), close=False)
 
 
 def _lqr_score(problem: Problem, config: TrainConfig, plant: Plant | None = None) -> float:
@@ -451,25 +471,31 @@ def _lqr_score(problem: Problem, config: TrainConfig, plant: Plant | None = None
     return score(problem, lambda x: design.policy(x, problem), tol=config.eval_tol, plant=plant)
 
 
-def _report_end(watcher: RunWatcher, result: ExperimentResult, problem: Problem,
-                plant: Plant | None, reported: set[int]) -> None:
-    """Tell ``watcher`` what it could not be told while the run went on: the snapshots
-    not reported live (the first, a final partial one, those before a resume), the
-    plant scores with the LQR's plant score, the QP times; then end it."""
-    lr, dt = result.learning, problem.dt
-    steps = [round(t / dt) for t in result.times]
-    if result.scores_plant is not None:
+def _report_end(live: Any, result: ExperimentResult, problem: Problem,
+                plant: Plant | None) -> None:
+    """Tell the watcher of ``live`` (a WatcherCallback) what it could not be told while
+    the run went on -- the snapshots before a resume, the plant scores (with the
+    LQR's plant score) when no second plant instance was scored live, the QP times
+    of the improvements before a resume -- from the same scores as ``curve.csv``;
+    then end it."""
+    watcher, lr, dt = live.watcher, result.learning, problem.dt
+    model_live = set() if live.model is None else set(live.model.steps)
+    plant_live = None if live.plant_eval is None else set(live.plant_eval.steps)
+    if result.scores_plant is not None and plant_live is None:
         watcher.on_reference("lqr_plant", _lqr_score(problem, result.config, plant))
-    for i, step in enumerate(steps):
-        live = step in reported
-        watcher.on_snapshot(
-            step, epsilon=None if live else epsilon_at(lr.config, dt, step),
-            score=None if live or result.scores is None else float(result.scores[i]),
-            score_plant=None if result.scores_plant is None else float(result.scores_plant[i]))
+    for i, t in enumerate(result.times):
+        step = round(t / dt)
+        epsilon = None if step in live.reported else epsilon_at(lr.config, dt, step)
+        model = None if result.scores is None or step in model_live else float(
+            result.scores[i])
+        on_plant = None if result.scores_plant is None or (
+            plant_live is not None and step in plant_live) else float(result.scores_plant[i])
+        if epsilon is not None or model is not None or on_plant is not None:
+            watcher.on_snapshot(step, epsilon=epsilon, score=model, score_plant=on_plant)
     qp_ms = np.asarray(lr.qp_solve_ms, dtype=float)
     every = lr.config.k_theta if len(qp_ms) == lr.n_improvements else 1
-    for i, ms in enumerate(qp_ms):
-        watcher.on_improvement((i + 1) * every, float(ms))
+    for i, ms in enumerate(qp_ms[:max(len(qp_ms) - live.improvements, 0)]):
+        watcher.on_improvement((i + 1) * every, float(ms))      # before a resume
     watcher.on_end()
 
 

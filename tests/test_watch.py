@@ -123,26 +123,41 @@ def heavier_motor(problem: lqrl.Problem) -> LinearPlant:
                        problem.input_low, problem.input_high)
 
 
-def test_plant_scores_come_at_the_end_and_match(tmp_path: Path) -> None:
+class Both(RunWatcher):
+    """One run, several watchers."""
+
+    def __init__(self, *watchers: RunWatcher) -> None:
+        self.watchers = watchers
+
+    def __getattribute__(self, name):
+        if name.startswith("on_"):
+            return lambda *a, **k: [getattr(w, name)(*a, **k)
+                                    for w in object.__getattribute__(self, "watchers")]
+        return object.__getattribute__(self, name)
+
+
+def test_plant_scores_come_live_from_a_second_plant_and_match(tmp_path: Path) -> None:
     problem = lqrl.dc_motor_problem()
-    plant = heavier_motor(problem)
     recorder = Recorder()
     writer = TensorBoardWriter(tmp_path / "tb")
-
-    class Both(RunWatcher):        # one run, two watchers
-        def __getattribute__(self, name):
-            if name.startswith("on_"):
-                return lambda *a, **k: [getattr(w, name)(*a, **k) for w in (recorder, writer)]
-            return object.__getattribute__(self, name)
-
-    result = run_experiment(TrainConfig(duration=10.0, seed=1), problem, plant, watcher=Both())
+    result = run_experiment(TrainConfig(duration=10.0, seed=1), problem, heavier_motor(problem),
+                            watcher=Both(recorder, writer),
+                            eval_plant=lambda: heavier_motor(problem))
     kinds = [e[0] for e in recorder.events]
-    assert kinds[0] == "start" and kinds[-1] == "end"
-    live = [e for e in recorder.events[:kinds.index("reference")] if e[0] == "snapshot"]
-    assert [e[1] for e in live] == [1000, 2000] and all(e[4] is None for e in live)
+    assert kinds[0] == "start" and kinds[-1] == "end" and "reference" not in kinds
+    snaps = [e for e in recorder.events if e[0] == "snapshot"]
+    # every snapshot reported once, live: epsilon, model and plant score in one event
+    assert [e[1] for e in snaps] == [0, 1000, 2000]
+    assert all(e[2] is not None and e[3] is not None and e[4] is not None for e in snaps)
     design = lqrl.discounted_lqr(problem)
-    lqr_plant = lqrl.score(problem, lambda x: design.policy(x, problem), plant=plant)
-    assert ("reference", "lqr_plant", lqr_plant) in recorder.events
+    lqr_plant = lqrl.score(problem, lambda x: design.policy(x, problem),
+                           plant=heavier_motor(problem))
+    assert recorder.events[0][2]["lqr_plant"] == lqr_plant
+    # the improvements' QP times come while the run goes on, before its last snapshot
+    last = kinds.index("snapshot", kinds.index("improvement"))
+    assert "improvement" in kinds[:last]
+    assert [e[2] for e in recorder.events if e[0] == "improvement"] == pytest.approx(
+        result.learning.qp_solve_ms.tolist(), rel=0, abs=0)
     scalars = read_scalars(tmp_path / "tb")
     plant_scores = as_dict(scalars["score/plant"])
     assert sorted(plant_scores) == [0, 1000, 2000]
@@ -151,6 +166,61 @@ def test_plant_scores_come_at_the_end_and_match(tmp_path: Path) -> None:
         assert f32_close(as_dict(scalars["score/model"])[step], result.scores[i])
     assert not np.allclose(result.scores_plant, result.scores)   # another system indeed
     assert all(f32_close(v, lqr_plant) for _, v in scalars["reference/lqr_plant"])
+
+
+def test_plant_scores_without_a_second_plant_come_at_the_end(tmp_path: Path) -> None:
+    problem = lqrl.dc_motor_problem()
+    plant = heavier_motor(problem)
+    recorder = Recorder()
+    writer = TensorBoardWriter(tmp_path / "tb")
+    result = run_experiment(TrainConfig(duration=10.0, seed=1), problem, plant,
+                            watcher=Both(recorder, writer))
+    kinds = [e[0] for e in recorder.events]
+    assert kinds[0] == "start" and kinds[-1] == "end"
+    live = [e for e in recorder.events[:kinds.index("reference")] if e[0] == "snapshot"]
+    assert [e[1] for e in live] == [0, 1000, 2000] and all(e[4] is None for e in live)
+    design = lqrl.discounted_lqr(problem)
+    lqr_plant = lqrl.score(problem, lambda x: design.policy(x, problem), plant=plant)
+    assert ("reference", "lqr_plant", lqr_plant) in recorder.events
+    scalars = read_scalars(tmp_path / "tb")
+    plant_scores = as_dict(scalars["score/plant"])
+    assert sorted(plant_scores) == [0, 1000, 2000]
+    for i, step in enumerate(sorted(plant_scores)):
+        assert f32_close(plant_scores[step], result.scores_plant[i])
+
+
+def test_train_on_an_fmu_logs_plant_scores_live(tmp_path: Path) -> None:
+    import shutil
+
+    if shutil.which("cmake") is None:
+        pytest.skip("building the FMU needs CMake")
+    pytest.importorskip("fmpy")
+    from lqrl.plants.fmu_build import build_fmu
+
+    fmu = build_fmu(tmp_path / "dc_motor.fmu")
+    recorder = Recorder()
+    problem = lqrl.dc_motor_problem()
+    config = TrainConfig(duration=6.0, seed=2, plant=f"fmu:{fmu}",
+                         lspi=lqrl.LSPIConfig(snapshot_interval=2.0))
+    from lqrl.plants.spec import make_plant
+
+    with make_plant(config.plant, problem) as plant:
+        result = run_experiment(config, problem, plant, watcher=recorder)
+    snaps = [e for e in recorder.events if e[0] == "snapshot"]
+    assert [e[1] for e in snaps] == [0, 400, 800, 1200]
+    assert all(e[2] is not None and e[4] is not None for e in snaps)      # live, with ε
+    for e, value in zip(snaps, result.scores_plant):
+        assert e[4] == pytest.approx(value, rel=1e-12)
+    # the CLI writes the same live: curve.csv's plant column equals the event files'
+    code = main(["train", "--duration", "6", "--seed", "2", "--plant", f"fmu:{fmu}",
+                 "--out", str(tmp_path / "out"), "--tensorboard", str(tmp_path / "tb")])
+    assert code == 0
+    curve = read_curve(tmp_path / "out" / "curve.csv")
+    logged = as_dict(read_scalars(tmp_path / "tb")["score/plant"])
+    steps = [round(t / problem.dt) for t in curve["time_s"]]
+    assert sorted(logged) == steps
+    for step, value in zip(steps, curve["score_plant"]):
+        assert f32_close(logged[step], value), (step, logged[step], value)
 
 
 def test_reproduce_writes_one_run_per_folder(tmp_path: Path) -> None:
@@ -204,15 +274,15 @@ def test_live_curve_redraws_in_place(monkeypatch: pytest.MonkeyPatch) -> None:
     learner = lqrl.MonotoneOnlineLSPI(problem)
     result = learner.learn(15.0, seed=0, callback=snapshot_callback(learner, live))
     # one output area, created once and then updated, each time with the figure's PNG
-    assert [kind for kind, _ in shown] == ["display", "update", "update"]
+    assert [kind for kind, _ in shown] == ["display", "update", "update", "update"]
     assert all(isinstance(obj, IPython.display.Image) and obj.data[:8] == b"\x89PNG\r\n\x1a\n"
                for _, obj in shown)
     assert shown[-1][1].data == live.png()
     times, scores = lqrl.learning_curve(problem, result)
-    assert live.times == pytest.approx(times[1:].tolist())
-    assert live.scores == pytest.approx(scores[1:].tolist(), rel=1e-12)
+    assert live.times == pytest.approx(times.tolist())        # every snapshot, 0 included
+    assert live.scores == pytest.approx(scores.tolist(), rel=1e-12)
     line = live.axes.get_lines()[0]
-    assert np.allclose(line.get_ydata(), scores[1:])
+    assert np.allclose(line.get_ydata(), scores)
 
 
 def test_snapshot_callback_refuses_a_non_watcher() -> None:

@@ -183,7 +183,15 @@ class MonotoneOnlineLSPI(OnlineLearner):
         q = self.basis.q_values(self._fit.phi, theta)
         targets = self._fit_targets(self.problem.actions[np.argmax(q, axis=1)])  # eq. (12)
         self._last_fit = (targets, params)
-        return self._fit.fit(targets, params)[0]
+        timed = len(self._fit.stats.solve_ms)
+        new = self._fit.fit(targets, params)[0]
+        times = self._fit.stats.solve_ms
+        self._last_qp_ms = float(times[-1]) if len(times) > timed else None
+        return new
+
+    def improvement_qp_ms(self) -> float | None:
+        """The QP solve time (ms) of the last improvement (None if it timed none)."""
+        return getattr(self, "_last_qp_ms", None)
 
     def _capture_extras(self) -> dict[str, Any]:
         st = self._fit.stats

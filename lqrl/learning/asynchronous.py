@@ -23,13 +23,13 @@ import queue
 import sys
 import threading
 import time
-from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from lqrl.errors import LqrlError
+from lqrl.learning.callbacks import BaseCallback, ImprovementInfo
 from lqrl.learning.config import exploration_schedule
 from lqrl.learning.lstdq import LSTDQ
 from lqrl.learning.results import TimingReport
@@ -74,6 +74,8 @@ class ImprovementWorker:
         self.error: BaseException | None = None
         #: ``last_step`` of every policy published, in order.
         self.published: list[int] = []
+        #: ``(last_step, ImprovementInfo)`` of every policy published, in order.
+        self.improvements: list[tuple[int, ImprovementInfo]] = []
         self.merged_blocks = 0
         self._thread.start()
 
@@ -121,7 +123,9 @@ class ImprovementWorker:
                 if any(b.improve for b in items):
                     self.merged_blocks += sum(b.improve for b in items) - 1
                     new = learner.improve(acc.solve(), learner.policy)
+                    info = ImprovementInfo(learner.improvement_qp_ms())
                     learner.publish(new, items[-1].last_step)
+                    self.improvements.append((items[-1].last_step, info))
                     self.published.append(items[-1].last_step)
                 if stop:
                     return
@@ -139,13 +143,18 @@ class ImprovementWorker:
 
 
 def run_async(learner: OnlineLearner, plant: Plant, rng: np.random.Generator, n_steps: int,
-              trial: int, snap_every: int, callback: Callable[[int, int], None] | None,
+              trial: int, snap_every: int, callback: BaseCallback,
               pace: float | None, record: RunRecord) -> TimingReport:
     """The control loop of an asynchronous run, paced at ``pace`` × real time if given.
 
     Draws its randomness exactly like the synchronous loop
     (:class:`lqrl.learning.executors.Synchronous`, via
-    :func:`lqrl.learning.trials.trial_draws`).
+    :func:`lqrl.learning.trials.trial_draws`). ``callback`` is told of every
+    snapshot in the control loop, and there, at each snapshot, of the
+    improvements the worker published since the last one (so a callback never
+    runs on the worker thread); a snapshot it answers with ``False`` ends the
+    run there. A slow callback delays the control loop: in a paced run its time
+    counts against the step deadlines.
     """
     cfg, prob = learner.config, learner.problem
     dt = prob.dt
@@ -168,9 +177,18 @@ def run_async(learner: OnlineLearner, plant: Plant, rng: np.random.Generator, n_
         sys.setswitchinterval(min(old_switch, 2e-4))   # let the control thread in quickly
     worker = ImprovementWorker(learner, acc)
     snapped = current
+    told = 0                    # improvements reported to the callback
+
+    def tell_improvements() -> int:
+        done = worker.improvements[told:]      # appended by the worker: read a copy
+        for step, info in done:
+            callback.on_improvement(step, info)
+        return told + len(done)
+
+    go = callback.on_snapshot(0, current.policy) is not False
     t_start = time.perf_counter()
     try:
-        for start in range(0, n_steps, trial):
+        for start in range(0, n_steps if go else 0, trial):
             x, draws, coins = trial_draws(rng, plant, prob, start, trial, eps0, decay)
             random_actions, explore = draws.tolist(), coins.tolist()
             for i in range(min(trial, n_steps - start)):
@@ -205,9 +223,13 @@ def run_async(learner: OnlineLearner, plant: Plant, rng: np.random.Generator, n_
                 if (k + 1) % snap_every == 0:
                     snapped = learner.current
                     record.snapshot((k + 1) * dt, snapped.policy.parameters)
-                    if callback is not None:
-                        callback(k + 1, n_steps)
-        check_finite_transitions(xn, n_steps - 1)
+                    told = tell_improvements()
+                    if k + 1 < n_steps and callback.on_snapshot(k + 1, snapped.policy) is False:
+                        go = False             # (the last snapshot is told once it is final)
+                        break
+            if not go:
+                break
+        check_finite_transitions(xn, record.steps_done - 1)
     except BaseException as exc:
         # the loop's own error (a PlantError carrying how far the run got) is the one to
         # report: a worker that fails to stop too is noted on it, never put in its place
@@ -219,11 +241,15 @@ def run_async(learner: OnlineLearner, plant: Plant, rng: np.random.Generator, n_
         raise
     sys.setswitchinterval(old_switch)
     worker.close()
-    # policies published after the last step: in effect from step n_steps on, and the
-    # last of them is the run's final policy
-    lags += [n_steps - s for s in worker.published[len(lags):]]
-    if record.times and record.times[-1] == n_steps * dt and learner.current is not snapped:
-        record.snaps[-1] = learner.policy.parameters.copy()
+    tell_improvements()
+    # policies published after the last step: in effect from the run's end on, and (in a
+    # run not stopped early) the last of them is the run's final policy
+    end = record.steps_done
+    lags += [end - s for s in worker.published[len(lags):]]
+    if go and n_steps % snap_every == 0:     # the last snapshot: the run's final policy
+        final = learner.policy
+        record.snaps[-1] = final.parameters.copy()
+        callback.on_snapshot(n_steps, final)
     lat = np.asarray(latencies) * 1e3
     report = TimingReport(
         improvement_lag_steps=np.asarray(lags, dtype=int), deadline_misses=misses,

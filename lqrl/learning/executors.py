@@ -14,15 +14,17 @@ record and hands it to an executor:
 
 Both draw their randomness with :func:`lqrl.learning.trials.trial_draws`,
 record snapshots and improvements in the same
-:class:`~lqrl.learning.results.RunRecord`, report progress through the same
-hook, and stop on a plant error with the record kept for the error's
+:class:`~lqrl.learning.results.RunRecord`, report the same events to the run's
+callback (:mod:`lqrl.learning.callbacks`: every snapshot, every improvement,
+and, in the synchronous loop, every trial start where a checkpoint can be
+taken), stop cleanly after a snapshot the callback answers with ``False``,
+and stop on a plant error with the record kept for the error's
 ``partial_result``.
 """
 
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, ClassVar, NamedTuple
 
@@ -30,6 +32,7 @@ import numpy as np
 
 from lqrl._validation import check_positive
 from lqrl.errors import PlantError
+from lqrl.learning.callbacks import BaseCallback, ImprovementInfo, capture_once
 from lqrl.learning.config import exploration_schedule
 from lqrl.learning.results import RunRecord, TimingReport
 from lqrl.learning.stepping import Segment
@@ -40,7 +43,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from lqrl.learning.trials import Learner as OnlineLearner
     from lqrl.plants.base import Plant
 
-__all__ = ["Asynchronous", "Executor", "RunHooks", "RunPlan", "Synchronous"]
+__all__ = ["Asynchronous", "Executor", "RunPlan", "Synchronous"]
 
 
 class RunPlan(NamedTuple):
@@ -60,23 +63,6 @@ class RunPlan(NamedTuple):
     checkpoint_every: int | None = None
 
 
-@dataclass(frozen=True)
-class RunHooks:
-    """What a run calls back.
-
-    Attributes
-    ----------
-    progress : callable, optional
-        ``progress(steps_done, n_steps)`` at every snapshot.
-    checkpoint : callable, optional
-        ``checkpoint(state)`` with a :class:`~lqrl.io.checkpoint.LearnerState`
-        at the first trial start after every ``plan.checkpoint_every`` steps.
-    """
-
-    progress: Callable[[int, int], None] | None = None
-    checkpoint: Callable[[LearnerState], None] | None = None
-
-
 class Executor(ABC):
     """How the steps of a run are made."""
 
@@ -85,9 +71,11 @@ class Executor(ABC):
 
     @abstractmethod
     def run(self, learner: OnlineLearner, plant: Plant, rng: np.random.Generator,
-            plan: RunPlan, record: RunRecord, hooks: RunHooks,
+            plan: RunPlan, record: RunRecord, callback: BaseCallback,
             resume: LearnerState | None = None) -> TimingReport | None:
-        """Make the run's steps; snapshots and improvements go to ``record``."""
+        """Make the run's steps; snapshots and improvements go to ``record`` and
+        are reported to ``callback``, which may stop the run at a snapshot (then
+        ``record.steps_done`` is that snapshot's step)."""
 
 
 def _block(segments: list[Segment], n: int) -> Segment:
@@ -118,28 +106,30 @@ class Synchronous(Executor):
     """
 
     def run(self, learner: OnlineLearner, plant: Plant, rng: np.random.Generator,
-            plan: RunPlan, record: RunRecord, hooks: RunHooks,
+            plan: RunPlan, record: RunRecord, callback: BaseCallback,
             resume: LearnerState | None = None) -> None:
         cfg, prob = learner.config, learner.problem
         dt, n = prob.dt, prob.nstates
         eps0, decay = exploration_schedule(cfg, dt)
         k_theta, trial, snap_every = cfg.k_theta, plan.trial, plan.snap_every
-        n_steps, every = plan.n_steps, plan.checkpoint_every
+        n_steps = plan.n_steps
         pending: list[Segment] = []          # the transitions since the last improvement
         if resume is None:
             acc = learner.start(rng)
             steps = learner.stepper(plant)
             record.snapshot(0.0, learner.policy.parameters)
             first = 0
+            if callback.on_snapshot(0, learner.policy) is False:
+                return None
         else:
             acc = learner.restore(resume, rng, record)
             steps = learner.stepper(plant)
             pending = learner.restore_pending(resume, steps)
             first = resume.next_step
         for start in range(first, n_steps, trial):
-            if hooks.checkpoint is not None and every and start > first and (
-                    start // every > (start - trial) // every):
-                hooks.checkpoint(learner.capture(rng, acc, _block(pending, n), start, record))
+            callback.on_checkpoint_possible(start, capture_once(
+                lambda start=start, pending=pending: learner.capture(
+                    rng, acc, _block(pending, n), start, record)))
             x, random_actions, explore = trial_draws(rng, plant, prob, start, trial, eps0,
                                                      decay)       # line 3, per trial
             end = min(start + trial, n_steps)
@@ -164,11 +154,13 @@ class Synchronous(Executor):
                     pending = []
                     learner.publish(learner.improve(acc.solve(), policy))   # lines 10-11
                     record.n_improvements += 1
+                    callback.on_improvement(k - 1, ImprovementInfo(learner.improvement_qp_ms()))
                 record.steps_done = k
                 if k % snap_every == 0:
                     record.snapshot(k * dt, learner.policy.parameters)
-                    if hooks.progress is not None:
-                        hooks.progress(k, n_steps)
+                    if callback.on_snapshot(k, learner.policy) is False:
+                        check_finite_transitions(_block(pending, n).x_next, k - 1)
+                        return None
         check_finite_transitions(_block(pending, n).x_next,
                                  n_steps - 1)   # the tail after the last improvement
         return None
@@ -194,9 +186,9 @@ class Asynchronous(Executor):
             check_positive("pace", self.pace)
 
     def run(self, learner: OnlineLearner, plant: Plant, rng: np.random.Generator,
-            plan: RunPlan, record: RunRecord, hooks: RunHooks,
+            plan: RunPlan, record: RunRecord, callback: BaseCallback,
             resume: LearnerState | None = None) -> TimingReport:
         from lqrl.learning.asynchronous import run_async
 
         return run_async(learner, plant, rng, plan.n_steps, plan.trial, plan.snap_every,
-                         hooks.progress, self.pace, record)
+                         callback, self.pace, record)

@@ -25,9 +25,10 @@ from lqrl.control.lqr import LQRDesign, discounted_lqr
 from lqrl.errors import PlantError
 from lqrl.io.checkpoint import LearnerState
 from lqrl.learning.basis import RBFGrid, StateActionBasis
+from lqrl.learning.callbacks import BaseCallback, RunInfo, checkpoint_steps, run_callbacks
 from lqrl.learning.config import LSPIConfig, exploration_schedule
 from lqrl.learning.decisions import HeldInputPlant, learner_problem
-from lqrl.learning.executors import Asynchronous, Executor, RunHooks, RunPlan, Synchronous
+from lqrl.learning.executors import Asynchronous, Executor, RunPlan, Synchronous
 from lqrl.learning.lstdq import LSTDQ
 from lqrl.learning.results import LearningResult, RunRecord
 from lqrl.learning.run_size import RunSize, check_fits, estimate_run_size
@@ -51,6 +52,9 @@ class OnlineLearner:
                  plant: Plant | None = None) -> None:
         if not isinstance(problem, Problem):
             raise fail("problem", "an lqrl.Problem", type(problem).__name__)
+        #: The problem as given: what the run's policies are scored on
+        #: (:attr:`problem` is the learner's own view of it, see ``hold``).
+        self.scored_problem = problem
         self.problem = problem
         self.config = config or LSPIConfig()
         if len(self.config.sizes) != problem.nstates:
@@ -107,6 +111,10 @@ class OnlineLearner:
         """Set up the initial policy (and anything drawn from ``rng``)."""
         raise NotImplementedError
 
+    def improvement_qp_ms(self) -> float | None:
+        """The QP solve time (ms) of the last improvement (None: no QP, Algorithm 1)."""
+        return None
+
     def improve(self, theta: np.ndarray, policy: Policy) -> np.ndarray:
         """Parameters of the policy improved from ``Q̂ = φ^T θ`` (line 11).
 
@@ -149,7 +157,7 @@ class OnlineLearner:
 
     # -- the loop -----------------------------------------------------------------
     def learn(self, duration: float = 600.0, seed: int | np.random.Generator | None = 0,
-              callback: Callable[[int, int], None] | None = None, *,
+              callback: BaseCallback | list | Callable[[int, int], Any] | None = None, *,
               executor: Executor | None = None,
               checkpoint: Callable[[LearnerState], None] | None = None,
               checkpoint_every: float | None = None,
@@ -164,9 +172,13 @@ class OnlineLearner:
         seed : int or numpy.random.Generator
             Source of all randomness of the run (initial states, exploration,
             improvement samples); the same seed gives the same result.
-        callback : callable, optional
-            Called as ``callback(steps_done, n_steps)`` at every snapshot, e.g.
-            to drive a progress bar.
+        callback : BaseCallback, list or callable, optional
+            Told of the run's events (:mod:`lqrl.learning.callbacks`): a
+            :class:`~lqrl.learning.callbacks.BaseCallback` (its
+            ``on_snapshot`` returning False stops the run there, with the
+            result so far), a list of them (run in order), or a plain callable,
+            called as ``callback(steps_done, n_steps)`` at every snapshot after
+            the first, e.g. to drive a progress bar.
         executor : Executor, optional
             How the steps are made (:mod:`lqrl.learning.executors`): the
             paper's synchronous loop (default) or
@@ -175,7 +187,9 @@ class OnlineLearner:
         checkpoint : callable, optional
             Called with the run's :class:`~lqrl.io.checkpoint.LearnerState` at the
             first trial start after every ``checkpoint_every`` seconds of
-            simulated time (e.g. ``lambda s: save_state(s, path)``).
+            simulated time (e.g. ``lambda s: save_state(s, path)``); shorthand
+            for a :class:`~lqrl.learning.callbacks.CheckpointCallback` after
+            ``callback``.
         checkpoint_every : float, optional
             Simulated seconds between checkpoints.
         resume : LearnerState, optional
@@ -192,12 +206,15 @@ class OnlineLearner:
         Returns
         -------
         LearningResult
+            Its snapshots end at ``duration``, or at the snapshot where the
+            callback stopped the run (``n_steps`` then counts the steps made).
         """
         cfg, prob = self.config, self.problem
         executor = self._executor(executor, asynchronous, pace)
         plan = self.validate_run(duration, executor=executor, checkpoint=checkpoint,
                                  checkpoint_every=checkpoint_every, resume=resume,
                                  callback=callback)
+        events = run_callbacks(callback, checkpoint, checkpoint_every)
         n_steps, snap_every = plan.n_steps, plan.snap_every
         rng = check_seed("seed", seed)
         seed_value = int(seed) if isinstance(seed, (int, np.integer)) else None
@@ -217,20 +234,30 @@ class OnlineLearner:
                 prototype=self.policy,
                 **self._extras())
 
-        hooks = RunHooks(progress=callback, checkpoint=checkpoint)
+        info = RunInfo(learner=self, problem=self.scored_problem, config=cfg, dt=prob.dt,
+                       n_steps=n_steps, snapshot_every=snap_every, trial=plan.trial,
+                       first_step=0 if resume is None else resume.next_step,
+                       reproducible=executor.reproducible)
         try:
+            events.init_callback(info)
+            events.on_training_start(info)
             with threadpool_limits(limits=1, user_api="blas"):
-                timing = executor.run(self, plant, rng, plan, record, hooks, resume)
-        except PlantError as exc:            # keep what was learned until the failure
-            if record.snaps:
+                timing = executor.run(self, plant, rng, plan, record, events, resume)
+            steps = record.steps_done
+            if steps == n_steps and n_steps % snap_every:   # the final policy is a snapshot
+                record.snapshot(n_steps * prob.dt, self.policy.parameters)
+                events.on_snapshot(n_steps, self.policy)
+            done = result(steps)
+        except BaseException as exc:
+            if isinstance(exc, PlantError) and record.snaps:   # keep what was learned
                 exc.partial_result = result(record.steps_done)
+            _end_quietly(events, exc)
             raise
         finally:
             if own_plant:
                 plant.close()
-        if n_steps % snap_every:             # the final policy is always a snapshot
-            record.snapshot(n_steps * prob.dt, self.policy.parameters)
-        return result(n_steps)
+        events.on_training_end(done)
+        return done
 
     def validate_run(self, duration: float, *, executor: Executor | None = None,
                      asynchronous: bool = False, pace: float | None = None,
@@ -252,8 +279,7 @@ class OnlineLearner:
         cfg, dt = self.config, self.problem.dt
         executor = self._executor(executor, asynchronous, pace)
         duration = check_positive("duration", duration)
-        if callback is not None and not callable(callback):
-            raise fail("callback", "a callable callback(steps_done, n_steps)", callback)
+        events = run_callbacks(callback)
         n_steps = round(duration / dt)
         trial = round(cfg.trial_length / dt)
         if trial < 1:
@@ -267,7 +293,8 @@ class OnlineLearner:
             raise fail("duration", f"at least one trial ({cfg.trial_length} s)", duration)
         check_fits(self.run_size(duration), cfg.sizes, duration=duration)
         every = None
-        if checkpoint is not None or checkpoint_every is not None or resume is not None:
+        if (checkpoint is not None or checkpoint_every is not None or resume is not None
+                or events.needs_reproducible):
             if not executor.reproducible:
                 raise fail("asynchronous", "a synchronous run for checkpoints and resume "
                            "(an asynchronous run depends on thread timing)", True)
@@ -278,10 +305,7 @@ class OnlineLearner:
                 raise fail("checkpoint_every", "simulated seconds between checkpoints", None)
             if checkpoint is None:
                 raise fail("checkpoint", "a callable taking a LearnerState", None)
-            every = round(check_positive("checkpoint_every", checkpoint_every) / dt)
-            if every < 1:
-                raise fail("checkpoint_every", f"at least one sampling period ({dt} s)",
-                           checkpoint_every)
+            every = checkpoint_steps(checkpoint_every, dt)
         if resume is not None:
             if not isinstance(resume, LearnerState):
                 raise fail("resume", "a LearnerState (lqrl.io.checkpoint.load_state)",
@@ -396,3 +420,12 @@ class OnlineLearner:
             phi_x, phi_next = phi[:len(block.x)], phi[len(block.x):]
             a_next = policy.action_index_at_features(phi_next, block.x_next)
         acc.add(phi_x, block.a, r, phi_next, a_next)
+
+
+def _end_quietly(events: BaseCallback, error: BaseException) -> None:
+    """Tell ``events`` the run failed; an error of theirs is noted on ``error``, never
+    put in its place."""
+    try:
+        events.on_training_end(None)
+    except BaseException as close_error:   # any: error must not be replaced
+        error.add_note(f"a callback also failed at the end of the run: {close_error!r}")

@@ -50,6 +50,7 @@ from lqrl.control.lqr import discounted_lqr
 from lqrl.errors import InvalidParameterError
 from lqrl.evaluation.guard import GuardDecision, guard
 from lqrl.learning.basis import RBFGrid
+from lqrl.learning.callbacks import BaseCallback, ImprovementInfo, RunInfo, as_callback
 from lqrl.learning.config import LSPIConfig
 from lqrl.learning.results import LearningResult
 from lqrl.learning.run_size import RunSize, estimate_run_size
@@ -258,15 +259,16 @@ class LQRRedesign:
             if value is not default and value != default:
                 raise fail(name, f"{default} (an LQR redesign run is synchronous and is not "
                            "checkpointed)", value)
-        if callback is not None and not callable(callback):
-            raise fail("callback", "a callable callback(steps_done, n_steps)", callback)
+        if as_callback(callback).needs_reproducible:
+            raise fail("callback", "callbacks without a CheckpointCallback (an LQR redesign "
+                       "run is not checkpointed)", callback)
         if duration < self.problem.dt:
             raise fail("duration", f"at least one sampling period ({self.problem.dt} s)",
                        duration)
         return duration
 
     def learn(self, duration: float = 600.0, seed: int | np.random.Generator | None = 0,
-              callback: Callable[[int, int], None] | None = None,
+              callback: BaseCallback | list | Callable[[int, int], Any] | None = None,
               **options: Any) -> RedesignResult:
         """Run for ``duration`` seconds of plant time (the guard's rollouts come on top).
 
@@ -275,9 +277,16 @@ class LQRRedesign:
         duration : float
         seed : int or numpy.random.Generator
             Source of all randomness; the same seed gives the same result.
-        callback : callable, optional
-            ``callback(steps_done, n_steps)`` after the identification and
-            during the correction run.
+        callback : BaseCallback, list or callable, optional
+            Told of the run's events (:mod:`lqrl.learning.callbacks`): every
+            snapshot of the result -- the one after the identification (the
+            policy published then) and, with the correction, those of the
+            correction run (times counted from the start of the whole run; the
+            last is replaced by the guard's choice afterwards) -- and the
+            correction's improvements. A snapshot answered with False ends the
+            correction run there (the guard then judges its policy so far). A
+            plain callable is called as ``callback(steps_done, n_steps)`` at
+            every snapshot.
         **options
             ``asynchronous``, ``pace``, ``checkpoint``, ``checkpoint_every``,
             ``resume``: refused unless at their defaults.
@@ -287,6 +296,7 @@ class LQRRedesign:
         RedesignResult
         """
         duration = self.validate_run(duration, callback=callback, **options)
+        events = as_callback(callback)
         rng = check_seed("seed", seed)
         seed_value = int(seed) if isinstance(seed, (int, np.integer)) else None
         prob, rd = self.problem, self.redesign
@@ -299,11 +309,15 @@ class LQRRedesign:
         notes: list[str] = []
         decisions: dict[str, GuardDecision] = {}
         guard_s = 0.0
+        trial = max(1, round(self.config.trial_length / prob.dt))
+        run = RunInfo(learner=self, problem=prob, config=self.config, dt=prob.dt,
+                      n_steps=n_total, trial=trial,
+                      snapshot_every=max(1, round(self.config.snapshot_interval / prob.dt)))
         try:
+            events.init_callback(run)
+            events.on_training_start(run)
             x, u, xn = collect_transitions(prob, plant, seed_policy, ident_s,
                                            self.config.trial_length, rd.exploration, rng)
-            if callback is not None:
-                callback(len(x), n_total)
             model, incumbent, published = None, seed_policy, "seed"
             inc_returns = None
             gain, ce_problem = seed_gain, prob
@@ -337,9 +351,11 @@ class LQRRedesign:
             result_extra: dict[str, Any] = {}
             times, params = np.array([len(x) * prob.dt]), incumbent.parameters[None].copy()
             n_steps, n_impr = len(x), 0
-            if correct_s > 0:
-                learned = self._correct(ce_problem, plant, correct_s, rng, callback,
-                                        len(x), n_total)
+            if correct_s <= 0:
+                events.on_snapshot(len(x), incumbent)
+            else:
+                learned = self._correct(ce_problem, plant, correct_s, rng,
+                                        _Offset(events, len(x)))
                 final = learned.policy(-1)
                 dec = self._guard(plant, incumbent, final, inc_returns)
                 decisions["correction"], guard_s = dec, guard_s + dec.plant_seconds
@@ -351,10 +367,16 @@ class LQRRedesign:
                 n_steps, n_impr = n_steps + learned.n_steps, learned.n_improvements
                 result_extra = {"qp": learned.qp, "qp_solve_ms": learned.qp_solve_ms,
                                 "delta_mon": learned.delta_mon}
+        except BaseException as exc:
+            try:
+                events.on_training_end(None)
+            except BaseException as close_error:   # any: exc must not be replaced
+                exc.add_note(f"a callback also failed at the end of the run: {close_error!r}")
+            raise
         finally:
             if self.plant is None:
                 plant.close()
-        return RedesignResult(
+        done = RedesignResult(
             algorithm=self.algorithm, times=times, params=params, grid=self.grid,
             actions=np.asarray(prob.actions), input_low=prob.input_low,
             input_high=prob.input_high, seed=seed_value, wall_time_s=time.perf_counter() - t0,
@@ -362,6 +384,8 @@ class LQRRedesign:
             prototype=self._policy(gain), seed_gain=seed_gain, gain=gain, model=model,
             decisions=decisions, published=published, identification_seconds=len(x) * prob.dt,
             guard_plant_seconds=guard_s, notes=notes, **result_extra)
+        events.on_training_end(done)
+        return done
 
     def _guard(self, plant: Plant, incumbent: LQRPlusRBFPolicy, candidate: LQRPlusRBFPolicy,
                incumbent_returns: np.ndarray | None) -> GuardDecision:
@@ -370,12 +394,24 @@ class LQRRedesign:
                      margin=rd.margin, tol=rd.eval_tol, incumbent_returns=incumbent_returns)
 
     def _correct(self, ce_problem: Problem, plant: Plant, duration: float,
-                 rng: np.random.Generator, callback: Callable[[int, int], None] | None,
-                 offset: int, n_total: int) -> LearningResult:
+                 rng: np.random.Generator, events: BaseCallback) -> LearningResult:
         """The monotone RBF correction run on the certainty-equivalent problem."""
         from lqrl.learning.algorithms import MonotoneOnlineLSPI
 
         learner = MonotoneOnlineLSPI(ce_problem, self.config, plant=plant)
-        progress = None if callback is None else (
-            lambda done, total: callback(offset + done, n_total))
-        return learner.learn(duration, seed=rng, callback=progress)
+        return learner.learn(duration, seed=rng, callback=events)
+
+
+class _Offset(BaseCallback):
+    """The correction run's snapshots and improvements, told to the whole run's
+    callback at the whole run's steps (its start and end are the whole run's)."""
+
+    def __init__(self, events: BaseCallback, offset: int) -> None:
+        super().__init__()
+        self._events, self._offset = events, offset
+
+    def on_snapshot(self, step: int, policy: Any) -> bool | None:
+        return self._events.on_snapshot(self._offset + step, policy)
+
+    def on_improvement(self, step: int, info: ImprovementInfo) -> None:
+        self._events.on_improvement(self._offset + step, info)

@@ -2,12 +2,14 @@
 
 A *watcher* receives the events of one learning run, one entry point per
 event (:class:`RunWatcher`): the start (with the LQR reference), each policy
-snapshot (its score and the exploration rate ε), each policy improvement (its
-QP time) and the end. :func:`snapshot_callback` turns a watcher into the
-``callback`` of :meth:`lqrl.learning.loop.OnlineLearner.learn`, scoring each
-snapshot on the problem's model while the run goes on;
-:func:`lqrl.training.run_experiment` takes a watcher and also reports the
-plant scores and QP times when the run ends.
+snapshot (its scores and the exploration rate ε), each policy improvement (its
+QP time) and the end. :class:`~lqrl.watch.callbacks.WatcherCallback` is the run
+callback (:mod:`lqrl.learning.callbacks`) that tells a watcher of all of them
+while the run goes on, scoring each snapshot on the problem's model and, with
+an :class:`~lqrl.watch.callbacks.EvalCallback`, on a plant of its own;
+:func:`snapshot_callback` is the short form for the model scores;
+:func:`lqrl.training.run_experiment` takes a watcher and reports the rest when
+the run ends.
 
 - :class:`~lqrl.watch.tensorboard.TensorBoardWriter`: event files for
   TensorBoard (the optional extra ``lqrl[tensorboard]``, tensorboardX), as
@@ -17,6 +19,17 @@ plant scores and QP times when the run ends.
   notebook, redrawn in place at every snapshot.
 """
 
-from lqrl.watch.base import RunWatcher, epsilon_at, snapshot_callback
+from lqrl._lazy import lazy_attributes
 
-__all__ = ["RunWatcher", "epsilon_at", "snapshot_callback"]
+#: The public names and the modules that define them (imported at first use).
+_API: dict[str, str] = {
+    "RunWatcher": "lqrl.watch.base",
+    "epsilon_at": "lqrl.watch.base",
+    "snapshot_callback": "lqrl.watch.base",
+    "EvalCallback": "lqrl.watch.callbacks",
+    "WatcherCallback": "lqrl.watch.callbacks",
+}
+
+__all__ = sorted(_API)
+
+__getattr__, __dir__ = lazy_attributes(__name__, _API)

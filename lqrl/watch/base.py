@@ -1,4 +1,5 @@
-"""The events of a learning run, and the callback that reports them while it runs."""
+"""The events of a learning run as a watcher receives them, and the callback that
+reports them while it runs."""
 
 from __future__ import annotations
 
@@ -16,9 +17,12 @@ class RunWatcher:
 
     Steps are sample indices: the snapshot after ``k`` transitions has step
     ``k`` and simulated time ``k · dt``. A run reports :meth:`on_start` first,
-    :meth:`on_end` last; the snapshots of the model come while the run goes
-    on, those on another plant and the improvements' QP times when it ends
-    (the plant is in use until then).
+    :meth:`on_end` last. Through a :class:`~lqrl.watch.callbacks.WatcherCallback`
+    the snapshots' scores on the model and on a plant of the callback's own,
+    and the improvements' QP times, come while the run goes on;
+    :func:`lqrl.training.run_experiment` reports what could not be scored live
+    (the scores on the run's own plant when no second instance of it can be
+    built) when the run ends.
     """
 
     def on_start(self, *, dt: float, references: dict[str, float] | None = None,
@@ -50,15 +54,13 @@ def epsilon_at(config: LSPIConfig, dt: float, step: int) -> float:
 
 def snapshot_callback(learner: Any, watcher: RunWatcher, *, tol: float = 0.1,
                       score_model: bool = True,
-                      then: Callable[[int, int], None] | None = None
-                      ) -> Callable[[int, int], None]:
-    """A ``callback(steps_done, n_steps)`` for ``learner.learn`` that reports each
-    snapshot to ``watcher``: its step, ε and (with ``score_model``) the score of
-    the learner's current policy on the problem's model.
+                      then: Callable[[int, int], None] | None = None) -> Any:
+    """The callback for ``learner.learn`` that reports each snapshot to ``watcher``:
+    its step, ε and (with ``score_model``) the score of the snapshot's policy on
+    the problem's model; the watcher is started (``on_start``) but not ended.
 
-    In the paper's synchronous loop the current policy at a snapshot is that
-    snapshot, so the score equals the learning curve's; in an asynchronous run
-    it is the policy acting at that moment.
+    A :class:`~lqrl.watch.callbacks.WatcherCallback` (without LQR reference
+    lines and without ``on_end``), followed by ``then``.
 
     Parameters
     ----------
@@ -71,17 +73,16 @@ def snapshot_callback(learner: Any, watcher: RunWatcher, *, tol: float = 0.1,
         Score each snapshot on the model (False: report ε only).
     then : callable, optional
         Another ``callback(steps_done, n_steps)`` called afterwards (a progress bar).
+
+    Returns
+    -------
+    lqrl.learning.callbacks.BaseCallback
     """
-    from lqrl.evaluation.scoring import score
+    from lqrl.learning.callbacks import CallbackList
+    from lqrl.watch.callbacks import WatcherCallback
 
     if not isinstance(watcher, RunWatcher):
         raise fail("watcher", "an lqrl.watch.RunWatcher", type(watcher).__name__)
-    problem, config = learner.problem, learner.config
-
-    def callback(done: int, total: int) -> None:
-        value = score(problem, learner.policy, tol=tol) if score_model else None
-        watcher.on_snapshot(done, epsilon=epsilon_at(config, problem.dt, done), score=value)
-        if then is not None:
-            then(done, total)
-
-    return callback
+    live = WatcherCallback(watcher, model=score_model, tol=tol, lqr_reference=False,
+                           close=False)
+    return live if then is None else CallbackList([live, then])
