@@ -132,12 +132,23 @@ class BaseCallback:
         self.learner: Any = None
 
     def init_callback(self, run: RunInfo) -> None:
-        """Take the run's :class:`RunInfo` (as :attr:`run`) before it starts."""
+        """Take the run's :class:`RunInfo` (as :attr:`run`) before it starts.
+
+        Parameters
+        ----------
+        run : RunInfo
+        """
         self.run = run
         self.learner = run.learner
 
     def on_training_start(self, run: RunInfo) -> None:
-        """The run starts (after its arguments were checked)."""
+        """The run starts (after its arguments were checked).
+
+        Parameters
+        ----------
+        run : RunInfo
+            The run's learner, problem, step counts and sampling period.
+        """
 
     def on_snapshot(self, step: int, policy: Policy) -> bool | None:
         """The policy snapshot after ``step`` transitions; return ``False`` to stop.
@@ -157,15 +168,37 @@ class BaseCallback:
         return None
 
     def on_improvement(self, step: int, info: ImprovementInfo) -> None:
-        """A policy improvement after ``step`` transitions (``info.qp_ms``: its QP time)."""
+        """A policy improvement.
+
+        Parameters
+        ----------
+        step : int
+            The transition after which the policy was improved.
+        info : ImprovementInfo
+            Its QP time (``info.qp_ms``).
+        """
 
     def on_checkpoint_possible(self, step: int, capture: Callable[[], LearnerState]) -> None:
-        """A trial of a reproducible run starts at ``step``; ``capture()`` returns
-        the run's full :class:`~lqrl.io.checkpoint.LearnerState` there (computed
-        on the first call only)."""
+        """A trial of a reproducible run starts.
+
+        Parameters
+        ----------
+        step : int
+            The trial's first step.
+        capture : callable
+            ``capture()`` returns the run's full
+            :class:`~lqrl.io.checkpoint.LearnerState` there (computed on the
+            first call only).
+        """
 
     def on_training_end(self, result: LearningResult | None) -> None:
-        """The run has ended with ``result`` (None: it failed); release what you hold."""
+        """The run has ended; release what you hold.
+
+        Parameters
+        ----------
+        result : LearningResult or None
+            What the run returns (None: it failed, and its error propagates).
+        """
 
 
 class CallbackList(BaseCallback):
@@ -215,7 +248,7 @@ class CallbackList(BaseCallback):
             c.on_checkpoint_possible(step, capture)
 
     def on_training_end(self, result: LearningResult | None) -> None:
-        """Tell every callback, even if one of them raises (the first error is raised)."""
+        # every callback is told, even if one of them raises (the first error is raised)
         error: BaseException | None = None
         for c in self.callbacks:
             try:
@@ -400,7 +433,7 @@ class StopTrainingOnNoModelImprovement(StopCondition):
     max_no_improvement_evals : int
         Evaluations in a row without improvement that stop the run (at least 1).
     min_evals : int
-        Evaluations before the rule applies at all.
+        Evaluations that do not count (the rule looks at those after them).
     min_delta : float
         How much a score must exceed the best so far to count as an improvement.
     """
@@ -416,7 +449,8 @@ class StopTrainingOnNoModelImprovement(StopCondition):
         self.min_delta = float(min_delta)
 
     def should_stop(self, scores: Sequence[float]) -> bool:
-        if len(scores) <= max(self.min_evals, self.max_no_improvement_evals):
+        # evaluations after the first min_evals count, and there is a best before them
+        if len(scores) < max(self.min_evals, 1) + self.max_no_improvement_evals:
             return False
         cut = len(scores) - self.max_no_improvement_evals
         best_before = max(scores[:cut])

@@ -94,7 +94,7 @@ class EvalCallback(BaseCallback):
         self.tol = check_positive("tol", tol)
         self.x0 = x0
         stops = [] if stop is None else [stop] if isinstance(stop, StopCondition) else stop
-        if isinstance(stops, (str, bytes)) or not all(
+        if not isinstance(stops, Sequence) or isinstance(stops, str) or not all(
                 isinstance(s, StopCondition) for s in stops):
             raise fail("stop", "a StopCondition or a sequence of them", stop)
         self.stop = list(stops)
@@ -111,7 +111,7 @@ class EvalCallback(BaseCallback):
         self._next = 0
 
     def on_training_start(self, run: RunInfo) -> None:
-        """Build the plant to score on (and forget the scores of an earlier run)."""
+        # build the plant to score on (and forget the scores of an earlier run)
         self._reset()
         self._next = run.first_step
         if self.source is None:
@@ -136,7 +136,7 @@ class EvalCallback(BaseCallback):
         return step >= self._next
 
     def on_snapshot(self, step: int, policy: Policy) -> bool:
-        """Score the snapshot if due; False once a stop condition says so."""
+        # score the snapshot if due; False once a stop condition says so
         from lqrl.evaluation.scoring import score
 
         if not self.due(step):
@@ -159,7 +159,7 @@ class EvalCallback(BaseCallback):
         return self.scores[-1] if self.steps and self.steps[-1] == step else None
 
     def on_training_end(self, result: LearningResult | None) -> None:
-        """Close the plant built at the start."""
+        # close the plant built at the start
         if self.plant is not None:
             plant, self.plant = self.plant, None
             plant.close()
@@ -227,7 +227,7 @@ class WatcherCallback(CallbackList):
         self.improvements = 0
 
     def on_training_start(self, run: RunInfo) -> None:
-        """Build the evaluations' plant, score the LQR references, start the watcher."""
+        # build the evaluations' plant, score the LQR references, start the watcher
         super().on_training_start(run)
         self.reported, self.improvements = set(), 0
         references = {}
@@ -249,7 +249,7 @@ class WatcherCallback(CallbackList):
         self.watcher.on_start(dt=run.dt, references=references, description=self.description)
 
     def on_snapshot(self, step: int, policy: Policy) -> bool:
-        """Score the snapshot (where due) and report it with ε."""
+        # score the snapshot (where due) and report it with ε
         go = super().on_snapshot(step, policy)
         assert self.run is not None
         model = None if self.model is None else self.model.score_at(step)
@@ -260,13 +260,13 @@ class WatcherCallback(CallbackList):
         return go
 
     def on_improvement(self, step: int, info: ImprovementInfo) -> None:
-        """Report the improvement's QP time (if it timed one)."""
+        # report the improvement's QP time (if it timed one)
         if info.qp_ms is not None:
             self.watcher.on_improvement(step, info.qp_ms)
             self.improvements += 1
 
     def on_training_end(self, result: LearningResult | None) -> None:
-        """Close the evaluations' plant; end the watcher unless ``close`` is False."""
+        # close the evaluations' plant; end the watcher unless ``close`` is False
         try:
             super().on_training_end(result)
         finally:
