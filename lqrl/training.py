@@ -478,7 +478,8 @@ def _report_end(live: Any, result: ExperimentResult, problem: Problem,
     LQR's plant score) when no second plant instance was scored live, the QP times
     of the improvements before a resume -- from the same scores as ``curve.csv``;
     then end it."""
-    watcher, lr, dt = live.watcher, result.learning, problem.dt
+    watcher, lr = live.watcher, result.learning
+    dt = problem.dt * getattr(lr.config, "hold", 1)     # the learner's steps, as live
     model_live = set() if live.model is None else set(live.model.steps)
     plant_live = None if live.plant_eval is None else set(live.plant_eval.steps)
     if result.scores_plant is not None and plant_live is None:

@@ -155,22 +155,35 @@ def test_stop_on_reward_threshold_stops_at_the_first_good_evaluation(
 
 
 def test_stop_on_no_model_improvement() -> None:
-    rule = StopTrainingOnNoModelImprovement(2, min_evals=3)
-    assert not rule.should_stop([-300, -250, -260, -255])      # only 3 evaluations before
-    assert rule.should_stop([-300, -250, -240, -260, -255])    # 2 in a row not above -240
-    assert not rule.should_stop([-300, -250, -240, -260, -239])
-    assert StopTrainingOnNoModelImprovement(1, min_delta=5).should_stop([-250, -246])
+    rule = StopTrainingOnNoModelImprovement(2, min_evals=3)   # 3 in a row after the 3rd
+    assert not rule.should_stop([-300, -250, -260, -255, -251])   # the 3rd does not count
+    assert rule.should_stop([-300, -250, -240, -260, -255, -250])
+    assert not rule.should_stop([-300, -250, -240, -260, -255, -239])   # a new best
+    assert not StopTrainingOnNoModelImprovement(1, min_delta=5).should_stop([-250, -246])
+    assert StopTrainingOnNoModelImprovement(1, min_delta=5).should_stop([-250, -246, -247])
+    assert StopTrainingOnNoModelImprovement(0).should_stop([-250, -251])
     assert not StopTrainingOnRewardThreshold(-230).should_stop([-231, -230.5])
     assert StopTrainingOnRewardThreshold(-230).should_stop([-231, -230.0])
 
 
 def test_no_improvement_stop_in_a_run(problem: lqrl.Problem) -> None:
-    ev = EvalCallback(stop=StopTrainingOnNoModelImprovement(1))
-    result = lqrl.OnlineLSPI(problem).learn(60.0, seed=1, callback=ev)
-    best = max(ev.scores[:-1])
-    assert ev.scores[-1] <= best and all(  # each earlier evaluation beat all before it
-        ev.scores[i] > max(ev.scores[:i]) for i in range(1, len(ev.scores) - 1))
+    rule = StopTrainingOnNoModelImprovement(1)
+    ev = EvalCallback(callback_after_eval=rule)
+    result = lqrl.OnlineLSPI(problem).learn(120.0, seed=1, callback=ev)
+    assert ev.stopped_at == ev.steps[-1] and len(ev.scores) >= 3
+    assert max(ev.scores[-2:]) <= max(ev.scores[:-2])        # two evaluations, no new best
+    assert not any(rule.should_stop(ev.scores[:i]) for i in range(len(ev.scores)))
     assert result.times[-1] == ev.steps[-1] * problem.dt
+
+
+def test_sb3_style_stop_on_new_best(problem: lqrl.Problem, lqr_score: float,
+                                    zero_score: float) -> None:
+    threshold = zero_score + 0.9 * (lqr_score - zero_score)
+    a = EvalCallback(callback_on_new_best=StopTrainingOnRewardThreshold(threshold))
+    b = EvalCallback(stop=StopTrainingOnRewardThreshold(threshold))
+    lqrl.MonotoneOnlineLSPI(problem).learn(60.0, seed=0, callback=a)
+    lqrl.MonotoneOnlineLSPI(problem).learn(60.0, seed=0, callback=b)
+    assert a.stopped_at == b.stopped_at is not None and a.scores == b.scores
 
 
 # -- checkpoints -------------------------------------------------------------------------
@@ -342,7 +355,8 @@ def test_the_end_is_told_when_a_run_fails(problem: lqrl.Problem) -> None:
                             p.state_low[:1], p.state_high[:1], p.input_low,
                             p.input_high))), "plant"),
     (lambda p: StopTrainingOnRewardThreshold(float("nan")), "reward_threshold"),
-    (lambda p: StopTrainingOnNoModelImprovement(0), "max_no_improvement_evals"),
+    (lambda p: StopTrainingOnNoModelImprovement(-1), "max_no_improvement_evals"),
+    (lambda p: EvalCallback(callback_after_eval=print), "callback_after_eval"),
     (lambda p: StopTrainingOnNoModelImprovement(1, min_delta=-1.0), "min_delta"),
     (lambda p: WatcherCallback(print), "watcher"),
 ])

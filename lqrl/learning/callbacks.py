@@ -325,6 +325,10 @@ class CheckpointCallback(BaseCallback):
         super().init_callback(run)
         self._every_steps = checkpoint_steps(self.every, run.dt)
 
+    def on_training_start(self, run: RunInfo) -> None:
+        if not callable(self.path):                 # the folder of the file, made once
+            Path(self.path).parent.mkdir(parents=True, exist_ok=True)
+
     def on_checkpoint_possible(self, step: int, capture: Callable[[], LearnerState]) -> None:
         assert self.run is not None
         every, trial = self._every_steps, self.run.trial
@@ -425,23 +429,25 @@ class StopTrainingOnRewardThreshold(StopCondition):
 
 
 class StopTrainingOnNoModelImprovement(StopCondition):
-    """Stop when ``max_no_improvement_evals`` evaluations in a row have not beaten the
-    best score so far by more than ``min_delta`` (stable-baselines3's name).
+    """Stop when more than ``max_no_improvement_evals`` evaluations in a row have not
+    beaten the best score so far (by more than ``min_delta``); stable-baselines3's
+    name and rule.
 
     Parameters
     ----------
     max_no_improvement_evals : int
-        Evaluations in a row without improvement that stop the run (at least 1).
+        Evaluations in a row without a new best that are tolerated (at least 0);
+        one more stops the run.
     min_evals : int
         Evaluations that do not count (the rule looks at those after them).
     min_delta : float
-        How much a score must exceed the best so far to count as an improvement.
+        How much a score must exceed the best so far to count as a new best.
     """
 
     def __init__(self, max_no_improvement_evals: int, min_evals: int = 0,
                  min_delta: float = 0.0) -> None:
         self.max_no_improvement_evals = check_int("max_no_improvement_evals",
-                                                  max_no_improvement_evals, 1)
+                                                  max_no_improvement_evals, 0)
         self.min_evals = check_int("min_evals", min_evals, 0)
         if not isinstance(min_delta, (int, float)) or isinstance(min_delta, bool) or not (
                 math.isfinite(min_delta) and min_delta >= 0):
@@ -449,12 +455,14 @@ class StopTrainingOnNoModelImprovement(StopCondition):
         self.min_delta = float(min_delta)
 
     def should_stop(self, scores: Sequence[float]) -> bool:
-        # evaluations after the first min_evals count, and there is a best before them
-        if len(scores) < max(self.min_evals, 1) + self.max_no_improvement_evals:
-            return False
-        cut = len(scores) - self.max_no_improvement_evals
-        best_before = max(scores[:cut])
-        return max(scores[cut:]) <= best_before + self.min_delta
+        best, without = -math.inf, 0
+        for i, value in enumerate(scores, 1):
+            better = value > best + self.min_delta
+            if better:
+                best = value
+            if i > self.min_evals:
+                without = 0 if better else without + 1
+        return without > self.max_no_improvement_evals
 
 
 def as_callback(callback: Any, name: str = "callback") -> BaseCallback:

@@ -67,6 +67,9 @@ class EvalCallback(BaseCallback):
     stop : StopCondition or sequence of them, optional
         Asked after each evaluation; the run stops after the first snapshot one
         of them answers True.
+    callback_on_new_best, callback_after_eval : StopCondition, optional
+        stable-baselines3's names for a stop condition asked after an
+        evaluation with a new best score, and after every evaluation.
 
     Attributes
     ----------
@@ -84,7 +87,9 @@ class EvalCallback(BaseCallback):
 
     def __init__(self, plant: str | Callable[[], Plant] | None = None, *,
                  every: float | None = None, tol: float = 0.1, x0: Any = None,
-                 stop: StopCondition | Sequence[StopCondition] | None = None) -> None:
+                 stop: StopCondition | Sequence[StopCondition] | None = None,
+                 callback_on_new_best: StopCondition | None = None,
+                 callback_after_eval: StopCondition | None = None) -> None:
         super().__init__()
         if isinstance(plant, Plant) or not (plant is None or isinstance(plant, str)
                                             or callable(plant)):
@@ -98,6 +103,13 @@ class EvalCallback(BaseCallback):
                 isinstance(s, StopCondition) for s in stops):
             raise fail("stop", "a StopCondition or a sequence of them", stop)
         self.stop = list(stops)
+        for name, cond in (("callback_on_new_best", callback_on_new_best),
+                           ("callback_after_eval", callback_after_eval)):
+            if cond is not None and not isinstance(cond, StopCondition):
+                raise fail(name, "a StopCondition (e.g. StopTrainingOnRewardThreshold)", cond)
+        self.on_new_best = callback_on_new_best
+        if callback_after_eval is not None:
+            self.stop.append(callback_after_eval)
         self.plant: Plant | None = None
         self._reset()
 
@@ -147,9 +159,11 @@ class EvalCallback(BaseCallback):
         value = score(self.run.problem, policy, self.x0, self.tol, plant=self.plant)
         self.steps.append(step)
         self.scores.append(value)
-        if self.best_score is None or value > self.best_score:
+        new_best = self.best_score is None or value > self.best_score
+        if new_best:
             self.best_score, self.best_step, self.best_policy = value, step, policy
-        if any(s.should_stop(self.scores) for s in self.stop):
+        stops = [*self.stop, *([self.on_new_best] if new_best and self.on_new_best else [])]
+        if any(s.should_stop(self.scores) for s in stops):
             self.stopped_at = step
             return False
         return True
