@@ -234,7 +234,8 @@ def test_eval_callback_on_a_plant_records_lqrl_score_there(problem: lqrl.Problem
     for step, value in zip(ev.steps, ev.scores):
         policy = result.policy(int(np.flatnonzero(np.round(result.times / problem.dt)
                                                   == step)[0]))
-        assert value == lqrl.score(problem, policy, plant=plant)
+        # to rounding: sums of ~1e4 rewards in another order (compiled / numpy batch)
+        assert value == pytest.approx(lqrl.score(problem, policy, plant=plant), rel=1e-12)
     on_model = lqrl.score(problem, result.policy(0))
     assert ev.scores[0] != on_model                        # another system indeed
 

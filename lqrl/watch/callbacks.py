@@ -45,8 +45,11 @@ class EvalCallback(BaseCallback):
     """Score the run's policy every ``every`` simulated seconds, on the model or a plant.
 
     The score is :func:`lqrl.score` of the snapshot's policy (the problem's
-    score states, truncated within ``tol``); on every snapshot by default, so
-    on the model the recorded scores are the run's learning curve.
+    score states, truncated within ``tol``), computed as
+    :func:`lqrl.learning_curve` scores a snapshot (in compiled code on linear
+    dynamics and on FMUs whose steps compile; the other paths' scores to
+    rounding); on every snapshot by default, so the recorded scores are the
+    run's learning curve on that plant.
 
     Parameters
     ----------
@@ -149,14 +152,15 @@ class EvalCallback(BaseCallback):
 
     def on_snapshot(self, step: int, policy: Policy) -> bool:
         # score the snapshot if due; False once a stop condition says so
-        from lqrl.evaluation.scoring import score
+        from lqrl.evaluation.scoring import learning_curve
 
         if not self.due(step):
             return True
         assert self.run is not None
         every = None if self.every is None else max(1, round(self.every / self.run.dt))
         self._next = step + 1 if every is None else (step // every + 1) * every
-        value = score(self.run.problem, policy, self.x0, self.tol, plant=self.plant)
+        value = float(learning_curve(self.run.problem, _one_snapshot(self.run, policy, step),
+                                     self.x0, self.tol, plant=self.plant)[1][0])
         self.steps.append(step)
         self.scores.append(value)
         new_best = self.best_score is None or value > self.best_score
@@ -177,6 +181,21 @@ class EvalCallback(BaseCallback):
         if self.plant is not None:
             plant, self.plant = self.plant, None
             plant.close()
+
+
+def _one_snapshot(run: RunInfo, policy: Policy, step: int) -> LearningResult:
+    """``policy`` as a run's result of one snapshot, for :func:`lqrl.learning_curve`
+    (which scores in compiled code where the plant allows, as at the end of a run)."""
+    from lqrl.learning.results import LearningResult
+
+    learner, params = run.learner, np.asarray(policy.parameters)
+    prob = getattr(learner, "problem", run.problem)      # the learner's actions
+    return LearningResult(
+        algorithm=str(getattr(learner, "algorithm", "")), times=np.array([step * run.dt]),
+        params=params[None], grid=getattr(learner, "grid", None),
+        actions=np.asarray(prob.actions), input_low=prob.input_low,
+        input_high=prob.input_high, seed=None, wall_time_s=0.0, n_steps=step,
+        n_improvements=0, config=run.config, prototype=policy)
 
 
 class WatcherCallback(CallbackList):
