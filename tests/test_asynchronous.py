@@ -9,6 +9,7 @@ import pytest
 
 import lqrl
 from lqrl.errors import LqrlError
+from lqrl.learning.executors import Asynchronous
 
 
 def _workers() -> list[threading.Thread]:
@@ -21,22 +22,35 @@ def problem() -> lqrl.Problem:
 
 
 def test_asynchronous_run_learns_like_the_synchronous_one(problem: lqrl.Problem) -> None:
-    # 100 s simulated at 20x real time: 0.25 ms per step leaves the worker ~25 ms per
-    # block of K_theta = 100 transitions, far more than one improvement needs. The
-    # monotone learner has converged by 100 s (the paper: ~50 s), so the scores of
-    # both modes must agree closely; the original online LSPI has not (its single-run
-    # score still moves by several % between snapshots) and is checked below.
+    # 100 s simulated at 20x real time. The worker's backlog is bounded (max_lag=0),
+    # so on any machine, however loaded, every block of K_theta transitions gives a
+    # policy that acts within the next block; only the step at which it first
+    # acts depends on thread timing. The monotone learner has converged by 100 s
+    # (the paper: ~50 s), so the scores of both modes must agree closely; the
+    # original online LSPI has not (its single-run score still moves by several %
+    # between snapshots) and is checked below.
+    k_theta = lqrl.LSPIConfig().k_theta
     sync = lqrl.MonotoneOnlineLSPI(problem).learn(100.0, seed=3)
-    asyn = lqrl.MonotoneOnlineLSPI(problem).learn(100.0, seed=3, pace=20.0)
+    asyn = lqrl.MonotoneOnlineLSPI(problem).learn(
+        100.0, seed=3, executor=Asynchronous(pace=20.0, max_lag=0))
     s_sync = lqrl.learning_curve(problem, sync)[1][-1]
     s_async = lqrl.learning_curve(problem, asyn)[1][-1]
     assert abs(s_async - s_sync) <= 0.02 * abs(s_sync), (s_sync, s_async)
     assert asyn.timing is not None and sync.timing is None
     lag = asyn.timing.improvement_lag_steps
-    assert lag.size == asyn.n_improvements > 100          # most blocks gave a policy
+    full_blocks = (asyn.n_steps - 1) // k_theta
+    assert asyn.timing.merged_blocks == 0
+    assert lag.size == asyn.n_improvements == full_blocks
     assert lag.min() >= 0
+    assert lag[:-1].max() <= k_theta + 1                # the last acts from the run's end
     assert np.isfinite(asyn.timing.worst_step_latency_ms)
     assert not _workers()
+
+
+def test_bounded_backlog_is_checked() -> None:
+    for bad in (-1, 1.5, True, "1"):
+        with pytest.raises(LqrlError, match="max_lag"):
+            Asynchronous(max_lag=bad)
 
 
 def test_asynchronous_online_lspi_learns(problem: lqrl.Problem) -> None:

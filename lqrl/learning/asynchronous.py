@@ -77,6 +77,9 @@ class ImprovementWorker:
         #: ``(last_step, ImprovementInfo)`` of every policy published, in order.
         self.improvements: list[tuple[int, ImprovementInfo]] = []
         self.merged_blocks = 0
+        self._submitted = 0              # full blocks handed over ...
+        self._improved = 0               # ... and full blocks turned into a policy
+        self._done = threading.Condition()
         self._thread.start()
 
     def submit(self, block: _Block) -> None:
@@ -88,7 +91,20 @@ class ImprovementWorker:
         """
         self.check()
         check_finite_transitions(block.xn, block.last_step)
+        if block.improve:
+            self._submitted += 1
         self._queue.put(block)
+
+    def wait_for_backlog(self, most: int) -> None:
+        """Block until at most ``most`` full blocks handed over await their policy.
+
+        Returns at once if the worker fails or stops (its error is raised by the
+        next :meth:`submit` or :meth:`close`).
+        """
+        with self._done:
+            while (self._submitted - self._improved > most and self.error is None
+                   and self._thread.is_alive()):
+                self._done.wait(0.1)
 
     def check(self) -> None:
         """Raise the worker's error, if it failed."""
@@ -127,6 +143,9 @@ class ImprovementWorker:
                     learner.publish(new, items[-1].last_step)
                     self.improvements.append((items[-1].last_step, info))
                     self.published.append(items[-1].last_step)
+                with self._done:
+                    self._improved += sum(b.improve for b in items)
+                    self._done.notify_all()
                 if stop:
                     return
         except BaseException as exc:  # reported to the control loop, never lost
@@ -144,8 +163,13 @@ class ImprovementWorker:
 
 def run_async(learner: OnlineLearner, plant: Plant, rng: np.random.Generator, n_steps: int,
               trial: int, snap_every: int, callback: BaseCallback,
-              pace: float | None, record: RunRecord) -> TimingReport:
+              pace: float | None, record: RunRecord,
+              max_lag: int | None = None) -> TimingReport:
     """The control loop of an asynchronous run, paced at ``pace`` × real time if given.
+
+    With ``max_lag``, the loop waits before handing over a full block while more
+    than ``max_lag`` earlier full blocks still await their policy
+    (:class:`lqrl.learning.executors.Asynchronous`).
 
     Draws its randomness exactly like the synchronous loop
     (:class:`lqrl.learning.executors.Synchronous`, via
@@ -212,6 +236,8 @@ def run_async(learner: OnlineLearner, plant: Plant, rng: np.random.Generator, n_
                 aa.append(a)
                 x = x_next
                 if k and k % k_theta == 0:
+                    if max_lag is not None:
+                        worker.wait_for_backlog(max_lag)
                     worker.submit(_Block(xs, aa, xn, current.policy, k, True))
                     xs, xn, aa = [], [], []
                 record.steps_done = k + 1

@@ -30,7 +30,7 @@ from typing import TYPE_CHECKING, ClassVar, NamedTuple
 
 import numpy as np
 
-from lqrl._validation import check_positive
+from lqrl._validation import check_positive, fail
 from lqrl.errors import PlantError
 from lqrl.learning.callbacks import BaseCallback, ImprovementInfo, capture_once
 from lqrl.learning.config import exploration_schedule
@@ -176,14 +176,29 @@ class Asynchronous(Executor):
         Pace the loop at ``pace`` × real time (1.0: one step per sampling
         period of wall-clock time, as on a real plant); unpaced by default.
         The result's ``timing`` reports deadline misses and step latencies.
+    max_lag : int, optional
+        Bound the improvement's backlog: before handing over a block of
+        ``K_θ`` transitions, the control loop waits while more than
+        ``max_lag`` earlier blocks still await their policy, so each policy
+        acts within ``max_lag + 1`` blocks of its last transition however
+        slow the machine. With 0, no block is ever merged into another's
+        improvement and every block gives a policy; which step a policy
+        first acts at still depends on thread timing. It simulates an
+        improvement that is fast enough for the plant; a controller on a
+        real plant never waits (None, the default).
     """
 
     pace: float | None = None
+    max_lag: int | None = None
     reproducible: ClassVar[bool] = False
 
     def __post_init__(self) -> None:
         if self.pace is not None:
             check_positive("pace", self.pace)
+        if self.max_lag is not None and (
+                isinstance(self.max_lag, bool) or not isinstance(self.max_lag, (int, np.integer))
+                or self.max_lag < 0):
+            raise fail("max_lag", "a whole number of blocks >= 0, or None", self.max_lag)
 
     def run(self, learner: OnlineLearner, plant: Plant, rng: np.random.Generator,
             plan: RunPlan, record: RunRecord, callback: BaseCallback,
@@ -191,4 +206,4 @@ class Asynchronous(Executor):
         from lqrl.learning.asynchronous import run_async
 
         return run_async(learner, plant, rng, plan.n_steps, plan.trial, plan.snap_every,
-                         callback, self.pace, record)
+                         callback, self.pace, record, max_lag=self.max_lag)
