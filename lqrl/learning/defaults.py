@@ -17,7 +17,7 @@ it depends on, so that the DC motor gets exactly the paper's settings:
   dimensions needs at least as many of them as the DC motor's. On the
   cart-pole (settling time 7.2 s, its slow mode the cart's return) this cuts
   the trials from 12 s to 1.5 s and halves the end-of-run loss of the
-  LQR-seeded learner (``docs/problems.md``).
+  LQR-seeded learner (``docs/studies.md``).
 * **exploration**: ε decays from 1 to 0.1 over ``duration / 3``, as in the
   paper, stretched by ``sqrt(n / 243)`` (``n`` Q-function basis functions,
   243 on the DC motor; more basis functions need more exploratory samples
@@ -45,7 +45,7 @@ it depends on, so that the DC motor gets exactly the paper's settings:
   with exact Q-functions: on the cart-pole's 5⁴ RBFs, policy iteration with
   it cycles between about 7 % and 20 % worse than the saturated LQR from the
   zero and the LQR-fitted start alike, while with the LQR part it stays
-  within 0.1 % (``docs/problems.md``). On a linear model the LQR is the
+  within 0.1 % (``docs/studies.md``). On a linear model the LQR is the
   optimal controller without the input and state limits, so only a
   correction is left to learn; a plant that is not the model (a nonlinear
   plant, periodic states) keeps the RBF policy, since the linearisation's
@@ -66,7 +66,7 @@ it depends on, so that the DC motor gets exactly the paper's settings:
   takes. On the pendulum swing-up (γ = 0.98): 3 samples, 5 levels; offline
   LSPI on 60,000 uniform transitions reaches −1489 on the 28-state grid
   deciding every sample, −1468 every 3 samples, −1452 with 5 levels too
-  (``docs/nonlinear.md``).
+  (``docs/studies.md``).
 * **regional prior** (Algorithm 2, ``region``, ``region_margin``): along a
   periodic state whose monotonicity direction (the discounted LQR's) is
   non-zero, monotone only within ``±period/8`` of the equilibrium (the
