@@ -1,4 +1,5 @@
-"""``examples/dc_motor.py`` runs headless and writes the figures and scores it promises."""
+"""``examples/dc_motor.py`` runs headless and writes the figures and scores it promises;
+``examples/optimal_reference.py`` prints the references it promises and draws its heat maps."""
 
 from __future__ import annotations
 
@@ -94,3 +95,74 @@ def test_printed_references_are_the_lqr_design(example_run: tuple[Path, str]) ->
                                 abs=0.006)
     assert abs(zero - zero_policy_return(problem)) <= 0.1 + 0.005
     assert "delta_mon = [-1 -1]" in stdout
+
+
+OPTIMAL_EXAMPLE = EXAMPLE.with_name("optimal_reference.py")
+
+
+@pytest.fixture(scope="module")
+def optimal_run() -> tuple[str, list]:
+    """Run the optimal-reference example in this process (Agg), keeping its figures."""
+    import contextlib
+    import io
+    import runpy
+
+    import matplotlib.pyplot as plt
+
+    plt.close("all")
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        runpy.run_path(str(OPTIMAL_EXAMPLE), run_name="__main__")
+    figures = [plt.figure(n) for n in plt.get_fignums()]
+    yield out.getvalue(), figures
+    plt.close("all")
+
+
+def _table(stdout: str, problem: str) -> dict[str, float]:
+    """``policy -> score`` of the report table printed for ``problem``."""
+    block = stdout.split(f"{problem} on ", 1)[1].split("headroom", 1)[0]
+    return {name: float(value) for name, value in
+            re.findall(r"^\| ([^|]+?) \| (-?\d+\.\d+) \|$", block, re.M)}
+
+
+def test_optimal_example_prints_the_references(optimal_run: tuple[str, list]) -> None:
+    stdout, _ = optimal_run
+    problem = lqrl.dc_motor_problem()
+    design = lqrl.discounted_lqr(problem)
+    motor = _table(stdout, "dc_motor")
+    # u ≡ 0 from the closed-form independent simulation; the printed score is the
+    # return truncated within 0.1 (tol) and rounded to 0.01
+    assert abs(motor["u ≡ 0"] - zero_policy_return(problem)) <= 0.1 + 0.005
+    assert motor["saturated LQR"] == pytest.approx(
+        lqrl.score(problem, lambda x: design.policy(x, problem)), abs=0.006)
+    dp = [v for k, v in motor.items() if k.startswith("DP")]
+    assert len(dp) == 3                         # look-ahead, tabulated, half grid
+    # any DP policy on the motor removes nearly all of u ≡ 0's cost the LQR removes
+    gain = motor["saturated LQR"] - motor["u ≡ 0"]
+    assert all(v - motor["u ≡ 0"] >= 0.99 * gain for v in dp), motor
+
+
+def test_optimal_example_finds_the_swing_up(optimal_run: tuple[str, list]) -> None:
+    """The pendulum's LQR cannot lift the mass (stall torque below gravity's); the DP
+    policy, scored on the plant, must beat it by a margin and swing up."""
+    stdout, _ = optimal_run
+    pendulum = _table(stdout, "pendulum_swingup")
+    lqr = pendulum["saturated LQR"]
+    tabulated = pendulum["DP tabulated policy (exportable)"]
+    assert tabulated > lqr + 0.05 * abs(lqr), pendulum     # a real policy: real headroom
+    assert "saturated LQR from hanging down: does not swing up" in stdout
+    assert "DP policy from hanging down: swings up" in stdout
+    headroom = float(re.findall(r"headroom over the saturated LQR: ([+-]\d+\.\d+)", stdout)[1])
+    look_ahead = next(v for k, v in pendulum.items() if k.startswith("DP look-ahead, 101"))
+    assert headroom == pytest.approx(look_ahead - lqr, abs=0.011)
+
+
+def test_optimal_example_draws_value_and_policy(optimal_run: tuple[str, list]) -> None:
+    _, figures = optimal_run
+    assert len(figures) == 2                    # the motor's and the pendulum's heat maps
+    for fig in figures:
+        titles = [ax.get_title() for ax in fig.axes]
+        assert "optimal value V*" in titles and "DP policy (greedy input)" in titles
+        panels = [ax for ax in fig.axes if ax.get_title()]
+        data = [np.asarray(c.get_array(), dtype=float) for ax in panels for c in ax.collections]
+        assert len(data) == 2 and all(np.ptp(d) > 0 for d in data)     # not blank panels
