@@ -10,7 +10,10 @@ The rules (also in docs/architecture.md, "Documentation that runs"):
 - in ``bash``/``sh`` blocks every line that starts with ``lqrl `` is run (a
   trailing ``\\`` continues it), with durations capped at
   :data:`MAX_DURATION` simulated seconds, ``--runs`` at :data:`MAX_RUNS` and
-  ``lqrl reproduce`` on one worker process,
+  the runs of ``lqrl reproduce`` (and of ``reproduce()``) computed in this
+  process by one thread instead of a new worker process (starting one, a fresh
+  interpreter importing lqrl and loading the compiled loop, was about half of
+  each call's time; the process pool is tested in ``tests/test_reproduce.py``),
   so a 600-s example is checked in seconds; so are ``cc ...`` and ``./PROGRAM``
   lines; other lines (installs, benchmark scripts, tools) are not run;
 - a ``c`` block with ``file=NAME`` in its info string is written to ``NAME``
@@ -28,7 +31,11 @@ import shlex
 import shutil
 import subprocess
 import warnings
+from collections.abc import Iterator
+from concurrent.futures import Executor, ThreadPoolExecutor
+from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 import pytest
@@ -93,7 +100,7 @@ def _capped(args: list[str]) -> list[str]:
     if out[:1] == ["reproduce"] and "--runs" not in out:
         out += ["--runs", str(MAX_RUNS)]
     if out[:1] == ["reproduce"] and "--workers" not in out and "--scheduler" not in out:
-        out += ["--workers", "1"]            # one worker process to start, not one per core
+        out += ["--workers", "1"]            # parsed as documented; the runs go to _in_process
     return out
 
 
@@ -113,11 +120,19 @@ def materials(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return folder
 
 
+@contextmanager
+def _in_process(*_args: Any, **_kwargs: Any) -> Iterator[tuple[Executor, dict[str, Any]]]:
+    """Stands in for ``lqrl.reproduction.runner.open_executor``: one thread here."""
+    with ThreadPoolExecutor(max_workers=1) as pool:
+        yield pool, {"executor": "thread in the test process", "workers": 1}
+
+
 @pytest.fixture
 def workdir(materials: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
     shutil.copytree(materials / "run", tmp_path / "run")
     shutil.copy(materials / "dc_motor.fmu", tmp_path / "dc_motor.fmu")
     monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr("lqrl.reproduction.pipeline.open_executor", _in_process)
     return tmp_path
 
 
