@@ -6,7 +6,9 @@
   DeprecationWarning (so no old module path survives in them), and every
   backticked repository path there exists;
 - .ci/run runs the README's Quickstart commands exactly as the README writes them;
-- CITATION.cff and CHANGELOG.md name the package's version.
+- CITATION.cff and CHANGELOG.md name the package's version;
+- the DC motor's one table of reference scores (docs/reproduction.md) is what
+  lqrl.score and the DP reference (benchmarks/beyond_lqr.json) give.
 """
 
 from __future__ import annotations
@@ -31,7 +33,7 @@ GUIDES = [ROOT / "README.md"] + [DOCS / f"{name}.md" for name in (
     "index", "architecture", "getting-started", "method", "lqr-convention", "cli",
     "reproduction", "advanced", "errors", "performance", "export", "deep-rl", "plants",
     "nonlinear", "fmu", "errors-reliability", "beyond-lqr", "lqr-redesign", "problems",
-    "watching", "files")]
+    "watching", "files", "studies")]
 
 #: Top-level folders a backticked repository path may start with.
 REPO_FOLDERS = ("lqrl/", "tests/", "benchmarks/", "examples/", "docs/", "models/", ".ci/")
@@ -202,3 +204,54 @@ def test_changelog_has_a_section_for_this_version() -> None:
     assert "0.1.0" in headings
     for kind in ("Added", "Changed", "Deprecated"):
         assert re.search(rf"^### {kind}$", text, re.M), kind
+
+
+def _reference_scores() -> dict[str, list[float]]:
+    """First cell -> the scores of the rows of reproduction.md's DC-motor reference table."""
+    text = (DOCS / "reproduction.md").read_text(encoding="utf-8")
+    section = text.split("## Reference scores of the DC motor", 1)[1].split("\n## ", 1)[0]
+    rows = {}
+    for line in section.splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if len(cells) == 3 and re.search(r"\d", cells[1]):
+            rows[cells[0]] = [float(v.replace("−", "-").strip("* "))
+                              for v in cells[1].split(";")]
+    return rows
+
+
+def test_dc_motor_reference_table_is_computed() -> None:
+    """Each printed score is rounded to 0.01, so it lies within 0.005 (+ float noise)
+    of what computes it."""
+    import json
+
+    import numpy as np
+
+    rows = _reference_scores()
+    assert len(rows) == 6, rows
+    prefixes = {"zero": "$u \\equiv 0$", "greedy": "greedy policy of Q",
+                "lqr": "saturated discounted LQR", "quantized": "LQR quantized",
+                "dp": "optimal, value iteration", "dp3": "optimal with the learner"}
+    row = {key: next(v for name, v in rows.items() if name.startswith(prefix))
+           for key, prefix in prefixes.items()}
+    problem = lqrl.dc_motor_problem()
+    design = lqrl.discounted_lqr(problem)
+    acts = problem.actions
+
+    def quantized(x: np.ndarray) -> np.ndarray:
+        u = design.policy(x, problem)
+        return acts[np.argmin(np.abs(u - acts.T), axis=1)]
+
+    computed = {"zero": lqrl.score(problem, lambda x: np.zeros((len(x), 1))),
+                "lqr": lqrl.score(problem, lambda x: design.policy(x, problem)),
+                "quantized": lqrl.score(problem, quantized)}
+    for key, value in computed.items():
+        assert row[key] == [pytest.approx(value, abs=0.0051)], key
+    cases = json.loads((ROOT / "benchmarks" / "beyond_lqr.json").read_text())["cases"]
+    case = next(c for c in cases if c["problem"] == "dc_motor" and c["plant"] == "model")
+    assert row["dp"] == [pytest.approx(case["dp_41"], abs=0.0051),
+                         pytest.approx(case["dp_41_tabulated"], abs=0.0051)]
+    assert row["dp3"] == [pytest.approx(case["dp_learner_actions"], abs=0.0051),
+                          pytest.approx(case["dp_learner_actions_tabulated"], abs=0.0051)]
+    # the original online LSPI starts from Q = 0: its greedy policy picks the first action
+    assert row["greedy"] == [pytest.approx(
+        lqrl.score(problem, lambda x: np.repeat(acts[:1], len(x), axis=0)), abs=0.0051)]
