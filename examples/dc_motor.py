@@ -13,7 +13,8 @@ computing). The full-length experiment is the paper's 600 s: over 20 seeds
 (``lqrl reproduce``, :doc:`/reproduction`) the monotone variant ends at a mean
 score of −227.9 [−228.1, −227.7] and is within 1 % of it after about 25 s; the
 original online LSPI ends at −240.3 [−248.6, −232.0] and needs about 400 s to
-get there. The saturated LQR scores −226.8.
+get there. The reference scores these compare with (u ≡ 0, the saturated
+LQR, the optimum) are one table of :doc:`/reproduction`.
 
 Usage (``--out`` also writes the figures as PNG files)::
 

@@ -11,7 +11,7 @@ stays monotone. ``LSPIConfig.for_problem`` chooses this policy
 
 The run here is 30 s of the 4-state cart-pole (``lqrl train --problem
 cart_pole``). Over 600 s and 10 seeds (``benchmarks/cart_pole_seeds.json``,
-:doc:`/problems`) the learned policies end at a mean score of −10.026
+:doc:`/studies`) the learned policies end at a mean score of −10.026
 [−10.047, −10.006] against the saturated LQR's −10.002, every seed within 1 %
 of it: on the linear model the LQR is optimal except for the saturation, so
 the correction has little to gain there. Where the plant differs from the
