@@ -1,8 +1,8 @@
-"""The active-set shortcut of the monotone improvement (lqrl.learning.active_set).
+"""The hand-written working-set method of large monotone fits (lqrl.learning.active_set).
 
-A QP re-solved on the previous active set must be the QP's optimum or be
-refused; the fit with the shortcut must equal the fit that calls the solver
-every time.
+A QP re-solved on the previous working set, or on the one the plateau method
+finds, must be the QP's optimum or be refused; the fit with the method in front
+of the backend must equal the fit that calls the backend every time.
 """
 
 from __future__ import annotations
@@ -15,45 +15,9 @@ from scipy.sparse.csgraph import connected_components
 from lqrl import LSPIConfig
 from lqrl.errors import InvalidParameterError
 from lqrl.learning import active_set, graphs, monotone_fit
-from lqrl.learning.active_set import ActiveSetShortcut, DifferenceActiveSet
+from lqrl.learning.active_set import DifferenceActiveSet, WorkingSetBackend
 from lqrl.learning.basis import RBFGrid
 from lqrl.learning.monotone_fit import MonotonePolicyFit
-
-
-def _tiny() -> ActiveSetShortcut:
-    """min ½|x|² + gᵀx s.t. x0 - x1 <= 0."""
-    return ActiveSetShortcut(np.eye(2), sp.csr_matrix([[1.0, -1.0]]))
-
-
-def test_candidate_on_the_active_set_is_the_projection() -> None:
-    short = _tiny()
-    assert short.solve(np.array([-1.0, 1.0])) is None      # nothing remembered yet
-    short.remember(np.array([1.0]))
-    # unconstrained optimum -g = (3, 1) violates x0 <= x1: the optimum is (2, 2)
-    x = short.solve(np.array([-3.0, -1.0]))
-    np.testing.assert_allclose(x, [2.0, 2.0], atol=1e-12)
-
-
-def test_candidate_with_a_negative_multiplier_is_refused() -> None:
-    short = _tiny()
-    short.remember(np.array([1.0]))
-    # unconstrained optimum (1, 3) is feasible: the constraint left the active set
-    assert short.solve(np.array([-1.0, -3.0])) is None
-
-
-def test_candidate_violating_an_inactive_row_is_refused() -> None:
-    short = _tiny()
-    short.remember(np.array([0.0]))                       # empty active set
-    assert short.solve(np.array([-1.0, -3.0])) is not None
-    assert short.solve(np.array([-3.0, -1.0])) is None    # now x0 > x1
-
-
-def test_dependent_active_rows_are_not_remembered() -> None:
-    short = ActiveSetShortcut(np.eye(2), sp.csr_matrix([[1.0, -1.0], [2.0, -2.0]]))
-    short.remember(np.array([1.0, 1.0]))                  # singular C_W H⁻¹ C_Wᵀ
-    assert short.solve(np.array([-3.0, -1.0])) is None
-    short.remember(np.array([1.0, 0.0]))
-    np.testing.assert_allclose(short.solve(np.array([-3.0, -1.0])), [2.0, 2.0], atol=1e-12)
 
 
 def _sequence(seed: int, n: int) -> tuple[RBFGrid, np.ndarray, list[np.ndarray]]:
@@ -72,25 +36,17 @@ def _sequence(seed: int, n: int) -> tuple[RBFGrid, np.ndarray, list[np.ndarray]]
     return grid, samples, targets
 
 
-@pytest.mark.parametrize("seed", [0, 1])
-def test_fit_with_shortcut_equals_fit_with_solver(seed: int) -> None:
-    grid, samples, targets = _sequence(seed, 60)
-    delta = np.array([[-1, -1]])
-    fast = MonotonePolicyFit(grid, delta, samples)
-    plain = MonotonePolicyFit(grid, delta, samples, reuse_active_set=False)
-    prev_f = prev_p = np.zeros((1, grid.size))
-    worst = 0.0
+def test_small_fits_call_the_backend_every_time() -> None:
+    """Below LARGE_FIT_SIZE no hand-written method stands in front of the backend."""
+    grid, samples, targets = _sequence(0, 5)
+    fit = MonotonePolicyFit(grid, np.array([[-1, -1]]), samples)
+    assert grid.size <= monotone_fit.LARGE_FIT_SIZE
+    assert not isinstance(fit.backend, WorkingSetBackend)
+    prev = np.zeros((1, grid.size))
     for t in targets:
-        prev_f, ok_f = fast.fit(t, prev_f)
-        prev_p, ok_p = plain.fit(t, prev_p)
-        assert ok_f and ok_p
-        assert np.max(fast.constraints @ prev_f.ravel()) <= 1e-8
-        worst = max(worst, float(np.abs(prev_f - prev_p).max()))
-    assert worst <= 1e-7
-    # both paths were exercised: some QPs reused the active set, some needed the solver
-    assert 0 < fast.stats.reused < len(targets)
-    assert plain.stats.reused == 0
-    assert fast.stats.summary()["reused"] == fast.stats.reused
+        prev, ok = fit.fit(t, prev)
+        assert ok
+    assert fit.stats.reused == 0 and fit.stats.summary()["count"] == len(targets)
 
 
 def test_reuse_flag_is_validated() -> None:
@@ -99,22 +55,6 @@ def test_reuse_flag_is_validated() -> None:
         MonotonePolicyFit(grid, np.array([[-1, -1]]), samples, reuse_active_set="yes")
     with pytest.raises(InvalidParameterError, match="qp_reuse_active_set"):
         LSPIConfig(qp_reuse_active_set=1)
-
-
-def test_large_constraint_matrices_stay_sparse_and_give_the_same_fit(
-        monkeypatch: pytest.MonkeyPatch) -> None:
-    grid, samples, targets = _sequence(2, 30)
-    delta = np.array([[-1, -1]])
-    dense = MonotonePolicyFit(grid, delta, samples)
-    monkeypatch.setattr(active_set, "_DENSE_MAX", 0)       # as for a large grid
-    sparse = MonotonePolicyFit(grid, delta, samples)
-    assert sp.issparse(sparse._shortcut._c) and not sp.issparse(dense._shortcut._c)
-    prev_d = prev_s = np.zeros((1, grid.size))
-    for t in targets:
-        prev_d, _ = dense.fit(t, prev_d)
-        prev_s, _ = sparse.fit(t, prev_s)
-        np.testing.assert_allclose(prev_s, prev_d, rtol=0, atol=1e-9)
-    assert sparse.stats.reused == dense.stats.reused > 0
 
 
 # -- the plateau-tolerant working set of large fits (DifferenceActiveSet) -------------
@@ -153,17 +93,18 @@ def _grid_sequence(seed: int, n: int) -> tuple[RBFGrid, np.ndarray, list[np.ndar
     return grid, samples, targets
 
 
-def test_large_fit_path_equals_qpoases(monkeypatch: pytest.MonkeyPatch) -> None:
-    """The large-fit path (forced on a 64-RBF grid) gives qpOASES' solutions to 1e-6.
+def test_large_fit_path_equals_the_backend(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The large-fit path (forced on a 64-RBF grid) gives the backend's solutions to 1e-6.
 
-    1e-6 (relative to the 10-V action range: 1e-7) is qpOASES' own accuracy here:
-    the working-set solutions pass the KKT conditions to 1e-9."""
+    1e-6 (relative to the 10-V action range: 1e-7) is far above the solvers' own
+    accuracy here: the working-set solutions pass the KKT conditions to 1e-9."""
     monkeypatch.setattr(monotone_fit, "LARGE_FIT_SIZE", 0)
     grid, samples, targets = _grid_sequence(0, 25)
     delta = np.array([[1, 1, 1]])
     large = MonotonePolicyFit(grid, delta, samples)
     plain = MonotonePolicyFit(grid, delta, samples, reuse_active_set=False)
-    assert large._large is not None and plain._large is None
+    assert isinstance(large.backend, WorkingSetBackend)
+    assert not isinstance(plain.backend, WorkingSetBackend)
     prev_l = prev_p = np.zeros((1, grid.size))
     for t in targets:
         prev_l, ok_l = large.fit(t, prev_l)
@@ -173,14 +114,7 @@ def test_large_fit_path_equals_qpoases(monkeypatch: pytest.MonkeyPatch) -> None:
         np.testing.assert_allclose(prev_l, prev_p, rtol=0, atol=1e-6)
     assert large.stats.failures == 0
     assert large.stats.reused > 0          # the working set carried over at least once
-    assert large._large.finder_solves > 0  # and the plateau finder found a new one
-
-
-def test_small_fits_keep_the_exact_path() -> None:
-    grid, samples, _ = _sequence(0, 1)
-    fit = MonotonePolicyFit(grid, np.array([[-1, -1]]), samples)
-    assert grid.size <= monotone_fit.LARGE_FIT_SIZE
-    assert fit._large is None and fit._shortcut is not None
+    assert large.backend.finder_solves > 0  # and the plateau finder found a new one
 
 
 def test_plateau_finder_reaches_qpoases_optimum_from_the_previous_solution(
@@ -336,7 +270,7 @@ def test_minimum_spanning_tree_forest_equals_kruskal_in_order(seed: int) -> None
 
 def test_large_fit_refines_the_flow_certificate_when_the_working_set_check_fails(
         monkeypatch: pytest.MonkeyPatch) -> None:
-    """_LargeFit.solve's refine branch: with the working-set solve refused until the
+    """WorkingSetBackend.solve's refine branch: with the working-set solve refused until the
     plateau finder's multipliers have been refined, every QP is solved on the refined
     certificate, which passes the KKT conditions to rtol = 1e-9 (independently checked
     here) and gives qpOASES' solution to its accuracy 1e-6 (see above)."""
@@ -345,8 +279,8 @@ def test_large_fit_refines_the_flow_certificate_when_the_working_set_check_fails
     delta = np.array([[1, 1, 1]])
     large = MonotonePolicyFit(grid, delta, samples)
     plain = MonotonePolicyFit(grid, delta, samples, reuse_active_set=False)
-    path = large._large
-    assert path is not None
+    path = large.backend
+    assert isinstance(path, WorkingSetBackend)
     working, finder = path.working, path.finder
     solve, refine = working.solve, finder.refine
     refined = {"pending": False, "calls": 0, "accepted": 0}
@@ -396,54 +330,50 @@ def test_large_fit_refines_the_flow_certificate_when_the_working_set_check_fails
     assert large.stats.failures == 0 and large.stats.reused == 0
 
 
-def _no_finder(fit: MonotonePolicyFit, monkeypatch: pytest.MonkeyPatch) -> None:
-    """Make the large path's plateau finder give up, so its QP-solver step runs."""
-    monkeypatch.setattr(fit._large.finder, "solve", lambda *args, **kwargs: None)
-
-
 def test_large_fit_path_failure_does_not_escape_fit(monkeypatch: pytest.MonkeyPatch) -> None:
-    """A QP plugin that cannot be built (or throws) in the large path is a fallback to the
-    configured solver, never an exception out of ``fit`` (documented never to raise)."""
+    """A hand-written pass that throws hands the QP to the backend, never an exception
+    out of ``fit`` (documented never to raise)."""
     monkeypatch.setattr(monotone_fit, "LARGE_FIT_SIZE", 0)
-    grid, samples, targets = _grid_sequence(0, 3)
+    grid, samples, targets = _grid_sequence(0, 4)
     delta = np.array([[1, 1, 1]])
     large = MonotonePolicyFit(grid, delta, samples)
     plain = MonotonePolicyFit(grid, delta, samples, reuse_active_set=False)
-    _no_finder(large, monkeypatch)
-    real = monotone_fit.casadi.conic
 
-    def conic(name, plugin, *args):
-        if plugin == "osqp":
-            raise RuntimeError("plugin osqp not available")
-        return real(name, plugin, *args)
+    def broken(*args: object, **kwargs: object) -> None:
+        raise np.linalg.LinAlgError("singular")
 
-    monkeypatch.setattr(monotone_fit.casadi, "conic", conic)
+    monkeypatch.setattr(large.backend.finder, "solve", broken)
+    monkeypatch.setattr(large.backend.working, "solve", broken)
     prev_l = prev_p = np.zeros((1, grid.size))
     for t in targets:
         prev_l, ok_l = large.fit(t, prev_l)
         prev_p, ok_p = plain.fit(t, prev_p)
         assert ok_l and ok_p
-        np.testing.assert_allclose(prev_l, prev_p, rtol=0, atol=1e-6)
+        np.testing.assert_allclose(prev_l, prev_p, rtol=0, atol=1e-9)
+    assert large.stats.failures == 0 and large.stats.reused == 0
 
 
-def test_large_fit_path_uses_the_configured_solver(monkeypatch: pytest.MonkeyPatch) -> None:
-    """With a solver other than the default, the large path's solves use it, not OSQP."""
-    if not monotone_fit.casadi.has_conic("daqp"):
-        pytest.skip("CasADi without the daqp plugin")
+@pytest.mark.parametrize("solver", ["daqp", "qpoases"])
+def test_large_fit_path_calls_the_configured_backend(
+        monkeypatch: pytest.MonkeyPatch, solver: str) -> None:
+    """When the plateau method gives up, the QP goes to the configured backend (no other
+    solver), and the working set it leaves is reused by the next QP."""
     monkeypatch.setattr(monotone_fit, "LARGE_FIT_SIZE", 0)
-    grid, samples, targets = _grid_sequence(0, 2)
-    used: list[str] = []
-    real = monotone_fit.casadi.conic
+    grid, samples, targets = _grid_sequence(0, 6)
+    fit = MonotonePolicyFit(grid, np.array([[1, 1, 1]]), samples, solver=solver)
+    path = fit.backend
+    assert isinstance(path, WorkingSetBackend) and path.fallback.name == solver
+    monkeypatch.setattr(path.finder, "solve", lambda *args, **kwargs: None)
+    calls: list[int] = []
+    real = path.fallback.solve
 
-    def conic(name, plugin, *args):
-        used.append(plugin)
-        return real(name, plugin, *args)
+    def counting(g: np.ndarray, warm_start: np.ndarray):
+        calls.append(1)
+        return real(g, warm_start)
 
-    monkeypatch.setattr(monotone_fit.casadi, "conic", conic)
-    fit = MonotonePolicyFit(grid, np.array([[1, 1, 1]]), samples, solver="daqp")
-    _no_finder(fit, monkeypatch)
+    monkeypatch.setattr(path.fallback, "solve", counting)
     prev = np.zeros((1, grid.size))
     for t in targets:
         prev, ok = fit.fit(t, prev)
         assert ok
-    assert used and set(used) == {"daqp"}
+    assert 0 < len(calls) == len(targets) - fit.stats.reused

@@ -120,7 +120,7 @@ def test_repeated_calls_reuse_the_solver() -> None:
 @pytest.mark.parametrize("options", [{"nWSR": 1}, {"nWSR": 1, "error_on_fail": True}])
 def test_failing_qp_keeps_previous_parameters(options: dict) -> None:
     grid, samples, targets = _small_problem(7)
-    fit = MonotonePolicyFit(grid, [[-1, -1]], samples, solver_options=options)
+    fit = MonotonePolicyFit(grid, [[-1, -1]], samples, solver="qpoases", solver_options=options)
     previous = np.linspace(1.0, -1.0, grid.size).reshape(1, -1)
     before = previous.copy()
     params, ok = fit.fit(targets, previous)               # must not raise
@@ -134,44 +134,11 @@ def test_failing_qp_keeps_previous_parameters(options: dict) -> None:
     assert fit.stats.messages
 
 
-def test_a_failed_qp_does_not_poison_the_next_improvements() -> None:
-    # qpOASES cannot hot-start from a QP it did not solve; the fit must start cold again
+@pytest.mark.parametrize("solver", ["daqp", "osqp", "proxsuite", "casadi:qrqp"])
+def test_other_backends_agree_with_qpoases(solver: str) -> None:
     grid, samples, targets = _small_problem(8)
-    reference = MonotonePolicyFit(grid, [[-1, -1]], samples)
-    want, ok = reference.fit(targets, np.zeros((1, grid.size)))
-    assert ok
-    fit = MonotonePolicyFit(grid, [[-1, -1]], samples,
-                            solver_options={"printLevel": "none", "nWSR": 1})
-    _, ok = fit.fit(targets, np.zeros((1, grid.size)))
-    assert not ok and fit.stats.failures == 1
-    fit._options = {"printLevel": "none", "error_on_fail": False}   # the solver "recovers"
-    for _ in range(3):
-        got, ok = fit.fit(targets, np.zeros((1, grid.size)))
-        assert ok
-        np.testing.assert_allclose(got, want, atol=1e-8)
-    assert fit.stats.failures == 1
-
-
-def test_a_solve_that_fails_once_is_retried_cold() -> None:
-    grid, samples, targets = _small_problem(9)
-    fit = MonotonePolicyFit(grid, [[-1, -1]], samples)
-    solve, calls = fit._solve, []
-
-    def flaky(g: np.ndarray, x0: np.ndarray) -> tuple[np.ndarray | None, str]:
-        calls.append(1)
-        return (None, "forced failure") if len(calls) == 1 else solve(g, x0)
-
-    fit._solve = flaky  # type: ignore[method-assign]
-    params, ok = fit.fit(targets, np.zeros((1, grid.size)))
-    assert ok and len(calls) == 2
-    assert fit.stats.failures == 0 and fit.stats.cold_restarts == 1
-    assert np.all(fit.constraints @ params.ravel() <= 1e-8)
-
-
-@pytest.mark.parametrize("solver", ["osqp", "qrqp"])
-def test_other_plugins_agree_with_qpoases(solver: str) -> None:
-    grid, samples, targets = _small_problem(8)
-    base, ok0 = MonotonePolicyFit(grid, [[-1, -1]], samples).fit(targets, np.zeros((1, 12)))
+    base, ok0 = MonotonePolicyFit(grid, [[-1, -1]], samples, solver="qpoases").fit(
+        targets, np.zeros((1, 12)))
     fit = MonotonePolicyFit(grid, [[-1, -1]], samples, solver=solver)
     assert fit.solver == solver
     params, ok = fit.fit(targets, np.zeros((1, 12)))

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 from typing import Any
 
-import casadi
 import numpy as np
 
 from lqrl._validation import fail
@@ -14,6 +13,7 @@ from lqrl.errors import SolverError
 from lqrl.learning.config import LSPIConfig
 from lqrl.learning.loop import OnlineLearner
 from lqrl.learning.monotone_fit import MonotonePolicyFit
+from lqrl.learning.qp_backends import check_backend_available
 from lqrl.plants.base import Plant
 from lqrl.policies import GreedyQPolicy, LQRPlusRBFPolicy, MonotoneRBFPolicy, Policy
 from lqrl.policies.constraints import check_delta, check_periodic_monotonicity, region_mask
@@ -81,7 +81,7 @@ class MonotoneOnlineLSPI(OnlineLearner):
         (:func:`lqrl.control.lqr.discounted_lqr`).
     plant : Plant, optional
     solver_options : dict, optional
-        Options of the CasADi conic (see :class:`~lqrl.learning.monotone_fit.MonotonePolicyFit`).
+        Settings of the QP backend (see :class:`~lqrl.learning.monotone_fit.MonotonePolicyFit`).
     region : (array_like, array_like), optional
         ``(low, high)`` of a sub-box of the state space: monotonicity is then
         imposed only between RBF neighbours whose centres both lie inside it,
@@ -120,9 +120,7 @@ class MonotoneOnlineLSPI(OnlineLearner):
         if self.config.n_samples < self.grid.size:
             raise fail("config.n_samples", f"at least {self.grid.size} (the number of RBFs)",
                        self.config.n_samples)
-        if not casadi.has_conic(self.config.qp_solver):
-            raise fail("config.qp_solver", "the name of an installed CasADi conic plugin "
-                       "(e.g. 'qpoases')", self.config.qp_solver)
+        check_backend_available(self.config.qp_solver, "config.qp_solver")
         self.solver_options = solver_options
         #: The LQR gain of an ``lqr+rbf`` policy (None for the paper's RBF policy).
         self.gain = discounted_lqr(problem).L if self.config.policy == "lqr+rbf" else None

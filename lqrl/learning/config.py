@@ -9,12 +9,13 @@ from typing import Any
 
 from lqrl._validation import check_int, check_positive, check_sizes, fail
 from lqrl.io.config_dict import ConfigDict
+from lqrl.learning.qp_backends import check_backend_name
 
 __all__ = ["DEFAULT_QP_SOLVER", "LSPIConfig", "exploration_schedule"]
 
-#: The CasADi conic plugin of the monotone improvement unless another is asked for (a
-#: name only: the QP module and CasADi are imported by the learner that uses it).
-DEFAULT_QP_SOLVER = "qpoases"
+#: The QP backend of the monotone improvement unless another is asked for (a name
+#: only: the solver's library is imported by the learner that uses it).
+DEFAULT_QP_SOLVER = "daqp"
 
 
 @dataclass(frozen=True)
@@ -44,12 +45,17 @@ class LSPIConfig(ConfigDict):
     n_samples : int
         State samples for the monotone policy improvement (N_s = 1000).
     qp_solver : str
-        CasADi conic plugin for the monotone improvement (qpOASES).
+        QP backend of the monotone improvement (:mod:`lqrl.learning.qp_backends`):
+        ``"daqp"`` (the default), ``"qpoases"`` (qpOASES through CasADi, the
+        paper's), ``"osqp"``, ``"proxsuite"``, or ``"casadi:<plugin>"`` for
+        another CasADi conic plugin.
     qp_reuse_active_set : bool
-        Re-solve each monotone improvement on the previous active set first,
-        keeping that solution only if it passes the QP's optimality conditions,
-        and call ``qp_solver`` only when the active set changed (True; see
-        :mod:`lqrl.learning.active_set`).
+        On large fits (more than
+        :data:`~lqrl.learning.monotone_fit.LARGE_FIT_SIZE` parameters), re-solve
+        each monotone improvement on the previous working set first, keeping that
+        solution only if it passes the QP's optimality conditions, and call
+        ``qp_solver`` only when the working set changed (True; see
+        :mod:`lqrl.learning.active_set`). Smaller fits call ``qp_solver`` every time.
     compiled : bool
         Run the steps between two events (improvements, snapshots, trial
         starts) in compiled code (:mod:`lqrl.learning.kernels`, numba) when the plant is
@@ -143,8 +149,7 @@ class LSPIConfig(ConfigDict):
         check_positive("trial_length", self.trial_length)
         check_positive("snapshot_interval", self.snapshot_interval)
         check_int("n_samples", self.n_samples, 1)
-        if not isinstance(self.qp_solver, str):
-            raise fail("qp_solver", "a CasADi conic plugin name", self.qp_solver)
+        check_backend_name(self.qp_solver, "qp_solver")
         for name in ("qp_reuse_active_set", "compiled"):
             if not isinstance(getattr(self, name), bool):
                 raise fail(name, "True or False", getattr(self, name))
