@@ -224,7 +224,7 @@ def _find_conic(fit: Any) -> Any:
     """The CasADi function a fit object calls (found by type, not by attribute name)."""
     import casadi
 
-    for value in vars(fit).values():
+    for value in vars(getattr(fit, "backend", fit)).values():
         if isinstance(value, casadi.Function):
             return value
     return None
@@ -261,7 +261,9 @@ def _replay_one(plugin: str, rec: Any, grid: Any, reference: dict[str, Any] | No
     from lqrl.learning.monotone_fit import MonotonePolicyFit
 
     t0 = time.perf_counter()
-    fit = MonotonePolicyFit(grid, rec["delta"], rec["samples"], plugin, options,
+    # a CasADi plugin by name: lqrl's own "osqp" and "daqp" are the libraries' native APIs
+    solver = plugin if plugin == "qpoases" else f"casadi:{plugin}"
+    fit = MonotonePolicyFit(grid, rec["delta"], rec["samples"], solver, options,
                             reuse_active_set=reuse)
     build_ms = (time.perf_counter() - t0) * 1e3
     phi = grid(rec["samples"])

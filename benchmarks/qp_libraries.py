@@ -72,8 +72,11 @@ def _summary(t: np.ndarray) -> dict[str, float]:
             "max_ms": float(t.max())}
 
 
-def run(path: Path, methods: list[str], repeats: int, limit: int | None) -> dict[str, Any]:
-    """Every method on the recording's QPs, ``repeats`` times."""
+def run(path: Path, methods: list[str], repeats: int, limit: int | None,
+        budget_s: float | None = None, save: Any = None) -> dict[str, Any]:
+    """Every method on the recording's QPs, ``repeats`` times; a repeat stops after
+    ``budget_s`` CPU seconds (its figures then cover the QPs it solved, marked
+    ``complete: false``). ``save(out)`` is called after each method."""
     with open(path, "rb") as fh:
         rec = pickle.load(fh)
     calls = rec["calls"][:limit]
@@ -94,7 +97,10 @@ def run(path: Path, methods: list[str], repeats: int, limit: int | None) -> dict
             backend = _make(method, qp)
             times, viol, gap, diff = [], [], [], []
             failures = reused = 0
+            spent = 0.0
             for (t, prev, _s, _ok), g, (xs, fs) in zip(calls, gs, refs):
+                if budget_s is not None and spent > budget_s:
+                    break
                 x0 = prev.reshape(-1)
                 c0 = time.process_time()
                 sol = backend.solve(g, x0)
@@ -102,6 +108,7 @@ def run(path: Path, methods: list[str], repeats: int, limit: int | None) -> dict
                     backend.reset()
                     sol = backend.solve(g, x0)
                 times.append((time.process_time() - c0) * 1e3)
+                spent += times[-1] / 1e3
                 if not sol.ok:
                     failures += 1
                     continue
@@ -115,6 +122,7 @@ def run(path: Path, methods: list[str], repeats: int, limit: int | None) -> dict
             per_repeat.append(tt)
             v, gp = np.asarray(viol), np.asarray(gap)
             runs.append({**_summary(tt), "total_s": float(tt.sum() / 1e3),
+                         "qps_solved": int(tt.size), "complete": tt.size == len(calls),
                          "failures": failures, "reused": reused,
                          "finder_solves": int(getattr(backend, "finder_solves", 0)),
                          "max_violation": float(v.max(initial=0.0)),
@@ -132,9 +140,13 @@ def run(path: Path, methods: list[str], repeats: int, limit: int | None) -> dict
         entry["reused"] = runs[0]["reused"]
         entry["finder_solves"] = runs[0]["finder_solves"]
         entry["accurate"] = entry["failures"] == 0 and entry["inaccurate"] == 0
-        entry["best_of_repeats"] = _summary(np.min(per_repeat, axis=0))
+        entry["complete"] = all(r["complete"] for r in runs)
+        size = min(t.size for t in per_repeat)
+        entry["best_of_repeats"] = _summary(np.min([t[:size] for t in per_repeat], axis=0))
         out["methods"][method] = entry
-    out["load_end"] = os.getloadavg()[0]
+        out["load_end"] = os.getloadavg()[0]
+        if save is not None:
+            save(out)
     return out
 
 
@@ -144,17 +156,22 @@ def main() -> None:
     parser.add_argument("--methods", nargs="+", default=list(METHODS), choices=METHODS)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--limit", type=int, default=None, help="only the first QPs")
+    parser.add_argument("--budget", type=float, default=None,
+                        help="CPU seconds per method and repeat (default: no limit)")
     parser.add_argument("--label", default=None, help="key in the JSON (default: the case)")
     parser.add_argument("--out", type=Path, default=OUT)
     args = parser.parse_args()
-    result = run(args.recording, args.methods, args.repeats, args.limit)
-    import lqrl
-    result["machine"] = {"cpu_count": os.cpu_count(), "lqrl": lqrl.__version__}
-    data = json.loads(args.out.read_text()) if args.out.exists() else {}
-    label = args.label or result["case"]
-    data.setdefault(label, {}).update({k: v for k, v in result.items() if k != "methods"})
-    data[label].setdefault("methods", {}).update(result["methods"])
-    args.out.write_text(json.dumps(data, indent=1, sort_keys=True) + "\n")
+
+    def save(result: dict[str, Any]) -> None:
+        data = json.loads(args.out.read_text()) if args.out.exists() else {}
+        label = args.label or result["case"]
+        data.setdefault(label, {}).update({k: v for k, v in result.items()
+                                           if k != "methods"})
+        data[label]["cpu_count"] = os.cpu_count()
+        data[label].setdefault("methods", {}).update(result["methods"])
+        args.out.write_text(json.dumps(data, indent=1, sort_keys=True) + "\n")
+
+    result = run(args.recording, args.methods, args.repeats, args.limit, args.budget, save)
     print(json.dumps({k: {kk: vv for kk, vv in v.items() if kk not in ("repeats",)}
                       for k, v in result["methods"].items()}, indent=1))
 

@@ -46,6 +46,7 @@ def test_every_backend_solves_a_qp_with_a_known_solution(name: str) -> None:
     """Isotonic regression (many active rows, plateaus): each backend's solution is the
     PAVA solution to 1e-7, feasible to the 1e-9 lqrl accepts, and its multipliers (when
     it gives them) are nonnegative and make the point stationary."""
+    pytest.importorskip(BACKENDS[name].module)     # osqp, proxsuite: the "qp" extra
     qp, g, exact = _chain(40, 0)
     backend = make_backend(name, qp)
     x0 = np.zeros(qp.n)
@@ -119,6 +120,7 @@ def test_an_uninstalled_backend_names_its_install_command(
 
 @pytest.mark.parametrize("name", ["daqp", "osqp", "proxsuite"])
 def test_bad_library_settings_are_refused_when_the_backend_is_made(name: str) -> None:
+    pytest.importorskip(BACKENDS[name].module)
     qp, _g, _x = _chain(5, 3)
     with pytest.raises(InvalidParameterError, match=r"solver_options.*no_such_setting"):
         make_backend(name, qp, {"no_such_setting": 1})
