@@ -5,7 +5,8 @@ Replays the QP sequence a recording of ``benchmarks/qp_replay.py --record`` hold
 accepted, which passed the QP's KKT conditions to 1e-9: the exact active-set
 solution) through each backend of :mod:`lqrl.learning.qp_backends`, alone and with
 the hand-written working-set method in front
-(:class:`lqrl.learning.active_set.WorkingSetBackend`, ``working-set+<backend>``).
+(:class:`lqrl.learning.active_set.WorkingSetBackend`, ``working-set+<backend>``;
+:class:`lqrl.learning.active_set.ShortcutBackend`, ``shortcut+<backend>``).
 Each backend is made once for the run's ``H`` and ``C``, as in a run, and given each
 QP's linear term with the previous solution as its warm start.
 
@@ -45,8 +46,9 @@ import numpy as np  # noqa: E402
 
 OUT = Path(__file__).with_name("qp_libraries.json")
 ACCURACY = 1e-9
-METHODS = ("daqp", "osqp", "proxsuite", "qpoases", "working-set+daqp", "working-set+osqp",
-           "working-set+proxsuite", "working-set+qpoases")
+LIBRARIES = ("daqp", "osqp", "proxsuite", "qpoases")
+METHODS = (*LIBRARIES, *(f"{wrapper}+{lib}" for wrapper in ("shortcut", "working-set")
+                         for lib in LIBRARIES))
 
 
 def _problem(rec: dict[str, Any]) -> tuple[Any, np.ndarray, int]:
@@ -59,12 +61,16 @@ def _problem(rec: dict[str, Any]) -> tuple[Any, np.ndarray, int]:
 
 
 def _make(method: str, qp: Any) -> Any:
-    from lqrl.learning.active_set import WorkingSetBackend
+    from lqrl.learning.active_set import ShortcutBackend, WorkingSetBackend
     from lqrl.learning.qp_backends import make_backend
 
-    if method.startswith("working-set+"):
-        return WorkingSetBackend(qp, make_backend(method.split("+", 1)[1], qp))
-    return make_backend(method, qp)
+    wrapper, _, library = method.rpartition("+")
+    backend = make_backend(library, qp)
+    if wrapper == "working-set":
+        return WorkingSetBackend(qp, backend)
+    if wrapper == "shortcut":
+        return ShortcutBackend(qp, backend)
+    return backend
 
 
 def _summary(t: np.ndarray) -> dict[str, float]:

@@ -1,8 +1,9 @@
-"""The hand-written working-set method of large monotone fits (lqrl.learning.active_set).
+"""The hand-written active-set methods of the monotone improvement (lqrl.learning.active_set).
 
-A QP re-solved on the previous working set, or on the one the plateau method
-finds, must be the QP's optimum or be refused; the fit with the method in front
-of the backend must equal the fit that calls the backend every time.
+A QP re-solved on the previous active set (the shortcut of small fits), on the
+previous working set or on the one the plateau method finds (large fits) must
+be the QP's optimum or be refused; the fit with a method in front of the backend
+must equal the fit that calls the backend every time.
 """
 
 from __future__ import annotations
@@ -15,9 +16,50 @@ from scipy.sparse.csgraph import connected_components
 from lqrl import LSPIConfig
 from lqrl.errors import InvalidParameterError
 from lqrl.learning import active_set, graphs, monotone_fit
-from lqrl.learning.active_set import DifferenceActiveSet, WorkingSetBackend
+from lqrl.learning.active_set import (
+    ActiveSetShortcut,
+    DifferenceActiveSet,
+    ShortcutBackend,
+    WorkingSetBackend,
+)
 from lqrl.learning.basis import RBFGrid
 from lqrl.learning.monotone_fit import MonotonePolicyFit
+
+
+def _tiny() -> ActiveSetShortcut:
+    """min ½|x|² + gᵀx s.t. x0 - x1 <= 0."""
+    return ActiveSetShortcut(np.eye(2), sp.csr_matrix([[1.0, -1.0]]))
+
+
+def test_candidate_on_the_active_set_is_the_projection() -> None:
+    short = _tiny()
+    assert short.solve(np.array([-1.0, 1.0])) is None      # nothing remembered yet
+    short.remember(np.array([1.0]))
+    # unconstrained optimum -g = (3, 1) violates x0 <= x1: the optimum is (2, 2)
+    x = short.solve(np.array([-3.0, -1.0]))
+    np.testing.assert_allclose(x, [2.0, 2.0], atol=1e-12)
+
+
+def test_candidate_with_a_negative_multiplier_is_refused() -> None:
+    short = _tiny()
+    short.remember(np.array([1.0]))
+    # unconstrained optimum (1, 3) is feasible: the constraint left the active set
+    assert short.solve(np.array([-1.0, -3.0])) is None
+
+
+def test_candidate_violating_an_inactive_row_is_refused() -> None:
+    short = _tiny()
+    short.remember(np.array([0.0]))                       # empty active set
+    assert short.solve(np.array([-1.0, -3.0])) is not None
+    assert short.solve(np.array([-3.0, -1.0])) is None    # now x0 > x1
+
+
+def test_dependent_active_rows_are_not_remembered() -> None:
+    short = ActiveSetShortcut(np.eye(2), sp.csr_matrix([[1.0, -1.0], [2.0, -2.0]]))
+    short.remember(np.array([1.0, 1.0]))                  # singular C_W H⁻¹ C_Wᵀ
+    assert short.solve(np.array([-3.0, -1.0])) is None
+    short.remember(np.array([1.0, 0.0]))
+    np.testing.assert_allclose(short.solve(np.array([-3.0, -1.0])), [2.0, 2.0], atol=1e-12)
 
 
 def _sequence(seed: int, n: int) -> tuple[RBFGrid, np.ndarray, list[np.ndarray]]:
@@ -36,17 +78,41 @@ def _sequence(seed: int, n: int) -> tuple[RBFGrid, np.ndarray, list[np.ndarray]]
     return grid, samples, targets
 
 
-def test_small_fits_call_the_backend_every_time() -> None:
-    """Below LARGE_FIT_SIZE no hand-written method stands in front of the backend."""
-    grid, samples, targets = _sequence(0, 5)
-    fit = MonotonePolicyFit(grid, np.array([[-1, -1]]), samples)
-    assert grid.size <= monotone_fit.LARGE_FIT_SIZE
-    assert not isinstance(fit.backend, WorkingSetBackend)
-    prev = np.zeros((1, grid.size))
+@pytest.mark.parametrize("seed", [0, 1])
+def test_fit_with_shortcut_equals_fit_with_solver(seed: int) -> None:
+    grid, samples, targets = _sequence(seed, 60)
+    delta = np.array([[-1, -1]])
+    fast = MonotonePolicyFit(grid, delta, samples)
+    plain = MonotonePolicyFit(grid, delta, samples, reuse_active_set=False)
+    prev_f = prev_p = np.zeros((1, grid.size))
+    worst = 0.0
     for t in targets:
-        prev, ok = fit.fit(t, prev)
-        assert ok
-    assert fit.stats.reused == 0 and fit.stats.summary()["count"] == len(targets)
+        prev_f, ok_f = fast.fit(t, prev_f)
+        prev_p, ok_p = plain.fit(t, prev_p)
+        assert ok_f and ok_p
+        assert np.max(fast.constraints @ prev_f.ravel()) <= 1e-8
+        worst = max(worst, float(np.abs(prev_f - prev_p).max()))
+    assert worst <= 1e-7
+    # both paths were exercised: some QPs reused the active set, some needed the solver
+    assert 0 < fast.stats.reused < len(targets)
+    assert plain.stats.reused == 0
+    assert fast.stats.summary()["reused"] == fast.stats.reused
+
+
+@pytest.mark.parametrize(("solver", "wrapped"), [("qpoases", True), ("casadi:qrqp", True),
+                                                ("daqp", False), ("osqp", False)])
+def test_small_fits_put_the_shortcut_in_front_of_casadi_backends_only(
+        solver: str, wrapped: bool) -> None:
+    """Below LARGE_FIT_SIZE the shortcut stands in front of the CasADi backends (each call
+    costs about 1 ms there); a native library solves every QP alone."""
+    grid, samples, _ = _sequence(0, 1)
+    fit = MonotonePolicyFit(grid, np.array([[-1, -1]]), samples, solver=solver)
+    assert grid.size <= monotone_fit.LARGE_FIT_SIZE
+    assert isinstance(fit.backend, ShortcutBackend) is wrapped
+    assert not isinstance(fit.backend, WorkingSetBackend)
+    plain = MonotonePolicyFit(grid, np.array([[-1, -1]]), samples, solver=solver,
+                              reuse_active_set=False)
+    assert not isinstance(plain.backend, ShortcutBackend)
 
 
 def test_reuse_flag_is_validated() -> None:
@@ -55,6 +121,23 @@ def test_reuse_flag_is_validated() -> None:
         MonotonePolicyFit(grid, np.array([[-1, -1]]), samples, reuse_active_set="yes")
     with pytest.raises(InvalidParameterError, match="qp_reuse_active_set"):
         LSPIConfig(qp_reuse_active_set=1)
+
+
+def test_large_constraint_matrices_stay_sparse_and_give_the_same_fit(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    grid, samples, targets = _sequence(2, 30)
+    delta = np.array([[-1, -1]])
+    dense = MonotonePolicyFit(grid, delta, samples)
+    monkeypatch.setattr(active_set, "_DENSE_MAX", 0)       # as for a large grid
+    sparse = MonotonePolicyFit(grid, delta, samples)
+    assert isinstance(sparse.backend, ShortcutBackend)
+    assert sp.issparse(sparse.backend.shortcut._c) and not sp.issparse(dense.backend.shortcut._c)
+    prev_d = prev_s = np.zeros((1, grid.size))
+    for t in targets:
+        prev_d, _ = dense.fit(t, prev_d)
+        prev_s, _ = sparse.fit(t, prev_s)
+        np.testing.assert_allclose(prev_s, prev_d, rtol=0, atol=1e-9)
+    assert sparse.stats.reused == dense.stats.reused > 0
 
 
 # -- the plateau-tolerant working set of large fits (DifferenceActiveSet) -------------

@@ -77,9 +77,9 @@ def test_a_casadi_plugin_is_selected_by_prefix() -> None:
     np.testing.assert_allclose(sol.x, exact, rtol=0, atol=1e-6)
 
 
-def test_the_default_is_daqp_and_qpoases_stays_selectable() -> None:
-    assert lqrl.LSPIConfig().qp_solver == qp_backends.DEFAULT_BACKEND == "daqp"
-    assert lqrl.LSPIConfig(qp_solver="qpoases").qp_solver == "qpoases"
+def test_the_default_is_qpoases_and_daqp_is_selectable() -> None:
+    assert lqrl.LSPIConfig().qp_solver == qp_backends.DEFAULT_BACKEND == "qpoases"
+    assert lqrl.LSPIConfig(qp_solver="daqp").qp_solver == "daqp"
 
 
 def test_qpoases_and_daqp_give_the_same_learning_run() -> None:
@@ -150,7 +150,7 @@ def _fit_problem() -> tuple[MonotonePolicyFit, np.ndarray]:
     grid = lqrl.learning.basis.RBFGrid([-1.0, -1.0], [1.0, 1.0], (4, 3))
     samples = rng.uniform(-1, 1, (60, 2))
     targets = np.where(samples @ [-2.0, -1.0] > 0, 10.0, -10.0)[:, None]
-    return MonotonePolicyFit(grid, [[-1, -1]], samples), targets
+    return MonotonePolicyFit(grid, [[-1, -1]], samples, solver="daqp"), targets
 
 
 def test_a_failure_is_retried_cold_once_and_only_a_failed_retry_counts() -> None:

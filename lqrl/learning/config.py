@@ -9,13 +9,13 @@ from typing import Any
 
 from lqrl._validation import check_int, check_positive, check_sizes, fail
 from lqrl.io.config_dict import ConfigDict
-from lqrl.learning.qp_backends import check_backend_name
+from lqrl.learning.qp_backends import DEFAULT_BACKEND, check_backend_name
 
 __all__ = ["DEFAULT_QP_SOLVER", "LSPIConfig", "exploration_schedule"]
 
 #: The QP backend of the monotone improvement unless another is asked for (a name
 #: only: the solver's library is imported by the learner that uses it).
-DEFAULT_QP_SOLVER = "daqp"
+DEFAULT_QP_SOLVER = DEFAULT_BACKEND
 
 
 @dataclass(frozen=True)
@@ -46,16 +46,18 @@ class LSPIConfig(ConfigDict):
         State samples for the monotone policy improvement (N_s = 1000).
     qp_solver : str
         QP backend of the monotone improvement (:mod:`lqrl.learning.qp_backends`):
-        ``"daqp"`` (the default), ``"qpoases"`` (qpOASES through CasADi, the
-        paper's), ``"osqp"``, ``"proxsuite"``, or ``"casadi:<plugin>"`` for
-        another CasADi conic plugin.
+        ``"qpoases"`` (qpOASES through CasADi, the paper's; the default),
+        ``"daqp"`` (the fastest measured), ``"osqp"``, ``"proxsuite"`` (these three
+        with ``pip install 'lqrl[qp]'``), or ``"casadi:<plugin>"`` for another
+        CasADi conic plugin.
     qp_reuse_active_set : bool
-        On large fits (more than
-        :data:`~lqrl.learning.monotone_fit.LARGE_FIT_SIZE` parameters), re-solve
-        each monotone improvement on the previous working set first, keeping that
-        solution only if it passes the QP's optimality conditions, and call
-        ``qp_solver`` only when the working set changed (True; see
-        :mod:`lqrl.learning.active_set`). Smaller fits call ``qp_solver`` every time.
+        Re-solve each monotone improvement on the previous active set first,
+        keeping that solution only if it passes the QP's optimality conditions,
+        and call ``qp_solver`` only when the active set changed (True; see
+        :mod:`lqrl.learning.active_set`): on large fits (more than
+        :data:`~lqrl.learning.monotone_fit.LARGE_FIT_SIZE` parameters) always, on
+        smaller ones in front of the CasADi backends (the native libraries are
+        faster alone).
     compiled : bool
         Run the steps between two events (improvements, snapshots, trial
         starts) in compiled code (:mod:`lqrl.learning.kernels`, numba) when the plant is

@@ -3,11 +3,12 @@
 ``min_ϑ Σ_s (φ^T(x_s) ϑ_j - u_{s,j})²  s.t.  C ϑ <= 0`` for all inputs ``j`` at
 once. The Hessian ``2 Φ^T Φ`` and the constraint matrix ``C`` depend only on the
 state samples and ``δ_mon``, so they are built once, with one QP backend
-(:mod:`lqrl.learning.qp_backends`: DAQP by default, qpOASES through CasADi, OSQP,
+(:mod:`lqrl.learning.qp_backends`: qpOASES through CasADi by default, DAQP, OSQP,
 ProxQP or another CasADi plugin) that keeps its factorizations and warm-starts
 from one improvement to the next; each improvement changes only the linear term.
-Large fits put the hand-written working-set method of
-:mod:`lqrl.learning.active_set` in front of the backend.
+A hand-written method of :mod:`lqrl.learning.active_set` stands in front of the
+backend: the working-set method on large fits, the active-set shortcut in front
+of the CasADi backends on small ones.
 """
 
 from __future__ import annotations
@@ -21,10 +22,10 @@ import scipy.sparse as sp
 
 from lqrl._validation import as_matrix, fail
 from lqrl.errors import InvalidParameterError
-from lqrl.learning.active_set import WorkingSetBackend
+from lqrl.learning.active_set import ShortcutBackend, WorkingSetBackend
 from lqrl.learning.basis import RBFGrid
 from lqrl.learning.config import DEFAULT_QP_SOLVER  # the solver used unless another is asked for
-from lqrl.learning.qp_backends import MonotoneQP, QPBackend, make_backend
+from lqrl.learning.qp_backends import MonotoneQP, QPBackend, is_casadi_backend, make_backend
 from lqrl.policies.constraints import (
     check_delta,
     check_periodic_monotonicity,
@@ -38,8 +39,9 @@ __all__ = ["DEFAULT_QP_SOLVER", "LARGE_FIT_SIZE", "MonotonePolicyFit", "QPStats"
 #: of the QP backend when ``reuse_active_set`` is on: the QP re-solved on the previous
 #: working set of difference constraints, then the plateau method from the previous
 #: solution, the backend only if both fail. Below it (the DC motor's 81, the
-#: two-inertia drive's 125) the backend solves every QP: DAQP alone is faster there
-#: (``docs/performance.md``).
+#: two-inertia drive's 125) the CasADi backends get the active-set shortcut
+#: (:class:`~lqrl.learning.active_set.ShortcutBackend`) and the native libraries
+#: solve every QP alone, which is faster for them (``docs/performance.md``).
 LARGE_FIT_SIZE = 400
 
 
@@ -79,8 +81,8 @@ class MonotonePolicyFit:
     samples : array_like, shape (N_s, D)
         The state samples ``x_1, ..., x_{N_s}``; at least as many as RBFs.
     solver : str
-        The QP backend (:mod:`lqrl.learning.qp_backends`): ``"daqp"`` by default,
-        ``"qpoases"`` (CasADi, the paper's), ``"osqp"``, ``"proxsuite"`` or
+        The QP backend (:mod:`lqrl.learning.qp_backends`): ``"qpoases"`` (CasADi,
+        the paper's) by default, ``"daqp"``, ``"osqp"``, ``"proxsuite"`` or
         ``"casadi:<plugin>"``.
     solver_options : dict, optional
         The backend's settings, replacing lqrl's (for the CasADi backends the
@@ -91,11 +93,13 @@ class MonotonePolicyFit:
         periodic dimension of ``grid`` with a non-zero direction it must
         exclude the wrap (:func:`lqrl.policies.check_periodic_monotonicity`).
     reuse_active_set : bool
-        On fits with more than :data:`LARGE_FIT_SIZE` parameters, re-solve each QP
-        on the previous working set first and call the backend only if the
-        working set changed and the plateau method cannot find the new one (see
-        :class:`~lqrl.learning.active_set.WorkingSetBackend`); False calls the
-        backend every time. Smaller fits always call the backend.
+        Re-solve each QP on the previous active set first and call the backend
+        only if it changed: on fits with more than :data:`LARGE_FIT_SIZE`
+        parameters by the working-set method
+        (:class:`~lqrl.learning.active_set.WorkingSetBackend`), on smaller ones by
+        the active-set shortcut in front of a CasADi backend
+        (:class:`~lqrl.learning.active_set.ShortcutBackend`; the native libraries
+        are faster alone). False calls the backend every time.
 
     Raises
     ------
@@ -133,7 +137,9 @@ class MonotonePolicyFit:
             try:
                 backend = WorkingSetBackend(self.qp, backend)
             except InvalidParameterError:    # rows not all differences (not eq. 12's)
-                pass
+                backend = ShortcutBackend(self.qp, backend)
+        elif reuse_active_set and is_casadi_backend(solver):
+            backend = ShortcutBackend(self.qp, backend)
         self.backend = backend
         self._needs_reset = False
         self.stats = QPStats()

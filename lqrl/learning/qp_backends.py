@@ -8,18 +8,21 @@ changes: ``H`` and ``C`` depend on the state samples and ``δ_mon`` alone
 from the previous solve. :data:`LSPIConfig.qp_solver
 <lqrl.learning.config.LSPIConfig>` names the backend:
 
-- ``"daqp"`` (the default): DAQP's dual active-set method through its own
-  Python API (``daqp.Model``: ``H`` factorized once, ``update(f=g)`` per QP);
-- ``"qpoases"``: qpOASES through CasADi, hot-started (the paper's solver);
+- ``"qpoases"`` (the default): qpOASES through CasADi, hot-started (the paper's
+  solver), with the active-set shortcut in front on small fits;
+- ``"daqp"``: DAQP's dual active-set method through its own Python API
+  (``daqp.Model``: ``H`` factorized once, ``update(f=g)`` per QP), the fastest on
+  the recorded runs;
 - ``"osqp"``: OSQP through its own API, ``update(q=g)``, warm-started, polished;
 - ``"proxsuite"``: ProxQP (dense) through proxsuite's API, ``update(g=g)``,
   warm-started from the previous result;
 - ``"casadi:<plugin>"``: any other CasADi conic plugin (e.g. ``"casadi:highs"``).
 
 The comparison of these on recorded runs is in ``docs/performance.md``
-(``benchmarks/qp_libraries.py``). The hand-written working-set method that
-large fits put in front of the backend (:mod:`lqrl.learning.active_set`) follows
-the same protocol.
+(``benchmarks/qp_libraries.py``). The hand-written methods that the fit puts in
+front of a backend (:mod:`lqrl.learning.active_set`: the working-set method on
+large fits, the active-set shortcut in front of the CasADi backends on small
+ones) follow the same protocol.
 
 This module imports only numpy; each backend imports its library when it is made,
 and a missing one is reported with its install command.
@@ -37,10 +40,13 @@ from lqrl._validation import fail
 from lqrl.errors import DependencyError
 
 __all__ = ["BACKENDS", "DEFAULT_BACKEND", "BackendInfo", "MonotoneQP", "QPBackend",
-           "QPSolution", "check_backend_available", "check_backend_name", "make_backend"]
+           "QPSolution", "check_backend_available", "check_backend_name", "is_casadi_backend",
+           "make_backend"]
 
-#: The backend used unless another is named.
-DEFAULT_BACKEND = "daqp"
+#: The backend used unless another is named: qpOASES, the paper's solver, whose path
+#: (with the active-set shortcut) the regression pins hold bit for bit; ``"daqp"`` is
+#: faster (``docs/performance.md``).
+DEFAULT_BACKEND = "qpoases"
 
 #: Largest constraint violation, relative to ``max(1, max|ϑ|)``, that a library's
 #: solution may have; looser ones count as failures.
@@ -154,10 +160,10 @@ class BackendInfo:
 
 #: The registered backends by name (``"casadi:<plugin>"`` names are resolved on top).
 BACKENDS: dict[str, BackendInfo] = {info.name: info for info in (
-    BackendInfo("daqp", "DAQP, dual active-set (daqp.Model)", "daqp",
-                "pip install daqp", "lqrl.learning.qp_libraries:DAQPBackend"),
     BackendInfo("qpoases", "qpOASES through CasADi, hot-started (the paper's solver)",
                 "casadi", "pip install casadi", "lqrl.learning.qp_casadi:CasadiBackend"),
+    BackendInfo("daqp", "DAQP, dual active-set (daqp.Model)", "daqp",
+                "pip install 'lqrl[qp]'", "lqrl.learning.qp_libraries:DAQPBackend"),
     BackendInfo("osqp", "OSQP, ADMM with polishing (osqp.OSQP)", "osqp",
                 "pip install 'lqrl[qp]'", "lqrl.learning.qp_libraries:OSQPBackend"),
     BackendInfo("proxsuite", "ProxQP dense, proximal augmented Lagrangian (proxsuite)",
@@ -186,6 +192,11 @@ def check_backend_name(name: Any, parameter: str = "qp_solver") -> str:
     if name in BACKENDS or (name.startswith(_CASADI_PREFIX) and len(name) > len(_CASADI_PREFIX)):
         return name
     raise fail(parameter, expected, name)
+
+
+def is_casadi_backend(name: str) -> bool:
+    """Whether ``name`` (a valid backend name) is solved through CasADi."""
+    return name == "qpoases" or name.startswith(_CASADI_PREFIX)
 
 
 def check_backend_available(name: Any, parameter: str = "qp_solver"
