@@ -22,9 +22,11 @@ from lqrl.learning.qp_backends import MonotoneQP, QPSolution
 __all__ = ["DAQP_OPTIONS", "OSQP_OPTIONS", "PROXQP_OPTIONS", "DAQPBackend", "OSQPBackend",
            "ProxQPBackend"]
 
-#: DAQP's settings: primal feasibility to 1e-10 (its default 1e-6 would allow
-#: violations far above the 1e-9 lqrl accepts); the rest DAQP's defaults.
-DAQP_OPTIONS: dict[str, Any] = {"primal_tol": 1e-10}
+#: DAQP's settings: its defaults. Its working-set constraints hold to rounding, and the
+#: feasibility check every solution passes (1e-9) refuses the rest; a tighter
+#: ``primal_tol`` (1e-9) made the cart-pole's QPs about 5 times slower with the same
+#: solutions.
+DAQP_OPTIONS: dict[str, Any] = {}
 
 #: OSQP's settings: tolerances 1e-9, polishing on (the active set's KKT system solved
 #: at the end), warm starts from the previous solution.
