@@ -30,7 +30,12 @@ and a missing one is reported with its install command.
 
 from __future__ import annotations
 
+import contextlib
 import importlib
+import io
+import os
+import sys
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any, Protocol
 
@@ -41,7 +46,7 @@ from lqrl.errors import DependencyError
 
 __all__ = ["BACKENDS", "DEFAULT_BACKEND", "BackendInfo", "MonotoneQP", "QPBackend",
            "QPSolution", "check_backend_available", "check_backend_name", "is_casadi_backend",
-           "make_backend"]
+           "make_backend", "quiet_stdout"]
 
 #: The backend used unless another is named: qpOASES, the paper's solver, whose path
 #: (with the active-set shortcut) the regression pins hold bit for bit; ``"daqp"`` is
@@ -51,6 +56,28 @@ DEFAULT_BACKEND = "qpoases"
 #: Largest constraint violation, relative to ``max(1, max|ϑ|)``, that a library's
 #: solution may have; looser ones count as failures.
 FEASIBILITY_RTOL = 1e-9
+
+
+@contextlib.contextmanager
+def quiet_stdout() -> Iterator[None]:
+    """Silence C-level stdout (qpOASES prints a licence banner once per instance, OSQP a
+    note on polishing even when not verbose)."""
+    try:
+        fd = sys.stdout.fileno()
+    except (AttributeError, OSError, ValueError):   # e.g. Jupyter: Python-level redirect
+        with contextlib.redirect_stdout(io.StringIO()):
+            yield
+        return
+    sys.stdout.flush()
+    saved = os.dup(fd)
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), fd)
+            yield
+    finally:
+        os.dup2(saved, fd)
+        os.close(saved)
+
 
 
 @dataclass(frozen=True)

@@ -8,11 +8,6 @@ as the initial guess ``x0`` for plugins that read one.
 
 from __future__ import annotations
 
-import contextlib
-import io
-import os
-import sys
-from collections.abc import Iterator
 from typing import Any
 
 import casadi
@@ -21,7 +16,7 @@ import scipy.sparse as sp
 
 from lqrl._validation import fail
 from lqrl.errors import SolverError
-from lqrl.learning.qp_backends import MonotoneQP, QPSolution
+from lqrl.learning.qp_backends import MonotoneQP, QPSolution, quiet_stdout
 
 __all__ = ["CASADI_OPTIONS", "CasadiBackend"]
 
@@ -41,26 +36,6 @@ CASADI_OPTIONS: dict[str, dict[str, Any]] = {
     "daqp": {},
     "hpipm": {"hpipm": {"warm_start": True}},
 }
-
-
-@contextlib.contextmanager
-def quiet_stdout() -> Iterator[None]:
-    """Silence C-level stdout (qpOASES prints a licence banner once per instance)."""
-    try:
-        fd = sys.stdout.fileno()
-    except (AttributeError, OSError, ValueError):   # e.g. Jupyter: Python-level redirect
-        with contextlib.redirect_stdout(io.StringIO()):
-            yield
-        return
-    sys.stdout.flush()
-    saved = os.dup(fd)
-    try:
-        with open(os.devnull, "w") as null:
-            os.dup2(null.fileno(), fd)
-            yield
-    finally:
-        os.dup2(saved, fd)
-        os.close(saved)
 
 
 def _to_dm(matrix: Any) -> casadi.DM:

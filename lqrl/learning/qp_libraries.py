@@ -17,7 +17,7 @@ import scipy.sparse as sp
 
 from lqrl._validation import fail
 from lqrl.errors import SolverError
-from lqrl.learning.qp_backends import MonotoneQP, QPSolution
+from lqrl.learning.qp_backends import MonotoneQP, QPSolution, quiet_stdout
 
 __all__ = ["DAQP_OPTIONS", "OSQP_OPTIONS", "PROXQP_OPTIONS", "DAQPBackend", "OSQPBackend",
            "ProxQPBackend"]
@@ -140,7 +140,8 @@ class OSQPBackend:
         try:
             self._solver.update(q=g)
             self._solver.warm_start(x=warm_start)
-            res = self._solver.solve(raise_error=False)
+            with quiet_stdout():             # OSQP prints a note on polishing
+                res = self._solver.solve(raise_error=False)
         except (RuntimeError, ValueError, TypeError) as exc:
             return QPSolution(None, None, f"OSQP: {exc}")
         status = str(res.info.status)
