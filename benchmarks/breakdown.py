@@ -33,7 +33,7 @@ PARTS = [
     ("lqrl.learning.loop", "_OnlineLearner", "_accumulate", "LSTD-Q accumulation", True),
     ("lqrl.learning.lstdq", "LSTDQ", "add", "  LSTDQ.add", False),
     ("lqrl.learning.algorithms", None, "_improved", "policy improvement", True),
-    ("lqrl.learning.monotone_fit", "MonotonePolicyFit", "_solve", "  qp solver calls", False),
+    ("lqrl.learning.qp_casadi", "CasadiBackend", "solve", "  qp solver calls", False),
     ("lqrl.learning.active_set", "ActiveSetShortcut", "solve", "  shortcut solves", False),
     ("lqrl.learning.active_set", "ActiveSetShortcut", "remember", "  new active sets", False),
     ("lqrl.learning.basis", "StateActionBasis", "q_values", "  Q-values at the samples", False),

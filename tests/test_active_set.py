@@ -1,8 +1,9 @@
-"""The active-set shortcut of the monotone improvement (lqrl.learning.active_set).
+"""The hand-written active-set methods of the monotone improvement (lqrl.learning.active_set).
 
-A QP re-solved on the previous active set must be the QP's optimum or be
-refused; the fit with the shortcut must equal the fit that calls the solver
-every time.
+A QP re-solved on the previous active set (the shortcut of small fits), on the
+previous working set or on the one the plateau method finds (large fits) must
+be the QP's optimum or be refused; the fit with a method in front of the backend
+must equal the fit that calls the backend every time.
 """
 
 from __future__ import annotations
@@ -15,7 +16,12 @@ from scipy.sparse.csgraph import connected_components
 from lqrl import LSPIConfig
 from lqrl.errors import InvalidParameterError
 from lqrl.learning import active_set, graphs, monotone_fit
-from lqrl.learning.active_set import ActiveSetShortcut, DifferenceActiveSet
+from lqrl.learning.active_set import (
+    ActiveSetShortcut,
+    DifferenceActiveSet,
+    ShortcutBackend,
+    WorkingSetBackend,
+)
 from lqrl.learning.basis import RBFGrid
 from lqrl.learning.monotone_fit import MonotonePolicyFit
 
@@ -93,6 +99,22 @@ def test_fit_with_shortcut_equals_fit_with_solver(seed: int) -> None:
     assert fast.stats.summary()["reused"] == fast.stats.reused
 
 
+@pytest.mark.parametrize(("solver", "wrapped"), [("qpoases", True), ("casadi:qrqp", True),
+                                                ("daqp", False), ("osqp", False)])
+def test_small_fits_put_the_shortcut_in_front_of_casadi_backends_only(
+        solver: str, wrapped: bool) -> None:
+    """Below LARGE_FIT_SIZE the shortcut stands in front of the CasADi backends (each call
+    costs about 1 ms there); a native library solves every QP alone."""
+    grid, samples, _ = _sequence(0, 1)
+    fit = MonotonePolicyFit(grid, np.array([[-1, -1]]), samples, solver=solver)
+    assert grid.size <= monotone_fit.LARGE_FIT_SIZE
+    assert isinstance(fit.backend, ShortcutBackend) is wrapped
+    assert not isinstance(fit.backend, WorkingSetBackend)
+    plain = MonotonePolicyFit(grid, np.array([[-1, -1]]), samples, solver=solver,
+                              reuse_active_set=False)
+    assert not isinstance(plain.backend, ShortcutBackend)
+
+
 def test_reuse_flag_is_validated() -> None:
     grid, samples, _ = _sequence(0, 1)
     with pytest.raises(InvalidParameterError, match="reuse_active_set"):
@@ -108,7 +130,8 @@ def test_large_constraint_matrices_stay_sparse_and_give_the_same_fit(
     dense = MonotonePolicyFit(grid, delta, samples)
     monkeypatch.setattr(active_set, "_DENSE_MAX", 0)       # as for a large grid
     sparse = MonotonePolicyFit(grid, delta, samples)
-    assert sp.issparse(sparse._shortcut._c) and not sp.issparse(dense._shortcut._c)
+    assert isinstance(sparse.backend, ShortcutBackend)
+    assert sp.issparse(sparse.backend.shortcut._c) and not sp.issparse(dense.backend.shortcut._c)
     prev_d = prev_s = np.zeros((1, grid.size))
     for t in targets:
         prev_d, _ = dense.fit(t, prev_d)
@@ -153,17 +176,18 @@ def _grid_sequence(seed: int, n: int) -> tuple[RBFGrid, np.ndarray, list[np.ndar
     return grid, samples, targets
 
 
-def test_large_fit_path_equals_qpoases(monkeypatch: pytest.MonkeyPatch) -> None:
-    """The large-fit path (forced on a 64-RBF grid) gives qpOASES' solutions to 1e-6.
+def test_large_fit_path_equals_the_backend(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The large-fit path (forced on a 64-RBF grid) gives the backend's solutions to 1e-6.
 
-    1e-6 (relative to the 10-V action range: 1e-7) is qpOASES' own accuracy here:
-    the working-set solutions pass the KKT conditions to 1e-9."""
+    1e-6 (relative to the 10-V action range: 1e-7) is far above the solvers' own
+    accuracy here: the working-set solutions pass the KKT conditions to 1e-9."""
     monkeypatch.setattr(monotone_fit, "LARGE_FIT_SIZE", 0)
     grid, samples, targets = _grid_sequence(0, 25)
     delta = np.array([[1, 1, 1]])
     large = MonotonePolicyFit(grid, delta, samples)
     plain = MonotonePolicyFit(grid, delta, samples, reuse_active_set=False)
-    assert large._large is not None and plain._large is None
+    assert isinstance(large.backend, WorkingSetBackend)
+    assert not isinstance(plain.backend, WorkingSetBackend)
     prev_l = prev_p = np.zeros((1, grid.size))
     for t in targets:
         prev_l, ok_l = large.fit(t, prev_l)
@@ -173,14 +197,7 @@ def test_large_fit_path_equals_qpoases(monkeypatch: pytest.MonkeyPatch) -> None:
         np.testing.assert_allclose(prev_l, prev_p, rtol=0, atol=1e-6)
     assert large.stats.failures == 0
     assert large.stats.reused > 0          # the working set carried over at least once
-    assert large._large.finder_solves > 0  # and the plateau finder found a new one
-
-
-def test_small_fits_keep_the_exact_path() -> None:
-    grid, samples, _ = _sequence(0, 1)
-    fit = MonotonePolicyFit(grid, np.array([[-1, -1]]), samples)
-    assert grid.size <= monotone_fit.LARGE_FIT_SIZE
-    assert fit._large is None and fit._shortcut is not None
+    assert large.backend.finder_solves > 0  # and the plateau finder found a new one
 
 
 def test_plateau_finder_reaches_qpoases_optimum_from_the_previous_solution(
@@ -336,7 +353,7 @@ def test_minimum_spanning_tree_forest_equals_kruskal_in_order(seed: int) -> None
 
 def test_large_fit_refines_the_flow_certificate_when_the_working_set_check_fails(
         monkeypatch: pytest.MonkeyPatch) -> None:
-    """_LargeFit.solve's refine branch: with the working-set solve refused until the
+    """WorkingSetBackend.solve's refine branch: with the working-set solve refused until the
     plateau finder's multipliers have been refined, every QP is solved on the refined
     certificate, which passes the KKT conditions to rtol = 1e-9 (independently checked
     here) and gives qpOASES' solution to its accuracy 1e-6 (see above)."""
@@ -345,8 +362,8 @@ def test_large_fit_refines_the_flow_certificate_when_the_working_set_check_fails
     delta = np.array([[1, 1, 1]])
     large = MonotonePolicyFit(grid, delta, samples)
     plain = MonotonePolicyFit(grid, delta, samples, reuse_active_set=False)
-    path = large._large
-    assert path is not None
+    path = large.backend
+    assert isinstance(path, WorkingSetBackend)
     working, finder = path.working, path.finder
     solve, refine = working.solve, finder.refine
     refined = {"pending": False, "calls": 0, "accepted": 0}
@@ -396,54 +413,50 @@ def test_large_fit_refines_the_flow_certificate_when_the_working_set_check_fails
     assert large.stats.failures == 0 and large.stats.reused == 0
 
 
-def _no_finder(fit: MonotonePolicyFit, monkeypatch: pytest.MonkeyPatch) -> None:
-    """Make the large path's plateau finder give up, so its QP-solver step runs."""
-    monkeypatch.setattr(fit._large.finder, "solve", lambda *args, **kwargs: None)
-
-
 def test_large_fit_path_failure_does_not_escape_fit(monkeypatch: pytest.MonkeyPatch) -> None:
-    """A QP plugin that cannot be built (or throws) in the large path is a fallback to the
-    configured solver, never an exception out of ``fit`` (documented never to raise)."""
+    """A hand-written pass that throws hands the QP to the backend, never an exception
+    out of ``fit`` (documented never to raise)."""
     monkeypatch.setattr(monotone_fit, "LARGE_FIT_SIZE", 0)
-    grid, samples, targets = _grid_sequence(0, 3)
+    grid, samples, targets = _grid_sequence(0, 4)
     delta = np.array([[1, 1, 1]])
     large = MonotonePolicyFit(grid, delta, samples)
     plain = MonotonePolicyFit(grid, delta, samples, reuse_active_set=False)
-    _no_finder(large, monkeypatch)
-    real = monotone_fit.casadi.conic
 
-    def conic(name, plugin, *args):
-        if plugin == "osqp":
-            raise RuntimeError("plugin osqp not available")
-        return real(name, plugin, *args)
+    def broken(*args: object, **kwargs: object) -> None:
+        raise np.linalg.LinAlgError("singular")
 
-    monkeypatch.setattr(monotone_fit.casadi, "conic", conic)
+    monkeypatch.setattr(large.backend.finder, "solve", broken)
+    monkeypatch.setattr(large.backend.working, "solve", broken)
     prev_l = prev_p = np.zeros((1, grid.size))
     for t in targets:
         prev_l, ok_l = large.fit(t, prev_l)
         prev_p, ok_p = plain.fit(t, prev_p)
         assert ok_l and ok_p
-        np.testing.assert_allclose(prev_l, prev_p, rtol=0, atol=1e-6)
+        np.testing.assert_allclose(prev_l, prev_p, rtol=0, atol=1e-9)
+    assert large.stats.failures == 0 and large.stats.reused == 0
 
 
-def test_large_fit_path_uses_the_configured_solver(monkeypatch: pytest.MonkeyPatch) -> None:
-    """With a solver other than the default, the large path's solves use it, not OSQP."""
-    if not monotone_fit.casadi.has_conic("daqp"):
-        pytest.skip("CasADi without the daqp plugin")
+@pytest.mark.parametrize("solver", ["daqp", "qpoases"])
+def test_large_fit_path_calls_the_configured_backend(
+        monkeypatch: pytest.MonkeyPatch, solver: str) -> None:
+    """When the plateau method gives up, the QP goes to the configured backend (no other
+    solver), and the working set it leaves is reused by the next QP."""
     monkeypatch.setattr(monotone_fit, "LARGE_FIT_SIZE", 0)
-    grid, samples, targets = _grid_sequence(0, 2)
-    used: list[str] = []
-    real = monotone_fit.casadi.conic
+    grid, samples, targets = _grid_sequence(0, 6)
+    fit = MonotonePolicyFit(grid, np.array([[1, 1, 1]]), samples, solver=solver)
+    path = fit.backend
+    assert isinstance(path, WorkingSetBackend) and path.fallback.name == solver
+    monkeypatch.setattr(path.finder, "solve", lambda *args, **kwargs: None)
+    calls: list[int] = []
+    real = path.fallback.solve
 
-    def conic(name, plugin, *args):
-        used.append(plugin)
-        return real(name, plugin, *args)
+    def counting(g: np.ndarray, warm_start: np.ndarray):
+        calls.append(1)
+        return real(g, warm_start)
 
-    monkeypatch.setattr(monotone_fit.casadi, "conic", conic)
-    fit = MonotonePolicyFit(grid, np.array([[1, 1, 1]]), samples, solver="daqp")
-    _no_finder(fit, monkeypatch)
+    monkeypatch.setattr(path.fallback, "solve", counting)
     prev = np.zeros((1, grid.size))
     for t in targets:
         prev, ok = fit.fit(t, prev)
         assert ok
-    assert used and set(used) == {"daqp"}
+    assert 0 < len(calls) == len(targets) - fit.stats.reused

@@ -1,30 +1,33 @@
 """Re-solving a QP on the previous active set, verified by its optimality conditions.
 
 Consecutive policy improvements (eq. 12) differ only in the linear term ``g``
-of ``min ½ ϑᵀHϑ + gᵀϑ s.t. Cϑ <= 0``, and most of them (85 % in a 600-s DC
-motor run) end with the same active set as the one before. On a known active
-set ``W`` the QP is a linear system: with ``u = H⁻¹g``,
+of ``min ½ ϑᵀHϑ + gᵀϑ s.t. Cϑ <= 0``, and many of them end with the same active
+set as the one before. On a known working set ``W`` the QP is a linear system,
+and for a strictly convex QP its solution is *the* optimum exactly when it is
+primal feasible (``Cϑ <= 0``, ``C_W ϑ = 0``) and dual feasible (``λ_W >= 0``): the
+KKT conditions are necessary and sufficient. Each method here accepts a
+candidate only if those conditions hold to ``rtol = 1e-9``, and hands the QP to a
+library (:mod:`lqrl.learning.qp_backends`) otherwise:
 
-``λ_W = -(C_W H⁻¹ C_Wᵀ)⁻¹ C_W u``,   ``ϑ = -u - H⁻¹C_Wᵀ λ_W``.
+- :class:`ActiveSetShortcut` (in :class:`ShortcutBackend`) solves the KKT system on
+  the previous solution's active set from matrices formed once per set: two
+  matrix-vector products. It stands in front of the CasADi backends on small
+  fits, whose every call costs about 1 ms even when nothing changes (CasADi's
+  qpOASES interface passes ``H`` and ``C`` to ``SQProblem::hotstart`` each time);
+  in front of DAQP it would lengthen the tail (``docs/performance.md``).
+- For the difference constraints of eq. (12), ``s (ϑ_i - ϑ_j) <= 0`` between
+  neighbouring RBF parameters, a working set is a graph on the RBF centres whose
+  connected components are plateaus of equal parameters:
+  :class:`DifferenceActiveSet` re-solves a QP on a remembered working set in the
+  plateau values (also with linearly dependent rows) and corrects a known
+  certificate on a spanning forest; :class:`PlateauActiveSet` is a primal
+  active-set method on plateaus that finds the next working set from the
+  previous solution, with maximum flows for the multipliers.
+  :class:`WorkingSetBackend` puts both in front of the backend on large fits
+  (:data:`lqrl.learning.monotone_fit.LARGE_FIT_SIZE`), where they are faster than
+  every library measured (``docs/performance.md``).
 
-For a strictly convex QP the point is *the* optimum exactly when it is primal
-feasible (``Cϑ <= 0``, ``C_W ϑ = 0``) and dual feasible (``λ_W >= 0``): the
-KKT conditions are necessary and sufficient. :class:`ActiveSetShortcut`
-computes this candidate from matrices formed once per ``W`` and accepts it
-only when those conditions hold to a tolerance relative to the data;
-otherwise the caller solves the QP with the solver, which also gives the next
-active set. Nothing in the result depends on the shortcut beyond
-floating-point rounding (measured: at most 1.1e-10 from qpOASES' own
-solutions over the 1,199 QPs of a run).
-
-Written by hand: CasADi's qpOASES interface re-factorizes on every call (it
-passes ``H`` and ``C`` to ``SQProblem::hotstart`` each time, ≈1 ms for this
-QP even with zero active-set changes) and no CasADi plugin exposes a solve on
-a fixed working set.
-
-For the difference constraints of eq. (12), :class:`DifferenceActiveSet` and
-:class:`PlateauActiveSet` work on the graph those rows form on the RBF centres;
-the graph algorithms they use are in :mod:`lqrl.learning.graphs`.
+The graph algorithms are in :mod:`lqrl.learning.graphs`.
 """
 
 from __future__ import annotations
@@ -47,8 +50,10 @@ from lqrl.learning.graphs import (
     label_sum,
     unique_pairs,
 )
+from lqrl.learning.qp_backends import MonotoneQP, QPBackend, QPSolution
 
-__all__ = ["ActiveSetShortcut", "DifferenceActiveSet", "Partition", "PlateauActiveSet"]
+__all__ = ["ACTIVE_ATOL", "ActiveSetShortcut", "DifferenceActiveSet", "Partition",
+           "PlateauActiveSet", "ShortcutBackend", "WorkingSetBackend"]
 
 #: Constraint matrices up to this many entries are kept dense.
 _DENSE_MAX = 100_000
@@ -253,6 +258,11 @@ class DifferenceActiveSet:
         self._stale = False
         self._given: Partition | None = None
         self._partition: Partition | None = None
+
+    @property
+    def nc(self) -> int:
+        """Number of constraint rows."""
+        return int(self._c.shape[0])
 
     @property
     def active(self) -> np.ndarray | None:
@@ -657,3 +667,129 @@ def _balanced_round(values: np.ndarray, labels: np.ndarray) -> np.ndarray:
     up = np.zeros(values.size, dtype=bool)
     up[order] = rank < need[sorted_labels]
     return (low + up).astype(np.int32)
+
+
+#: Rows within this of zero, relative to ``max(1, max|ϑ|)``, count as active when a
+#: working set is taken from a solution.
+ACTIVE_ATOL = 1e-6
+
+
+def _atol(x: np.ndarray) -> float:
+    return ACTIVE_ATOL * max(1.0, float(np.abs(x).max(initial=0.0)))
+
+
+class WorkingSetBackend:
+    """The hand-written path of large fits, in front of a QP backend.
+
+    A :class:`~lqrl.learning.qp_backends.QPBackend` itself: each QP is re-solved on
+    the previous working set (:class:`DifferenceActiveSet`); when that candidate
+    fails its KKT check, the plateau method (:class:`PlateauActiveSet`) finds the
+    new working set from the previous solution (its rounded flow certificate
+    refined by a second flow when the check needs it); only if both fail is
+    ``fallback`` called, and its solution's working set remembered for the next QP.
+    Every solution of the first two passes the QP's KKT conditions to ``rtol = 1e-9``;
+    nothing here raises.
+
+    Parameters
+    ----------
+    qp : MonotoneQP
+        Its rows must be differences ``s (e_i - e_j)`` (the constraints of eq. 12).
+    fallback : QPBackend
+        The library that solves the QPs the hand-written passes cannot.
+
+    Raises
+    ------
+    InvalidParameterError
+        A row of the constraints is not a difference.
+    """
+
+    def __init__(self, qp: MonotoneQP, fallback: QPBackend) -> None:
+        self.working = DifferenceActiveSet(qp.hessian, qp.constraints)
+        self.finder = PlateauActiveSet(qp.hessian, qp.constraints)
+        self.fallback = fallback
+        self.name = f"working-set+{fallback.name}"
+        #: QPs solved by the plateau method (no library call).
+        self.finder_solves = 0
+
+    def _hand_written(self, g: np.ndarray, warm_start: np.ndarray) -> QPSolution | None:
+        x = self.working.solve(g)
+        if x is not None:
+            return QPSolution(x, None, "previous working set", reused=True)
+        found = self.finder.solve(g, warm_start, _atol(warm_start), self.working.partition)
+        if found is None:
+            return None
+        xf, lam = found
+        self.working.remember(xf, lam, _atol(xf), self.finder.partition)
+        x = self.working.solve(g)
+        if x is None and self.working.active is not None:
+            # the flow's rounding left a correction of a zero multiplier negative:
+            # a second flow on the remaining residual makes the certificate exact
+            lam = self.finder.refine(xf, g, lam, self.working.active)
+            if lam is not None:
+                self.working.remember(xf, lam, _atol(xf),
+                                      self.working.partition or self.finder.partition)
+                x = self.working.solve(g)
+        if x is None:
+            return None
+        self.finder_solves += 1
+        return QPSolution(x, None, "plateau method")
+
+    def solve(self, g: np.ndarray, warm_start: np.ndarray) -> QPSolution:
+        try:
+            found = self._hand_written(g, warm_start)
+        except (RuntimeError, ValueError, ArithmeticError, np.linalg.LinAlgError):
+            found = None                       # the library below decides
+        if found is not None:
+            return found
+        sol = self.fallback.solve(g, warm_start)
+        if not sol.ok:
+            self.working.forget()
+            return sol
+        lam = sol.multipliers if sol.multipliers is not None else np.zeros(
+            self.working.nc)
+        try:
+            self.working.remember(sol.x, lam, _atol(sol.x))
+            exact = self.working.solve(g)     # the library's working set, KKT-verified
+        except (RuntimeError, ValueError, ArithmeticError, np.linalg.LinAlgError):
+            exact = None
+        return sol if exact is None else QPSolution(exact, None, sol.message)
+
+    def reset(self) -> None:
+        self.working.forget()
+        self.fallback.reset()
+
+
+class ShortcutBackend:
+    """:class:`ActiveSetShortcut` in front of a QP backend: the backend is called only
+    when the QP's active set changed.
+
+    Made by the fit for the CasADi backends on small fits, where every conic call costs
+    about 1 ms even when nothing changes (CasADi's qpOASES interface passes ``H`` and
+    ``C`` to ``SQProblem::hotstart`` each time); the native libraries are faster alone
+    (``docs/performance.md``). A :class:`~lqrl.learning.qp_backends.QPBackend` itself.
+
+    Parameters
+    ----------
+    qp : MonotoneQP
+    fallback : QPBackend
+        The backend that solves the QPs whose active set changed; its multipliers
+        give the next active set.
+    """
+
+    def __init__(self, qp: MonotoneQP, fallback: QPBackend) -> None:
+        self.shortcut = ActiveSetShortcut(qp.hessian, qp.constraints)
+        self.fallback = fallback
+        self.name = f"shortcut+{fallback.name}"
+
+    def solve(self, g: np.ndarray, warm_start: np.ndarray) -> QPSolution:
+        x = self.shortcut.solve(g)
+        if x is not None:
+            return QPSolution(x, None, "previous active set", reused=True)
+        sol = self.fallback.solve(g, warm_start)
+        if sol.ok and sol.multipliers is not None:
+            self.shortcut.remember(sol.multipliers)
+        return sol
+
+    def reset(self) -> None:
+        self.shortcut.forget()
+        self.fallback.reset()
