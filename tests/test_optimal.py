@@ -377,20 +377,124 @@ def test_two_inputs_take_the_product_of_their_levels_and_converge_to_riccati() -
     assert gap.max() <= gamma * S * h * h / (4 * (1 - gamma)) + level_error
 
 
-@pytest.mark.skipif(shutil.which("cmake") is None or shutil.which("gcc") is None,
-                    reason="CMake or gcc not installed")
-def test_fmu_plant_is_stepped_one_state_at_a_time(tmp_path: Path) -> None:
-    """The DC motor FMU (the same linear motor, integrated by the FMU) gives the model's
-    table: stepped by reset and step for every pair, scored one state at a time."""
+_NEEDS_BUILD = pytest.mark.skipif(shutil.which("cmake") is None or shutil.which("gcc") is None,
+                                  reason="CMake or gcc not installed")
+
+#: The DC motor FMUs' interfaces, each with the path its transition table takes.
+_FMU_KINDS = {
+    "cs2": ("dc_motor.fmu", "", "compiled, FMU state restored per level"),
+    "cs2-no-hidden": ("dc_motor.fmu", "hidden=", "compiled, FMU state restored per level"),
+    "cs2-inductance": ("dc_motor.fmu", "use_inductance=true",
+                       "compiled, FMU state restored per level"),
+    "cs3": ("dc_motor3.fmu", "hidden=", "compiled, re-initialised per pair"),
+    "me-dopri5": ("dc_motor.fmu", "interface=me&integrator=dopri5",
+                  "compiled, continuous states restored per level"),
+    "me-cvode": ("dc_motor.fmu", "interface=me", "reset and step per pair"),
+}
+
+
+@pytest.fixture(scope="module")
+def motor_fmus(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The DC motor FMUs (FMI 2.0 co-simulation + model exchange, FMI 3.0 co-simulation)."""
     from lqrl.plants.fmu_build import build_fmu
+
+    folder = tmp_path_factory.mktemp("motor_fmus")
+    build_fmu(folder / "dc_motor.fmu")
+    build_fmu(folder / "dc_motor3.fmu", source=Path(__file__).parent / "fmus" / "dc_motor_fmi3")
+    return folder
+
+
+@pytest.fixture(scope="module")
+def motor_model_dp() -> OptimalResult:
+    """The DP on the DC motor's linear model, 11² nodes, 3 levels."""
+    return lqrl.optimal(lqrl.dc_motor_problem(), grid=11, levels=3, tol=1e-6, check=False,
+                        progress=False)
+
+
+def _fmu_spec(folder: Path, kind: str) -> str:
+    name, options, _ = _FMU_KINDS[kind]
+    return f"fmu:{folder / name}" + (f"?{options}" if options else "")
+
+
+@_NEEDS_BUILD
+@pytest.mark.parametrize("kind", sorted(_FMU_KINDS))
+def test_fmu_transition_table_is_reset_then_step(motor_fmus: Path, kind: str) -> None:
+    """Every FMU plant's transition table holds, for every pair, the state that reset at
+    the node and one step under the level give, and leaves the plant's own run alone."""
+    from lqrl.plants.capabilities import SupportsTransitionTable
     from lqrl.plants.spec import make_plant
 
     problem = lqrl.dc_motor_problem()
-    path = build_fmu(tmp_path / "dc_motor.fmu")
-    with make_plant(f"fmu:{path}", problem) as plant:
-        res = lqrl.optimal(problem, plant, grid=11, levels=3, check=False, progress=False)
-    model = lqrl.optimal(problem, grid=11, levels=3, check=False, progress=False)
-    assert "one state at a time" in res.source and res.lookahead is None
-    np.testing.assert_allclose(res.value, model.value, rtol=1e-9, atol=1e-9)
-    assert res.report.dp_policy == "tabulated"
-    assert res.report.dp == pytest.approx(model.report.dp_tabulated, abs=1e-6)
+    rng = np.random.default_rng(3)
+    x = np.vstack([problem.state_low, problem.state_high,
+                   rng.uniform(problem.state_low, problem.state_high, (14, 2))])
+    levels = np.array([[-10.0], [-2.5], [0.0], [7.0], [10.0]])
+    with make_plant(_fmu_spec(motor_fmus, kind), problem) as plant:
+        assert isinstance(plant, SupportsTransitionTable)
+        assert _FMU_KINDS[kind][2] in plant.transition_table_source
+        assert ("hidden states current" in plant.transition_table_source) == (
+            "hidden=" not in _FMU_KINDS[kind][1] and kind != "cs3")
+        plant.reset(np.array([1.0, -3.0]))
+        first = plant.step(np.array([4.0]))
+        table = plant.transition_table(x, levels)
+        after = plant.step(np.array([-4.0]))         # the plant's own run goes on
+        plant.reset(np.array([1.0, -3.0]))
+        np.testing.assert_array_equal(plant.step(np.array([4.0])), first)
+        np.testing.assert_array_equal(plant.step(np.array([-4.0])), after)
+        expected = np.empty_like(table)
+        for r, row in enumerate(x):
+            for lv, u in enumerate(levels):
+                plant.reset(row)
+                expected[r, lv] = plant.step(u)
+    assert table.shape == (16, 5, 2)
+    np.testing.assert_allclose(table, expected, rtol=1e-12, atol=1e-12)
+
+
+@_NEEDS_BUILD
+def test_fmu_transition_table_refuses_bad_rows(motor_fmus: Path) -> None:
+    from lqrl.plants.spec import make_plant
+
+    problem = lqrl.dc_motor_problem()
+    with make_plant(_fmu_spec(motor_fmus, "cs2"), problem) as plant:
+        with pytest.raises(InvalidParameterError, match="levels: expected rows inside"):
+            plant.transition_table(np.zeros((1, 2)), np.array([[11.0]]))
+        with pytest.raises(InvalidParameterError, match=r"x: expected an array of shape"):
+            plant.transition_table(np.zeros((1, 3)), np.array([[1.0]]))
+        with pytest.raises(InvalidParameterError, match="x: expected rows inside"):
+            plant.transition_table(np.array([[0.0, np.nan]]), np.array([[1.0]]))
+
+
+@_NEEDS_BUILD
+@pytest.mark.parametrize("kind", ["cs2", "cs3", "me-dopri5", "me-cvode"])
+def test_dp_on_an_fmu_is_the_dp_on_its_model(motor_fmus: Path, motor_model_dp: OptimalResult,
+                                             kind: str) -> None:
+    """The DC motor FMUs integrate the problem's linear motor: the DP on their transition
+    tables equals the DP on the model within what the transitions' difference can move
+    the value (γ Σ_d Lip_d ε_d / (1 − γ), Lip_d the value's grid slope along d), plus
+    the two solves' stopping tolerance."""
+    from lqrl.dp.transitions import dynamics_of
+    from lqrl.plants.capabilities import SupportsBatchSteps
+    from lqrl.plants.spec import make_plant
+
+    problem = lqrl.dc_motor_problem()
+    gamma, tol = problem.gamma, 1e-6
+    with make_plant(_fmu_spec(motor_fmus, kind), problem) as plant:
+        batch = isinstance(plant, SupportsBatchSteps)     # no hidden states: look-ahead too
+        res = lqrl.optimal(problem, plant, grid=11, levels=3, tol=tol, check=False,
+                           progress=False)
+        levels = res.levels
+        nodes = res.grid.nodes()
+        table = dynamics_of(problem, plant, levels).table(nodes, levels)
+    model = motor_model_dp
+    assert "transition table" in res.source and (res.lookahead is None) != batch
+    exact = problem.constrain_state(nodes[:, None, :] @ problem.A.T
+                                    + levels[None, :, :] @ problem.B.T)
+    eps = np.abs(table - exact).reshape(-1, 2).max(axis=0)
+    assert eps.max() < 1e-6                          # the FMUs integrate the same motor
+    slope = [max(np.abs(np.diff(v.value, axis=d)).max() / (a[1] - a[0])
+                 for v in (res, model)) for d, a in enumerate(model.axes)]
+    bound = gamma * float(np.dot(slope, eps)) / (1 - gamma) + 2 * tol / (1 - gamma)
+    assert np.abs(res.value - model.value).max() <= bound
+    assert res.report.dp_policy == ("look-ahead" if batch else "tabulated")
+    reference = model.report.dp if batch else model.report.dp_tabulated
+    assert res.report.dp == pytest.approx(reference, abs=bound + 1e-6)

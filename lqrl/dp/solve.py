@@ -134,6 +134,11 @@ def _check_memory(grid: StateGrid, n_levels: int, memory_limit: int | None) -> i
 def _probe_seconds(problem: Problem, grid: StateGrid, levels: np.ndarray,
                    dynamics: Dynamics) -> float:
     """CPU seconds per transition, timed on a few nodes."""
+    if dynamics.table is not None:
+        nodes = grid.nodes()[:16]
+        start = time.perf_counter()
+        dynamics.table(nodes, levels)
+        return (time.perf_counter() - start) / (nodes.shape[0] * levels.shape[0])
     nodes = grid.nodes()[: 2048 if dynamics.batch is not None else 4]
     u = np.broadcast_to(levels[0], (nodes.shape[0], levels.shape[1]))
     start = time.perf_counter()

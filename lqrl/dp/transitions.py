@@ -11,10 +11,15 @@ Sources of ``f``, fastest first:
 * the problem's model ``x' = A x + B u`` (periodic states wrapped, the others
   saturated, as the problem's plant does), or a plant declaring linear
   dynamics (:class:`~lqrl.plants.capabilities.SupportsCompiledSteps`);
+* a plant that makes the step after a reset for many pairs
+  (:class:`~lqrl.plants.capabilities.SupportsTransitionTable`, e.g. every
+  :class:`~lqrl.plants.FMUPlant`): one call per chunk of nodes, all levels;
 * a plant that batch-steps (:class:`~lqrl.plants.capabilities.SupportsBatchSteps`,
   e.g. :class:`~lqrl.plants.NonlinearPlant`): one call per level on all nodes;
-* any other plant (an FMU): ``reset(x_s)`` then ``step(u_l)`` for every pair,
-  one at a time, with a progress bar.
+* any other plant: ``reset(x_s)`` then ``step(u_l)`` for every pair, one at a
+  time.
+
+Each is advanced through a progress bar.
 
 The table takes ``N L 2^D (4 + 8) + 8 N L`` bytes (int32 indices, float64
 weights and rewards; int64 indices above 2^31 nodes): :func:`table_bytes`.
@@ -30,7 +35,11 @@ from typing import Any
 import numpy as np
 
 from lqrl.errors import PlantError
-from lqrl.plants.capabilities import SupportsBatchSteps, SupportsCompiledSteps
+from lqrl.plants.capabilities import (
+    SupportsBatchSteps,
+    SupportsCompiledSteps,
+    SupportsTransitionTable,
+)
 from lqrl.policies.grid import StateGrid
 from lqrl.problems.problem import Problem
 
@@ -38,6 +47,8 @@ __all__ = ["Dynamics", "Transitions", "build_transitions", "dynamics_of", "table
 
 #: Rows per batch-step call (bounds the transient memory of a batch).
 _CHUNK = 262_144
+#: Most nodes per transition-table call (a progress update at least this often).
+_TABLE_ROWS = 1024
 
 
 def table_bytes(n_nodes: int, n_levels: int, ndim: int) -> int:
@@ -55,15 +66,20 @@ class Dynamics:
     describe : str
         E.g. ``"the problem's linear model"`` or ``"NonlinearPlant (batch steps)"``.
     batch : callable or None
-        ``batch(x (M, n), u (M, m)) -> x' (M, n)``, or None for a plant stepped
-        one state at a time.
+        ``batch(x (M, n), u (M, m)) -> x' (M, n)``, or None for a plant that does
+        not batch-step (the one-step look-ahead policy needs it).
     plant : Plant or None
-        The plant stepped one state at a time (``batch`` None).
+        The plant, stepped one state at a time where neither ``table`` nor
+        ``batch`` is given.
+    table : callable or None
+        ``table(x (M, n), levels (L, m)) -> x' (M, L, n)``, the step after a reset
+        for every pair; used before ``batch`` where both are given.
     """
 
     describe: str
     batch: Callable[[np.ndarray, np.ndarray], np.ndarray] | None
     plant: Any = None
+    table: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None
 
 
 def dynamics_of(problem: Problem, plant: Any, levels: np.ndarray) -> Dynamics:
@@ -80,8 +96,13 @@ def dynamics_of(problem: Problem, plant: Any, levels: np.ndarray) -> Dynamics:
             lo, hi = np.asarray(lin.state_low), np.asarray(lin.state_high)
             return Dynamics(f"{name} (linear dynamics)",
                             lambda x, u: np.clip(x @ A.T + u @ B.T, lo, hi))
-    if isinstance(plant, SupportsBatchSteps):
-        return Dynamics(f"{name} (batch steps)", lambda x, u: plant.batch_step(x, u, 0.0))
+    batch = (lambda x, u: plant.batch_step(x, u, 0.0)) if isinstance(
+        plant, SupportsBatchSteps) else None
+    if isinstance(plant, SupportsTransitionTable):
+        how = getattr(plant, "transition_table_source", "transition table")
+        return Dynamics(f"{name} ({how})", batch, plant, plant.transition_table)
+    if batch is not None:
+        return Dynamics(f"{name} (batch steps)", batch, plant)
     return Dynamics(f"{name} (one state at a time)", None, plant)
 
 
@@ -157,27 +178,46 @@ def build_transitions(problem: Problem, grid: StateGrid, levels: np.ndarray,
     index = np.empty((n_nodes, n_levels, k), dtype=itype)
     weight = np.empty((n_nodes, n_levels, k))
     reward = np.empty((n_nodes, n_levels))
-    for level, u in enumerate(levels):
-        for lo in range(0, n_nodes, _CHUNK):
-            x = nodes[lo:lo + _CHUNK]
-            if dynamics.batch is not None:
-                nxt = np.asarray(dynamics.batch(x, np.broadcast_to(u, (x.shape[0], u.size))),
-                                 dtype=float)
-            else:
-                nxt = _one_at_a_time(dynamics.plant, x, u, bar)
-            if nxt.shape != x.shape or not np.all(np.isfinite(nxt)):
-                bad = int(np.argmax(~np.isfinite(nxt).all(axis=1))) if nxt.shape == x.shape \
-                    else 0
-                raise PlantError(f"transitions: the next state of node {x[bad].tolist()} under "
-                                 f"input {u.tolist()} from {dynamics.describe} is "
-                                 f"{nxt[bad].tolist() if nxt.shape == x.shape else nxt.shape}, "
-                                 "expected a finite state")
-            idx, w = grid.weights(nxt)
-            index[lo:lo + _CHUNK, level] = idx
-            weight[lo:lo + _CHUNK, level] = w
-            reward[lo:lo + _CHUNK, level] = problem.reward(x, np.broadcast_to(u, (x.shape[0],
-                                                                                 u.size)))
-            if bar is not None and dynamics.batch is not None:
-                bar.update(x.shape[0])
+
+    def store(level: int, lo: int, x: np.ndarray, nxt: np.ndarray) -> None:
+        u = levels[level]
+        if nxt.shape != x.shape or not np.all(np.isfinite(nxt)):
+            bad = int(np.argmax(~np.isfinite(nxt).all(axis=1))) if nxt.shape == x.shape \
+                else 0
+            raise PlantError(f"transitions: the next state of node {x[bad].tolist()} under "
+                             f"input {u.tolist()} from {dynamics.describe} is "
+                             f"{nxt[bad].tolist() if nxt.shape == x.shape else nxt.shape}, "
+                             "expected a finite state")
+        idx, w = grid.weights(nxt)
+        index[lo:lo + x.shape[0], level] = idx
+        weight[lo:lo + x.shape[0], level] = w
+        reward[lo:lo + x.shape[0], level] = problem.reward(x, np.broadcast_to(
+            u, (x.shape[0], u.size)))
+
+    if dynamics.table is not None:
+        rows = max(1, min(_TABLE_ROWS, _CHUNK // max(n_levels, 1)))
+        for lo in range(0, n_nodes, rows):
+            x = nodes[lo:lo + rows]
+            nxt = np.asarray(dynamics.table(x, levels), dtype=float)
+            if nxt.shape != (x.shape[0], n_levels, x.shape[1]):
+                raise PlantError(f"transitions: {dynamics.describe} gave next states of "
+                                 f"shape {nxt.shape}, expected {(x.shape[0], n_levels)} "
+                                 f"+ {(x.shape[1],)}")
+            for level in range(n_levels):
+                store(level, lo, x, nxt[:, level])
+            if bar is not None:
+                bar.update(x.shape[0] * n_levels)
+    else:
+        for level, u in enumerate(levels):
+            for lo in range(0, n_nodes, _CHUNK):
+                x = nodes[lo:lo + _CHUNK]
+                if dynamics.batch is not None:
+                    nxt = np.asarray(dynamics.batch(x, np.broadcast_to(
+                        u, (x.shape[0], u.size))), dtype=float)
+                else:
+                    nxt = _one_at_a_time(dynamics.plant, x, u, bar)
+                store(level, lo, x, nxt)
+                if bar is not None and dynamics.batch is not None:
+                    bar.update(x.shape[0])
     return Transitions(grid, levels, index, weight, reward, dynamics.describe,
                        time.process_time() - start)

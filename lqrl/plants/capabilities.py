@@ -10,7 +10,11 @@ own state, implements :class:`SupportsBatchSteps`; the scorer then simulates
 every initial state (and every policy snapshot) in one batch. A plant that
 simulates an FMU whose C functions compiled code may call implements
 :class:`SupportsCompiledFMUSteps`; the loop then calls them from its compiled
-steps (:func:`lqrl.learning.kernels.run_segment_fmu`).
+steps (:func:`lqrl.learning.kernels.run_segment_fmu`). A plant that can make
+the transition from a reset at many states under each of a few inputs, faster
+than resetting and stepping itself for every pair, implements
+:class:`SupportsTransitionTable`; the optimal-control reference
+(:mod:`lqrl.dp.transitions`) then builds its table from it.
 """
 
 from __future__ import annotations
@@ -20,7 +24,7 @@ from typing import NamedTuple, Protocol, runtime_checkable
 import numpy as np
 
 __all__ = ["CompiledFMU", "LinearDynamics", "SupportsBatchSteps", "SupportsCompiledFMUSteps",
-           "SupportsCompiledSteps"]
+           "SupportsCompiledSteps", "SupportsTransitionTable"]
 
 
 class LinearDynamics(NamedTuple):
@@ -110,5 +114,23 @@ class SupportsBatchSteps(Protocol):
         sets the attribute ``batch_step_is_step = False``: its batch step is a
         model of :meth:`step`, for solvers that need the transition of any
         state, and the scorer keeps stepping it one trajectory at a time.
+        """
+        ...
+
+
+@runtime_checkable
+class SupportsTransitionTable(Protocol):
+    """A plant that makes the step after a reset for many (state, input) pairs at once."""
+
+    def transition_table(self, x: np.ndarray, levels: np.ndarray) -> np.ndarray:
+        """The states, shape (M, L, n), that :meth:`step` returns under each row of
+        ``levels`` (L, m) right after :meth:`reset` at each row of ``x`` (M, n),
+        with the same numbers; the plant's own state is not changed.
+
+        A plant whose state after a reset does not determine its next steps (an
+        FMU with hidden states, which a reset starts at fixed values) gives the
+        transition of that reset state; value iteration on it is then on a model
+        of the plant. A plant may name how it makes the pairs in an attribute
+        ``transition_table_source`` (a str), which the solver reports.
         """
         ...

@@ -291,6 +291,9 @@ class FMUPlant(BoxedPlant):
         self._clock = np.zeros(2)
         self._handle: np.ndarray | None = None
         self._batch_twin: FMUPlant | None = None
+        self._fmu_state: np.ndarray | None = None
+        #: (row, level) of the pair a failing transition table stopped at
+        self._failed_pair = (0, 0)
         initial = np.array([float(v.start) if v.start is not None else 0.0
                             for v in (s_vars or x_vars)])
         try:
@@ -471,22 +474,15 @@ class FMUPlant(BoxedPlant):
         """:meth:`BatchFMUPlant.batch_step`."""
         from lqrl.plants import fmu_compiled as fc
 
-        x = np.ascontiguousarray(np.atleast_2d(x), dtype=float)
+        x = self._checked_rows("x", x, self._n, self._slo, self._shi, "the state box")
         u = np.ascontiguousarray(np.atleast_2d(u), dtype=float)
-        if x.shape[1:] != (self._n,) or u.shape != (len(x), self._nu):
+        if u.shape != (len(x), self._nu):
             raise fail("x, u", f"arrays of shapes (M, {self._n}) and (M, {self._nu})",
                        f"shapes {x.shape} and {u.shape}")
-        if not (np.all(x >= self._slo) and np.all(x <= self._shi)):
-            raise fail("x", "states inside the state box", x[np.any(
-                (x < self._slo) | (x > self._shi), axis=1)][:3])
-        if not (np.all(u >= self._ilo) and np.all(u <= self._ihi)):
-            raise fail("u", f"inputs inside [{self._ilo_l}, {self._ihi_l}]", u[np.any(
-                (u < self._ilo) | (u > self._ihi), axis=1)][:3])
+        self._checked_rows("u", u, self._nu, self._ilo, self._ihi,
+                           f"[{self._ilo_l}, {self._ihi_l}]")
         self._check_open()
-        if self._batch_twin is None:
-            path, dt, slo, shi, ilo, ihi, options = self._recipe
-            self._batch_twin = FMUPlant(path, dt, slo, shi, ilo, ihi, **options)
-        twin = self._batch_twin
+        twin = self._twin()
         fmu = twin.compiled_fmu(u[:1])
         assert fmu is not None
         out, err = np.empty_like(x), np.zeros(4)
@@ -496,6 +492,153 @@ class FMUPlant(BoxedPlant):
             twin._clock[:] = (float(t), 0.0)
             raise twin.compiled_failure(err)
         return out
+
+    def transition_table(self, x: np.ndarray, levels: np.ndarray) -> np.ndarray:
+        """The state :meth:`step` returns under each of ``levels`` right after
+        :meth:`reset` at each row of ``x``: shape (M, L, n).
+
+        Implements :class:`~lqrl.plants.capabilities.SupportsTransitionTable` (the
+        transitions of value iteration's grid). The pairs are made on a second
+        instance of the FMU (opened on first use, closed with the plant); the
+        plant's own instance is untouched. Where compiled code steps the FMU
+        (:meth:`compiled_fmu`), each row is initialised once and checked as
+        :meth:`reset` checks it; a co-simulation FMU that can get and set its
+        FMU state (``canGetAndSetFMUstate``) is restored to it before each
+        further level, another one re-initialised; a model-exchange FMU
+        integrated by ``dopri5`` gets its continuous states and time back. Any
+        other FMU plant makes ``reset`` and ``step`` for every pair. The numbers
+        are those of ``reset(x[i])`` then ``step(levels[l])`` in every case.
+
+        Hidden states (``hidden_states``) start each pair at the values
+        :meth:`reset` gives them: the table is the transition of the plant's
+        state only where they do not carry information from step to step
+        (:attr:`transition_table_source` names them).
+
+        Raises
+        ------
+        InvalidParameterError
+            A row outside the state box, a level outside the input box, wrong shapes.
+        PlantError
+            The FMU fails, or does not take a row as its initial state (the
+            message names the pair).
+        """
+        x = self._checked_rows("x", x, self._n, self._slo, self._shi, "the state box")
+        levels = self._checked_rows("levels", levels, self._nu, self._ilo, self._ihi,
+                                    f"[{self._ilo_l}, {self._ihi_l}]")
+        self._check_open()
+        twin = self._twin()
+        out = np.empty((len(x), len(levels), self._n))
+        fmu = twin.compiled_fmu(levels)
+        try:
+            if fmu is None:
+                for r, row in enumerate(x):
+                    for lv, u in enumerate(levels):
+                        twin._failed_pair = (r, lv)
+                        twin.reset(row)
+                        out[r, lv] = twin.step(u)
+            else:
+                twin._compiled_table(fmu, x, levels, out)
+        except PlantError as exc:
+            r, lv = twin._failed_pair
+            raise PlantError(f"{exc} (the transition of state {x[r].tolist()} under input "
+                             f"{levels[lv].tolist()})") from exc
+        return out
+
+    @property
+    def transition_table_source(self) -> str:
+        """How :meth:`transition_table` makes its pairs, and the hidden states it
+        starts at their reset values."""
+        fmu = self.compiled_fmu(self._ilo[None, :])
+        if fmu is None:
+            how = "transition table: reset and step per pair"
+        elif self.interface == "me":
+            how = "transition table: compiled, continuous states restored per level"
+        elif self._state_functions()[0]:
+            how = "transition table: compiled, FMU state restored per level"
+        else:
+            how = "transition table: compiled, re-initialised per pair"
+        hidden = self._names[2]
+        if hidden:
+            how += f"; hidden states {', '.join(hidden)} at their reset values"
+        return how
+
+    def _compiled_table(self, fmu: CompiledFMU, x: np.ndarray, levels: np.ndarray,
+                        out: np.ndarray) -> None:
+        """:meth:`transition_table` on this instance, in compiled code."""
+        from lqrl.plants import fmu_compiled as fc
+
+        err, n_levels = np.zeros(4), len(levels)
+        self._clock[:] = 0.0
+        self._failed_pair = (0, 0)
+        if self.interface == "cs":
+            done = fc.table_cs(fmu.handle, self._state_functions(), x, levels, 0.0, fmu.dt,
+                               fmu.state_low, fmu.state_high, fmu.hidden_start, out, err)
+            if done < len(x) * n_levels:
+                self._failed_pair = divmod(done, n_levels)
+                raise self._table_failure(err, x[done // n_levels])
+            return
+        for r, row in enumerate(x):
+            self._failed_pair = (r, 0)
+            self._initialise(row, 0.0, carry=False)
+            done = fc.levels_me(fmu.handle, row, levels, 0.0, fmu.dt, fmu.state_low,
+                                fmu.state_high, fmu.memory, fmu.scratch, out[r], err)
+            if done < n_levels:
+                self._failed_pair = (r, done)
+                raise self._table_failure(err, row)
+
+    def _table_failure(self, err: np.ndarray, row: np.ndarray) -> PlantError:
+        from lqrl.plants import fmu_compiled as fc
+
+        code, index = int(err[1]), int(err[2])
+        if code == fc.F_NOT_TAKEN:
+            via = (f"start parameters {list(self._starts[0])}" if self._starts[0]
+                   else f"start values of {list(self._names[1])}")
+            return PlantError(
+                f"FMU {self._model.identifier!r} did not take the initial state through the "
+                f"{via}: set {row.tolist()}, observed {self._names[1][index]} = "
+                f"{float(err[3])} after initialisation")
+        if code in (fc.F_GET_FMU_STATE, fc.F_SET_FMU_STATE):
+            name = fc.FUNCTIONS[code]
+            if self._driver.prefix == "fmi3":
+                name = name.replace("FMUstate", "FMUState")
+            return self._error(self._driver.prefix + name, int(err[0]))
+        exc = self.compiled_failure(err)
+        return exc if isinstance(exc, PlantError) else PlantError(str(exc))
+
+    def _state_functions(self) -> np.ndarray:
+        """Addresses of the FMU-state functions (get, set, free) of a co-simulation FMU
+        that declares ``canGetAndSetFMUstate``, else zeros."""
+        if self._fmu_state is None:
+            self._fmu_state = np.zeros(3, dtype=np.int64)
+            kind = self._model.md.coSimulation
+            if self.interface == "cs" and kind is not None and kind.canGetAndSetFMUstate:
+                case = "FMUState" if self._driver.prefix == "fmi3" else "FMUstate"
+                try:
+                    self._fmu_state[:] = [self._driver.address(f"{verb}{case}")
+                                          for verb in ("Get", "Set", "Free")]
+                except AttributeError:      # declared but not exported: re-initialise
+                    self._fmu_state[:] = 0
+                if not self._fmu_state.all():
+                    self._fmu_state[:] = 0
+        return self._fmu_state
+
+    def _twin(self) -> FMUPlant:
+        """The second instance that batch steps and transition tables use."""
+        if self._batch_twin is None:
+            path, dt, slo, shi, ilo, ihi, options = self._recipe
+            self._batch_twin = FMUPlant(path, dt, slo, shi, ilo, ihi, **options)
+        return self._batch_twin
+
+    def _checked_rows(self, option: str, rows: np.ndarray, width: int, low: np.ndarray,
+                      high: np.ndarray, box: str) -> np.ndarray:
+        """``rows`` as a C-contiguous (M, width) float array inside ``[low, high]``."""
+        a = np.ascontiguousarray(np.atleast_2d(np.asarray(rows, dtype=float)))
+        if a.ndim != 2 or a.shape[1] != width:
+            raise fail(option, f"an array of shape (M, {width})", f"shape {a.shape}")
+        outside = np.any((a < low) | (a > high) | ~np.isfinite(a), axis=1)
+        if outside.any():
+            raise fail(option, f"rows inside {box}", a[outside][:3])
+        return a
 
     def _batch_eligible(self) -> bool:
         return not self._nh and self.interface == "cs" and self.compiled_fmu(

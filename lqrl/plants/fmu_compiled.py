@@ -41,7 +41,7 @@ from numba import types
 from numba.extending import intrinsic
 
 __all__ = ["FMI2", "FMI3", "FUNCTIONS", "ME2", "OK", "after_period", "batch", "fail",
-           "initialise", "integrate", "read_state", "step"]
+           "initialise", "integrate", "levels_me", "read_state", "step", "table_cs"]
 
 #: Handle kinds: FMI 2.0 and 3.0 co-simulation, FMI 2.0 model exchange.
 FMI2, FMI3, ME2 = 0, 1, 2
@@ -59,11 +59,18 @@ PARAMS = 27
 OK, F_SET_INPUT, F_DO_STEP, F_GET_STATE, F_RESET, F_SETUP, F_ENTER, F_EXIT = range(8)
 F_SET_PARAM, F_SET_START, F_GET_HIDDEN, F_NONFINITE, F_TERMINATE = range(8, 13)
 F_DERIVATIVES, F_SET_X, F_GET_X, F_INTEGRATOR, F_EVENT = range(13, 18)
+#: Failures of :func:`table_cs`: getting or restoring the FMU state, and an FMU that
+#: did not take the initial state (``err[2]``: the state's index, ``err[3]``: its value).
+F_GET_FMU_STATE, F_SET_FMU_STATE, F_NOT_TAKEN = range(18, 21)
 #: The FMI function (without the ``fmi2``/``fmi3`` prefix) of each failure code.
 FUNCTIONS = ("", "SetReal", "DoStep", "GetReal", "Reset", "SetupExperiment",
              "EnterInitializationMode", "ExitInitializationMode", "Set", "SetReal",
              "GetReal", "GetReal", "DoStep", "GetDerivatives", "SetContinuousStates",
-             "GetContinuousStates", "", "CompletedIntegratorStep")
+             "GetContinuousStates", "", "CompletedIntegratorStep", "GetFMUstate",
+             "SetFMUstate", "GetReal")
+#: Relative difference allowed between a row's state and the state read after its
+#: initialisation (:class:`~lqrl.plants.FMUPlant`'s reset allows the same).
+TAKEN_TOLERANCE = 1e-9
 
 # Dormand-Prince 5(4) (Hairer, Norsett, Wanner, Solving ODEs I, table 5.2)
 _C2, _C3, _C4, _C5 = 1 / 5, 3 / 10, 4 / 5, 8 / 9
@@ -430,3 +437,119 @@ def batch(h: np.ndarray, x: np.ndarray, u: np.ndarray, t: float, dt: float,
                     memory, k, out[r], err):
             return r
     return x.shape[0]
+
+
+@numba.njit(cache=True)
+def _taken(h: np.ndarray, start: np.ndarray, raw: np.ndarray,
+           err: np.ndarray) -> bool:  # pragma: no cover - compiled
+    """Whether the FMU, just initialised, shows the state ``start`` (as reset checks)."""
+    if not read_state(h, raw, err):
+        return False
+    for i in range(h[NX]):
+        if not abs(raw[i] - start[i]) <= TAKEN_TOLERANCE * (1.0 + abs(start[i])):
+            return _fail(err, np.int32(0), F_NOT_TAKEN, i, raw[i])
+    return True
+
+
+@numba.njit(cache=True)
+def _free_state(h: np.ndarray, fs: np.ndarray, state: np.ndarray) -> None:  # pragma: no cover
+    """Free the FMU state held in ``state[0]`` (if any) with ``fs[2]``."""
+    if state[0] != 0:
+        _call2(fs[2], h[COMP], state.ctypes.data)
+        state[0] = 0
+
+
+@numba.njit(cache=True)
+def table_cs(h: np.ndarray, fs: np.ndarray, x: np.ndarray, levels: np.ndarray, t: float,
+             dt: float, x_low: np.ndarray, x_high: np.ndarray, hidden_start: np.ndarray,
+             out: np.ndarray, err: np.ndarray) -> int:  # pragma: no cover - compiled
+    """``out[r, l]``: one co-simulation step under ``levels[l]`` from the FMU initialised at
+    the state ``x[r]`` (hidden states at ``hidden_start``) and time ``t``.
+
+    Each row is initialised once (and checked to show its state). With the FMU
+    state functions ``fs`` (get, set, free; ``fs[0] == 0``: none), the state
+    after the initialisation is kept (``fmi2GetFMUstate``/``fmi3GetFMUState``)
+    and restored before every further level; without them the row is
+    initialised again for every level. Returns the pairs done in row-major
+    order: all ``len(x) * len(levels)``, or the index of the failing pair
+    (``err`` filled).
+    """
+    n_levels = levels.shape[0]
+    raw, flags = np.empty(max(h[NX], 1)), np.zeros(16, dtype=np.uint8)
+    hidden = np.empty(max(h[NH], 1))
+    start, ui = np.empty(x.shape[1]), np.empty(levels.shape[1])
+    memory, k = np.zeros(1), np.empty((1, 1))
+    state = np.zeros(1, dtype=np.int64)
+    keep = fs[0] != 0 and n_levels > 1
+    for r in range(x.shape[0]):
+        for d in range(x.shape[1]):
+            start[d] = x[r, d]
+        for lv in range(n_levels):
+            done = r * n_levels + lv
+            if lv == 0 or not keep:
+                if not (initialise(h, start, hidden, hidden_start, t, False, err)
+                        and (lv > 0 or _taken(h, start, raw, err))):
+                    _free_state(h, fs, state)
+                    return done
+                if keep:
+                    st = _call2(fs[0], h[COMP], state.ctypes.data)
+                    if _failed(st):
+                        _fail(err, st, F_GET_FMU_STATE, 0)
+                        _free_state(h, fs, state)
+                        return done
+            else:
+                st = _call2(fs[1], h[COMP], state[0])
+                if _failed(st):
+                    _fail(err, st, F_SET_FMU_STATE, 0)
+                    _free_state(h, fs, state)
+                    return done
+            for j in range(levels.shape[1]):
+                ui[j] = levels[lv, j]
+            if not step(h, ui, t, dt, x_low, x_high, raw, flags, hidden, hidden_start,
+                        memory, k, out[r, lv], err):
+                _free_state(h, fs, state)
+                return done
+    _free_state(h, fs, state)
+    return x.shape[0] * n_levels
+
+
+@numba.njit(cache=True)
+def levels_me(h: np.ndarray, start: np.ndarray, levels: np.ndarray, t: float, dt: float,
+              x_low: np.ndarray, x_high: np.ndarray, memory: np.ndarray, k: np.ndarray,
+              out: np.ndarray, err: np.ndarray) -> int:  # pragma: no cover - compiled
+    """``out[l]``: one model-exchange period under ``levels[l]`` from the FMU as it is now
+    (just initialised at the state ``start`` and time ``t``), for every level.
+
+    The continuous-state vector read first is written back, with the time, before
+    every level, and the integrator's step size starts afresh (``memory[0] = 0``),
+    as after a reset: for an FMU without events (the only kind
+    :func:`integrate` steps) time, continuous states and inputs are all its
+    state. Returns the levels done (all, or the failing one; ``err`` filled).
+    """
+    c, n = h[COMP], np.int64(h[ME_NX])
+    raw, flags = np.empty(max(h[NX], 1)), np.zeros(16, dtype=np.uint8)
+    hidden, hidden_start = np.empty(1), np.empty(1)     # unused: no re-initialisation
+    saved, ui = np.empty(max(n, 1)), np.empty(levels.shape[1])
+    if not _taken(h, start, raw, err):
+        return 0
+    st = _call3(h[ME_GET_X], c, saved.ctypes.data, n)
+    if _failed(st):
+        _fail(err, st, F_GET_X, 0)
+        return 0
+    for lv in range(levels.shape[0]):
+        if lv > 0:
+            st = _call2(h[ME_SET_TIME], c, t)
+            if _failed(st):
+                _fail(err, st, F_INTEGRATOR, 0)
+                return lv
+            st = _call3(h[ME_SET_X], c, saved.ctypes.data, n)
+            if _failed(st):
+                _fail(err, st, F_SET_X, 0)
+                return lv
+        memory[0] = 0.0
+        for j in range(levels.shape[1]):
+            ui[j] = levels[lv, j]
+        if not step(h, ui, t, dt, x_low, x_high, raw, flags, hidden, hidden_start, memory,
+                    k, out[lv], err):
+            return lv
+    return levels.shape[0]
