@@ -345,7 +345,7 @@ def run_experiment(config: TrainConfig, problem: Problem | None = None,
                    resume: LearnerState | None = None,
                    meta: dict[str, Any] | None = None,
                    progress: bool = False,
-                   watcher: RunWatcher | None = None) -> ExperimentResult:
+                   watcher: RunWatcher | None = None, workers: int = 1) -> ExperimentResult:
     """Learn with ``config`` and score every snapshot.
 
     Parameters
@@ -379,7 +379,12 @@ def run_experiment(config: TrainConfig, problem: Problem | None = None,
         :class:`~lqrl.watch.tensorboard.TensorBoardWriter`): the LQR reference
         at the start, each snapshot's score on the model and ε while the run
         goes on, the plant scores and QP times when it ends.
+    workers : int
+        Processes scoring the snapshots on a plant stepped in Python
+        (:func:`lqrl.evaluation.scoring.learning_curve`'s ``workers``); the scores
+        are the same for any number. Checked before the run starts.
     """
+    from lqrl._validation import check_int
     from lqrl.evaluation.scoring import learning_curve
     from lqrl.io.checkpoint import save_state
     from lqrl.problems.problem import Problem
@@ -392,6 +397,7 @@ def run_experiment(config: TrainConfig, problem: Problem | None = None,
         raise fail("problem", "an lqrl.Problem or None", type(problem).__name__)
     elif problem.name != config.problem:
         config = dataclasses.replace(config, problem=problem.name)
+    workers = check_int("workers", workers, 1)
     learner = make_learner(config.algorithm, problem, config.lspi, plant, config.redesign)
     source = config.seed if seed is None else np.random.default_rng(seed)
     writer = None
@@ -430,7 +436,7 @@ def run_experiment(config: TrainConfig, problem: Problem | None = None,
     times, scores = learning_curve(problem, learning, tol=config.eval_tol) if on_model else (
         learning.times.copy(), None)
     scores_plant = learning_curve(problem, learning, tol=config.eval_tol, plant=plant,
-                                  progress=progress)[1] if on_plant else None
+                                  progress=progress, workers=workers)[1] if on_plant else None
     if isinstance(seed, np.random.SeedSequence):
         used: int | dict[str, Any] = {"entropy": seed.entropy, "spawn_key": list(seed.spawn_key)}
     else:

@@ -217,3 +217,28 @@ def test_dopri5_follows_the_exact_model_closer_than_cvode_and_is_refused_elsewhe
     assert errors["dopri5"] <= 1e-9 and errors["cvode"] <= 1e-6
     with pytest.raises(ValueError, match="integrator: expected 'cvode' or 'dopri5'"):
         FMUPlant.for_problem(fmus["fmi2"], problem, interface="me", integrator="rk4")
+
+
+def test_train_scores_the_same_on_one_and_two_workers(fmus, tmp_path, capsys) -> None:
+    """``lqrl train --workers``: the curve on a plant stepped in Python (model exchange
+    with CVode) is the serial one with 2 worker processes; a bad count is named."""
+    from lqrl.cli import main
+
+    spec = f"fmu:{fmus['fmi2']}?interface=me"
+    curves = []
+    for workers in (1, 2):
+        out = tmp_path / f"workers{workers}"
+        assert main(["train", "--plant", spec, "--duration", "10", "--seed", "1",
+                     "--score-on", "plant", "--workers", str(workers), "--out", str(out)]) == 0
+        curves.append((out / "curve.csv").read_text())
+    header, *rows = curves[0].splitlines()
+    assert len(rows) == 3 and "plant" in header
+    assert all(np.isfinite(float(row.split(",")[-1])) for row in rows)
+    assert curves[1] == curves[0]
+    capsys.readouterr()
+    for bad in ("0", "-2"):
+        assert main(["train", "--plant", spec, "--duration", "10", "--workers", bad,
+                     "--out", str(tmp_path / "bad")]) != 0
+        err = capsys.readouterr().err
+        assert "workers" in err and f"got {bad}" in err
+    assert not (tmp_path / "bad" / "run.json").exists()

@@ -456,11 +456,11 @@ def test_fmu_transition_table_refuses_bad_rows(motor_fmus: Path) -> None:
 
     problem = lqrl.dc_motor_problem()
     with make_plant(_fmu_spec(motor_fmus, "cs2"), problem) as plant:
-        with pytest.raises(InvalidParameterError, match="levels: expected rows inside"):
+        with pytest.raises(InvalidParameterError, match="levels: expected input levels inside"):
             plant.transition_table(np.zeros((1, 2)), np.array([[11.0]]))
         with pytest.raises(InvalidParameterError, match=r"x: expected an array of shape"):
             plant.transition_table(np.zeros((1, 3)), np.array([[1.0]]))
-        with pytest.raises(InvalidParameterError, match="x: expected rows inside"):
+        with pytest.raises(InvalidParameterError, match="x: expected states inside"):
             plant.transition_table(np.array([[0.0, np.nan]]), np.array([[1.0]]))
 
 

@@ -56,6 +56,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--score-on", choices=SCORE_ON, default="auto",
                    help="score the snapshots on the problem's model, on the plant learned on, "
                    "or both (auto, the default: both when --plant is not the model)")
+    p.add_argument("--workers", type=int, default=1, metavar="N",
+                   help="processes scoring the snapshots on a plant stepped in Python, e.g. "
+                   "an FMU integrated by CVode (default 1); the scores are the same for any N")
     p.add_argument("--async", dest="asynchronous", action="store_true",
                    help="improve the policy on a worker thread while the control loop acts")
     p.add_argument("--realtime", action="store_true",
@@ -152,8 +155,10 @@ def run(args: argparse.Namespace) -> int:
     """Execute ``lqrl train``."""
     from tqdm import tqdm
 
+    from lqrl._validation import check_int
     from lqrl.plants.spec import other_plant, resolve_spec
 
+    workers = check_int("workers", args.workers, 1)
     resume = None
     if args.resume is not None:
         out = Path(args.resume)
@@ -205,7 +210,7 @@ def run(args: argparse.Namespace) -> int:
             checkpoint=out / CHECKPOINT if every is not None else None,
             checkpoint_every=every, resume=resume,
             meta={"checkpoint_every": every, "plant": identity},
-            progress=sys.stderr.isatty(), watcher=watcher)
+            progress=sys.stderr.isatty(), watcher=watcher, workers=workers)
     finally:
         bar.close()
         if plant is not None:

@@ -474,13 +474,14 @@ class FMUPlant(BoxedPlant):
         """:meth:`BatchFMUPlant.batch_step`."""
         from lqrl.plants import fmu_compiled as fc
 
-        x = self._checked_rows("x", x, self._n, self._slo, self._shi, "the state box")
+        x = self._checked_rows("x", x, self._n, self._slo, self._shi,
+                               "states inside the state box")
         u = np.ascontiguousarray(np.atleast_2d(u), dtype=float)
         if u.shape != (len(x), self._nu):
             raise fail("x, u", f"arrays of shapes (M, {self._n}) and (M, {self._nu})",
                        f"shapes {x.shape} and {u.shape}")
         self._checked_rows("u", u, self._nu, self._ilo, self._ihi,
-                           f"[{self._ilo_l}, {self._ihi_l}]")
+                           f"inputs inside [{self._ilo_l}, {self._ihi_l}]")
         self._check_open()
         twin = self._twin()
         fmu = twin.compiled_fmu(u[:1])
@@ -522,9 +523,10 @@ class FMUPlant(BoxedPlant):
             The FMU fails, or does not take a row as its initial state (the
             message names the pair).
         """
-        x = self._checked_rows("x", x, self._n, self._slo, self._shi, "the state box")
+        x = self._checked_rows("x", x, self._n, self._slo, self._shi,
+                               "states inside the state box")
         levels = self._checked_rows("levels", levels, self._nu, self._ilo, self._ihi,
-                                    f"[{self._ilo_l}, {self._ihi_l}]")
+                                    f"input levels inside [{self._ilo_l}, {self._ihi_l}]")
         self._check_open()
         twin = self._twin()
         out = np.empty((len(x), len(levels), self._n))
@@ -631,13 +633,14 @@ class FMUPlant(BoxedPlant):
 
     def _checked_rows(self, option: str, rows: np.ndarray, width: int, low: np.ndarray,
                       high: np.ndarray, box: str) -> np.ndarray:
-        """``rows`` as a C-contiguous (M, width) float array inside ``[low, high]``."""
+        """``rows`` as a C-contiguous (M, width) float array inside ``[low, high]``
+        (``box``: what the rows must lie inside, e.g. "states inside the state box")."""
         a = np.ascontiguousarray(np.atleast_2d(np.asarray(rows, dtype=float)))
         if a.ndim != 2 or a.shape[1] != width:
             raise fail(option, f"an array of shape (M, {width})", f"shape {a.shape}")
         outside = np.any((a < low) | (a > high) | ~np.isfinite(a), axis=1)
         if outside.any():
-            raise fail(option, f"rows inside {box}", a[outside][:3])
+            raise fail(option, box, a[outside][:3])
         return a
 
     def _batch_eligible(self) -> bool:
