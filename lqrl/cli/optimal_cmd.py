@@ -31,7 +31,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help=f"benchmark problem (default {DEFAULT_PROBLEM})")
     p.add_argument("--plant", default="problem",
                    help="'problem' (the problem's own plant, default), 'linear' (its linear "
-                   "model) or 'fmu:PATH[?OPTIONS]' (stepped one state at a time)")
+                   "model) or 'fmu:PATH[?OPTIONS]' (its transitions in compiled code where "
+                   "the FMU allows, see docs/fmu.md)")
     p.add_argument("--grid", type=int, nargs="+", default=None, metavar="N",
                    help="nodes per state: one number for all or one per state (default "
                    "1001, 301, 51 or 15 per state for 1-4 states)")

@@ -246,9 +246,11 @@ def optimal(problem: Problem | str, plant: Any = None, *, grid: int | Sequence[i
         Where the transitions come from and the scores are measured. None: the
         problem's own plant (its linear model, or the nonlinear plant of
         e.g. ``pendulum_swingup``); ``"model"``: the problem's linear model even
-        where its plant differs; a plant object: that plant (batch-stepped if it
-        implements :class:`~lqrl.plants.capabilities.SupportsBatchSteps`, one
-        state at a time otherwise, e.g. an FMU). A given plant is not closed.
+        where its plant differs; a plant object: that plant (its pairs made by
+        :class:`~lqrl.plants.capabilities.SupportsTransitionTable` where it
+        implements it, as every FMU plant does, else batch-stepped where it
+        implements :class:`~lqrl.plants.capabilities.SupportsBatchSteps`, else
+        one state at a time). A given plant is not closed.
     grid : int or sequence of int, optional
         Nodes per state (default 1001, 301 × 301, 51³ or 15⁴ for 1-4 states).
     levels : int or sequence
