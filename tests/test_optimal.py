@@ -390,6 +390,8 @@ _FMU_KINDS = {
     "me-dopri5": ("dc_motor.fmu", "interface=me&integrator=dopri5",
                   "compiled, continuous states restored per level"),
     "me-cvode": ("dc_motor.fmu", "interface=me", "reset and step per pair"),
+    "pythonfmu": ("dc_motor_py.fmu", "inputs=voltage&states=theta,omega&hidden=&"
+                  "start=theta0,omega0&tau_c=0.005", "compiled, re-initialised per pair"),
 }
 
 
@@ -401,6 +403,12 @@ def motor_fmus(tmp_path_factory: pytest.TempPathFactory) -> Path:
     folder = tmp_path_factory.mktemp("motor_fmus")
     build_fmu(folder / "dc_motor.fmu")
     build_fmu(folder / "dc_motor3.fmu", source=Path(__file__).parent / "fmus" / "dc_motor_fmi3")
+    try:                    # an FMU exported by another tool: a Python class, by pythonfmu
+        from pythonfmu.builder import FmuBuilder
+    except ImportError:
+        return folder
+    FmuBuilder.build_FMU(Path(__file__).parent / "fmus" / "dc_motor_pythonfmu.py",
+                         dest=folder)
     return folder
 
 
@@ -413,6 +421,8 @@ def motor_model_dp() -> OptimalResult:
 
 def _fmu_spec(folder: Path, kind: str) -> str:
     name, options, _ = _FMU_KINDS[kind]
+    if not (folder / name).is_file():
+        pytest.skip(f"{name} not built (pythonfmu not installed)")
     return f"fmu:{folder / name}" + (f"?{options}" if options else "")
 
 
@@ -433,7 +443,7 @@ def test_fmu_transition_table_is_reset_then_step(motor_fmus: Path, kind: str) ->
         assert isinstance(plant, SupportsTransitionTable)
         assert _FMU_KINDS[kind][2] in plant.transition_table_source
         assert ("hidden states current" in plant.transition_table_source) == (
-            "hidden=" not in _FMU_KINDS[kind][1] and kind != "cs3")
+            "hidden=" not in _FMU_KINDS[kind][1])
         plant.reset(np.array([1.0, -3.0]))
         first = plant.step(np.array([4.0]))
         table = plant.transition_table(x, levels)

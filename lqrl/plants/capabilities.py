@@ -132,5 +132,12 @@ class SupportsTransitionTable(Protocol):
         transition of that reset state; value iteration on it is then on a model
         of the plant. A plant may name how it makes the pairs in an attribute
         ``transition_table_source`` (a str), which the solver reports.
+
+        Parameters
+        ----------
+        x : ndarray, shape (M, n)
+            States inside the plant's state box.
+        levels : ndarray, shape (L, m)
+            Inputs inside its input box.
         """
         ...

@@ -515,6 +515,18 @@ class FMUPlant(BoxedPlant):
         state only where they do not carry information from step to step
         (:attr:`transition_table_source` names them).
 
+        Parameters
+        ----------
+        x : ndarray, shape (M, nstates)
+            The states to reset at, inside the state box.
+        levels : ndarray, shape (L, ninputs)
+            The inputs, inside the input box.
+
+        Returns
+        -------
+        ndarray, shape (M, L, nstates)
+            The saturated next state of every pair.
+
         Raises
         ------
         InvalidParameterError
