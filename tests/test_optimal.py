@@ -508,3 +508,36 @@ def test_dp_on_an_fmu_is_the_dp_on_its_model(motor_fmus: Path, motor_model_dp: O
     assert res.report.dp_policy == ("look-ahead" if batch else "tabulated")
     reference = model.report.dp if batch else model.report.dp_tabulated
     assert res.report.dp == pytest.approx(reference, abs=bound + 1e-6)
+
+
+@_NEEDS_BUILD
+def test_fmu_transitions_on_two_workers_are_the_serial_ones(motor_fmus: Path, monkeypatch,
+                                                            capsys) -> None:
+    """A table stepped in Python (model exchange by CVode) spread over 2 worker processes,
+    each with its own FMU instance, is the table made in this process; bad counts named."""
+    from lqrl.dp import transitions as tr
+    from lqrl.evaluation import pool
+    from lqrl.plants.spec import make_plant
+
+    calls = []
+    real = pool.pooled_transitions
+    monkeypatch.setattr(pool, "pooled_transitions",
+                        lambda recipe, x, *rest: calls.append(len(x)) or real(recipe, x, *rest))
+    problem = lqrl.dc_motor_problem()
+    grid = StateGrid(problem.state_low, problem.state_high, (11, 11))
+    levels = np.linspace(-10.0, 10.0, 3)[:, None]
+    monkeypatch.setattr(tr, "_TABLE_ROWS", 16)       # 8 tasks of 16 nodes ...
+    monkeypatch.setattr(tr, "_POOL_AFTER_S", 0.0)    # ... sent to workers after the first
+    with make_plant(_fmu_spec(motor_fmus, "me-cvode"), problem) as plant:
+        dynamics = tr.dynamics_of(problem, plant, levels)
+        serial = tr.build_transitions(problem, grid, levels, dynamics)
+        pooled = tr.build_transitions(problem, grid, levels, dynamics, workers=2)
+        with pytest.raises(InvalidParameterError, match="workers: expected an integer >= 1"):
+            lqrl.optimal(problem, plant, grid=11, levels=3, workers=0, progress=False)
+    assert calls == [121 - 16]                       # all nodes after the first task
+    np.testing.assert_array_equal(pooled.index, serial.index)
+    np.testing.assert_array_equal(pooled.weight, serial.weight)
+    np.testing.assert_array_equal(pooled.reward, serial.reward)
+    assert main(["optimal", "--plant", _fmu_spec(motor_fmus, "me-cvode"), "--grid", "5",
+                 "--levels", "3", "--workers", "0", "--out", "unused"]) != 0
+    assert "workers: expected an integer >= 1, got 0" in capsys.readouterr().err

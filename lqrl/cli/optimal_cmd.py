@@ -44,18 +44,24 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="Bellman residual at which the iteration stops (default 1e-6)")
     p.add_argument("--no-check", action="store_true",
                    help="skip the solve on the grid of half the resolution")
+    p.add_argument("--workers", type=int, default=1, metavar="N",
+                   help="processes making the transitions of a plant stepped in Python (an "
+                   "FMU integrated by CVode) where they would take more than about 20 s "
+                   "(default 1); the same table for any N")
     p.add_argument("--out", required=True, help="output folder (created)")
     p.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
     """Execute ``lqrl optimal``."""
+    from lqrl._validation import check_int
     from lqrl.dp.figure import solution_figure
     from lqrl.dp.solve import optimal
     from lqrl.evaluation.plotting import save_figure
     from lqrl.io.atomic import atomic_write_bytes, atomic_write_text
     from lqrl.plants.spec import other_plant
 
+    workers = check_int("workers", args.workers, 1)
     entry = get_entry(args.problem)
     problem = entry.problem()
     out = Path(args.out)
@@ -66,7 +72,8 @@ def run(args: argparse.Namespace) -> int:
     try:
         result = optimal(problem, plant, grid=grid, levels=levels,
                          actions=problem.actions if args.learner_actions else None,
-                         tol=args.tol, check=not args.no_check, progress=None)
+                         tol=args.tol, check=not args.no_check, progress=None,
+                         workers=workers)
     finally:
         if plant is not None:
             plant.close()

@@ -168,7 +168,7 @@ def _announce(message: str, show: bool) -> None:
 
 def _solve(problem: Problem, grid: StateGrid, levels: np.ndarray, dynamics: Dynamics,
            tol: float, max_iterations: int, evaluation_sweeps: int, show: bool,
-           memory_limit: int | None) -> OptimalResult:
+           memory_limit: int | None, workers: int = 1) -> OptimalResult:
     need = _check_memory(grid, levels.shape[0], memory_limit)
     pairs = grid.size * levels.shape[0]
     per = _probe_seconds(problem, grid, levels, dynamics)
@@ -177,7 +177,7 @@ def _solve(problem: Problem, grid: StateGrid, levels: np.ndarray, dynamics: Dyna
               f"{levels.shape[0]} input levels: {pairs:,} transitions, {_gib(need)} of "
               f"tables, roughly {rough:.0f} s", show)
     with _bar(show, pairs, "transitions", "transition") as bar:
-        table = build_transitions(problem, grid, levels, dynamics, bar)
+        table = build_transitions(problem, grid, levels, dynamics, bar, workers)
     with _bar(show, None, "value iteration", "backup") as bar:
         sol = value_iteration(table, problem.gamma, tol, max_iterations, evaluation_sweeps,
                               bar)
@@ -227,7 +227,7 @@ def optimal(problem: Problem | str, plant: Any = None, *, grid: int | Sequence[i
             levels: int | Sequence[Any] = 41, actions: Any = None, tol: float = 1e-6,
             check: bool = True, report: bool = True, progress: bool | None = None,
             max_iterations: int = 10_000, evaluation_sweeps: int = 500,
-            memory_limit: int | None = None) -> OptimalResult:
+            memory_limit: int | None = None, workers: int = 1) -> OptimalResult:
     """The optimal-control reference of a small problem: value iteration on a grid.
 
     The value is iterated on a uniform grid over the state box with
@@ -274,6 +274,11 @@ def optimal(problem: Problem | str, plant: Any = None, *, grid: int | Sequence[i
         iteration; the result is the same, reached more slowly).
     memory_limit : int, optional
         Bytes the transition table may take (default: the memory available).
+    workers : int
+        Processes that make a plant's transition table where it would take more
+        than about 20 s in this one (a plant stepped in Python, e.g. an FMU
+        integrated by CVode), each with its own instance built from the plant's
+        ``factory()``; the table's numbers are the same for any number.
 
     Returns
     -------
@@ -284,7 +289,7 @@ def optimal(problem: Problem | str, plant: Any = None, *, grid: int | Sequence[i
     InvalidParameterError
         A problem of more than 4 states, a grid whose table does not fit in
         memory (the message gives the memory needed and available), bad
-        ``grid``, ``levels``, ``actions``, ``tol`` or ``plant``.
+        ``grid``, ``levels``, ``actions``, ``tol``, ``workers`` or ``plant``.
     PlantError
         The plant fails or returns a non-finite state.
     SolverError
@@ -311,6 +316,7 @@ def optimal(problem: Problem | str, plant: Any = None, *, grid: int | Sequence[i
     evaluation_sweeps = check_int("evaluation_sweeps", evaluation_sweeps, 0)
     if memory_limit is not None:
         memory_limit = check_int("memory_limit", memory_limit, 1)
+    workers = check_int("workers", workers, 1)
     show = sys.stderr.isatty() if progress is None else bool(progress)
     lv = input_levels(problem, levels, actions)
     state_grid = _grid_for(problem, grid)
@@ -331,11 +337,11 @@ def optimal(problem: Problem | str, plant: Any = None, *, grid: int | Sequence[i
     try:
         dynamics = dynamics_of(problem, plant, lv)
         result = _solve(problem, state_grid, lv, dynamics, tol, max_iterations,
-                        evaluation_sweeps, show, memory_limit)
+                        evaluation_sweeps, show, memory_limit, workers)
         half = None
         if check:
             half = _solve(problem, state_grid.coarser(), lv, dynamics, tol, max_iterations,
-                          evaluation_sweeps, show, memory_limit)
+                          evaluation_sweeps, show, memory_limit, workers)
         if report:
             rep = _report(problem, plant, result, half)
             _announce(rep.table(), show)

@@ -27,6 +27,7 @@ weights and rewards; int64 indices above 2^31 nodes): :func:`table_bytes`.
 
 from __future__ import annotations
 
+import functools
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -49,6 +50,20 @@ __all__ = ["Dynamics", "Transitions", "build_transitions", "dynamics_of", "table
 _CHUNK = 262_144
 #: Most nodes per transition-table call (a progress update at least this often).
 _TABLE_ROWS = 1024
+#: Seconds the rest of a transition table would still take in this process above
+#: which it goes to worker processes (where ``workers > 1``): starting them costs a
+#: few seconds each.
+_POOL_AFTER_S = 20.0
+
+
+def _cpu() -> float:
+    """CPU seconds of this process and of its finished child processes."""
+    try:
+        import resource
+    except ImportError:  # pragma: no cover - not POSIX
+        return time.process_time()
+    kids = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return time.process_time() + kids.ru_utime + kids.ru_stime
 
 
 def table_bytes(n_nodes: int, n_levels: int, ndim: int) -> int:
@@ -124,7 +139,7 @@ class Transitions:
     source : str
         What computed the next states.
     seconds : float
-        CPU time spent computing the table.
+        CPU time spent computing the table (worker processes included).
     """
 
     grid: StateGrid
@@ -151,8 +166,13 @@ def _one_at_a_time(plant: Any, nodes: np.ndarray, u: np.ndarray, bar: Any) -> np
     return out
 
 
+def _shifted(put: Callable[[int, np.ndarray], None], first: int, at: int,
+             nxt: np.ndarray) -> None:
+    put(first + at, nxt)
+
+
 def build_transitions(problem: Problem, grid: StateGrid, levels: np.ndarray,
-                      dynamics: Dynamics, bar: Any = None) -> Transitions:
+                      dynamics: Dynamics, bar: Any = None, workers: int = 1) -> Transitions:
     """Step every (node, level) pair once and store the interpolation of the next states.
 
     Parameters
@@ -165,13 +185,18 @@ def build_transitions(problem: Problem, grid: StateGrid, levels: np.ndarray,
         From :func:`dynamics_of`.
     bar : tqdm or None
         Advanced by one per transition.
+    workers : int
+        Processes that may make the pairs of a transition table
+        (``dynamics.table``) whose rest would take more than about 20 s here,
+        each with its own instance of the plant built from its ``factory()``
+        (:mod:`lqrl.evaluation.pool`); the same numbers as in this process.
 
     Raises
     ------
     PlantError
         If a next state is not finite (the message names the node and the level).
     """
-    start = time.process_time()
+    start = _cpu()
     nodes = grid.nodes()
     n_nodes, n_levels, k = grid.size, levels.shape[0], grid.n_corners
     itype = np.int32 if n_nodes < 2**31 else np.int64
@@ -196,9 +221,9 @@ def build_transitions(problem: Problem, grid: StateGrid, levels: np.ndarray,
 
     if dynamics.table is not None:
         rows = max(1, min(_TABLE_ROWS, _CHUNK // max(n_levels, 1)))
-        for lo in range(0, n_nodes, rows):
+
+        def put(lo: int, nxt: np.ndarray) -> None:
             x = nodes[lo:lo + rows]
-            nxt = np.asarray(dynamics.table(x, levels), dtype=float)
             if nxt.shape != (x.shape[0], n_levels, x.shape[1]):
                 raise PlantError(f"transitions: {dynamics.describe} gave next states of "
                                  f"shape {nxt.shape}, expected {(x.shape[0], n_levels)} "
@@ -207,6 +232,22 @@ def build_transitions(problem: Problem, grid: StateGrid, levels: np.ndarray,
                 store(level, lo, x, nxt[:, level])
             if bar is not None:
                 bar.update(x.shape[0] * n_levels)
+
+        lo = 0
+        while lo < n_nodes:
+            t0 = time.perf_counter()
+            x = nodes[lo:lo + rows]
+            put(lo, np.asarray(dynamics.table(x, levels), dtype=float))
+            lo += x.shape[0]
+            left = (time.perf_counter() - t0) / x.shape[0] * (n_nodes - lo)
+            if workers > 1 and lo < n_nodes and left > _POOL_AFTER_S:
+                from lqrl.evaluation.pool import plant_recipe, pooled_transitions
+
+                recipe = plant_recipe(problem, dynamics.plant)
+                if recipe is not None:
+                    pooled_transitions(recipe, nodes[lo:], levels, workers, rows,
+                                       functools.partial(_shifted, put, lo))
+                    break
     else:
         for level, u in enumerate(levels):
             for lo in range(0, n_nodes, _CHUNK):
@@ -220,4 +261,4 @@ def build_transitions(problem: Problem, grid: StateGrid, levels: np.ndarray,
                 if bar is not None and dynamics.batch is not None:
                     bar.update(x.shape[0])
     return Transitions(grid, levels, index, weight, reward, dynamics.describe,
-                       time.process_time() - start)
+                       _cpu() - start)

@@ -9,7 +9,8 @@ from a picklable *recipe* — the plant's ``factory()`` (:class:`SupportsFactory
 :meth:`lqrl.plants.fmu.FMUPlant.factory`) or, for the problem's own plant,
 :meth:`Problem.plant` — and scores the policies it is sent exactly as the
 serial path does, so the scores are the same numbers in any order and with
-any number of workers.
+any number of workers. :func:`pooled_transitions` spreads the rows of an
+optimal-control reference's transition table the same way.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ import numpy as np
 from lqrl.plants.base import Plant
 from lqrl.problems.problem import Problem
 
-__all__ = ["SupportsFactory", "plant_recipe", "pooled_scores"]
+__all__ = ["SupportsFactory", "plant_recipe", "pooled_scores", "pooled_transitions"]
 
 #: The plant of this worker process (built once by :func:`_start`).
 _PLANT: Plant | None = None
@@ -104,3 +105,46 @@ def pooled_scores(problem: Problem, recipe: Callable[[], Plant], policies: Seque
             if bar is not None:
                 bar.close()
     return out
+
+
+def _table_rows(x: np.ndarray, levels: np.ndarray) -> np.ndarray:
+    """The worker's plant's step after a reset at each row of ``x`` under each level."""
+    from lqrl.plants.capabilities import SupportsTransitionTable
+
+    plant = _PLANT
+    assert plant is not None
+    if isinstance(plant, SupportsTransitionTable):
+        return np.asarray(plant.transition_table(x, levels), dtype=float)
+    out = np.empty((x.shape[0], levels.shape[0], x.shape[1]))
+    for r, row in enumerate(x):
+        for lv, u in enumerate(levels):
+            plant.reset(row)
+            out[r, lv] = plant.step(u)
+    return out
+
+
+def pooled_transitions(recipe: Callable[[], Plant], x: np.ndarray, levels: np.ndarray,
+                       workers: int, rows: int,
+                       done: Callable[[int, np.ndarray], None]) -> None:
+    """The step after a reset at each row of ``x`` under each of ``levels``, on a plant
+    built by ``recipe`` in each of ``workers`` processes, ``rows`` rows per task.
+
+    ``done(start, next_states)`` receives each task's rows (``x[start:start + k]``,
+    next states of shape (k, L, n)) as it finishes, in any order; each is what
+    the plant's own ``transition_table`` (or ``reset`` and ``step``) gives.
+    """
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    context = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_start,
+                             initargs=(recipe,)) as pool:
+        futures = {pool.submit(_table_rows, x[lo:lo + rows], levels): lo
+                   for lo in range(0, x.shape[0], rows)}
+        try:
+            for future in as_completed(futures):
+                done(futures[future], future.result())
+        except BaseException:
+            for future in futures:
+                future.cancel()
+            raise
