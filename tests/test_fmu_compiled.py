@@ -219,11 +219,17 @@ def test_dopri5_follows_the_exact_model_closer_than_cvode_and_is_refused_elsewhe
         FMUPlant.for_problem(fmus["fmi2"], problem, interface="me", integrator="rk4")
 
 
-def test_train_scores_the_same_on_one_and_two_workers(fmus, tmp_path, capsys) -> None:
+def test_train_scores_the_same_on_one_and_two_workers(fmus, tmp_path, capsys,
+                                                       monkeypatch) -> None:
     """``lqrl train --workers``: the curve on a plant stepped in Python (model exchange
     with CVode) is the serial one with 2 worker processes; a bad count is named."""
     from lqrl.cli import main
+    from lqrl.evaluation import pool
 
+    pooled = []
+    real = pool.pooled_scores
+    monkeypatch.setattr(pool, "pooled_scores",
+                        lambda *a, **k: pooled.append(a[5]) or real(*a, **k))
     spec = f"fmu:{fmus['fmi2']}?interface=me"
     curves = []
     for workers in (1, 2):
@@ -235,6 +241,7 @@ def test_train_scores_the_same_on_one_and_two_workers(fmus, tmp_path, capsys) ->
     assert len(rows) == 3 and "plant" in header
     assert all(np.isfinite(float(row.split(",")[-1])) for row in rows)
     assert curves[1] == curves[0]
+    assert pooled == [2]                 # the 2-worker run scored on the pool
     capsys.readouterr()
     for bad in ("0", "-2"):
         assert main(["train", "--plant", spec, "--duration", "10", "--workers", bad,

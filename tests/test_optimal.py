@@ -522,7 +522,8 @@ def test_fmu_transitions_on_two_workers_are_the_serial_ones(motor_fmus: Path, mo
     calls = []
     real = pool.pooled_transitions
     monkeypatch.setattr(pool, "pooled_transitions",
-                        lambda recipe, x, *rest: calls.append(len(x)) or real(recipe, x, *rest))
+                        lambda problem, recipe, x, *rest: calls.append(len(x))
+                        or real(problem, recipe, x, *rest))
     problem = lqrl.dc_motor_problem()
     grid = StateGrid(problem.state_low, problem.state_high, (11, 11))
     levels = np.linspace(-10.0, 10.0, 3)[:, None]

@@ -245,7 +245,7 @@ def build_transitions(problem: Problem, grid: StateGrid, levels: np.ndarray,
 
                 recipe = plant_recipe(problem, dynamics.plant)
                 if recipe is not None:
-                    pooled_transitions(recipe, nodes[lo:], levels, workers, rows,
+                    pooled_transitions(problem, recipe, nodes[lo:], levels, workers, rows,
                                        functools.partial(_shifted, put, lo))
                     break
     else:

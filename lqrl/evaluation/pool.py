@@ -11,12 +11,18 @@ from a picklable *recipe* — the plant's ``factory()`` (:class:`SupportsFactory
 serial path does, so the scores are the same numbers in any order and with
 any number of workers. :func:`pooled_transitions` spreads the rows of an
 optimal-control reference's transition table the same way.
+
+The recipe and the problem go to the workers pickled by :func:`dumps`, which
+sends a python-control ``StateSpace`` (whose constructor attaches local
+functions that do not pickle) as the call that builds it again from its
+matrices, sampling period and names.
 """
 
 from __future__ import annotations
 
 import atexit
 import functools
+import io
 import pickle
 from collections.abc import Callable, Sequence
 from typing import Any, Protocol, runtime_checkable
@@ -26,10 +32,51 @@ import numpy as np
 from lqrl.plants.base import Plant
 from lqrl.problems.problem import Problem
 
-__all__ = ["SupportsFactory", "plant_recipe", "pooled_scores", "pooled_transitions"]
+__all__ = ["SupportsFactory", "dumps", "plant_recipe", "pooled_scores", "pooled_transitions"]
 
 #: The plant of this worker process (built once by :func:`_start`).
 _PLANT: Plant | None = None
+#: The problem of this worker process (sent once to :func:`_start`).
+_PROBLEM: Problem | None = None
+
+
+def _state_space(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, dt: Any,
+                 names: tuple[list[str], list[str], list[str], str]) -> Any:
+    """The ``control.StateSpace`` of these matrices, sampling period and names."""
+    import control
+
+    inputs, outputs, states, name = names
+    return control.ss(A, B, C, D, dt, inputs=inputs, outputs=outputs, states=states,
+                      name=name)
+
+
+class _Pickler(pickle.Pickler):
+    """A pickler sending each ``control.StateSpace`` as the call that rebuilds it."""
+
+    def __init__(self, file: io.BytesIO) -> None:
+        import control
+
+        super().__init__(file, protocol=pickle.HIGHEST_PROTOCOL)
+        self._state_space_type = control.StateSpace
+
+    def reducer_override(self, obj: Any) -> Any:
+        if type(obj) is self._state_space_type:
+            names = (list(obj.input_labels), list(obj.output_labels), list(obj.state_labels),
+                     obj.name)
+            return _state_space, (obj.A, obj.B, obj.C, obj.D, obj.dt, names)
+        return NotImplemented
+
+
+def dumps(obj: Any) -> bytes:
+    """``obj`` pickled for a worker process (``pickle.loads`` reads it), python-control
+    state-space models included.
+
+    Raises whatever :mod:`pickle` raises for an object that does not pickle
+    (a lambda, a local class).
+    """
+    buffer = io.BytesIO()
+    _Pickler(buffer).dump(obj)
+    return buffer.getvalue()
 
 
 @runtime_checkable
@@ -55,23 +102,25 @@ def plant_recipe(problem: Problem, plant: Plant | None) -> Callable[[], Plant] |
     else:
         return None
     try:
-        pickle.dumps((recipe, problem))
+        dumps((recipe, problem))
     except Exception:  # a lambda in observe/actuate, a local plant class, ...
         return None
     return recipe
 
 
-def _start(recipe: Callable[[], Plant]) -> None:
-    global _PLANT
+def _start(payload: bytes) -> None:
+    """Build this worker's plant from the pickled ``(recipe, problem)``."""
+    global _PLANT, _PROBLEM
+    recipe, _PROBLEM = pickle.loads(payload)
     _PLANT = recipe()
     atexit.register(_PLANT.close)
 
 
-def _score_one(problem: Problem, policy: Any, states: np.ndarray, tol: float) -> float:
+def _score_one(policy: Any, states: np.ndarray, tol: float) -> float:
     from lqrl.evaluation.scoring import score
 
-    assert _PLANT is not None
-    return score(problem, policy, states, tol, plant=_PLANT)
+    assert _PLANT is not None and _PROBLEM is not None
+    return score(_PROBLEM, policy, states, tol, plant=_PLANT)
 
 
 def pooled_scores(problem: Problem, recipe: Callable[[], Plant], policies: Sequence[Any],
@@ -85,8 +134,8 @@ def pooled_scores(problem: Problem, recipe: Callable[[], Plant], policies: Seque
     out = np.empty(len(policies))
     context = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_start,
-                             initargs=(recipe,)) as pool:
-        futures = {pool.submit(_score_one, problem, policy, states, tol): i
+                             initargs=(dumps((recipe, problem)),)) as pool:
+        futures = {pool.submit(_score_one, policy, states, tol): i
                    for i, policy in enumerate(policies)}
         bar = None
         if progress:
@@ -123,11 +172,12 @@ def _table_rows(x: np.ndarray, levels: np.ndarray) -> np.ndarray:
     return out
 
 
-def pooled_transitions(recipe: Callable[[], Plant], x: np.ndarray, levels: np.ndarray,
-                       workers: int, rows: int,
+def pooled_transitions(problem: Problem, recipe: Callable[[], Plant], x: np.ndarray,
+                       levels: np.ndarray, workers: int, rows: int,
                        done: Callable[[int, np.ndarray], None]) -> None:
     """The step after a reset at each row of ``x`` under each of ``levels``, on a plant
-    built by ``recipe`` in each of ``workers`` processes, ``rows`` rows per task.
+    built by ``recipe`` (from :func:`plant_recipe` for ``problem``) in each of
+    ``workers`` processes, ``rows`` rows per task.
 
     ``done(start, next_states)`` receives each task's rows (``x[start:start + k]``,
     next states of shape (k, L, n)) as it finishes, in any order; each is what
@@ -138,7 +188,7 @@ def pooled_transitions(recipe: Callable[[], Plant], x: np.ndarray, levels: np.nd
 
     context = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_start,
-                             initargs=(recipe,)) as pool:
+                             initargs=(dumps((recipe, problem)),)) as pool:
         futures = {pool.submit(_table_rows, x[lo:lo + rows], levels): lo
                    for lo in range(0, x.shape[0], rows)}
         try:
