@@ -8,7 +8,8 @@ co-simulation, the default plant spec with the hidden armature current: FMU
 state restored per level), ``cs3`` (FMI 3.0 co-simulation, no FMU-state
 functions: re-initialised per pair), ``me-dopri5`` (model exchange integrated
 by ``dopri5``: continuous states restored per level) and ``me-cvode`` (model
-exchange by CVode: reset and step per pair in Python). Prints each run's wall
+exchange by CVode: reset and step per pair in Python, on ``--workers``
+processes, 2 by default). Prints each run's wall
 and CPU seconds (the child's ``getrusage``), the transition and iteration CPU
 seconds it reports, and the largest difference of its value from the
 model's; the 1-minute load average before and after.
@@ -25,7 +26,7 @@ writes both into ``benchmarks/fmu_batch.json``.
 Usage::
 
     python benchmarks/fmu_batch.py [--fmu dc_motor.fmu] [--fmu3 dc_motor3.fmu]
-        [--grid 201] [--levels 21] [--kinds cs2,cs3,me-dopri5,me-cvode]
+        [--grid 201] [--levels 21] [--kinds cs2,cs3,me-dopri5,me-cvode] [--workers 2]
 
 Without ``--fmu``/``--fmu3`` the FMUs are built (``lqrl fmu build``) into a
 temporary folder (CMake and a C compiler needed).
@@ -71,13 +72,15 @@ def children_cpu() -> float:
     return usage.ru_utime + usage.ru_stime
 
 
-def run_optimal(plant: str, grid: int, levels: int, folder: Path) -> dict[str, Any]:
+def run_optimal(plant: str, grid: int, levels: int, workers: int,
+                folder: Path) -> dict[str, Any]:
     """One whole ``lqrl optimal`` in a subprocess: its figures and its value."""
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(
         [str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])])}
     load0, c0, w0 = os.getloadavg()[0], children_cpu(), time.perf_counter()
     subprocess.run([sys.executable, "-m", "lqrl", "optimal", "--plant", plant, "--grid",
-                    str(grid), "--levels", str(levels), "--out", str(folder)],
+                    str(grid), "--levels", str(levels), "--workers", str(workers), "--out",
+                    str(folder)],
                    check=True, env=env, stdout=subprocess.DEVNULL)
     wall, cpu = time.perf_counter() - w0, children_cpu() - c0
     report = json.loads((folder / "report.json").read_text())
@@ -88,10 +91,10 @@ def run_optimal(plant: str, grid: int, levels: int, folder: Path) -> dict[str, A
             "value": np.load(folder / "value.npz")["value"]}
 
 
-def optimal_rows(paths: dict[str, Path], kinds: list[str], grid: int,
-                 levels: int, tmp: Path) -> dict[str, Any]:
+def optimal_rows(paths: dict[str, Path], kinds: list[str], grid: int, levels: int,
+                 workers: int, tmp: Path) -> dict[str, Any]:
     """The ``optimal`` section: the model's run and one per FMU kind."""
-    model = run_optimal("linear", grid, levels, tmp / "linear")
+    model = run_optimal("linear", grid, levels, workers, tmp / "linear")
     value = model.pop("value")
     print(f"optimal on the linear model: wall {model['wall_s']:.1f} s, CPU "
           f"{model['cpu_s']:.1f} s")
@@ -99,7 +102,7 @@ def optimal_rows(paths: dict[str, Path], kinds: list[str], grid: int,
     for kind in kinds:
         which, options = KINDS[kind]
         spec = f"fmu:{paths[which]}" + (f"?{options}" if options else "")
-        row = run_optimal(spec, grid, levels, tmp / kind)
+        row = run_optimal(spec, grid, levels, workers, tmp / kind)
         row["max_abs_value_difference_from_model"] = float(np.max(np.abs(
             row.pop("value") - value)))
         row["fmu"] = {"name": paths[which].name, "sha256": hashlib.sha256(
@@ -124,6 +127,7 @@ def main() -> None:
     parser.add_argument("--grid", type=int, default=201)
     parser.add_argument("--levels", type=int, default=21)
     parser.add_argument("--kinds", default=",".join(KINDS))
+    parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", type=Path, default=HERE / "fmu_batch.json")
     args = parser.parse_args()
     kinds = [k for k in args.kinds.split(",") if k]
@@ -142,7 +146,8 @@ def main() -> None:
                  "fmu3": args.fmu3 or build_fmu(Path(tmp) / "dc_motor3.fmu",
                                                 source=ROOT / "tests" / "fmus" /
                                                 "dc_motor_fmi3")}
-        optimal = optimal_rows(paths, kinds, args.grid, args.levels, Path(tmp))
+        optimal = optimal_rows(paths, kinds, args.grid, args.levels, args.workers,
+                               Path(tmp))
         with FMUPlant.for_problem(paths["fmu"], problem, hidden_states=()) as plant:
             plant.batch_step(x[:10], u[:10])          # compile, open the second instance
             c0, w0 = time.process_time(), time.perf_counter()
@@ -155,7 +160,7 @@ def main() -> None:
           f"largest difference from the exact model {error:.2e}; load average "
           f"{os.getloadavg()[0]:.1f}")
     report = {"grid": args.grid, "levels": args.levels, "cores": os.cpu_count(),
-              "optimal": {"goal_wall_s": GOAL_S, "runs": optimal,
+              "optimal": {"goal_wall_s": GOAL_S, "workers": args.workers, "runs": optimal,
                           "clock": "wall: time.perf_counter around the subprocess; CPU: "
                           "getrusage of the child; transition and iteration CPU: "
                           "report.json"},
