@@ -346,7 +346,8 @@ def run_experiment(config: TrainConfig, problem: Problem | None = None,
                    meta: dict[str, Any] | None = None,
                    progress: bool = False,
                    watcher: RunWatcher | None = None,
-                   eval_plant: str | Callable[[], Plant] | None = None) -> ExperimentResult:
+                   eval_plant: str | Callable[[], Plant] | None = None,
+                   workers: int = 1) -> ExperimentResult:
     """Learn with ``config`` and score every snapshot.
 
     Parameters
@@ -391,7 +392,12 @@ def run_experiment(config: TrainConfig, problem: Problem | None = None,
         Where the watcher's live plant scores come from: a plant spec or a
         factory of a new instance of the plant learned on (the run's own
         instance is busy). Default: ``config.plant`` when it names an FMU.
+    workers : int
+        Processes scoring the snapshots on a plant stepped in Python
+        (:func:`lqrl.evaluation.scoring.learning_curve`'s ``workers``); the scores
+        are the same for any number. Checked before the run starts.
     """
+    from lqrl._validation import check_int
     from lqrl.evaluation.scoring import learning_curve
     from lqrl.learning.callbacks import CheckpointCallback
     from lqrl.problems.problem import Problem
@@ -404,6 +410,7 @@ def run_experiment(config: TrainConfig, problem: Problem | None = None,
         raise fail("problem", "an lqrl.Problem or None", type(problem).__name__)
     elif problem.name != config.problem:
         config = dataclasses.replace(config, problem=problem.name)
+    workers = check_int("workers", workers, 1)
     learner = make_learner(config.algorithm, problem, config.lspi, plant, config.redesign)
     source = config.seed if seed is None else np.random.default_rng(seed)
     events: list[Any] = [] if callback is None else [callback]
@@ -428,7 +435,7 @@ def run_experiment(config: TrainConfig, problem: Problem | None = None,
     times, scores = learning_curve(problem, learning, tol=config.eval_tol) if on_model else (
         learning.times.copy(), None)
     scores_plant = learning_curve(problem, learning, tol=config.eval_tol, plant=plant,
-                                  progress=progress)[1] if on_plant else None
+                                  progress=progress, workers=workers)[1] if on_plant else None
     if isinstance(seed, np.random.SeedSequence):
         used: int | dict[str, Any] = {"entropy": seed.entropy, "spawn_key": list(seed.spawn_key)}
     else:
