@@ -129,3 +129,13 @@ def check_sizes(name: str, sizes: Sequence[int] | int, ndim: int | None = None) 
         if isinstance(s, bool) or not isinstance(s, (int, np.integer)) or s < 2:
             raise fail(name, "integer grid sizes >= 2", list(seq))
     return tuple(int(s) for s in seq)
+
+
+def check_periodic(name: str, periodic: Sequence[bool] | None, ndim: int,
+                   per: str = "dimension") -> tuple[bool, ...]:
+    """Validate periodic flags: ``ndim`` booleans (None: no periodic dimension)."""
+    if periodic is None:
+        return (False,) * ndim
+    if len(periodic) != ndim or not all(isinstance(v, (bool, np.bool_)) for v in periodic):
+        raise fail(name, f"{ndim} booleans (one per {per})", periodic)
+    return tuple(bool(v) for v in periodic)

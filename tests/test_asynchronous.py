@@ -16,6 +16,28 @@ def _workers() -> list[threading.Thread]:
     return [t for t in threading.enumerate() if t.name == "lqrl-improvement" and t.is_alive()]
 
 
+class _FailingPlant:
+    """The problem's plant, raising a PlantError at step ``at``."""
+
+    def __init__(self, problem: lqrl.Problem, at: int) -> None:
+        self._inner, self._k, self._at = problem.plant(), 0, at
+        self.dt = self._inner.dt
+        self.state_bounds = self._inner.state_bounds
+        self.input_bounds = self._inner.input_bounds
+
+    def reset(self, x0: np.ndarray) -> np.ndarray:
+        return self._inner.reset(x0)
+
+    def step(self, u: np.ndarray) -> np.ndarray:
+        self._k += 1
+        if self._k == self._at:
+            raise lqrl.PlantError(f"plant lost at step {self._at}")
+        return self._inner.step(u)
+
+    def close(self) -> None:
+        pass
+
+
 @pytest.fixture(scope="module")
 def problem() -> lqrl.Problem:
     return lqrl.dc_motor_problem()
@@ -88,28 +110,9 @@ def test_worker_error_stops_the_run_and_the_thread(problem: lqrl.Problem) -> Non
 
 
 def test_worker_thread_stops_when_the_control_loop_fails(problem: lqrl.Problem) -> None:
-    class BrokenPlant:
-        def __init__(self) -> None:
-            self._inner = problem.plant()
-            self._k = 0
-            self.dt = self._inner.dt
-            self.state_bounds = self._inner.state_bounds
-            self.input_bounds = self._inner.input_bounds
-
-        def reset(self, x0: np.ndarray) -> np.ndarray:
-            return self._inner.reset(x0)
-
-        def step(self, u: np.ndarray) -> np.ndarray:
-            self._k += 1
-            if self._k == 450:
-                raise lqrl.PlantError("plant lost at step 450")
-            return self._inner.step(u)
-
-        def close(self) -> None:
-            pass
-
     with pytest.raises(lqrl.PlantError, match="step 450"):
-        lqrl.OnlineLSPI(problem, plant=BrokenPlant()).learn(5.0, seed=0, asynchronous=True)
+        lqrl.OnlineLSPI(problem, plant=_FailingPlant(problem, 450)).learn(
+            5.0, seed=0, asynchronous=True)
     assert not _workers()
 
 
@@ -119,25 +122,6 @@ def test_a_worker_failing_to_stop_does_not_replace_the_plant_error(
     even when stopping the worker fails too (that failure is noted on it)."""
     from lqrl.learning import asynchronous
 
-    class FailsAt300:
-        def __init__(self) -> None:
-            self._inner, self._k = problem.plant(), 0
-            self.dt = self._inner.dt
-            self.state_bounds = self._inner.state_bounds
-            self.input_bounds = self._inner.input_bounds
-
-        def reset(self, x0: np.ndarray) -> np.ndarray:
-            return self._inner.reset(x0)
-
-        def step(self, u: np.ndarray) -> np.ndarray:
-            self._k += 1
-            if self._k == 300:
-                raise lqrl.PlantError("plant lost at step 300")
-            return self._inner.step(u)
-
-        def close(self) -> None:
-            pass
-
     real_close = asynchronous.ImprovementWorker.close
 
     def close(self, timeout: float = 30.0) -> None:
@@ -146,7 +130,8 @@ def test_a_worker_failing_to_stop_does_not_replace_the_plant_error(
 
     monkeypatch.setattr(asynchronous.ImprovementWorker, "close", close)
     with pytest.raises(lqrl.PlantError, match="step 300") as info:
-        lqrl.OnlineLSPI(problem, plant=FailsAt300()).learn(5.0, seed=0, asynchronous=True)
+        lqrl.OnlineLSPI(problem, plant=_FailingPlant(problem, 300)).learn(
+            5.0, seed=0, asynchronous=True)
     partial = info.value.partial_result
     assert partial is not None and partial.n_steps == 299
     assert any("did not stop" in note for note in getattr(info.value, "__notes__", []))

@@ -19,7 +19,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from lqrl._validation import as_bounds, as_matrix, check_sizes, fail
+from lqrl._validation import as_bounds, as_matrix, check_periodic, check_sizes, fail
 
 __all__ = ["RBFGrid", "StateActionBasis"]
 
@@ -53,12 +53,7 @@ class RBFGrid:
     ) -> None:
         self.low, self.high = as_bounds("RBF grid bounds", low, high, names=("low", "high"))
         self.sizes = check_sizes("sizes", sizes, self.low.size)
-        if periodic is None:
-            periodic = (False,) * self.low.size
-        if len(periodic) != self.low.size or not all(
-                isinstance(v, (bool, np.bool_)) for v in periodic):
-            raise fail("periodic", f"{self.low.size} booleans (one per dimension)", periodic)
-        self.periodic = tuple(bool(v) for v in periodic)
+        self.periodic = check_periodic("periodic", periodic, self.low.size, per="dimension")
         n_arr = np.asarray(self.sizes)
         self.periods = np.where(self.periodic, self.high - self.low, 0.0)
         self.centers_1d = [lo + (hi - lo) * np.arange(n) / n if per else np.linspace(lo, hi, n)

@@ -18,7 +18,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from lqrl._validation import as_bounds, check_sizes, fail
+from lqrl._validation import as_bounds, check_periodic, check_sizes
 
 __all__ = ["StateGrid"]
 
@@ -53,12 +53,7 @@ class StateGrid:
                  sizes: Sequence[int], periodic: Sequence[bool] | None = None) -> None:
         self.low, self.high = as_bounds("grid bounds", low, high, names=("low", "high"))
         self.sizes = check_sizes("sizes", sizes, self.low.size)
-        if periodic is None:
-            periodic = (False,) * self.low.size
-        if len(periodic) != self.low.size or not all(
-                isinstance(v, (bool, np.bool_)) for v in periodic):
-            raise fail("periodic", f"{self.low.size} booleans (one per state)", periodic)
-        self.periodic = tuple(bool(v) for v in periodic)
+        self.periodic = check_periodic("periodic", periodic, self.low.size, per="state")
         n = np.asarray(self.sizes)
         per = np.array(self.periodic)
         self.periods = np.where(per, self.high - self.low, 0.0)
