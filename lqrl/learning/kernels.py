@@ -128,6 +128,35 @@ def _policy_action(phi: np.ndarray, x: np.ndarray, kind: int, params: np.ndarray
 
 
 @numba.njit(cache=True, nogil=True)
+def _step_action(k: int, explore: np.ndarray, random_actions: np.ndarray,
+                 a_next: np.ndarray, phi0: np.ndarray, x: np.ndarray, kind: int,
+                 params: np.ndarray, gain: np.ndarray, actions: np.ndarray,
+                 u_low: np.ndarray, u_high: np.ndarray,
+                 u: np.ndarray) -> int:  # pragma: no cover - compiled
+    """The action index of step ``k`` of a segment: the random one if ``explore[k]``,
+    else the policy's (at step 0 computed here, later the one computed a step ago)."""
+    if explore[k]:
+        return random_actions[k]
+    if k > 0:
+        return a_next[k - 1]
+    return _policy_action(phi0, x, kind, params, gain, actions, u_low, u_high, u)
+
+
+@numba.njit(cache=True, nogil=True)
+def _after_step(k: int, steps: int, x: np.ndarray, centers: np.ndarray, inv_widths: np.ndarray,
+                offsets: np.ndarray, periods: np.ndarray, kind: int, params: np.ndarray,
+                gain: np.ndarray, actions: np.ndarray, u_low: np.ndarray, u_high: np.ndarray,
+                u: np.ndarray, phi: np.ndarray, phi_next: np.ndarray,
+                a_next: np.ndarray) -> None:  # pragma: no cover - compiled
+    """What LSTD-Q needs of step ``k`` (of ``steps``) that reached ``x``: ``φ(x)``,
+    the policy's action at ``x``, and ``φ(x)`` as the next step's features."""
+    rbf_vector(x, centers, inv_widths, offsets, periods, phi_next[k])
+    a_next[k] = _policy_action(phi_next[k], x, kind, params, gain, actions, u_low, u_high, u)
+    if k + 1 < steps:
+        phi[k + 1, :] = phi_next[k, :]
+
+
+@numba.njit(cache=True, nogil=True)
 def run_segment(x0: np.ndarray, A: np.ndarray, B: np.ndarray, x_low: np.ndarray,
                 x_high: np.ndarray, actions: np.ndarray, explore: np.ndarray,
                 random_actions: np.ndarray, centers: np.ndarray, inv_widths: np.ndarray,
@@ -149,12 +178,8 @@ def run_segment(x0: np.ndarray, A: np.ndarray, B: np.ndarray, x_low: np.ndarray,
     x = x0.copy()
     rbf_vector(x, centers, inv_widths, offsets, periods, phi[0])
     for k in range(aa.size):
-        if explore[k]:
-            a = random_actions[k]
-        elif k > 0:
-            a = a_next[k - 1]          # the policy at this state: computed one step ago
-        else:
-            a = _policy_action(phi[0], x, kind, params, gain, actions, u_low, u_high, u)
+        a = _step_action(k, explore, random_actions, a_next, phi[0], x, kind, params, gain,
+                         actions, u_low, u_high, u)
         for d in range(n):
             xs[k, d] = x[d]
         for d in range(n):
@@ -167,11 +192,8 @@ def run_segment(x0: np.ndarray, A: np.ndarray, B: np.ndarray, x_low: np.ndarray,
         for d in range(n):
             x[d] = xn[k, d]
         aa[k] = a
-        rbf_vector(x, centers, inv_widths, offsets, periods, phi_next[k])
-        a_next[k] = _policy_action(phi_next[k], x, kind, params, gain, actions, u_low, u_high,
-                                   u)
-        if k + 1 < aa.size:
-            phi[k + 1, :] = phi_next[k, :]
+        _after_step(k, aa.size, x, centers, inv_widths, offsets, periods, kind, params, gain,
+                    actions, u_low, u_high, u, phi, phi_next, a_next)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -218,12 +240,8 @@ def run_segment_fmu(x0: np.ndarray, handle: np.ndarray, hidden_start: np.ndarray
     x = x0.copy()
     rbf_vector(x, centers, inv_widths, offsets, periods, phi[0])
     for k in range(aa.size):
-        if explore[k]:
-            a = random_actions[k]
-        elif k > 0:
-            a = a_next[k - 1]
-        else:
-            a = _policy_action(phi[0], x, kind, params, gain, actions, u_low, u_high, u)
+        a = _step_action(k, explore, random_actions, a_next, phi[0], x, kind, params, gain,
+                         actions, u_low, u_high, u)
         for j in range(m):
             ua[j] = actions[a, j]
         t = clock[0]
@@ -238,9 +256,6 @@ def run_segment_fmu(x0: np.ndarray, handle: np.ndarray, hidden_start: np.ndarray
             xn[k, d] = out[d]
             x[d] = out[d]
         aa[k] = a
-        rbf_vector(x, centers, inv_widths, offsets, periods, phi_next[k])
-        a_next[k] = _policy_action(phi_next[k], x, kind, params, gain, actions, u_low, u_high,
-                                   u)
-        if k + 1 < aa.size:
-            phi[k + 1, :] = phi_next[k, :]
+        _after_step(k, aa.size, x, centers, inv_widths, offsets, periods, kind, params, gain,
+                    actions, u_low, u_high, u, phi, phi_next, a_next)
     return aa.size
