@@ -133,7 +133,7 @@ def test_compiled_failures_carry_the_python_message(fmus, problem, kind, fault,
 def test_compiled_steps_only_where_step_does_no_more(fmus, problem) -> None:
     acts = problem.actions
     with FMUPlant.for_problem(fmus["fmi2"], problem, interface="me") as plant:
-        assert plant.compiled_fmu(acts) is None               # CVode drives the FMU
+        assert plant.compiled_fmu(acts) is not None           # CVode, compiled callbacks
     with _plant(fmus, "fmi2", problem, observe=lambda y: y) as plant:
         assert plant.compiled_fmu(acts) is None               # a Python callable
     with _plant(fmus, "fmi2", problem) as plant:
@@ -221,8 +221,9 @@ def test_dopri5_follows_the_exact_model_closer_than_cvode_and_is_refused_elsewhe
 
 def test_train_scores_the_same_on_one_and_two_workers(fmus, tmp_path, capsys,
                                                        monkeypatch) -> None:
-    """``lqrl train --workers``: the curve on a plant stepped in Python (model exchange
-    with CVode) is the serial one with 2 worker processes; a bad count is named."""
+    """``lqrl train --workers``: the curve of greedy policies (which the scorer steps
+    in Python, on model exchange with CVode here) is the serial one with 2 worker
+    processes; a bad count is named."""
     from lqrl.cli import main
     from lqrl.evaluation import pool
 
@@ -234,8 +235,9 @@ def test_train_scores_the_same_on_one_and_two_workers(fmus, tmp_path, capsys,
     curves = []
     for workers in (1, 2):
         out = tmp_path / f"workers{workers}"
-        assert main(["train", "--plant", spec, "--duration", "10", "--seed", "1",
-                     "--score-on", "plant", "--workers", str(workers), "--out", str(out)]) == 0
+        assert main(["train", "--plant", spec, "--algorithm", "online", "--duration", "10",
+                     "--seed", "1", "--score-on", "plant", "--workers", str(workers),
+                     "--out", str(out)]) == 0
         curves.append((out / "curve.csv").read_text())
     header, *rows = curves[0].splitlines()
     assert len(rows) == 3 and "plant" in header

@@ -389,7 +389,7 @@ _FMU_KINDS = {
     "cs3": ("dc_motor3.fmu", "hidden=", "compiled, re-initialised per pair"),
     "me-dopri5": ("dc_motor.fmu", "interface=me&integrator=dopri5",
                   "compiled, continuous states restored per level"),
-    "me-cvode": ("dc_motor.fmu", "interface=me", "reset and step per pair"),
+    "me-cvode": ("dc_motor.fmu", "interface=me", "compiled, continuous states restored per level"),
     "pythonfmu": ("dc_motor_py.fmu", "inputs=voltage&states=theta,omega&hidden=&"
                   "start=theta0,omega0&tau_c=0.005", "compiled, re-initialised per pair"),
 }
@@ -513,7 +513,7 @@ def test_dp_on_an_fmu_is_the_dp_on_its_model(motor_fmus: Path, motor_model_dp: O
 @_NEEDS_BUILD
 def test_fmu_transitions_on_two_workers_are_the_serial_ones(motor_fmus: Path, monkeypatch,
                                                             capsys) -> None:
-    """A table stepped in Python (model exchange by CVode) spread over 2 worker processes,
+    """A table of model exchange by CVode spread over 2 worker processes,
     each with its own FMU instance, is the table made in this process; bad counts named."""
     from lqrl.dp import transitions as tr
     from lqrl.evaluation import pool

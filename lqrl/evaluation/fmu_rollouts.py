@@ -2,7 +2,7 @@
 
 An FMU instance holds one trajectory's state, so a learning curve on an FMU
 plant simulates its trajectories in turn, each a reset and ``K`` steps. For a
-co-simulation FMU whose steps compile
+FMU whose steps compile
 (:meth:`lqrl.plants.fmu.FMUPlant.compiled_fmu`) and a policy whose compiled form
 acts continuously (the monotone RBF policy, the LQR plus RBF policy),
 :func:`fmu_returns` makes those trajectories in numba: the reset and the steps
@@ -62,7 +62,10 @@ def _rollouts(h: np.ndarray, hidden_start: np.ndarray, memory: np.ndarray,
             for d in range(n):
                 start[d] = x0[i, d]
             clock[0], clock[1] = 0.0, 0.0
-            if not fc.initialise(h, start, hidden, hidden_start, 0.0, False, err):
+            if h[fc.KIND] == fc.ME2:
+                if not fc.initialise_me(h, start, hidden, hidden_start, 0.0, memory, err):
+                    return s * M + i
+            elif not fc.initialise(h, start, hidden, hidden_start, 0.0, False, err):
                 return s * M + i
             if not fc.read_state(h, raw, err):
                 return s * M + i
@@ -115,7 +118,7 @@ def fmu_returns(problem: Problem, prototype: Policy, params: np.ndarray, x0: np.
     form = prototype.compiled()
     if form is None or not isinstance(prototype, RBFPolicy) or int(form.code) not in (
             kernels.MONOTONE, kernels.LQR_PLUS) or params.ndim != 3 or (
-            params.shape[1:] != form.params.shape) or fmu.handle[fc.KIND] == fc.ME2:
+            params.shape[1:] != form.params.shape):
         return None
     centers, inv_widths, offsets, periods = prototype.grid.kernel_arrays()
     S, M = params.shape[0], x0.shape[0]

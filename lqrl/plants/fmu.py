@@ -42,7 +42,6 @@ from lqrl.plants.base import BoxedPlant
 from lqrl.plants.capabilities import CompiledFMU
 from lqrl.plants.fmu_drivers import (
     FATAL,
-    DopriME2Driver,
     ME2Driver,
     SolverFailure,
     open_driver,
@@ -134,11 +133,12 @@ class FMUPlant(BoxedPlant):
     instance_name : str
         Name of the FMU instance in its log messages.
     integrator : {"cvode", "dopri5"}
-        Model exchange only: ``"cvode"`` (fmpy's CVode, BDF, events handled),
-        or ``"dopri5"``, an explicit Dormand-Prince 5(4) integrator with the
-        same tolerances in compiled code, for FMUs without event indicators
-        and time events; it also lets the compiled loop step the FMU (where
-        the plant's states are continuous states of the FMU).
+        Model exchange only: ``"cvode"`` (the CVode of fmpy's SUNDIALS, BDF,
+        events handled, with compiled callbacks), or ``"dopri5"``, an explicit
+        Dormand-Prince 5(4) integrator with the same tolerances, for FMUs
+        without event indicators and time events. Both run in compiled code
+        and let the compiled loop step the FMU where the plant's states are
+        continuous states of the FMU.
 
     Raises
     ------
@@ -367,7 +367,7 @@ class FMUPlant(BoxedPlant):
             values = self._inputs(u)
         self._check_open()
         if self._restart_on_change is not None and self._u_buf[:self._nu] != values:
-            self._restart_on_change.restart = True  # the held input jumps: restart CVode
+            self._restart_on_change.restart_integration()  # the held input jumps
         self._u_buf[:self._nu] = values
         t = float(self._clock[0])
         try:
@@ -408,11 +408,11 @@ class FMUPlant(BoxedPlant):
     def compiled_fmu(self, actions: np.ndarray) -> CompiledFMU | None:
         """The FMU as compiled code steps it (:mod:`lqrl.plants.fmu_compiled`), or None.
 
-        Offered for co-simulation FMUs (FMI 2.0 and 3.0) without ``observe`` and
-        ``actuate`` when every row of ``actions`` lies in the input box: then a
-        compiled step makes the calls :meth:`step` makes, in its order, with the
-        same values. Model exchange (CVode drives the FMU through Python
-        callbacks) and the Python callables are stepped by :meth:`step`.
+        Offered for FMUs without ``observe`` and ``actuate`` when every row of
+        ``actions`` lies in the input box (model exchange: where the plant's
+        states are continuous states of the FMU, without start parameters):
+        then a compiled step makes the calls :meth:`step` makes, in its order,
+        with the same values. Python callables are stepped by :meth:`step`.
 
         Parameters
         ----------
@@ -421,7 +421,7 @@ class FMUPlant(BoxedPlant):
         """
         acts = np.asarray(actions, dtype=float)
         me = isinstance(self._driver, ME2Driver)
-        if me and (not isinstance(self._driver, DopriME2Driver) or self._direct is None):
+        if me and self._direct is None:
             return None
         if (self._observe is not None or self._actuate is not None or self.closed
                 or not self._driver.compiled_functions or self._driver.fatal
@@ -444,11 +444,11 @@ class FMUPlant(BoxedPlant):
         err : ndarray
             The compiled step's failure record: status, failure code, index and value.
         """
-        from lqrl.plants import fmu_compiled as fc
+        from lqrl.plants import fmu_abi as fc
 
         status, code, index = (int(v) for v in err[:3])
         driver = self._driver
-        if code >= fc.F_DERIVATIVES and isinstance(driver, DopriME2Driver):
+        if isinstance(driver, ME2Driver) and code in fc.ME_FAILURES:
             exc = driver.failure(err)
             if isinstance(exc, SolverFailure):
                 return self._error(driver.integrator_name, -1, str(exc))
@@ -505,8 +505,9 @@ class FMUPlant(BoxedPlant):
         (:meth:`compiled_fmu`), each row is initialised once and checked as
         :meth:`reset` checks it; a co-simulation FMU that can get and set its
         FMU state (``canGetAndSetFMUstate``) is restored to it before each
-        further level, another one re-initialised; a model-exchange FMU
-        integrated by ``dopri5`` gets its continuous states and time back. Any
+        further level, another one re-initialised; a model-exchange FMU gets
+        its continuous states and time back (and is initialised again after a
+        level in which an event happened, since events change it). Any
         other FMU plant makes ``reset`` and ``step`` for every pair. The numbers
         are those of ``reset(x[i])`` then ``step(levels[l])`` in every case.
 
@@ -592,16 +593,21 @@ class FMUPlant(BoxedPlant):
                 raise self._table_failure(err, x[done // n_levels])
             return
         for r, row in enumerate(x):
-            self._failed_pair = (r, 0)
-            self._initialise(row, 0.0, carry=False)
-            done = fc.levels_me(fmu.handle, row, levels, 0.0, fmu.dt, fmu.state_low,
-                                fmu.state_high, fmu.memory, fmu.scratch, out[r], err)
-            if done < n_levels:
-                self._failed_pair = (r, done)
-                raise self._table_failure(err, row)
+            first = 0
+            while first < n_levels:        # again from the level after an event
+                self._failed_pair = (r, first)
+                self._initialise(row, 0.0, carry=False)
+                err[:] = 0.0
+                done = first + fc.levels_me(fmu.handle, row, levels[first:], 0.0, fmu.dt,
+                                            fmu.state_low, fmu.state_high, fmu.memory,
+                                            fmu.scratch, out[r, first:], err)
+                if done < n_levels and int(err[1]) != fc.F_REINITIALISE:
+                    self._failed_pair = (r, done)
+                    raise self._table_failure(err, row)
+                first = done
 
     def _table_failure(self, err: np.ndarray, row: np.ndarray) -> PlantError:
-        from lqrl.plants import fmu_compiled as fc
+        from lqrl.plants import fmu_abi as fc
 
         code, index = int(err[1]), int(err[2])
         if code == fc.F_NOT_TAKEN:
@@ -670,23 +676,23 @@ class FMUPlant(BoxedPlant):
         return functools.partial(FMUPlant, path, dt, slo, shi, ilo, ihi, **options)
 
     def _build_handle(self) -> np.ndarray:
-        from lqrl.plants import fmu_compiled as fc
+        from lqrl.plants import fmu_abi as fc
 
         driver = self._driver
         fns = [driver.address(f) if f else 0 for f in driver.compiled_functions]
         h = np.zeros(fc.PARAMS + 4 * len(self._param_calls) + len(self._direct or ()),
                      dtype=np.int64)
         h[fc.KIND] = fc.FMI2 if driver.prefix == "fmi2" else fc.FMI3
-        if isinstance(driver, DopriME2Driver):
+        if isinstance(driver, ME2Driver):
             h[fc.KIND] = fc.ME2
-            h[fc.ME_SET_TIME:fc.ME_COMPLETED + 1] = driver.handle[
-                fc.ME_SET_TIME:fc.ME_COMPLETED + 1]
+            slots = list(fc.ME_SLOTS)
+            h[slots] = driver.handle[slots]
             h[fc.ME_INDEX] = fc.PARAMS + 4 * len(self._param_calls)
             h[h[fc.ME_INDEX]:] = self._direct
         h[fc.COMP] = int(driver.c.value if hasattr(driver.c, "value") else driver.c)
         h[fc.SET_REAL:fc.EXIT + 1] = fns
         addr = ctypes.addressof
-        h[fc.U_VR], h[fc.NU] = addr(self._u_vr), self._nu
+        h[fc.U_VR], h[fc.NU], h[fc.U_LAST] = addr(self._u_vr), self._nu, addr(self._u_buf)
         h[fc.X_VR], h[fc.NX] = addr(self._x_vr), self._nx
         h[fc.H_VR], h[fc.NH] = addr(self._h_vr), self._nh
         h[fc.XS_VR], h[fc.HS_VR], h[fc.N] = addr(self._xs_vr), addr(self._hs_vr), self._n

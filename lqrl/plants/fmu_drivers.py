@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import ctypes
 import functools
-import math
 import shutil
 import tempfile
 from collections import deque
@@ -230,108 +229,91 @@ class CS2Driver(_FMI2):
         self._do_step(self.c, t, dt, fmi2True)
 
 
-class _HeldInput:
-    """fmpy's solver asks its input object to apply itself; the plant already has."""
-
-    def apply(self, time: float, *args: Any, **kwargs: Any) -> None:
-        """Nothing to do: the input is held over the sampling period."""
-
-
-@functools.cache
-def _solver_class() -> type:
-    """fmpy's CVode wrapper with a leaner right-hand side that passes on failures.
-
-    fmpy's own calls three FMU functions through Python wrappers and finds each
-    vector's data with two ctypes casts per call; this one caches the data
-    pointer of each of CVode's vectors (they keep their memory for the solver's
-    life) and lets the driver's ``rhs`` return the status for CVode (negative:
-    stop the integration).
-    """
-    from fmpy.sundials import CVodeSolver
-    from fmpy.sundials.nvector_serial import N_VectorContent_Serial
-
-    class Solver(CVodeSolver):  # type: ignore[misc]
-        rhs: Callable[[float, Any, Any, int], int]
-
-        def f(self, t: float, y: Any, ydot: Any, user_data: Any) -> int:
-            data = self.__dict__.setdefault("_data", {})
-            ky, kd = y.contents.content, ydot.contents.content
-            py = data.get(ky)
-            if py is None:
-                py = data[ky] = ctypes.cast(ky, N_VectorContent_Serial).contents.data
-            pd = data.get(kd)
-            if pd is None:
-                pd = data[kd] = ctypes.cast(kd, N_VectorContent_Serial).contents.data
-            return self.rhs(t, py, pd, self.nx)
-
-    return Solver
-
-
 class ME2Driver(_FMI2):
-    """FMI 2.0 model exchange integrated by CVode (BDF) over each sampling period."""
+    """FMI 2.0 model exchange integrated by CVode (BDF) over each sampling period.
+
+    The integrator and the events run in compiled code (:mod:`lqrl.plants.fmu_cvode`);
+    the driver's :attr:`handle` and :attr:`memory` (slots of
+    :mod:`lqrl.plants.fmu_abi`) are what that code reads, and what the plant's
+    handle copies for the compiled loop.
+    """
 
     integrator_name = "CVode"
+    #: The integrator's code in the handle (slot ``ME_INTEGRATOR``).
+    integrator = 1  # lqrl.plants.fmu_abi.CVODE
+    compiled_functions = ("SetReal", "GetReal", "", "Reset", "SetupExperiment",
+                          "EnterInitializationMode", "ExitInitializationMode")
 
     def _load(self, instance_name: str) -> None:
+        from lqrl.plants import fmu_abi as fa
+        from lqrl.plants.fmu_cvode import new_memory
+
         self._instantiate(FMU2Model, instance_name)
         md = self.model.md
         self.nx, self.nz = md.numberOfContinuousStates, md.numberOfEventIndicators
         self.needs_step = bool(md.modelExchange.needsCompletedIntegratorStep)
         self.solver: Any = None
-        self.callback_error: Exception | None = None
-        self.next_event: float | None = None
         self.continuous = (c_double * max(self.nx, 1))()
-        #: Whether the integrator must restart at the next step: set after an
-        #: initialisation, a state set from outside, and by the plant when the
-        #: held input changes (a jump in the right-hand side). While the input
-        #: stays, CVode goes on with its step size and order.
-        self.restart = True
+        #: What the compiled integrator shares with this side (slots ``M_*``): restart
+        #: flag, tolerance, next time event, ...
+        self.memory = new_memory(self.tolerance, self.nx)
+        self.scratch = np.zeros((9, max(self.nx, 1)))
+        #: failure records: of a period, and of the integrator's callbacks
+        self.err, self.callback_err = np.zeros(4), np.zeros(4)
+        h = np.zeros(fa.PARAMS, dtype=np.int64)
+        h[fa.KIND], h[fa.COMP] = fa.ME2, int(self.c.value if hasattr(self.c, "value")
+                                              else self.c)
+        for slot, function in ((fa.ME_SET_TIME, "SetTime"),
+                               (fa.ME_SET_X, "SetContinuousStates"),
+                               (fa.ME_GET_X, "GetContinuousStates"),
+                               (fa.ME_GET_DX, "GetDerivatives"),
+                               (fa.ME_GET_Z, "GetEventIndicators"),
+                               (fa.ME_ENTER_EVENT, "EnterEventMode"),
+                               (fa.ME_NEW_STATES, "NewDiscreteStates"),
+                               (fa.ME_ENTER_CT, "EnterContinuousTimeMode"),
+                               (fa.ME_NOMINALS, "GetNominalsOfContinuousStates")):
+            h[slot] = self.address(function)
+        h[fa.ME_NX], h[fa.ME_NZ] = self.nx, self.nz
+        h[fa.ME_COMPLETED] = self.address("CompletedIntegratorStep") if self.needs_step else 0
+        h[fa.ME_INTEGRATOR] = self.integrator
+        h[fa.ME_ERR] = self.callback_err.ctypes.data
+        #: The driver's handle: the ``ME_*`` slots (and CVode's ``CV_*`` slots).
+        self.handle = h
 
-    def _rhs(self, t: float, x: Any, dx: Any, nx: int) -> int:
-        """The right-hand side for CVode: time, states, derivatives. A failing
-        derivative call is kept, reported after the step, and stops the
-        integration (a negative return value)."""
-        c = self.c
-        self._raw_set_time(c, t)
-        self._raw_set_x(c, x, nx)
-        status = self._raw_get_dx(c, dx, nx)
-        if status > _WARNING:
-            self.callback_error = FMICallException(function="fmi2GetDerivatives",
-                                                   status=status)
-            self.failure_message = self.log[-1] if self.log else None
-            return -1
-        return 0
+    def restart_integration(self) -> None:
+        """Restart the integrator at the next period (the held input jumps)."""
+        from lqrl.plants.fmu_abi import M_RESTART
+
+        self.memory[M_RESTART] = 1.0
 
     def _event_iteration(self) -> None:
-        fmu = self.fmu
-        needed, self.next_event = True, None
-        while needed:
-            needed, terminate, _, _, defined, when = fmu.newDiscreteStates()
-            if terminate:
-                raise SolverFailure("the FMU requested termination (fmi2NewDiscreteStates)")
-            self.next_event = when if defined else None
+        from lqrl.plants.fmu_cvode import event_iteration
+
+        if not event_iteration(self.handle, self.memory, self.err):
+            raise self.failure(self.err)
+
+    @property
+    def next_event(self) -> float | None:
+        """The time of the next time event the FMU announced, or None."""
+        from lqrl.plants.fmu_abi import M_EVENT_DEFINED, M_EVENT_TIME
+
+        return float(self.memory[M_EVENT_TIME]) if self.memory[M_EVENT_DEFINED] else None
 
     def initialise(self, before: Callable[[], None], t: float) -> None:
         self._setup(before, t)
         self._event_iteration()
         self.fmu.fmi2EnterContinuousTimeMode(self.c)
-        self.restart = True
+        self.restart_integration()
+        self._start_integrator(t)
+
+    def _start_integrator(self, t: float) -> None:
         if self.solver is None:
-            # the integrator calls these for every right-hand side: the library's
-            # functions themselves (fmpy set their argument types), without fmpy's
-            # per-call wrapper; the derivative call's status is checked in _rhs
-            fmu, dll, c = self.fmu, self.fmu.dll, self.c
-            self._raw_get_dx = dll.fmi2GetDerivatives
-            self._raw_set_x, self._raw_set_time = dll.fmi2SetContinuousStates, dll.fmi2SetTime
-            solver = _solver_class()(
-                nx=self.nx, nz=self.nz, get_x=fmu.getContinuousStates,
-                set_x=functools.partial(dll.fmi2SetContinuousStates, c),
-                get_dx=fmu.getDerivatives, get_z=fmu.getEventIndicators,
-                get_nominals=fmu.getNominalsOfContinuousStates,
-                set_time=functools.partial(dll.fmi2SetTime, c), input=_HeldInput(),
-                startTime=t, relativeTolerance=self.tolerance, maxNumSteps=100_000)
-            solver.rhs = self._rhs
-            self.solver = solver
+            from lqrl.plants.fmu_cvode import CVodeSolver
+
+            fmu = self.fmu
+            self.solver = CVodeSolver(self.handle, self.nx, self.nz, self.tolerance, t,
+                                      get_x=fmu.getContinuousStates,
+                                      get_nominals=fmu.getNominalsOfContinuousStates)
 
     def get_states(self) -> Array[c_double]:
         """The continuous-state vector (a buffer owned by the driver)."""
@@ -341,52 +323,50 @@ class ME2Driver(_FMI2):
     def set_states(self) -> None:
         """Write :meth:`get_states`'s buffer back into the FMU."""
         self.fmu.fmi2SetContinuousStates(self.c, self.continuous, self.nx)
-        self.restart = True
+        self.restart_integration()
 
     def advance(self, t: float, dt: float) -> None:
-        fmu, solver, end = self.fmu, self.solver, t + dt
-        self.callback_error = self.failure_message = None
-        time = t
-        if self.restart:
-            solver.reset(time)
-            self.restart = False
-        while True:
-            target = end
-            if self.next_event is not None and time < self.next_event < end:
-                target = self.next_event
-            try:
-                state_event, _, time = solver.step(time, target)
-            except RuntimeError as exc:
-                if self.callback_error is not None:
-                    raise self.callback_error from None
-                raise SolverFailure(str(exc)) from None
-            if self.callback_error is not None:
-                raise self.callback_error
-            fmu.fmi2SetTime(self.c, time)
-            step_event = False
-            if self.needs_step:
-                step_event, terminate = fmu.completedIntegratorStep()
-                if terminate:
-                    raise SolverFailure("the FMU requested termination "
-                                        "(fmi2CompletedIntegratorStep)")
-            time_event = self.next_event is not None and math.isclose(time, self.next_event)
-            if state_event or step_event or time_event:
-                fmu.fmi2EnterEventMode(self.c)
-                self._event_iteration()
-                fmu.fmi2EnterContinuousTimeMode(self.c)
-                solver.reset(time)
-                self.restart = False
-            if time >= end or math.isclose(time, end, rel_tol=1e-12, abs_tol=1e-14):
-                break
-        if time != end:
-            fmu.fmi2SetTime(self.c, end)
+        from lqrl.plants.fmu_cvode import advance
+
+        if not advance(self.handle, t, dt, self.memory, self.err):
+            raise self.failure(self.err)
+
+    def failure(self, err: np.ndarray) -> Exception:
+        """The exception of a failure the compiled integrator or event handling recorded
+        in ``err``: :class:`SolverFailure` or :class:`~fmpy.fmi1.FMICallException`."""
+        from lqrl.plants import fmu_abi as fa
+
+        status, code, index = (int(v) for v in err[:3])
+        if code == fa.F_INTEGRATOR and status < 0:
+            if index == fa.I_CVODE:
+                return SolverFailure(self.solver.message(status) if self.solver else
+                                     f"CVode returned flag {status}")
+            if index == fa.I_TIME_EVENT:
+                return SolverFailure(f"the FMU defines a time event at t = "
+                                     f"{self.next_event:g}; integrator='dopri5' integrates "
+                                     "FMUs without events, use integrator='cvode'")
+            return SolverFailure(_INTEGRATOR_FAILURES.get(index, "failed"))
+        if code == fa.F_EVENT and status < 0:
+            return SolverFailure("the FMU asked for an event (fmi2CompletedIntegratorStep); "
+                                 "integrator='dopri5' integrates FMUs without events, use "
+                                 "integrator='cvode'")
+        if code == fa.F_ME_TERMINATE:
+            where = "fmi2CompletedIntegratorStep" if index else "fmi2NewDiscreteStates"
+            return SolverFailure(f"the FMU requested termination ({where})")
+        self.failure_message = self.log[-1] if self.log else None
+        name = fa.FUNCTIONS[code]
+        if code == fa.F_INTEGRATOR:
+            name = "GetNominalsOfContinuousStates" if index == fa.I_NOMINALS else "SetTime"
+        return FMICallException(function=self.prefix + name, status=status)
 
     def close(self) -> None:
-        self.solver = None  # frees the CVode memory before the library goes
+        solver, self.solver = self.solver, None
+        if solver is not None:
+            solver.close()                 # frees CVode's memory before the library goes
         super().close()
 
 
-#: What a failure code of :func:`lqrl.plants.fmu_compiled.integrate` says.
+#: What a failure code of :func:`lqrl.plants.fmu_dopri.integrate` says.
 _INTEGRATOR_FAILURES = {0: "the step-size controller met a non-finite error estimate",
                         1: "the step size fell below 1e-14 of the sampling period",
                         2: "more than 100,000 steps in one sampling period"}
@@ -395,7 +375,7 @@ _INTEGRATOR_FAILURES = {0: "the step-size controller met a non-finite error esti
 class DopriME2Driver(ME2Driver):
     """FMI 2.0 model exchange without events, integrated in compiled code.
 
-    Dormand-Prince 5(4) (:func:`lqrl.plants.fmu_compiled.integrate`) over each
+    Dormand-Prince 5(4) (:func:`lqrl.plants.fmu_dopri.integrate`) over each
     sampling period, with the relative tolerance and CVode's absolute
     tolerances (the nominal values of the states times it); its step size is
     carried from period to period and starts afresh at each initialisation.
@@ -404,63 +384,33 @@ class DopriME2Driver(ME2Driver):
     """
 
     integrator_name = "Dormand-Prince"
-    compiled_functions = ("SetReal", "GetReal", "", "Reset", "SetupExperiment",
-                          "EnterInitializationMode", "ExitInitializationMode")
+    integrator = 0  # lqrl.plants.fmu_abi.DOPRI5
 
-    def _load(self, instance_name: str) -> None:
-        super()._load(instance_name)
-        from lqrl.plants import fmu_compiled as fc
-
-        nx = max(self.nx, 1)
-        self.memory = np.zeros(2 + nx)
-        self.memory[1] = self.tolerance
-        self.scratch = np.zeros((9, nx))
-        self.err = np.zeros(4)
-        h = np.zeros(fc.PARAMS, dtype=np.int64)
-        h[fc.KIND], h[fc.COMP] = fc.ME2, int(self.c.value if hasattr(self.c, "value")
-                                              else self.c)
-        h[fc.ME_SET_TIME], h[fc.ME_SET_X] = self.address("SetTime"), self.address(
-            "SetContinuousStates")
-        h[fc.ME_GET_X], h[fc.ME_GET_DX] = self.address("GetContinuousStates"), self.address(
-            "GetDerivatives")
-        h[fc.ME_NX] = self.nx
-        h[fc.ME_COMPLETED] = self.address("CompletedIntegratorStep") if self.needs_step else 0
-        self.handle = h
+    def restart_integration(self) -> None:
+        """Nothing: the step size carries on over a jump of the input or the state."""
 
     def initialise(self, before: Callable[[], None], t: float) -> None:
+        from lqrl.plants import fmu_abi as fa
+
         self._setup(before, t)
         self._event_iteration()
         self.fmu.fmi2EnterContinuousTimeMode(self.c)
         if self.next_event is not None:
-            raise SolverFailure(f"the FMU defines a time event at t = {self.next_event:g}; "
-                                "integrator='dopri5' integrates FMUs without events, use "
-                                "integrator='cvode'")
+            err = np.array([-1.0, fa.F_INTEGRATOR, fa.I_TIME_EVENT, 0.0])
+            raise self.failure(err)
         nominal = (c_double * max(self.nx, 1))()
         self.fmu.fmi2GetNominalsOfContinuousStates(self.c, nominal, self.nx)
-        self.memory[0] = 0.0
-        self.memory[2:2 + self.nx] = np.array(nominal[:self.nx]) * self.tolerance
+        self.memory[fa.M_STEP] = 0.0
+        self.memory[fa.M_ATOL:fa.M_ATOL + self.nx] = np.array(nominal[:self.nx]) * (
+            self.tolerance)
 
     def advance(self, t: float, dt: float) -> None:
-        from lqrl.plants import fmu_compiled as fc
+        from lqrl.plants import fmu_abi as fa
+        from lqrl.plants.fmu_dopri import integrate
 
-        if not fc.integrate(self.handle, t, dt, self.memory[1], self.memory[2:], self.memory,
-                            self.scratch, self.err):
+        if not integrate(self.handle, t, dt, self.memory[fa.M_TOL], self.memory[fa.M_ATOL:],
+                         self.memory, self.scratch, self.err):
             raise self.failure(self.err)
-
-    def failure(self, err: np.ndarray) -> Exception:
-        """The exception of a failure :func:`~lqrl.plants.fmu_compiled.integrate` recorded."""
-        from lqrl.plants import fmu_compiled as fc
-
-        status, code, index = (int(v) for v in err[:3])
-        if code == fc.F_INTEGRATOR and status < 0:
-            return SolverFailure(_INTEGRATOR_FAILURES.get(index, "failed"))
-        if code == fc.F_EVENT and status < 0:
-            return SolverFailure("the FMU asked for an event (fmi2CompletedIntegratorStep); "
-                                 "integrator='dopri5' integrates FMUs without events, use "
-                                 "integrator='cvode'")
-        self.failure_message = self.log[-1] if self.log else None
-        name = {fc.F_INTEGRATOR: "SetTime"}.get(code, fc.FUNCTIONS[code])
-        return FMICallException(function=self.prefix + name, status=status)
 
 
 _FMI3_CTYPES = {"Float64": c_double, "Float32": c_float, "Int8": c_int8, "UInt8": c_uint8,
