@@ -34,9 +34,9 @@ from numba import types
 from numba.extending import intrinsic
 
 __all__ = ["CVODE", "DOPRI5", "FMI2", "FMI3", "FUNCTIONS", "I_CVODE", "I_NOMINALS",
-           "I_TIME_EVENT", "ME2", "ME_FAILURES", "ME_SLOTS", "OK", "ONE32", "PARAMS", "TAKEN_TOLERANCE",
-           "ZERO32", "call1", "call2", "call3", "call4", "call5", "call6", "call8", "doubles",
-           "failed", "int32s", "int64s", "pointer1", "record", "values"]
+           "I_TIME_EVENT", "ME2", "ME_FAILURES", "ME_SLOTS", "OK", "ONE32", "PARAMS",
+           "TAKEN_TOLERANCE", "ZERO32", "call1", "call2", "call3", "call4", "call5", "call6",
+           "call8", "doubles", "failed", "int32s", "int64s", "pointer1", "record", "values"]
 
 #: Handle kinds: FMI 2.0 and 3.0 co-simulation, FMI 2.0 model exchange.
 FMI2, FMI3, ME2 = 0, 1, 2
