@@ -13,7 +13,7 @@ Prints the figures and writes ``benchmarks/fmu_speed.json``.
 Cases: ``linear`` (``problem.plant()``, compiled loop), ``cs2`` (FMI 2.0
 co-simulation, compiled FMU steps), ``cs2-python`` (the same with
 ``LSPIConfig(compiled=False)``), ``cs3`` (FMI 3.0 co-simulation), ``me``
-(FMI 2.0 model exchange, CVode through fmpy, the Python loop), ``me-dopri5``
+(FMI 2.0 model exchange, CVode with compiled callbacks, compiled), ``me-dopri5``
 (model exchange with ``integrator="dopri5"``, compiled).
 
 Usage::

@@ -10,13 +10,9 @@ and cached where :mod:`lqrl.learning.kernels` caches its own.
 
 from __future__ import annotations
 
-import os
+import lqrl._numba_cache  # noqa: F401  (first: points numba's cache, see there)
 
-import platformdirs
-
-os.environ.setdefault("NUMBA_CACHE_DIR", os.path.join(platformdirs.user_cache_dir("lqrl"),
-                                                      "numba"))
-
+# isort: split
 import numba
 import numpy as np
 

@@ -25,23 +25,16 @@ Everything random is drawn by the caller, in the documented order; the
 kernel only reads it. Other plants (FMUs) and the asynchronous loop run the
 same steps in Python.
 
-Compiled once per machine and cached in the user's cache directory
-(``platformdirs.user_cache_dir("lqrl")``, or wherever ``NUMBA_CACHE_DIR``
-points), never inside the installed package; the first run pays the
-compilation.
+Compiled once per machine and state of lqrl's sources, and cached in the
+user's cache directory (:mod:`lqrl._numba_cache`), never inside the installed
+package; the first run pays the compilation.
 """
 
 from __future__ import annotations
 
-import os
+import lqrl._numba_cache  # noqa: F401  (first: points numba's cache, see there)
 
-import platformdirs
-
-# numba writes its cache beside the module unless told otherwise: keep it out of
-# site-packages (an installed package must not grow files that shadow a later install)
-os.environ.setdefault("NUMBA_CACHE_DIR", os.path.join(platformdirs.user_cache_dir("lqrl"),
-                                                      "numba"))
-
+# isort: split
 import numba
 import numpy as np
 
