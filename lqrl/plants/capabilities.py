@@ -57,6 +57,9 @@ class CompiledFMU(NamedTuple):
     state_high: np.ndarray
     memory: np.ndarray
     scratch: np.ndarray
+    #: Addresses of the FMU-state functions (get, set, free) of a co-simulation FMU
+    #: that can get and set its state, else zeros or None.
+    state_functions: np.ndarray | None = None
 
 
 @runtime_checkable

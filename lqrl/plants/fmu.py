@@ -54,6 +54,7 @@ from lqrl.plants.fmu_model import (
     is_readable_real,
     is_settable_state,
 )
+from lqrl.plants.fmu_tables import FMUTransitions
 from lqrl.problems.problem import Problem
 
 __all__ = ["DC_MOTOR_HIDDEN", "DC_MOTOR_INPUTS", "DC_MOTOR_STATES", "BatchFMUPlant", "FMUPlant"]
@@ -290,10 +291,8 @@ class FMUPlant(BoxedPlant):
         #: advance it too (:class:`~lqrl.plants.capabilities.CompiledFMU`)
         self._clock = np.zeros(2)
         self._handle: np.ndarray | None = None
-        self._batch_twin: FMUPlant | None = None
+        self._transitions = FMUTransitions(self)
         self._fmu_state: np.ndarray | None = None
-        #: (row, level) of the pair a failing transition table stopped at
-        self._failed_pair = (0, 0)
         initial = np.array([float(v.start) if v.start is not None else 0.0
                             for v in (s_vars or x_vars)])
         try:
@@ -399,9 +398,8 @@ class FMUPlant(BoxedPlant):
 
     def close(self) -> None:
         """Free the FMU instance and delete its extracted folder (idempotent)."""
-        twin, self._batch_twin, self._handle = self._batch_twin, None, None
-        if twin is not None:
-            twin.close()
+        self._handle = None
+        self._transitions.close()
         self._finalizer()
 
     # -- compiled steps ----------------------------------------------------------------
@@ -433,7 +431,8 @@ class FMUPlant(BoxedPlant):
         memory, scratch = (self._driver.memory, self._driver.scratch) if me else (
             np.zeros(1), np.empty((1, 1)))
         return CompiledFMU(self._handle, np.array([*self._hidden_start, 0.0]), self._clock,
-                           self._dt, self._slo, self._shi, memory, scratch)
+                           self._dt, self._slo, self._shi, memory, scratch,
+                           self._state_functions())
 
     def compiled_failure(self, err: np.ndarray) -> Exception:
         """The :class:`~lqrl.errors.PlantError` :meth:`step` raises for the failure a
@@ -458,6 +457,11 @@ class FMUPlant(BoxedPlant):
                                f"{float(err[3])}")
         if code == fc.F_TERMINATE:
             return self._error("DoStep", -1, "the FMU requested termination (fmi3DoStep)")
+        if code in (fc.F_GET_FMU_STATE, fc.F_SET_FMU_STATE):
+            name = fc.FUNCTIONS[code]
+            if driver.prefix == "fmi3":
+                name = name.replace("FMUstate", "FMUState")
+            return self._error(driver.prefix + name, status)
         setter, getter = driver.compiled_functions[:2]
         name = {fc.F_SET_INPUT: setter, fc.F_SET_START: setter, fc.F_GET_STATE: getter,
                 fc.F_GET_HIDDEN: getter}.get(code, fc.FUNCTIONS[code])
@@ -469,30 +473,6 @@ class FMUPlant(BoxedPlant):
     #: :meth:`step` (whose FMU may carry integrator state from step to step), not
     #: :meth:`step` itself, so the scorer keeps simulating trajectories.
     batch_step_is_step = False
-
-    def _batch_step(self, x: np.ndarray, u: np.ndarray, t: float = 0.0) -> np.ndarray:
-        """:meth:`BatchFMUPlant.batch_step`."""
-        from lqrl.plants import fmu_compiled as fc
-
-        x = self._checked_rows("x", x, self._n, self._slo, self._shi,
-                               "states inside the state box")
-        u = np.ascontiguousarray(np.atleast_2d(u), dtype=float)
-        if u.shape != (len(x), self._nu):
-            raise fail("x, u", f"arrays of shapes (M, {self._n}) and (M, {self._nu})",
-                       f"shapes {x.shape} and {u.shape}")
-        self._checked_rows("u", u, self._nu, self._ilo, self._ihi,
-                           f"inputs inside [{self._ilo_l}, {self._ihi_l}]")
-        self._check_open()
-        twin = self._twin()
-        fmu = twin.compiled_fmu(u[:1])
-        assert fmu is not None
-        out, err = np.empty_like(x), np.zeros(4)
-        done = fc.batch(fmu.handle, x, u, float(t), fmu.dt, fmu.state_low, fmu.state_high,
-                        fmu.hidden_start, out, err)
-        if done < len(x):
-            twin._clock[:] = (float(t), 0.0)
-            raise twin.compiled_failure(err)
-        return out
 
     def transition_table(self, x: np.ndarray, levels: np.ndarray) -> np.ndarray:
         """The state :meth:`step` returns under each of ``levels`` right after
@@ -536,94 +516,14 @@ class FMUPlant(BoxedPlant):
             The FMU fails, or does not take a row as its initial state (the
             message names the pair).
         """
-        x = self._checked_rows("x", x, self._n, self._slo, self._shi,
-                               "states inside the state box")
-        levels = self._checked_rows("levels", levels, self._nu, self._ilo, self._ihi,
-                                    f"input levels inside [{self._ilo_l}, {self._ihi_l}]")
         self._check_open()
-        twin = self._twin()
-        out = np.empty((len(x), len(levels), self._n))
-        fmu = twin.compiled_fmu(levels)
-        try:
-            if fmu is None:
-                for r, row in enumerate(x):
-                    for lv, u in enumerate(levels):
-                        twin._failed_pair = (r, lv)
-                        twin.reset(row)
-                        out[r, lv] = twin.step(u)
-            else:
-                twin._compiled_table(fmu, x, levels, out)
-        except PlantError as exc:
-            r, lv = twin._failed_pair
-            raise PlantError(f"{exc} (the transition of state {x[r].tolist()} under input "
-                             f"{levels[lv].tolist()})") from exc
-        return out
+        return self._transitions.table(x, levels)
 
     @property
     def transition_table_source(self) -> str:
         """How :meth:`transition_table` makes its pairs, and the hidden states it
         starts at their reset values."""
-        fmu = self.compiled_fmu(self._ilo[None, :])
-        if fmu is None:
-            how = "transition table: reset and step per pair"
-        elif self.interface == "me":
-            how = "transition table: compiled, continuous states restored per level"
-        elif self._state_functions()[0]:
-            how = "transition table: compiled, FMU state restored per level"
-        else:
-            how = "transition table: compiled, re-initialised per pair"
-        hidden = self._names[2]
-        if hidden:
-            how += f"; hidden states {', '.join(hidden)} at their reset values"
-        return how
-
-    def _compiled_table(self, fmu: CompiledFMU, x: np.ndarray, levels: np.ndarray,
-                        out: np.ndarray) -> None:
-        """:meth:`transition_table` on this instance, in compiled code."""
-        from lqrl.plants import fmu_compiled as fc
-
-        err, n_levels = np.zeros(4), len(levels)
-        self._clock[:] = 0.0
-        self._failed_pair = (0, 0)
-        if self.interface == "cs":
-            done = fc.table_cs(fmu.handle, self._state_functions(), x, levels, 0.0, fmu.dt,
-                               fmu.state_low, fmu.state_high, fmu.hidden_start, out, err)
-            if done < len(x) * n_levels:
-                self._failed_pair = divmod(done, n_levels)
-                raise self._table_failure(err, x[done // n_levels])
-            return
-        for r, row in enumerate(x):
-            first = 0
-            while first < n_levels:        # again from the level after an event
-                self._failed_pair = (r, first)
-                self._initialise(row, 0.0, carry=False)
-                err[:] = 0.0
-                done = first + fc.levels_me(fmu.handle, row, levels[first:], 0.0, fmu.dt,
-                                            fmu.state_low, fmu.state_high, fmu.memory,
-                                            fmu.scratch, out[r, first:], err)
-                if done < n_levels and int(err[1]) != fc.F_REINITIALISE:
-                    self._failed_pair = (r, done)
-                    raise self._table_failure(err, row)
-                first = done
-
-    def _table_failure(self, err: np.ndarray, row: np.ndarray) -> PlantError:
-        from lqrl.plants import fmu_abi as fc
-
-        code, index = int(err[1]), int(err[2])
-        if code == fc.F_NOT_TAKEN:
-            via = (f"start parameters {list(self._starts[0])}" if self._starts[0]
-                   else f"start values of {list(self._names[1])}")
-            return PlantError(
-                f"FMU {self._model.identifier!r} did not take the initial state through the "
-                f"{via}: set {row.tolist()}, observed {self._names[1][index]} = "
-                f"{float(err[3])} after initialisation")
-        if code in (fc.F_GET_FMU_STATE, fc.F_SET_FMU_STATE):
-            name = fc.FUNCTIONS[code]
-            if self._driver.prefix == "fmi3":
-                name = name.replace("FMUstate", "FMUState")
-            return self._error(self._driver.prefix + name, int(err[0]))
-        exc = self.compiled_failure(err)
-        return exc if isinstance(exc, PlantError) else PlantError(str(exc))
+        return self._transitions.source()
 
     def _state_functions(self) -> np.ndarray:
         """Addresses of the FMU-state functions (get, set, free) of a co-simulation FMU
@@ -641,25 +541,6 @@ class FMUPlant(BoxedPlant):
                 if not self._fmu_state.all():
                     self._fmu_state[:] = 0
         return self._fmu_state
-
-    def _twin(self) -> FMUPlant:
-        """The second instance that batch steps and transition tables use."""
-        if self._batch_twin is None:
-            path, dt, slo, shi, ilo, ihi, options = self._recipe
-            self._batch_twin = FMUPlant(path, dt, slo, shi, ilo, ihi, **options)
-        return self._batch_twin
-
-    def _checked_rows(self, option: str, rows: np.ndarray, width: int, low: np.ndarray,
-                      high: np.ndarray, box: str) -> np.ndarray:
-        """``rows`` as a C-contiguous (M, width) float array inside ``[low, high]``
-        (``box``: what the rows must lie inside, e.g. "states inside the state box")."""
-        a = np.ascontiguousarray(np.atleast_2d(np.asarray(rows, dtype=float)))
-        if a.ndim != 2 or a.shape[1] != width:
-            raise fail(option, f"an array of shape (M, {width})", f"shape {a.shape}")
-        outside = np.any((a < low) | (a > high) | ~np.isfinite(a), axis=1)
-        if outside.any():
-            raise fail(option, box, a[outside][:3])
-        return a
 
     def _batch_eligible(self) -> bool:
         return not self._nh and self.interface == "cs" and self.compiled_fmu(
@@ -725,6 +606,11 @@ class FMUPlant(BoxedPlant):
     def variables(self) -> tuple[str, ...]:
         """Names of all variables of the FMU."""
         return tuple(self._model.variables)
+
+    @property
+    def hidden_states(self) -> tuple[str, ...]:
+        """The FMU variables that are hidden states (``hidden_states``)."""
+        return self._names[2]
 
     @property
     def log(self) -> tuple[str, ...]:
@@ -854,4 +740,5 @@ class BatchFMUPlant(FMUPlant):
         compiled step; the plant's own instance is untouched. States outside
         the state box and inputs outside the input box are refused.
         """
-        return self._batch_step(x, u, t)
+        self._check_open()
+        return self._transitions.batch_step(x, u, t)
