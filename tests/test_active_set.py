@@ -16,14 +16,11 @@ from scipy.sparse.csgraph import connected_components
 from lqrl import LSPIConfig
 from lqrl.errors import InvalidParameterError
 from lqrl.learning import active_set, graphs, monotone_fit
-from lqrl.learning.active_set import (
-    ActiveSetShortcut,
-    DifferenceActiveSet,
-    ShortcutBackend,
-    WorkingSetBackend,
-)
+from lqrl.learning.active_set import ActiveSetShortcut, ShortcutBackend, WorkingSetBackend
 from lqrl.learning.basis import RBFGrid
 from lqrl.learning.monotone_fit import MonotonePolicyFit
+from lqrl.learning.plateau_search import PlateauActiveSet
+from lqrl.learning.plateau_set import DifferenceActiveSet
 
 
 def _tiny() -> ActiveSetShortcut:
@@ -212,7 +209,7 @@ def test_plateau_finder_reaches_qpoases_optimum_from_the_previous_solution(
     phi = plain.phi
     h = 2.0 * phi.T @ phi
     c = sp.csr_matrix(plain.constraints)
-    finder = active_set.PlateauActiveSet(h, c)
+    finder = PlateauActiveSet(h, c)
     prev = np.zeros(grid.size)
     for t in targets:
         exact, ok = plain.fit(t, prev.reshape(1, -1))
@@ -229,7 +226,7 @@ def test_plateau_finder_reaches_qpoases_optimum_from_the_previous_solution(
 
 
 def test_plateau_finder_refuses_an_infeasible_start() -> None:
-    finder = active_set.PlateauActiveSet(np.eye(2), sp.csr_matrix([[1.0, -1.0]]))
+    finder = PlateauActiveSet(np.eye(2), sp.csr_matrix([[1.0, -1.0]]))
     assert finder.solve(np.zeros(2), np.array([1.0, 0.0])) is None
     x, lam = finder.solve(np.array([-1.0, 1.0]), np.zeros(2))    # optimum x0 = x1 = 0
     np.testing.assert_allclose(x, [0.0, 0.0], atol=1e-12)
@@ -238,7 +235,7 @@ def test_plateau_finder_refuses_an_infeasible_start() -> None:
 
 def test_plateau_finder_refuses_other_rows() -> None:
     with pytest.raises(InvalidParameterError, match="constraints"):
-        active_set.PlateauActiveSet(np.eye(2), sp.csr_matrix([[1.0, 1.0]]))
+        PlateauActiveSet(np.eye(2), sp.csr_matrix([[1.0, 1.0]]))
 
 
 def _finder_case() -> tuple[np.ndarray, sp.csr_matrix, list[np.ndarray], np.ndarray]:
@@ -254,8 +251,8 @@ def test_plateau_finder_flow_from_arrays_equals_the_sparse_form() -> None:
     """The maximum flow's graph and cut built from arrays (rows joining distinct pairs)
     give the same steps as the scipy.sparse form used when pairs repeat."""
     h, c, gs, x0 = _finder_case()
-    fast = active_set.PlateauActiveSet(h, c)
-    slow = active_set.PlateauActiveSet(h, c)
+    fast = PlateauActiveSet(h, c)
+    slow = PlateauActiveSet(h, c)
     assert fast._unique
     slow._unique = False
     steps = []
@@ -274,7 +271,7 @@ def test_handed_over_plateaus_give_the_same_working_set_solution() -> None:
     """A working set given the finder's factorized plateaus solves exactly as one that
     factorizes them itself, and a partition whose rows differ is not used."""
     h, c, gs, x0 = _finder_case()
-    finder = active_set.PlateauActiveSet(h, c)
+    finder = PlateauActiveSet(h, c)
     for g in gs:
         xf, lam = finder.solve(g, x0, 1e-9)
         part = finder.partition
@@ -296,7 +293,7 @@ def test_refined_multipliers_certify_stationarity_to_rounding() -> None:
     (stationary to 2⁻²⁰ of the residual) into multipliers that are nonnegative and
     stationary to 1e-9 relative, on the same working set."""
     h, c, gs, x0 = _finder_case()
-    finder = active_set.PlateauActiveSet(h, c)
+    finder = PlateauActiveSet(h, c)
     for g in gs:
         x, lam = finder.solve(g, x0, 1e-9)
         rows = finder.partition.rows
