@@ -47,6 +47,9 @@ KINDS = {
     "me-dopri5": ("fmi2", {"interface": "me", "integrator": "dopri5"}),
     "me-dopri5-inductance": ("fmi2", {"interface": "me", "integrator": "dopri5",
                                       "parameters": {"use_inductance": True}}),
+    "me-cvode": ("fmi2", {"interface": "me"}),
+    "me-cvode-inductance": ("fmi2", {"interface": "me",
+                                     "parameters": {"use_inductance": True}}),
 }
 
 
@@ -93,7 +96,7 @@ def test_compiled_segments_are_the_python_steps_bit_for_bit(fmus, problem, kind)
     np.testing.assert_array_equal(a1, a0)
 
 
-@pytest.mark.parametrize("kind", ["fmi2-inductance", "fmi3", "me-dopri5"])
+@pytest.mark.parametrize("kind", ["fmi2-inductance", "fmi3", "me-dopri5", "me-cvode"])
 def test_compiled_learning_run_equals_the_python_loop(fmus, problem, kind) -> None:
     results = []
     for compiled in (True, False):
@@ -109,7 +112,9 @@ def test_compiled_learning_run_equals_the_python_loop(fmus, problem, kind) -> No
     ("fmi2", 1, "fmi2DoStep returned status 3 .* injected fault"),
     ("fmi2", 2, "non-finite output"),
     ("me-dopri5", 1, "fmi2GetDerivatives returned status 3"),
-    ("me-dopri5", 2, "Dormand-Prince failed|non-finite")])
+    ("me-dopri5", 2, "Dormand-Prince failed|non-finite"),
+    ("me-cvode", 1, "fmi2GetDerivatives returned status 3 .* injected fault"),
+    ("me-cvode", 2, "CVode failed .*CVode error|non-finite")])
 def test_compiled_failures_carry_the_python_message(fmus, problem, kind, fault,
                                                     words) -> None:
     messages, counts = [], []
@@ -175,7 +180,7 @@ def test_plants_with_hidden_states_do_not_batch_step(fmus, problem) -> None:
         assert not isinstance(plant, SupportsBatchSteps)
 
 
-@pytest.mark.parametrize("kind", ["fmi2-inductance", "fmi3"])
+@pytest.mark.parametrize("kind", ["fmi2-inductance", "fmi3", "me-cvode"])
 def test_compiled_learning_curve_on_the_fmu_equals_the_python_scores(fmus, problem,
                                                                      kind) -> None:
     with _plant(fmus, kind, problem) as plant:
