@@ -120,22 +120,32 @@ def _callback_failure(h: np.ndarray, status: np.int32, code: int) -> np.int32:  
     return np.int32(-1)
 
 
-@numba.cfunc(types.int32(types.float64, types.int64, types.int64, types.int64), cache=True)
-def _rhs(t: float, y: int, ydot: int, user_data: int) -> np.int32:  # pragma: no cover
-    """CVode's right-hand side: ``ydot = f(t, y)`` of the FMU (user data: the handle)."""
-    h = int64s(user_data, PARAMS)
+@numba.njit(cache=True)
+def _at(h: np.ndarray, t: float, y: int) -> np.int32:  # pragma: no cover - compiled
+    """Set the FMU's time and continuous states to CVode's ``(t, y)``; 0, or -1 on a
+    failure (recorded)."""
     c, nx = h[COMP], np.int64(h[ME_NX])
     st = call2(h[ME_SET_TIME], c, t)
     if failed(st):
         return _callback_failure(h, st, F_INTEGRATOR)
-    dx = pointer1(h[CV_ARRAY], ydot)
+    if nx > 0:
+        st = call3(h[ME_SET_X], c, pointer1(h[CV_ARRAY], y), nx)
+        if failed(st):
+            return _callback_failure(h, st, F_SET_X)
+    return np.int32(0)
+
+
+@numba.cfunc(types.int32(types.float64, types.int64, types.int64, types.int64), cache=True)
+def _rhs(t: float, y: int, ydot: int, user_data: int) -> np.int32:  # pragma: no cover
+    """CVode's right-hand side: ``ydot = f(t, y)`` of the FMU (user data: the handle)."""
+    h = int64s(user_data, PARAMS)
+    if _at(h, t, y) != 0:
+        return np.int32(-1)
+    dx, nx = pointer1(h[CV_ARRAY], ydot), np.int64(h[ME_NX])
     if nx == 0:                        # no continuous states: CVode integrates a dummy
         doubles(dx, 1)[0] = 0.0
         return np.int32(0)
-    st = call3(h[ME_SET_X], c, pointer1(h[CV_ARRAY], y), nx)
-    if failed(st):
-        return _callback_failure(h, st, F_SET_X)
-    st = call3(h[ME_GET_DX], c, dx, nx)
+    st = call3(h[ME_GET_DX], h[COMP], dx, nx)
     if failed(st):
         return _callback_failure(h, st, F_DERIVATIVES)
     return np.int32(0)
@@ -145,15 +155,9 @@ def _rhs(t: float, y: int, ydot: int, user_data: int) -> np.int32:  # pragma: no
 def _roots(t: float, y: int, gout: int, user_data: int) -> np.int32:  # pragma: no cover
     """CVode's root function: the FMU's event indicators at ``(t, y)``."""
     h = int64s(user_data, PARAMS)
-    c, nx = h[COMP], np.int64(h[ME_NX])
-    st = call2(h[ME_SET_TIME], c, t)
-    if failed(st):
-        return _callback_failure(h, st, F_INTEGRATOR)
-    if nx > 0:
-        st = call3(h[ME_SET_X], c, pointer1(h[CV_ARRAY], y), nx)
-        if failed(st):
-            return _callback_failure(h, st, F_SET_X)
-    st = call3(h[ME_GET_Z], c, gout, np.int64(h[ME_NZ]))
+    if _at(h, t, y) != 0:
+        return np.int32(-1)
+    st = call3(h[ME_GET_Z], h[COMP], gout, np.int64(h[ME_NZ]))
     if failed(st):
         return _callback_failure(h, st, F_INDICATORS)
     return np.int32(0)
