@@ -21,6 +21,8 @@ as a 32-bit integer.
 
 from __future__ import annotations
 
+from typing import Any
+
 import lqrl._numba_cache  # noqa: F401  (first: points numba's cache, see there)
 
 # isort: split
@@ -105,13 +107,22 @@ FUNCTIONS = ("", "SetReal", "DoStep", "GetReal", "Reset", "SetupExperiment",
 #: initialisation (:class:`~lqrl.plants.FMUPlant`'s reset allows the same).
 TAKEN_TOLERANCE = 1e-9
 
-def _codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
-    """Call the function at the address ``args[0]`` with ``args[1:]``; an int32 back."""
-    from llvmlite import ir
 
-    argtys = [context.get_value_type(t) for t in signature.args[1:]]
-    fn = builder.inttoptr(args[0], ir.FunctionType(ir.IntType(32), argtys).as_pointer())
-    return builder.call(fn, args[1:])
+def _calling(bits: int) -> Any:
+    """The code generator of a call of the function at the address ``args[0]`` with
+    ``args[1:]``, returning a ``bits``-bit integer (a status, or a pointer)."""
+
+    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+        from llvmlite import ir
+
+        argtys = [context.get_value_type(t) for t in signature.args[1:]]
+        fn = builder.inttoptr(args[0], ir.FunctionType(ir.IntType(bits), argtys).as_pointer())
+        return builder.call(fn, args[1:])
+
+    return codegen
+
+
+_codegen, _pointer_codegen = _calling(32), _calling(64)
 
 
 @intrinsic
@@ -154,15 +165,6 @@ def call6(typingctx, f, a, b, c, d, e, g):  # type: ignore[no-untyped-def]  # pr
 def call8(typingctx, f, a, b, c, d, e, g, i, j):  # type: ignore[no-untyped-def]  # pragma: no cover
     """``f(a, b, c, d, e, g, i, j)``."""
     return types.int32(f, a, b, c, d, e, g, i, j), _codegen
-
-
-def _pointer_codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
-    """Call the function at the address ``args[0]`` with ``args[1:]``; a pointer back."""
-    from llvmlite import ir
-
-    argtys = [context.get_value_type(t) for t in signature.args[1:]]
-    fn = builder.inttoptr(args[0], ir.FunctionType(ir.IntType(64), argtys).as_pointer())
-    return builder.call(fn, args[1:])
 
 
 @intrinsic
