@@ -230,22 +230,22 @@ def test_dopri5_is_refused_for_an_fmu_with_event_indicators(end_stop) -> None:
 # -- a learning problem on the FMU ------------------------------------------------------
 
 DT, WALL = 0.02, -0.5
-#: The plant's end stop at the lower bound of the position box; a constant push toward
-#: it from a time event inside the 6th period of every trial.
+#: The plant's end stop just below the position box (a state on the stop moving into it
+#: is an impact, which the FMU makes at initialisation, so reset would refuse it); a
+#: constant push toward it from a time event inside the 6th period of every trial.
 PARAMETERS = {"wall": WALL, "restitution": 0.7, "t_switch": 0.11, "f_switch": -2.5}
 
 
 @pytest.fixture(scope="module")
 def problem() -> lqrl.Problem:
-    """A double integrator (the FMU without its stop) kept near the origin; score states
-    off the stop (a state on it moving into it is an impact, which reset refuses)."""
+    """A double integrator (the FMU without its stop) kept near the origin."""
     system = control.ss([[1.0, DT], [0.0, 1.0]], [[DT * DT / 2.0], [DT]], np.eye(2),
                         np.zeros((2, 1)), DT, states=["position", "velocity"],
                         inputs=["force"])
     eval_states = np.array([(p, v) for p in (-0.4, 0.0, 0.4) for v in (-2.0, -1.0, 0.0, 1.0,
                                                                       2.0)])
     return lqrl.Problem(system=system, Q=np.diag([1.0, 0.1]), R=[[0.01]], gamma=0.95,
-                        state_low=[WALL, -2.0], state_high=[0.5, 2.0], input_low=[-3.0],
+                        state_low=[WALL + 0.005, -2.0], state_high=[0.5, 2.0], input_low=[-3.0],
                         input_high=[3.0], actions=[-3.0, 0.0, 3.0], eval_states=eval_states,
                         name="end_stop")
 
@@ -259,10 +259,21 @@ def problem_plant(fmu: Path, problem: lqrl.Problem, **extra) -> FMUPlant:
 CONFIG = {"sizes": (5, 5), "trial_length": 1.0, "n_samples": 100, "snapshot_interval": 2.0}
 
 
-def test_compiled_learning_run_equals_the_python_loop(end_stop, problem) -> None:
+#: Impacts as state events (the event indicator) and as step events
+#: (fmi2CompletedIntegratorStep).
+DETECTION = pytest.mark.parametrize("detection", [0, 1], ids=["state-events", "step-events"])
+
+
+def test_the_plant_follows_the_plant_protocol(end_stop, problem) -> None:
+    with problem_plant(end_stop, problem) as plant:
+        lqrl.check_plant(plant, rng=0)              # raises naming every rule it breaks
+
+
+@DETECTION
+def test_compiled_learning_run_equals_the_python_loop(end_stop, problem, detection) -> None:
     results, handled = [], []
     for compiled in (True, False):
-        with problem_plant(end_stop, problem) as plant:
+        with problem_plant(end_stop, problem, detection=detection) as plant:
             learner = lqrl.MonotoneOnlineLSPI(problem, plant=plant,
                                               config=LSPIConfig(compiled=compiled, **CONFIG))
             results.append(learner.learn(8.0, seed=3))
@@ -273,13 +284,14 @@ def test_compiled_learning_run_equals_the_python_loop(end_stop, problem) -> None
     assert results[0].n_steps == results[1].n_steps == 400
 
 
-def test_transition_table_is_reset_and_step_per_pair(end_stop, problem) -> None:
+@DETECTION
+def test_transition_table_is_reset_and_step_per_pair(end_stop, problem, detection) -> None:
     levels = np.array([[-3.0], [0.0], [3.0]])
     near = np.array([[WALL + 0.0093, -0.5], [WALL + 0.0129, -0.7], [WALL + 0.0195, -1.0],
-                     [WALL + 0.001, 0.1]])          # some levels hit the stop, some not
+                     [WALL + 0.006, 0.1]])          # some levels hit the stop, some not
     x = np.vstack([near, np.random.default_rng(3).uniform(problem.state_low,
                                                           problem.state_high, (12, 2))])
-    with problem_plant(end_stop, problem) as plant:
+    with problem_plant(end_stop, problem, detection=detection) as plant:
         assert plant.transition_table_source.startswith("transition table: compiled")
         table = plant.transition_table(x, levels)
         pairs = np.array([[(plant.reset(row), plant.step(u))[1] for u in levels]
@@ -288,7 +300,7 @@ def test_transition_table_is_reset_and_step_per_pair(end_stop, problem) -> None:
     hits = np.zeros((len(x), len(levels)), dtype=bool)
     for r, row in enumerate(x):
         for lv, u in enumerate(levels):
-            reference = EndStop(**PARAMETERS)
+            reference = EndStop(**PARAMETERS, detection=detection)
             want = reference.run(row, u, DT)[-1]
             hits[r, lv] = reference.impacts > 0
             assert_matches(table[r, lv], reference, np.clip(want, problem.state_low,
@@ -309,8 +321,10 @@ def test_transition_table_with_a_time_event_in_every_pair(end_stop, problem) -> 
     np.testing.assert_array_equal(table, pairs)
 
 
-def test_compiled_scores_on_the_plant_equal_the_python_path(end_stop, problem) -> None:
-    with problem_plant(end_stop, problem) as plant:
+@DETECTION
+def test_compiled_scores_on_the_plant_equal_the_python_path(end_stop, problem,
+                                                            detection) -> None:
+    with problem_plant(end_stop, problem, detection=detection) as plant:
         result = lqrl.MonotoneOnlineLSPI(problem, plant=plant,
                                          config=LSPIConfig(**CONFIG)).learn(6.0, seed=1)
         _, fast = lqrl.learning_curve(problem, result, plant=plant)
@@ -336,11 +350,17 @@ def test_compiled_scores_on_the_plant_equal_the_python_path(end_stop, problem) -
 ])
 def test_termination_and_failures_raise_the_same_plant_error(end_stop, problem, parameters,
                                                              words) -> None:
-    with problem_plant(end_stop, problem, **parameters) as plant:
-        plant.reset(np.array([0.0, -1.0]))
+    x0, push = np.array([0.0, -1.0]), np.array([-3.0])
+    with problem_plant(end_stop, problem, **parameters) as plant, \
+            problem_plant(end_stop, problem, **parameters) as fresh:
+        plant.reset(x0)
         with pytest.raises(PlantError, match=words):
             for _ in range(100):
-                plant.step(np.array([-3.0]))
+                plant.step(push)
+        # after fmi2Error or a termination request the plant resets and starts anew
+        again = [plant.reset(x0)] + [plant.step(push) for _ in range(5)]
+        first = [fresh.reset(x0)] + [fresh.step(push) for _ in range(5)]
+        np.testing.assert_array_equal(again, first)
     messages = []
     for compiled in (True, False):
         with problem_plant(end_stop, problem, **parameters) as plant:
