@@ -199,18 +199,19 @@ def test_trajectories_follow_the_exact_motion_across_events(end_stop, name) -> N
         assert np.abs(without[85:] - want[85:]).max() > 1e6 * BOUND
 
 
-@pytest.mark.parametrize("dt, periods", [
-    (0.1, 3),           # the clock's 3 dt is one rounding above 0.3
-    pytest.param(0.1, 8, marks=pytest.mark.xfail(strict=True, raises=PlantError, reason=(
-        "the clock's 8 dt is one rounding below 0.8: advance takes the time event as due "
+@pytest.mark.parametrize("dt, t_switch", [
+    (0.1, 0.3),         # the clock's 3 dt is one rounding above 0.3
+    (0.01, 0.2),        # 20 dt is one rounding above 0.2
+    pytest.param(0.01, 0.1, marks=pytest.mark.xfail(strict=True, raises=PlantError, reason=(
+        "the clock's 10 dt is one rounding below 0.1: advance takes the time event as due "
         "at the period's end (within 1e-9) and enters event mode there, before the "
-        "announced time, so the FMU (time >= t_switch) does nothing and announces 0.8 "
-        "again; the next period then asks CVode for a step of 1e-16 to 0.8, and CVode "
+        "announced time, so the FMU (time >= t_switch) does nothing and announces 0.1 "
+        "again; the next period then asks CVode for a step of 1e-17 to 0.1, and CVode "
         "fails with 'tout too close to t0' (flag -27)"))),
 ])
-def test_a_time_event_at_a_period_end(end_stop, dt, periods) -> None:
-    parameters = {"t_switch": 0.1 * periods, "f_switch": -6.0}
-    us = np.full(12, 2.0)
+def test_a_time_event_at_a_period_end(end_stop, dt, t_switch) -> None:
+    parameters = {"t_switch": t_switch, "f_switch": -6.0}
+    us = np.full(round(t_switch / dt) + 5, 2.0)
     reference = EndStop(**parameters)
     want = reference.run(np.array([1.0, 0.0]), us, dt)
     with open_plant(end_stop, dt, **parameters) as plant:
