@@ -285,6 +285,23 @@ def test_compiled_learning_run_equals_the_python_loop(end_stop, problem, detecti
     assert results[0].n_steps == results[1].n_steps == 400
 
 
+def test_compiled_greedy_learning_run_takes_the_python_steps(end_stop, problem) -> None:
+    # Algorithm 1: its compiled and Python loops agree to rounding, not bit for bit, on
+    # the problem's linear model too (parameters 2e-11 apart at a scale of 80); on the
+    # FMU the same, with the same events
+    results, handled = [], []
+    for compiled in (True, False):
+        with problem_plant(end_stop, problem) as plant:
+            learner = lqrl.OnlineLSPI(problem, plant=plant,
+                                      config=LSPIConfig(compiled=compiled, **CONFIG))
+            results.append(learner.learn(8.0, seed=3))
+            handled.append(events(plant))
+    assert handled[0] == handled[1] >= 8 + 5
+    scale = np.abs(results[1].params).max()
+    np.testing.assert_allclose(results[0].params, results[1].params, rtol=0,
+                               atol=1e-10 * scale)
+
+
 @DETECTION
 def test_transition_table_is_reset_and_step_per_pair(end_stop, problem, detection) -> None:
     levels = np.array([[-3.0], [0.0], [3.0]])
