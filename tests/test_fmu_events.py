@@ -340,12 +340,19 @@ def test_transition_table_with_a_time_event_in_every_pair(end_stop, problem) -> 
 
 
 @DETECTION
-def test_compiled_scores_on_the_plant_equal_the_python_path(end_stop, problem,
-                                                            detection) -> None:
+def test_compiled_scores_on_the_plant_equal_the_python_path(end_stop, problem, detection,
+                                                            monkeypatch) -> None:
+    from lqrl.evaluation import fmu_rollouts
+
+    compiled_runs = []
+    rollouts = fmu_rollouts.fmu_returns
+    monkeypatch.setattr(fmu_rollouts, "fmu_returns",
+                        lambda *a, **k: compiled_runs.append(1) or rollouts(*a, **k))
     with problem_plant(end_stop, problem, detection=detection) as plant:
         result = lqrl.MonotoneOnlineLSPI(problem, plant=plant,
                                          config=LSPIConfig(**CONFIG)).learn(6.0, seed=1)
         _, fast = lqrl.learning_curve(problem, result, plant=plant)
+        assert compiled_runs == [1]                     # the compiled rollouts scored it
         before = events(plant)
         python = [lqrl.score(problem, result.policy(i), plant=plant)
                   for i in range(len(result.times))]
@@ -388,3 +395,15 @@ def test_termination_and_failures_raise_the_same_plant_error(end_stop, problem, 
                 learner.learn(8.0, seed=2)
             messages.append(str(info.value))
     assert messages[0] == messages[1]
+    # scoring: the compiled rollouts and the Python path fail alike
+    with problem_plant(end_stop, problem) as plant:
+        result = lqrl.MonotoneOnlineLSPI(problem, plant=plant,
+                                         config=LSPIConfig(**CONFIG)).learn(2.0, seed=1)
+    scored = []
+    with problem_plant(end_stop, problem, **parameters) as plant:
+        for scorer in (lambda: lqrl.learning_curve(problem, result, plant=plant),
+                       lambda: lqrl.score(problem, result.policy(0), plant=plant)):
+            with pytest.raises(PlantError, match=words) as info:
+                scorer()
+            scored.append(str(info.value))
+    assert scored[0] == scored[1]
