@@ -23,6 +23,7 @@ import pytest
 import lqrl
 from lqrl.errors import InvalidParameterError, PlantError
 from lqrl.learning.config import LSPIConfig
+from lqrl.learning.stepping import CompiledFMUSteps, PythonSteps
 from lqrl.plants.fmu import FMUPlant
 from lqrl.plants.fmu_abi import M_EVENTS
 from lqrl.plants.fmu_build import build_fmu
@@ -279,6 +280,8 @@ def test_compiled_learning_run_equals_the_python_loop(end_stop, problem, detecti
                                               config=LSPIConfig(compiled=compiled, **CONFIG))
             results.append(learner.learn(8.0, seed=3))
             handled.append(events(plant))
+            steps = learner.stepper(plant)              # what the run stepped with
+            assert isinstance(steps, CompiledFMUSteps if compiled else PythonSteps)
     # 8 trials, each with its time event, and impacts on top
     assert handled[0] == handled[1] >= 8 + 5
     np.testing.assert_array_equal(results[0].params, results[1].params)
