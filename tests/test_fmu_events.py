@@ -180,6 +180,26 @@ SCENARIOS = {
 }
 
 
+def test_the_fmu_follows_the_exact_motion_under_fmpy(end_stop) -> None:
+    """The FMU itself, simulated by another importer (fmpy's simulate_fmu, CVode):
+    a failure of the plant's checks below is then lqrl's, not the FMU's."""
+    fmpy = pytest.importorskip("fmpy")
+    parameters = {"restitution": 0.9, "t_switch": 0.8437, "f_switch": -8.0}
+    out = fmpy.simulate_fmu(str(end_stop), fmi_type="ModelExchange", stop_time=2.0,
+                            output_interval=0.01, relative_tolerance=TOL,
+                            start_values={**parameters, "position": 0.5, "velocity": 0.0,
+                                          "force": -2.0},
+                            output=["position", "velocity", "impacts"])
+    reference = EndStop(**parameters)
+    want = reference.run(np.array([0.5, 0.0]), np.full(200, -2.0), 0.01)
+    # the sample at each output time after any event there
+    rows = [np.flatnonzero(np.isclose(out["time"], k * 0.01, rtol=0, atol=1e-12))[-1]
+            for k in range(201)]
+    got = np.column_stack([out["position"][rows], out["velocity"][rows]])
+    assert out["impacts"][-1] == reference.impacts >= 3
+    assert_matches(got, reference, want)
+
+
 @pytest.mark.parametrize("name", list(SCENARIOS))
 def test_trajectories_follow_the_exact_motion_across_events(end_stop, name) -> None:
     parameters, x0, us, dt = SCENARIOS[name]
