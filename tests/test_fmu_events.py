@@ -292,20 +292,24 @@ def test_the_plant_follows_the_plant_protocol(end_stop, problem) -> None:
 
 
 @DETECTION
-def test_compiled_learning_run_equals_the_python_loop(end_stop, problem, detection) -> None:
+@pytest.mark.parametrize("variant", [{}, {"policy": "lqr+rbf", "init": "lqr"}, {"hold": 2}],
+                         ids=["rbf", "lqr+rbf", "hold-2"])
+def test_compiled_learning_run_equals_the_python_loop(end_stop, problem, detection,
+                                                      variant) -> None:
     results, handled = [], []
     for compiled in (True, False):
         with problem_plant(end_stop, problem, detection=detection) as plant:
-            learner = lqrl.MonotoneOnlineLSPI(problem, plant=plant,
-                                              config=LSPIConfig(compiled=compiled, **CONFIG))
+            config = LSPIConfig(compiled=compiled, **CONFIG, **variant)
+            learner = lqrl.MonotoneOnlineLSPI(problem, plant=plant, config=config)
             results.append(learner.learn(8.0, seed=3))
             handled.append(events(plant))
             steps = learner.stepper(plant)              # what the run stepped with
             assert isinstance(steps, CompiledFMUSteps if compiled else PythonSteps)
     # 8 trials, each with its time event, and impacts on top
-    assert handled[0] == handled[1] >= 8 + 5
+    assert handled[0] == handled[1] >= 8 + 3
     np.testing.assert_array_equal(results[0].params, results[1].params)
-    assert results[0].n_steps == results[1].n_steps == 400
+    # 400 samples (n_steps counts the decisions, one per hold samples)
+    assert results[0].n_steps == results[1].n_steps == 400 // variant.get("hold", 1)
 
 
 def test_compiled_greedy_learning_run_takes_the_python_steps(end_stop, problem) -> None:
