@@ -291,6 +291,23 @@ def test_the_plant_follows_the_plant_protocol(end_stop, problem) -> None:
         lqrl.check_plant(plant, rng=0)              # raises naming every rule it breaks
 
 
+def test_states_in_another_order_than_the_fmus(end_stop, problem) -> None:
+    # the plant's (velocity, position) against the FMU's continuous states (position,
+    # velocity): clipped values are written back into the right components
+    us = np.random.default_rng(1).uniform(-3.0, 3.0, 300)
+    with problem_plant(end_stop, problem) as plant, FMUPlant(
+            end_stop, DT, problem.state_low[::-1], problem.state_high[::-1],
+            problem.input_low, problem.input_high, input_names="force",
+            state_names=("velocity", "position"), hidden_states=(), interface="me",
+            parameters=PARAMETERS) as swapped:
+        straight = trajectory(plant, np.array([0.2, 1.0]), us)
+        crossed = trajectory(swapped, np.array([1.0, 0.2]), us)
+        assert events(plant) == events(swapped) > 10
+    clipped = (straight == problem.state_low) | (straight == problem.state_high)
+    assert clipped[:, 0].any() and clipped[:, 1].any()
+    np.testing.assert_array_equal(crossed, straight[:, ::-1])
+
+
 @DETECTION
 @pytest.mark.parametrize("variant", [{}, {"policy": "lqr+rbf", "init": "lqr"}, {"hold": 2}],
                          ids=["rbf", "lqr+rbf", "hold-2"])
