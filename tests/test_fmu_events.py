@@ -223,12 +223,8 @@ def test_trajectories_follow_the_exact_motion_across_events(end_stop, name) -> N
 @pytest.mark.parametrize("dt, t_switch", [
     (0.1, 0.3),         # the clock's 3 dt is one rounding above 0.3
     (0.01, 0.2),        # 20 dt is one rounding above 0.2
-    pytest.param(0.01, 0.1, marks=pytest.mark.xfail(strict=True, raises=PlantError, reason=(
-        "the clock's 10 dt is one rounding below 0.1: advance takes the time event as due "
-        "at the period's end (within 1e-9) and enters event mode there, before the "
-        "announced time, so the FMU (time >= t_switch) does nothing and announces 0.1 "
-        "again; the next period then asks CVode for a step of 1e-17 to 0.1, and CVode "
-        "fails with 'tout too close to t0' (flag -27)"))),
+    (0.01, 0.1),        # 10 dt is one rounding below 0.1: handled at the period's end,
+                        # at the announced time the FMU compares exactly
 ])
 def test_a_time_event_at_a_period_end(end_stop, dt, t_switch) -> None:
     parameters = {"t_switch": t_switch, "f_switch": -6.0}
@@ -239,6 +235,21 @@ def test_a_time_event_at_a_period_end(end_stop, dt, t_switch) -> None:
         got = trajectory(plant, np.array([1.0, 0.0]), us)
         assert events(plant) == 1 + reference.impacts
     assert_matches(got, reference, want)
+
+
+def test_a_time_event_at_any_period_end(end_stop) -> None:
+    """Time events at every multiple of dt over 1.5 s (before the push reaches the box),
+    whichever side of it the clock's sum of periods falls: each is handled once, and
+    the motion follows it."""
+    dt, horizon = 0.01, 150
+    us = np.full(horizon + 2, 2.0)
+    for k in range(1, horizon + 1):
+        parameters = {"t_switch": k * dt, "f_switch": -6.0}
+        reference = EndStop(**parameters)
+        with open_plant(end_stop, dt, **parameters) as plant:
+            got = trajectory(plant, np.array([1.0, 0.0]), us[:k + 2])
+            assert events(plant) == 1 + reference.impacts, k
+        assert_matches(got, reference, reference.run(np.array([1.0, 0.0]), us[:k + 2], dt))
 
 
 def test_dopri5_is_refused_for_an_fmu_with_event_indicators(end_stop) -> None:

@@ -95,6 +95,9 @@ from lqrl.plants.fmu_abi import (
 
 __all__ = ["CVodeSolver", "advance", "event_iteration", "new_memory"]
 
+#: A target this close to the time (relative) is reached without CVode, which refuses
+#: a first step below twice the unit roundoff ("tout too close to t0").
+_TOO_CLOSE = 1e-15
 #: ``CV_NORMAL``: CVode steps past the target time and interpolates back.
 _CV_NORMAL = np.int32(1)
 #: ``fmi2EventInfo`` as int32 words: newDiscreteStatesNeeded, terminateSimulation,
@@ -213,7 +216,10 @@ def advance(h: np.ndarray, t: float, dt: float, memory: np.ndarray,
 
     CVode restarts first where ``memory[M_RESTART]`` asks for it; it is stopped at
     a time event, and every event (time, state, or asked for by
-    ``fmi2CompletedIntegratorStep``) is handled before it goes on.
+    ``fmi2CompletedIntegratorStep``) is handled before it goes on. A time event
+    within rounding of the period's end (``math.isclose``, as fmpy's loop has it) is
+    handled at the period's end, with the FMU's time set to the announced event
+    time.
     """
     c, nx = h[COMP], np.int64(h[ME_NX])
     px = h[CV_PX]
@@ -235,7 +241,10 @@ def advance(h: np.ndarray, t: float, dt: float, memory: np.ndarray,
             st = call3(h[ME_GET_X], c, px, nx)
             if failed(st):
                 return record(err, st, F_GET_X, 0)
-        flag = call5(h[CV_CVODE], h[CV_MEM], target, h[CV_X], tret, _CV_NORMAL)
+        if target - time <= _TOO_CLOSE * max(abs(time), abs(target)):
+            memory[M_TRET], flag = target, np.int32(0)    # a rounding away: arrived
+        else:
+            flag = call5(h[CV_CVODE], h[CV_MEM], target, h[CV_X], tret, _CV_NORMAL)
         if callback[1] != 0.0:
             err[:] = callback
             return False
@@ -261,6 +270,13 @@ def advance(h: np.ndarray, t: float, dt: float, memory: np.ndarray,
         time_event = memory[M_EVENT_DEFINED] != 0.0 and _close(time, memory[M_EVENT_TIME],
                                                               1e-9, 0.0)
         if flag > 0 or step_event or time_event:
+            if time_event and time < memory[M_EVENT_TIME]:
+                # due a rounding later (the plant's clock adds dt): the event is at the
+                # time the FMU announced, which it may compare exactly
+                time = memory[M_EVENT_TIME]
+                st = call2(h[ME_SET_TIME], c, time)
+                if failed(st):
+                    return record(err, st, F_INTEGRATOR, 0)
             memory[M_EVENTS] += 1.0
             st = call1(h[ME_ENTER_EVENT], c)
             if failed(st):
