@@ -462,3 +462,12 @@ def test_termination_and_failures_raise_the_same_plant_error(end_stop, problem, 
                 scorer()
             scored.append(str(info.value))
     assert scored[0] == scored[1]
+
+
+def test_fmu_info_counts_the_event_indicators(end_stop, capsys) -> None:
+    from lqrl.cli import main
+    from lqrl.plants.fmu_model import describe_fmu
+
+    assert describe_fmu(end_stop)["event_indicators"] == 1
+    assert main(["fmu", "info", str(end_stop)]) == 0
+    assert "event indicators: 1 (model exchange integrates with CVode" in capsys.readouterr().out

@@ -257,6 +257,7 @@ def test_info_of_the_dc_motor_fmu(motor_fmu: Path, problem: lqrl.Problem,
         assert params[name]["variability"] == "fixed"
     assert params["J"]["unit"] == "kg.m2" and params["use_inductance"]["type"] == "Boolean"
     assert data["continuous_states"] == ["angle", "velocity", "current"]
+    assert data["event_indicators"] == 0
     assert data["suggested_spec"] == (f"fmu:{motor_fmu}?inputs=u&states=angle,velocity"
                                       "&hidden=current")
     text = info(motor_fmu, capsys)

@@ -78,6 +78,11 @@ def format_info(info: dict[str, Any]) -> str:
         lines += [f"{title}:", *_table(info[title])]
     if info["continuous_states"]:
         lines.append(f"continuous states: {', '.join(info['continuous_states'])}")
+    if "me" in info["interfaces"]:
+        count = info["event_indicators"]
+        lines.append(f"event indicators: {count}" + (" (model exchange integrates with "
+                                                      "CVode; dopri5 refuses them)"
+                                                      if count else ""))
     spec = info["suggested_spec"]
     problem = f" for --problem {info['problem']}" if info.get("problem") else ""
     lines.append(f"suggested plant spec{problem}:" if spec else

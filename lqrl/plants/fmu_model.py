@@ -246,7 +246,8 @@ def describe_fmu(path: str | Path, nstates: int | None = None) -> dict[str, Any]
         ``interfaces`` (``"cs"``/``"me"`` with model identifiers),
         ``binary_for_this_platform``, ``inputs``, ``outputs``, ``parameters``,
         ``continuous_states`` (each variable a dict of name, type, causality,
-        variability, initial, start, unit, description) and ``suggested_spec``
+        variability, initial, start, unit, description), ``event_indicators``
+        (their number: model exchange with events needs CVode) and ``suggested_spec``
         (None where no guess is possible; ``<parameter for NAME>`` marks a start
         parameter that could not be guessed).
     """
@@ -280,5 +281,6 @@ def describe_fmu(path: str | Path, nstates: int | None = None) -> dict[str, Any]
         "outputs": [_variable(v) for v in variables if v.causality == "output"],
         "parameters": [_variable(v) for v in variables if v.causality == "parameter"],
         "continuous_states": [s.name for s in states if s is not None],
+        "event_indicators": int(md.numberOfEventIndicators or 0),
         "suggested_spec": _suggest(p.resolve(), variables, nstates),
     }
