@@ -46,13 +46,9 @@ from lqrl.plants.fmu_drivers import (
     SolverFailure,
     open_driver,
 )
+from lqrl.plants.fmu_mapping import check_names
 from lqrl.plants.fmu_model import (
-    REAL_TYPES,
     FMUModel,
-    coerce,
-    is_parameter,
-    is_readable_real,
-    is_settable_state,
 )
 from lqrl.plants.fmu_tables import FMUTransitions
 from lqrl.problems.problem import Problem
@@ -68,13 +64,6 @@ DC_MOTOR_HIDDEN: tuple[str, ...] = ("current",)
 
 #: Relative difference allowed between ``x0`` and the state observed after a reset.
 _RESET_TOLERANCE = 1e-9
-
-
-def _names(option: str, value: str | Sequence[str]) -> tuple[str, ...]:
-    names = (value,) if isinstance(value, str) else tuple(value)
-    if not all(isinstance(n, str) and n for n in names):
-        raise fail(option, "a sequence of FMU variable names", value)
-    return names
 
 
 def _buffer(ctype: type, values: Sequence[float | int]) -> Array[Any]:
@@ -193,64 +182,27 @@ class FMUPlant(BoxedPlant):
                             actuate=actuate, interface=interface, tolerance=tolerance,
                             instance_name=instance_name, integrator=integrator))
         self._slo_list, self._shi_list = self._slo.tolist(), self._shi.tolist()
-        n, m = self._slo.size, self._ilo.size
-        inputs, states = _names("input_names", input_names), _names("state_names", state_names)
-        hidden = _names("hidden_states", hidden_states)
-        for option, function in (("observe", observe), ("actuate", actuate)):
-            if function is not None and not callable(function):
-                raise fail(option, "a callable or None", function)
+        n = self._slo.size
         if not (isinstance(tolerance, (int, float)) and 0 < tolerance < 1):
             raise fail("tolerance", "a number in (0, 1)", tolerance)
         if integrator not in ("cvode", "dopri5"):
             raise fail("integrator", "'cvode' or 'dopri5'", integrator)
-        if actuate is None and len(inputs) != m:
-            raise fail("input_names", f"{m} names (one per input)", list(inputs))
-        if (observe is None or start_parameters is None) and len(states) != n:
-            raise fail("state_names", f"{n} names (one per state; with observe and "
-                       "start_parameters any number of outputs)", list(states))
-        starts = None if start_parameters is None else _names("start_parameters",
-                                                             start_parameters)
-        hidden_starts = None if hidden_start_parameters is None else _names(
-            "hidden_start_parameters", hidden_start_parameters)
-        if starts is not None and len(starts) != n:
-            raise fail("start_parameters", f"{n} names (one per state)", list(starts))
-        if hidden_starts is not None and len(hidden_starts) != len(hidden):
-            raise fail("hidden_start_parameters",
-                       f"{len(hidden)} names (one per hidden state)", list(hidden_starts))
-        used = inputs + states + hidden + (starts or ()) + (hidden_starts or ())
-        if len(set(used)) != len(used):
-            raise fail("input_names, state_names, hidden_states, start parameters",
-                       "distinct names", list(used))
-        overlap = set(parameters or {}) & set((starts or ()) + (hidden_starts or ()))
-        if overlap:
-            raise fail("parameters", "no value for a start parameter (reset sets those)",
-                       sorted(overlap))
+        names = check_names(n, self._ilo.size, input_names=input_names,
+                            state_names=state_names, hidden_states=hidden_states,
+                            parameters=dict(parameters or {}),
+                            start_parameters=start_parameters,
+                            hidden_start_parameters=hidden_start_parameters,
+                            observe=observe, actuate=actuate)
         model = FMUModel(path, interface)
-        in_vars = [model.lookup("input_names", s, "a Real variable with causality input",
-                                lambda v: v.type in REAL_TYPES and v.causality == "input")
-                   for s in inputs]
-        x_vars = self._state_vars(model, "state_names", states, starts, "start=")
-        h_vars = self._state_vars(model, "hidden_states", hidden, hidden_starts,
-                                  "hidden_start=")
-        start_rule = "a Real parameter (causality parameter, variability fixed or tunable)"
-        s_vars = [model.lookup("start_parameters", s, start_rule,
-                               lambda v: is_parameter(v) and v.type in REAL_TYPES)
-                  for s in starts or ()]
-        hs_vars = [model.lookup("hidden_start_parameters", s, start_rule,
-                                lambda v: is_parameter(v) and v.type in REAL_TYPES)
-                   for s in hidden_starts or ()]
-        by_type: dict[str, list[tuple[int, float | int]]] = {}
-        for key, value in (parameters or {}).items():
-            var = model.lookup("parameters", str(key), "a parameter (causality parameter, "
-                               "variability fixed or tunable) of a numeric or Boolean type",
-                               is_parameter)
-            by_type.setdefault(var.type, []).append((var.valueReference, coerce(var, value)))
+        variables = names.lookup(model, dict(parameters or {}))
+        in_vars, x_vars, h_vars = variables.inputs, variables.states, variables.hidden
+        s_vars, hs_vars = variables.starts, variables.hidden_starts
         self._model = model
-        self._names = (inputs, states, hidden)
-        self._starts = (starts, hidden_starts)
+        self._names = (names.inputs, names.states, names.hidden)
+        self._starts = (names.starts, names.hidden_starts)
         self._parameters = dict(parameters or {})
         self._observe, self._actuate = observe, actuate
-        self._hidden_start = [float(v.start) if v.start is not None else 0.0 for v in h_vars]
+        self._hidden_start = variables.hidden_start
 
         if integrator == "dopri5" and model.interface == "me" and (
                 model.md.numberOfEventIndicators):
@@ -273,8 +225,8 @@ class FMUPlant(BoxedPlant):
         self._h_buf = _buffer(c_double, self._hidden_start)
         self._n = n
         self._param_calls = []
-        self._param_kinds = list(by_type)
-        for kind, pairs in by_type.items():
+        self._param_kinds = list(variables.parameters)
+        for kind, pairs in variables.parameters.items():
             setter, ctype = driver.setter(kind)
             self._param_calls.append((setter, _buffer(c_uint, [vr for vr, _ in pairs]),
                                       len(pairs), _buffer(ctype, [val for _, val in pairs])))
@@ -283,37 +235,24 @@ class FMUPlant(BoxedPlant):
         # model exchange: clip the continuous states in place when they are the state
         self._direct: list[int] | None = None
         self._restart_on_change = driver if isinstance(driver, ME2Driver) else None
-        if isinstance(driver, ME2Driver) and starts is None and observe is None:
+        if isinstance(driver, ME2Driver) and names.starts is None and observe is None:
             index = model.state_index()
-            if all(name in index for name in states):
-                self._direct = [index[name] for name in states]
+            if all(name in index for name in names.states):
+                self._direct = [index[name] for name in names.states]
         #: [time since the last reset, steps since the last reset]; the compiled steps
         #: advance it too (:class:`~lqrl.plants.capabilities.CompiledFMU`)
         self._clock = np.zeros(2)
         self._handle: np.ndarray | None = None
         self._transitions = FMUTransitions(self)
         self._fmu_state: np.ndarray | None = None
-        initial = np.array([float(v.start) if v.start is not None else 0.0
-                            for v in (s_vars or x_vars)])
         try:
-            self._initialise(np.clip(initial, self._slo, self._shi), 0.0, carry=False)
+            self._initialise(np.clip(variables.initial, self._slo, self._shi), 0.0,
+                             carry=False)
         except BaseException:
             self.close()
             raise
         if type(self) is FMUPlant and self._batch_eligible():
             self.__class__ = BatchFMUPlant
-
-    @staticmethod
-    def _state_vars(model: FMUModel, option: str, names: tuple[str, ...],
-                    starts: tuple[str, ...] | None, key: str) -> list[Any]:
-        if starts is not None:
-            return [model.lookup(option, s, "a Real output or local variable",
-                                 is_readable_real) for s in names]
-        keyword = "start_parameters" if option == "state_names" else "hidden_start_parameters"
-        hint = (f"; if the FMU takes its initial state through parameters, name them with "
-                f"{keyword} (plant spec key {key}PARAM,...)")
-        return [model.lookup(option, s, "a Real variable with an exact or approx start value",
-                             is_settable_state, hint) for s in names]
 
     @classmethod
     def for_problem(cls, path: str | Path, problem: Problem, **options: Any) -> FMUPlant:
