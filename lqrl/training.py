@@ -32,7 +32,7 @@ from lqrl.io.folders import check_output_name
 from lqrl.learning.config import LSPIConfig
 from lqrl.problems.record import ProblemRecord
 from lqrl.redesign.config import RedesignConfig
-from lqrl.watch.base import RunWatcher, epsilon_at
+from lqrl.watch.base import RunWatcher, replay
 
 if TYPE_CHECKING:     # the learners, the plants and the scorer are imported where used
     from lqrl.io.checkpoint import LearnerState
@@ -486,24 +486,15 @@ def _report_end(live: Any, result: ExperimentResult, problem: Problem,
     of the improvements before a resume -- from the same scores as ``curve.csv``;
     then end it."""
     watcher, lr = live.watcher, result.learning
-    dt = problem.dt * getattr(lr.config, "hold", 1)     # the learner's steps, as live
-    model_live = set() if live.model is None else set(live.model.steps)
     plant_live = None if live.plant_eval is None else set(live.plant_eval.steps)
     if result.scores_plant is not None and plant_live is None:
         watcher.on_reference("lqr_plant", _lqr_score(problem, result.config, plant))
-    for i, t in enumerate(result.times):
-        step = round(t / dt)
-        epsilon = None if step in live.reported else epsilon_at(lr.config, dt, step)
-        model = None if result.scores is None or step in model_live else float(
-            result.scores[i])
-        on_plant = None if result.scores_plant is None or (
-            plant_live is not None and step in plant_live) else float(result.scores_plant[i])
-        if epsilon is not None or model is not None or on_plant is not None:
-            watcher.on_snapshot(step, epsilon=epsilon, score=model, score_plant=on_plant)
-    qp_ms = np.asarray(lr.qp_solve_ms, dtype=float)
-    every = lr.config.k_theta if len(qp_ms) == lr.n_improvements else 1
-    for i, ms in enumerate(qp_ms[:max(len(qp_ms) - live.improvements, 0)]):
-        watcher.on_improvement((i + 1) * every, float(ms))      # before a resume
+    replay(watcher, dt=problem.dt * getattr(lr.config, "hold", 1),  # the learner's steps
+           config=lr.config, times=result.times, scores=result.scores,
+           scores_plant=result.scores_plant, qp_ms=np.asarray(lr.qp_solve_ms, dtype=float),
+           n_improvements=lr.n_improvements, reported=live.reported,
+           model_reported=set() if live.model is None else set(live.model.steps),
+           plant_reported=plant_live or set(), improvements_reported=live.improvements)
     watcher.on_end()
 
 

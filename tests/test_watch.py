@@ -223,23 +223,129 @@ def test_train_on_an_fmu_logs_plant_scores_live(tmp_path: Path) -> None:
         assert f32_close(logged[step], value), (step, logged[step], value)
 
 
-def test_reproduce_writes_one_run_per_folder(tmp_path: Path) -> None:
-    code = main(["reproduce", "--runs", "2", "--duration", "6", "--workers", "1",
-                 "--out", str(tmp_path / "out"), "--tensorboard", str(tmp_path / "tb")])
+def first_scalar_time(folder: Path) -> float:
+    """Wall-clock time at which the first scalar of ``folder`` was written."""
+    from tensorboardX.proto.event_pb2 import Event
+
+    from lqrl.watch.tensorboard import _records
+
+    (path,) = folder.glob("events.out.tfevents.*")       # one file: written once
+    events = (Event.FromString(p) for p in _records(path))
+    return min(e.wall_time for e in events if len(e.summary.value))
+
+
+def replayed(record: dict, tmp: Path, config: lqrl.LSPIConfig) -> dict:
+    """What the end-of-run path (the record replayed by the parent) writes for ``record``."""
+    from lqrl.watch.tensorboard import write_record
+
+    problem = lqrl.dc_motor_problem()
+    design = lqrl.discounted_lqr(problem)
+    lqr = lqrl.score(problem, lambda x: design.policy(x, problem))
+    return read_scalars(write_record(record, tmp, dt=problem.dt, config=config,
+                                     references={"lqr_model": lqr}))
+
+
+@pytest.fixture(scope="module")
+def reproduce_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    root = tmp_path_factory.mktemp("tb_reproduce")
+    code = main(["reproduce", "--runs", "2", "--duration", "6", "--workers", "2",
+                 "--variants", "monotone,online,monotone-lqr-init", "--out", str(root / "out"),
+                 "--tensorboard", str(root / "tb")])
     assert code == 0
-    folders = sorted(p.relative_to(tmp_path / "tb").as_posix()
-                     for p in (tmp_path / "tb").glob("*/*"))
-    assert folders == ["monotone/run-000", "monotone/run-001", "online/run-000",
-                       "online/run-001"]
+    return root
+
+
+def test_reproduce_writes_each_run_live_in_its_worker(reproduce_run: Path) -> None:
+    tb, out = reproduce_run / "tb", reproduce_run / "out"
+    folders = sorted(p.relative_to(tb).as_posix() for p in tb.glob("*/*"))
+    assert folders == sorted(f"{v}/run-00{i}" for v in ("monotone", "monotone-lqr-init",
+                                                          "online") for i in (0, 1))
     dt = lqrl.dc_motor_problem().dt
     for folder in folders:
         variant, run = folder.split("/")
-        record = json.loads((tmp_path / "out" / "runs" /
-                             f"{variant}-{run[4:]}.json").read_text())
-        logged = as_dict(read_scalars(tmp_path / "tb" / folder)["score/model"])
-        assert sorted(logged) == [round(t / dt) for t in record["times"]]
+        path = out / "runs" / f"{variant}-{run[4:]}.json"
+        record = json.loads(path.read_text())
+        # written while the run went on: its first scalar before the run's record, which
+        # the parent writes when the run has ended (and never a second event file)
+        assert first_scalar_time(tb / folder) < path.stat().st_mtime, folder
+        scalars = read_scalars(tb / folder)
+        steps = [round(t / dt) for t in record["times"]]
+        assert steps == [0, 1000, 1200]
+        for tag in ("score/model", "reference/lqr_model", "exploration/epsilon"):
+            assert sorted(as_dict(scalars[tag])) == steps, (folder, tag)
+        logged = as_dict(scalars["score/model"])
         for t, value in zip(record["times"], record["scores"]):
             assert f32_close(logged[round(t / dt)], value)
+        qp = as_dict(scalars.get("qp/solve_ms", []))
+        assert sorted(qp.values()) == sorted(np.float32(record["qp_solve_ms"]).tolist())
+        assert len(qp) == len(record["qp_solve_ms"]) == (
+            0 if variant == "online" else record["n_improvements"] + (variant != "monotone"))
+
+
+def test_live_reproduce_events_equal_the_end_of_run_path(reproduce_run: Path,
+                                                         tmp_path: Path) -> None:
+    tb, out = reproduce_run / "tb", reproduce_run / "out"
+    config = lqrl.LSPIConfig()
+    for path in sorted((out / "runs").glob("*.json")):
+        record = json.loads(path.read_text())
+        live = read_scalars(tb / record["algorithm"] / f"run-{record['run']:03d}")
+        end = replayed(record, tmp_path, config)
+        assert sorted(live) == sorted(end), path.name      # the same tags
+        for tag in live:
+            a, b = as_dict(live[tag]), as_dict(end[tag])
+            assert sorted(a) == sorted(b), (path.name, tag)  # at the same steps
+            for step, value in a.items():
+                assert f32_close(value, b[step]), (path.name, tag, step)
+        if record["algorithm"] == "monotone-lqr-init":      # the seed's fit, at step 0
+            assert as_dict(live["qp/solve_ms"])[0] == np.float32(record["qp_solve_ms"][0])
+
+
+def test_resumed_reproduce_writes_kept_runs_once(tmp_path: Path) -> None:
+    from lqrl.reproduction import ReproduceConfig, reproduce
+
+    class Stop(Exception):
+        pass
+
+    def stop(record: dict) -> None:
+        raise Stop
+
+    config, out, tb = ReproduceConfig(runs=2, duration=6.0), tmp_path / "out", tmp_path / "tb"
+    with pytest.raises(Stop):
+        reproduce(config, out, workers=1, progress=False, tensorboard=tb, on_run=stop)
+    (first,) = [p.stem for p in (out / "runs").glob("*.json")]
+    variant, run = first.rsplit("-", 1)
+    kept = tb / variant / f"run-{run}"
+    before = {p.name: p.read_bytes() for p in kept.iterdir()}
+    assert len(before) == 1
+    result = reproduce(config, out, workers=1, progress=False, tensorboard=tb, resume=True)
+    assert (result.loaded, result.computed) == (1, 3)
+    assert {p.name: p.read_bytes() for p in kept.iterdir()} == before  # not written again
+    dt = lqrl.dc_motor_problem().dt
+    again = tmp_path / "tb-again"                        # the kept runs, from their records
+    result = reproduce(config, out, progress=False, tensorboard=again, resume=True)
+    assert (result.loaded, result.computed) == (4, 0)
+    for path in sorted((out / "runs").glob("*.json")):
+        record = json.loads(path.read_text())
+        folder = Path(record["algorithm"]) / f"run-{record['run']:03d}"
+        live, end = read_scalars(tb / folder), read_scalars(again / folder)
+        assert sorted(as_dict(live["score/model"])) == [round(t / dt) for t in record["times"]]
+        assert sorted(live) == sorted(end)
+        for tag in live:                       # a run computed again shows its last curve
+            assert as_dict(live[tag]).keys() == as_dict(end[tag]).keys(), (folder, tag)
+
+
+def test_a_restarted_writer_hides_the_earlier_curve(tmp_path: Path) -> None:
+    first = TensorBoardWriter(tmp_path)
+    for step in (0, 5, 10):
+        first.on_snapshot(step, epsilon=1.0 / (step + 1))
+    first.on_end()
+    (path,) = tmp_path.iterdir()     # an earlier second's file (names hold the second)
+    path.rename(tmp_path / "events.out.tfevents.1000000000.earlier")
+    again = TensorBoardWriter(tmp_path, restart=True)
+    again.on_snapshot(0, epsilon=0.5)
+    again.on_end()
+    assert len(list(tmp_path.iterdir())) == 2                  # kept on disk, hidden
+    assert read_scalars(tmp_path) == {"exploration/epsilon": [(0, 0.5)]}
 
 
 def test_reader_refuses_a_folder_without_events(tmp_path: Path) -> None:

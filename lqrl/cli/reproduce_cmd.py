@@ -5,13 +5,11 @@ from __future__ import annotations
 
 import argparse
 import sys
-from collections.abc import Callable
-from typing import Any
 
 from lqrl.cli.options import add_config_options, config_from_args
 from lqrl.learning.config import LSPIConfig
 from lqrl.problems.registry import DEFAULT_PROBLEM, get_entry, problem_names
-from lqrl.reproduction.config import DEFAULT_VARIANTS, MAX_RUNS, VARIANTS, ReproduceConfig
+from lqrl.reproduction.config import DEFAULT_VARIANTS, MAX_RUNS, VARIANTS
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -55,34 +53,13 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--resume", action="store_true",
                    help="keep the runs already in --out and compute only the missing ones")
     p.add_argument("--tensorboard", default=None, metavar="DIR",
-                   help="write each run, when it ends, as TensorBoard scalars into "
-                   "DIR/VARIANT/run-NNN (needs pip install \"lqrl[tensorboard]\")")
+                   help="also write each run as TensorBoard scalars into DIR/VARIANT/run-NNN: "
+                   "while it goes on on the local workers, when it ends with --scheduler "
+                   "(needs pip install \"lqrl[tensorboard]\")")
     add_config_options(p, LSPIConfig, exclude=("init",),
                        title="learner settings (default: the problem's recommended ones, the "
                        "paper's for the DC motor)")
     p.set_defaults(run=run)
-
-
-def _tensorboard(config: ReproduceConfig, logdir: str | None
-                 ) -> Callable[[dict[str, Any]], None] | None:
-    """The ``on_run`` of :func:`reproduce` writing each run record into ``logdir``."""
-    if logdir is None:
-        return None
-    from lqrl.control.lqr import discounted_lqr
-    from lqrl.evaluation.scoring import score
-    from lqrl.watch.tensorboard import check_available, write_record
-
-    check_available()                        # a missing tensorboardX fails before any run
-    problem = get_entry(config.problem).problem()
-    design = discounted_lqr(problem)
-    references = {"lqr_model": score(problem, lambda x: design.policy(x, problem),
-                                     tol=config.eval_tol)}
-    lspi = config.lspi
-
-    def on_run(record: dict[str, Any]) -> None:
-        write_record(record, logdir, dt=problem.dt, config=lspi, references=references)
-
-    return on_run
 
 
 def run(args: argparse.Namespace) -> int:
@@ -96,7 +73,7 @@ def run(args: argparse.Namespace) -> int:
     result = reproduce(config, args.out, workers=args.workers, scheduler=args.scheduler,
                        scheduler_timeout=args.scheduler_timeout,
                        worker_timeout=args.worker_timeout, resume=args.resume,
-                       on_run=_tensorboard(config, args.tensorboard))
+                       tensorboard=args.tensorboard)
     s = result.summary
     for alg, entry in s["algorithms"].items():
         f = entry["final_score"]

@@ -5,10 +5,17 @@ yet), open the executor (a local process pool, or connect to a Dask
 scheduler), write ``config.json``, compute the runs not on disk yet -- each is
 persisted the moment it finishes -- and finally build every output file from
 the run files on disk (:func:`lqrl.reproduction.outputs.write_outputs`).
+
+With ``tensorboard``, the workers of the local process pool write each run's
+TensorBoard scalars while it goes on; where the workers' files are not this
+machine's (a Dask cluster, an executor of the caller's) this process writes
+each run from its record when it arrives, and it writes the runs kept from an
+earlier call (``resume``) whose folders do not show them yet.
 """
 
 from __future__ import annotations
 
+import json
 import os
 import sys
 import time
@@ -63,6 +70,62 @@ class ReproductionResult:
         return [self.out / name for name in OUTPUT_FILES]
 
 
+class _TensorBoardRuns:
+    """The TensorBoard folder of a reproduction, for the runs this process writes from
+    their records (:func:`lqrl.watch.tensorboard.write_record`) with what the live
+    writer of a worker has: the LQR reference lines and the run's configuration."""
+
+    def __init__(self, logdir: str | os.PathLike, config: ReproduceConfig) -> None:
+        from lqrl.watch.tensorboard import check_available
+
+        check_available()                    # a missing tensorboardX fails before any run
+        self.logdir = Path(os.path.abspath(logdir))    # the workers' folder may differ
+        self.config = config
+        self.problem = get_problem(config.problem)
+        self._references: dict[str, float] = {}
+
+    def _lqr(self, on_plant: bool) -> float:
+        from lqrl.control.lqr import discounted_lqr
+        from lqrl.evaluation.scoring import score
+
+        problem, tol = self.problem, self.config.eval_tol
+        design = discounted_lqr(problem)
+
+        def lqr(x: Any) -> Any:
+            return design.policy(x, problem)
+
+        if not on_plant:
+            return score(problem, lqr, tol=tol)
+        with make_plant(self.config.plant, problem) as plant:
+            return score(problem, lqr, tol=tol, plant=plant)
+
+    def references(self, record: dict[str, Any]) -> dict[str, float]:
+        """The reference lines of ``record``'s folder (each scored once)."""
+        names = ["lqr_model", *(["lqr_plant"] if "scores_plant" in record else [])]
+        for name in names:
+            if name not in self._references:
+                self._references[name] = self._lqr(name == "lqr_plant")
+        return {name: self._references[name] for name in names}
+
+    def write(self, record: dict[str, Any]) -> None:
+        """Write one run from its record."""
+        from lqrl.watch.tensorboard import write_record
+
+        train = self.config.train_config(record["algorithm"])
+        write_record(record, self.logdir, dt=self.problem.dt, config=train.lspi,
+                     references=self.references(record),
+                     description=json.dumps(train.to_dict()))
+
+    def complete(self, records: dict[str, list[dict[str, Any]]]) -> None:
+        """Write the runs of ``records`` whose folders do not show every snapshot."""
+        from lqrl.watch.tensorboard import has_record
+
+        for rec in (r for runs in records.values() for r in runs):
+            lspi = self.config.train_config(rec["algorithm"]).lspi
+            if not has_record(rec, self.logdir, dt=self.problem.dt, config=lspi):
+                self.write(rec)
+
+
 @contextmanager
 def _given(executor: Executor) -> Iterator[tuple[Executor, dict[str, Any]]]:
     yield executor, {"executor": type(executor).__name__, "workers": None}
@@ -77,7 +140,8 @@ def reproduce(config: ReproduceConfig | None = None, out: str | os.PathLike = "r
               workers: int | None = None, scheduler: str | None = None,
               scheduler_timeout: float = 5.0, worker_timeout: float = 60.0,
               executor: Executor | None = None, resume: bool = False, progress: bool = True,
-              on_run: Callable[[dict[str, Any]], None] | None = None) -> ReproductionResult:
+              on_run: Callable[[dict[str, Any]], None] | None = None,
+              tensorboard: str | os.PathLike | None = None) -> ReproductionResult:
     """Run every variant of ``config`` ``config.runs`` times and write the outputs into ``out``.
 
     Parameters
@@ -107,6 +171,15 @@ def reproduce(config: ReproduceConfig | None = None, out: str | os.PathLike = "r
         Show a progress bar on a terminal (never when stderr is not one).
     on_run : callable, optional
         Called with each run record right after it has been written.
+    tensorboard : path, optional
+        Also write every run as TensorBoard scalars into
+        ``tensorboard/VARIANT/run-NNN`` (needs ``lqrl[tensorboard]``): on the local
+        process pool each worker writes its run while it goes on, as ``lqrl train
+        --tensorboard`` does; with ``scheduler`` or ``executor`` (workers whose
+        files may not be this machine's) each run is written here from its record
+        when it has finished. With ``resume``, kept runs whose folders do not show
+        all their snapshots are written from their records. The results are the
+        same with or without it.
 
     Returns
     -------
@@ -119,7 +192,8 @@ def reproduce(config: ReproduceConfig | None = None, out: str | os.PathLike = "r
         configuration (with it; the message names the differing settings,
         e.g. other variants).
     InvalidParameterError, DependencyError
-        Bad ``workers``, unreachable scheduler, missing Dask.
+        Bad ``workers``, unreachable scheduler, missing Dask (or tensorboardX with
+        ``tensorboard``).
     """
     t0 = time.perf_counter()
     config = config or ReproduceConfig()
@@ -133,11 +207,15 @@ def reproduce(config: ReproduceConfig | None = None, out: str | os.PathLike = "r
                    "implicitly)", out)
     check_positive("scheduler_timeout", scheduler_timeout)
     check_positive("worker_timeout", worker_timeout)
+    if tensorboard is not None and (not isinstance(tensorboard, (str, os.PathLike))
+                                    or not str(os.fspath(tensorboard)).strip()):
+        raise fail("tensorboard", "a folder for the TensorBoard event files", tensorboard)
     store = ResultsStore(out)
     store.check(config, resume)
     _check_plant(config.plant, config.problem)
+    board = None if tensorboard is None else _TensorBoardRuns(tensorboard, config)
     done = store.completed(config) if resume else set()
-    store.load_runs(config, done)      # every kept record is checked before anything is written
+    kept = store.load_runs(config, done)   # every kept record is checked before anything is written
     seeds = run_seeds(config.seed, config.runs, config.variants)
     pending = [RunTask.make(config, alg, i, seeds[(alg, i)])
                for alg in config.variants for i in range(config.runs)
@@ -153,6 +231,10 @@ def reproduce(config: ReproduceConfig | None = None, out: str | os.PathLike = "r
     version = config.to_dict()["lqrl_version"]
     with opened as (ex, info):
         store.write_config(config)
+        if board is not None:
+            board.complete(kept)
+        # the local pool's workers write on this file system; a cluster's may not
+        local = info.get("executor") == "local process pool"
         if pending:
             total = config.total_runs
             bar = tqdm(total=total, initial=total - len(pending), unit="run", desc="reproduce",
@@ -165,14 +247,16 @@ def reproduce(config: ReproduceConfig | None = None, out: str | os.PathLike = "r
                                        "lqrl on every worker)")
                 store.write_run(record)
                 bar.update(1)
+                if board is not None and not local:
+                    board.write(record)
                 if on_run is not None:
                     on_run(record)
 
             # a cluster's workers may not have the FMU file: it goes with the runs
-            fmu = None if info.get("executor") == "local process pool" else fmu_payload(
-                config.plant)
+            fmu = None if local else fmu_payload(config.plant)
+            live = None if board is None or not local else str(board.logdir)
             try:
-                execute(ex, pending, finished, fmu)
+                execute(ex, pending, finished, fmu, tensorboard=live)
             finally:
                 bar.close()
     records = store.load_runs(config)

@@ -73,7 +73,8 @@ class RunTask:
 
 
 def run_one(settings: dict[str, Any], algorithm: str, run: int, entropy: int,
-            spawn_key: Sequence[int], fmu: FMUPayload | None = None) -> dict[str, Any]:
+            spawn_key: Sequence[int], fmu: FMUPayload | None = None, *,
+            tensorboard: str | None = None) -> dict[str, Any]:
     """Learn and evaluate one run; the worker function of every executor.
 
     The plant is built here from ``settings["plant"]`` and closed after the run.
@@ -94,6 +95,14 @@ def run_one(settings: dict[str, Any], algorithm: str, run: int, entropy: int,
         the file: checked against its SHA-256 and written to this machine's
         cache (:func:`lqrl.reproduction.shipping.materialise`), and the plant is
         built from there.
+    tensorboard : str, optional
+        A folder on this machine's file system: the run writes its TensorBoard
+        scalars into ``tensorboard/VARIANT/run-NNN``
+        (:func:`lqrl.watch.tensorboard.run_folder`) while it goes on, as ``lqrl
+        train --tensorboard`` does (a :class:`~lqrl.watch.tensorboard.TensorBoardWriter`
+        watching :func:`~lqrl.training.run_experiment`), replacing what an earlier
+        computation of the run wrote there. The record is the same with or
+        without it.
 
     Returns
     -------
@@ -115,9 +124,17 @@ def run_one(settings: dict[str, Any], algorithm: str, run: int, entropy: int,
     seq = np.random.SeedSequence(entropy, spawn_key=tuple(spawn_key))
     spec = config.plant if fmu is None else materialise(config.plant, fmu)
     plant = other_plant(spec, problem)
+    watcher = None
     try:
-        result = run_experiment(config.train_config(algorithm), problem, plant, seed=seq)
+        if tensorboard is not None:
+            from lqrl.watch.tensorboard import TensorBoardWriter, run_folder
+
+            watcher = TensorBoardWriter(run_folder(tensorboard, algorithm, run), restart=True)
+        result = run_experiment(config.train_config(algorithm), problem, plant, seed=seq,
+                                watcher=watcher)
     finally:
+        if watcher is not None:
+            watcher.on_end()            # ended by the run already; closing twice is safe
         if plant is not None:
             plant.close()
     lr = result.learning
@@ -430,20 +447,23 @@ def open_executor(workers: int | None = None, scheduler: str | None = None, *,
 
 def execute(executor: Executor, tasks: Sequence[RunTask],
             on_result: Callable[[dict[str, Any]], None],
-            fmu: FMUPayload | None = None) -> None:
+            fmu: FMUPayload | None = None, tensorboard: str | None = None) -> None:
     """Compute ``tasks`` on ``executor``; call ``on_result(record)`` as each finishes.
 
     ``on_result`` runs in the calling thread, in completion order. If it or a
     run raises (or the user interrupts), the runs not yet started are cancelled
     and the exception propagates; finished runs already handed over are kept.
     ``fmu`` goes with every run (sent once to each worker where the executor
-    can :meth:`DaskExecutor.ship` it).
+    can :meth:`DaskExecutor.ship` it). With ``tensorboard`` (a folder the workers
+    can write: a local executor's) each run writes its TensorBoard scalars there
+    while it goes on (:func:`run_one`).
     """
     ship = getattr(executor, "ship", None)
     sent = ship(fmu) if fmu is not None and ship is not None else fmu
     extra = () if fmu is None else (sent,)
+    live = {} if tensorboard is None else {"tensorboard": str(tensorboard)}
     futures = [executor.submit(run_one, t.settings, t.algorithm, t.run, t.entropy, t.spawn_key,
-                               *extra) for t in tasks]
+                               *extra, **live) for t in tasks]
     try:
         for future in as_completed(futures):
             on_result(future.result())

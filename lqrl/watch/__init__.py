@@ -25,6 +25,7 @@ from lqrl._lazy import lazy_attributes
 _API: dict[str, str] = {
     "RunWatcher": "lqrl.watch.base",
     "epsilon_at": "lqrl.watch.base",
+    "replay": "lqrl.watch.base",
     "snapshot_callback": "lqrl.watch.base",
     "EvalCallback": "lqrl.watch.callbacks",
     "WatcherCallback": "lqrl.watch.callbacks",

@@ -3,13 +3,13 @@ reports them while it runs."""
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Collection, Sequence
 from typing import Any
 
 from lqrl._validation import fail
 from lqrl.learning.config import LSPIConfig, exploration_schedule
 
-__all__ = ["RunWatcher", "epsilon_at", "snapshot_callback"]
+__all__ = ["RunWatcher", "epsilon_at", "replay", "snapshot_callback"]
 
 
 class RunWatcher:
@@ -50,6 +50,65 @@ def epsilon_at(config: LSPIConfig, dt: float, step: int) -> float:
     :func:`lqrl.learning.config.exploration_schedule`)."""
     eps0, decay = exploration_schedule(config, dt)
     return float(eps0 * decay ** step) if decay else (float(eps0) if step == 0 else 0.0)
+
+
+def replay(watcher: RunWatcher, *, dt: float, config: LSPIConfig, times: Sequence[float],
+           scores: Sequence[float] | None = None,
+           scores_plant: Sequence[float] | None = None,
+           qp_ms: Sequence[float] = (), n_improvements: int | None = None,
+           reported: Collection[int] = (), model_reported: Collection[int] = (),
+           plant_reported: Collection[int] = (), improvements_reported: int = 0) -> None:
+    """Tell ``watcher`` of a finished run's snapshots and improvements, except what it
+    was told while the run went on.
+
+    The one definition of what a run's curve reports after the fact: each
+    snapshot at ``times[i]`` becomes the step ``round(times[i] / dt)`` with ε
+    there (unless the step is in ``reported``), ``scores[i]`` (unless in
+    ``model_reported``) and ``scores_plant[i]`` (unless in ``plant_reported``).
+    The QP times are the improvements' in order, each ``k_theta`` learner steps
+    after the last, preceded by those of fits made before the first transition
+    (step 0: the fit of an LQR seed), as many as there are times beyond
+    ``n_improvements`` (with fewer times than improvements, the steps are
+    unknown and numbered ``1, 2, ...``); all but the last
+    ``improvements_reported`` are reported. Neither ``on_start`` nor ``on_end``
+    is called.
+
+    Parameters
+    ----------
+    watcher : RunWatcher
+    dt : float
+        Simulated seconds per step of the learner (the problem's ``dt`` times
+        ``config.hold``).
+    config : LSPIConfig
+        The run's learner settings (the exploration schedule, ``k_theta``).
+    times : sequence of float
+        Simulated times of the snapshots (s).
+    scores, scores_plant : sequence of float, optional
+        Their scores on the model and on the plant (None: not scored there).
+    qp_ms : sequence of float
+        Every improvement's QP time (ms), in order.
+    n_improvements : int, optional
+        Improvements made (default ``len(qp_ms)``).
+    reported, model_reported, plant_reported : collection of int
+        Steps whose ε, model score and plant score the watcher already has.
+    improvements_reported : int
+        Improvements the watcher already has (the last ones of ``qp_ms``).
+    """
+    for i, t in enumerate(times):
+        step = round(t / dt)
+        epsilon = None if step in reported else epsilon_at(config, dt, step)
+        model = None if scores is None or step in model_reported else float(scores[i])
+        plant = None if scores_plant is None or step in plant_reported else float(
+            scores_plant[i])
+        if epsilon is not None or model is not None or plant is not None:
+            watcher.on_snapshot(step, epsilon=epsilon, score=model, score_plant=plant)
+    times_ms = [float(ms) for ms in qp_ms]
+    made = len(times_ms) if n_improvements is None else int(n_improvements)
+    before = len(times_ms) - made           # fits before the first transition (a seed)
+    steps = ([0] * before + [(i + 1) * config.k_theta for i in range(made)] if before >= 0
+             else list(range(1, len(times_ms) + 1)))
+    for step, ms in list(zip(steps, times_ms))[:max(len(times_ms) - improvements_reported, 0)]:
+        watcher.on_improvement(step, ms)
 
 
 def snapshot_callback(learner: Any, watcher: RunWatcher, *, tol: float = 0.1,

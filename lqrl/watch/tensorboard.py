@@ -3,8 +3,15 @@
 :class:`TensorBoardWriter` is a :class:`~lqrl.watch.RunWatcher` writing one
 run into one folder (a TensorBoard "run"): ``lqrl train --tensorboard DIR``
 writes ``DIR``, ``lqrl reproduce --tensorboard DIR`` one sub-folder per run
-(``DIR/VARIANT/run-NNN``). Watch them with ``tensorboard --logdir DIR``
-(TensorBoard itself is not needed to write them).
+(``DIR/VARIANT/run-NNN``, :func:`run_folder`), from the worker computing the
+run while it goes on, or from a finished run's record (:func:`write_record`)
+where the worker's files are not the user's (a Dask cluster). Watch them with
+``tensorboard --logdir DIR`` (TensorBoard itself is not needed to write them).
+
+A run computed again into its folder (a reproduction resumed after an
+interruption, or repeated into the same ``DIR``) starts with TensorBoard's
+purge marker (``restart=True``): the earlier event files stay, but TensorBoard
+and :func:`read_scalars` show only the scalars written since.
 
 The scalars, each at the step of its sample index (simulated time ``step · dt``):
 
@@ -34,7 +41,8 @@ from typing import Any
 from lqrl.errors import DependencyError, ResultsError
 from lqrl.watch.base import RunWatcher
 
-__all__ = ["TAGS", "TensorBoardWriter", "check_available", "read_scalars", "write_record"]
+__all__ = ["TAGS", "TensorBoardWriter", "check_available", "has_record", "read_scalars",
+           "run_folder", "write_record"]
 
 #: Every scalar tag the writer may write.
 TAGS: tuple[str, ...] = ("score/model", "score/plant", "reference/lqr_model",
@@ -68,6 +76,10 @@ class TensorBoardWriter(RunWatcher):
         kept: TensorBoard shows them as one run, so give each run its own folder.
     flush_secs : float
         At most this many seconds between a scalar and its appearance on disk.
+    restart : bool
+        Start with TensorBoard's purge marker at step 0: what earlier event files
+        in ``logdir`` hold is hidden (kept on disk), so a run computed again
+        replaces its earlier, perhaps partial, curve.
 
     Examples
     --------
@@ -75,10 +87,12 @@ class TensorBoardWriter(RunWatcher):
     >>> run_experiment(TrainConfig(duration=60), watcher=writer)  # doctest: +SKIP
     """
 
-    def __init__(self, logdir: str | os.PathLike, *, flush_secs: float = 5.0) -> None:
+    def __init__(self, logdir: str | os.PathLike, *, flush_secs: float = 5.0,
+                 restart: bool = False) -> None:
         self.logdir = Path(logdir)
         self._writer = _tensorboardx().SummaryWriter(logdir=str(self.logdir),
-                                                     flush_secs=flush_secs)
+                                                     flush_secs=flush_secs,
+                                                     purge_step=0 if restart else None)
         self._references: dict[str, float] = {}
 
     def on_start(self, *, dt: float, references: dict[str, float] | None = None,
@@ -117,34 +131,66 @@ class TensorBoardWriter(RunWatcher):
         self._writer.close()
 
 
+def run_folder(logdir: str | os.PathLike, variant: str, run: int) -> Path:
+    """The folder of one run of ``lqrl reproduce --tensorboard logdir``:
+    ``logdir/VARIANT/run-NNN``."""
+    return Path(logdir) / str(variant) / f"run-{int(run):03d}"
+
+
 def write_record(record: dict[str, Any], logdir: str | os.PathLike, *, dt: float,
-                 config: Any, references: dict[str, float] | None = None) -> Path:
+                 config: Any, references: dict[str, float] | None = None,
+                 description: str = "") -> Path:
     """Write a finished run's record (:func:`lqrl.reproduction.runner.run_one`) as one
-    TensorBoard run into ``logdir/VARIANT/run-NNN``; returns that folder.
+    TensorBoard run into ``logdir/VARIANT/run-NNN`` (:func:`run_folder`, replacing
+    what an earlier computation of the run wrote there); returns that folder.
 
-    ``config`` is the run's :class:`~lqrl.learning.config.LSPIConfig` (for ε and
-    the improvement steps), ``references`` the reference lines
-    (``"lqr_model"``, ``"lqr_plant"``).
+    What is written is what a :class:`TensorBoardWriter` watching the run is
+    told (:func:`lqrl.watch.base.replay`), at the same steps; the improvements'
+    steps are taken as every ``k_theta`` learner steps, since the record keeps
+    their times only.
+
+    Parameters
+    ----------
+    record : dict
+        The run record (``algorithm``, ``run``, ``times``, ``scores``, optionally
+        ``scores_plant``, ``qp_solve_ms``, ``n_improvements``).
+    logdir : path-like
+    dt : float
+        The problem's sampling period (s); a learner step is ``dt · config.hold``.
+    config : LSPIConfig
+        The run's learner settings (for ε and the improvement steps).
+    references : dict, optional
+        The reference lines (``"lqr_model"``, ``"lqr_plant"``).
+    description : str
+        The run's text (its configuration, as the live writer has it).
     """
-    from lqrl.watch.base import epsilon_at
+    from lqrl.watch.base import replay
 
-    folder = Path(logdir) / str(record["algorithm"]) / f"run-{int(record['run']):03d}"
-    writer = TensorBoardWriter(folder)
+    folder = run_folder(logdir, record["algorithm"], record["run"])
+    writer = TensorBoardWriter(folder, restart=True)
     try:
-        writer.on_start(dt=dt, references=references)
-        plant = record.get("scores_plant")
-        for i, t in enumerate(record["times"]):
-            step = round(t / dt)
-            writer.on_snapshot(step, epsilon=epsilon_at(config, dt, step),
-                               score=record["scores"][i],
-                               score_plant=None if plant is None else plant[i])
+        writer.on_start(dt=dt, references=references, description=description)
         qp_ms = record.get("qp_solve_ms", [])
-        every = config.k_theta if len(qp_ms) == record["n_improvements"] else 1
-        for i, ms in enumerate(qp_ms):
-            writer.on_improvement((i + 1) * every, ms)
+        replay(writer, dt=dt * getattr(config, "hold", 1), config=config,
+               times=record["times"], scores=record.get("scores"),
+               scores_plant=record.get("scores_plant"), qp_ms=qp_ms,
+               n_improvements=record.get("n_improvements", len(qp_ms)))
     finally:
         writer.on_end()
     return folder
+
+
+def has_record(record: dict[str, Any], logdir: str | os.PathLike, *, dt: float,
+               config: Any) -> bool:
+    """Whether the run folder of ``record`` under ``logdir`` already shows every one of
+    its snapshots (ε at each of their steps: a run written whole, live or from
+    its record), so that it need not be written again."""
+    folder = run_folder(logdir, record["algorithm"], record["run"])
+    if not any(folder.glob("events.out.tfevents.*")):
+        return False
+    step_dt = dt * getattr(config, "hold", 1)
+    logged = {s for s, _ in read_scalars(folder).get("exploration/epsilon", [])}
+    return all(round(t / step_dt) in logged for t in record["times"])
 
 
 def _records(path: Path) -> list[bytes]:
@@ -163,7 +209,9 @@ def _records(path: Path) -> list[bytes]:
 
 def read_scalars(logdir: str | os.PathLike) -> dict[str, list[tuple[int, float]]]:
     """Every scalar in the event files of ``logdir`` (not its sub-folders):
-    ``{tag: [(step, value), ...]}`` in the order written.
+    ``{tag: [(step, value), ...]}`` in the order written, as TensorBoard shows them
+    (a purge marker, :class:`TensorBoardWriter`'s ``restart``, hides the scalars
+    written before it at or after its step).
 
     Raises
     ------
@@ -175,13 +223,21 @@ def read_scalars(logdir: str | os.PathLike) -> dict[str, list[tuple[int, float]]
     _tensorboardx()
     from tensorboardX.proto.event_pb2 import Event
 
-    files = sorted(Path(logdir).glob("events.out.tfevents.*"))
+    files = list(Path(logdir).glob("events.out.tfevents.*"))
     if not files:
         raise ResultsError(f"tensorboard: expected event files in {str(logdir)!r}, got none")
+    events = [[Event.FromString(payload) for payload in _records(path)] for path in files]
+    # in the order written (a file's first event is stamped when it was opened)
+    order = sorted(range(len(files)), key=lambda k: (
+        events[k][0].wall_time if events[k] else float("inf"), files[k].name))
     scalars: dict[str, list[tuple[int, float]]] = {}
-    for path in files:
-        for payload in _records(path):
-            event = Event.FromString(payload)
+    for k in order:
+        for event in events[k]:
+            if event.HasField("session_log") and event.session_log.status == \
+                    event.session_log.START:
+                # TensorBoard's purge: a restarted run hides what came at or after it
+                scalars = {tag: kept for tag, pairs in scalars.items()
+                           if (kept := [p for p in pairs if p[0] < event.step])}
             for value in event.summary.value:
                 if value.HasField("simple_value"):
                     scalars.setdefault(value.tag, []).append((int(event.step),
