@@ -9,6 +9,7 @@ three-variant one 2 runs × 20 s).
 from __future__ import annotations
 
 import csv
+import importlib.util
 import json
 import math
 import shutil
@@ -312,12 +313,55 @@ def test_seed_scheme_is_the_spawn_tree() -> None:
         assert np.array_equal(every[key].generate_state(4), value.generate_state(4))
 
 
+def _first_scalar_time(folder: Path) -> float:
+    """When the first scalar of a TensorBoard run folder (one event file) was written."""
+    from tensorboardX.proto.event_pb2 import Event
+
+    from lqrl.watch.tensorboard import _records
+
+    (path,) = folder.glob("events.out.tfevents.*")
+    return min(e.wall_time for e in map(Event.FromString, _records(path))
+               if len(e.summary.value))
+
+
+def _check_tensorboard(out: Path, tb: Path, live: bool) -> None:
+    """Every run of ``out`` in ``tb`` once, with its snapshots' scores; written while the
+    run went on (``live``: before its record) or by the parent from its record."""
+    pytest.importorskip("tensorboardX")
+    from lqrl.problems.registry import get_problem
+    from lqrl.watch.tensorboard import read_scalars, run_folder
+
+    dt = get_problem("dc_motor").dt
+    for path in _run_files(out):
+        record = json.loads(path.read_text())
+        folder = run_folder(tb, record["algorithm"], record["run"])
+        logged = dict(read_scalars(folder)["score/model"])
+        assert sorted(logged) == [round(t / dt) for t in record["times"]], path.name
+        assert np.allclose([logged[round(t / dt)] for t in record["times"]],
+                           record["scores"], rtol=2.0**-23, atol=0)      # float32
+        assert (_first_scalar_time(folder) < path.stat().st_mtime) == live, path.name
+
+
+def test_tensorboard_does_not_change_the_results(pool_dir: Path, tmp_path: Path) -> None:
+    pytest.importorskip("tensorboardX")
+    out = tmp_path / "tb-out"
+    assert _cli(out, "--workers", "2", "--tensorboard", str(tmp_path / "tb")) == 0
+    _assert_same_results(pool_dir, out)
+    _check_tensorboard(out, tmp_path / "tb", live=True)
+
+
 def test_dask_cluster_gives_the_same_files(pool_dir: Path, dask_scheduler: str,
                                            tmp_path: Path) -> None:
-    assert _cli(tmp_path / "dask", "--scheduler", dask_scheduler) == 0
+    # with --tensorboard: a cluster's workers may not share this file system, so the
+    # parent writes each run from its record; the results are the same
+    has_tb = importlib.util.find_spec("tensorboardX") is not None
+    extra = ["--tensorboard", str(tmp_path / "tb")] if has_tb else []
+    assert _cli(tmp_path / "dask", "--scheduler", dask_scheduler, *extra) == 0
     _assert_same_results(pool_dir, tmp_path / "dask")
     ex = _summary(tmp_path / "dask")["execution"]
     assert ex["executor"] == "dask.distributed" and ex["scheduler"] == dask_scheduler
+    if has_tb:
+        _check_tensorboard(tmp_path / "dask", tmp_path / "tb", live=False)
 
 
 class _Stop(Exception):
