@@ -189,7 +189,8 @@ def test_plant_scores_without_a_second_plant_come_at_the_end(tmp_path: Path) -> 
         assert f32_close(plant_scores[step], result.scores_plant[i])
 
 
-def test_train_on_an_fmu_logs_plant_scores_live(tmp_path: Path) -> None:
+@pytest.fixture(scope="module")
+def dc_motor_fmu(tmp_path_factory: pytest.TempPathFactory) -> Path:
     import shutil
 
     if shutil.which("cmake") is None:
@@ -197,7 +198,11 @@ def test_train_on_an_fmu_logs_plant_scores_live(tmp_path: Path) -> None:
     pytest.importorskip("fmpy")
     from lqrl.plants.fmu_build import build_fmu
 
-    fmu = build_fmu(tmp_path / "dc_motor.fmu")
+    return build_fmu(tmp_path_factory.mktemp("fmu") / "dc_motor.fmu")
+
+
+def test_train_on_an_fmu_logs_plant_scores_live(tmp_path: Path, dc_motor_fmu: Path) -> None:
+    fmu = dc_motor_fmu
     recorder = Recorder()
     problem = lqrl.dc_motor_problem()
     config = TrainConfig(duration=6.0, seed=2, plant=f"fmu:{fmu}",
@@ -346,6 +351,39 @@ def test_a_restarted_writer_hides_the_earlier_curve(tmp_path: Path) -> None:
     again.on_end()
     assert len(list(tmp_path.iterdir())) == 2                  # kept on disk, hidden
     assert read_scalars(tmp_path) == {"exploration/epsilon": [(0, 0.5)]}
+
+
+def test_reproduce_on_an_fmu_logs_plant_scores_live(tmp_path: Path, dc_motor_fmu: Path) -> None:
+    from lqrl.reproduction import ReproduceConfig, reproduce
+
+    config = ReproduceConfig(runs=1, duration=4.0, plant=f"fmu:{dc_motor_fmu}")
+    tb, out = tmp_path / "tb", tmp_path / "out"
+    reproduce(config, out, workers=2, progress=False, tensorboard=tb)
+    problem = lqrl.dc_motor_problem()
+    design = lqrl.discounted_lqr(problem)
+    from lqrl.plants.spec import make_plant
+
+    with make_plant(config.plant, problem) as plant:
+        lqr_plant = lqrl.score(problem, lambda x: design.policy(x, problem), plant=plant)
+    # the parent's path, for comparison: the kept runs written from their records
+    assert reproduce(config, out, resume=True, progress=False,
+                     tensorboard=tmp_path / "end").computed == 0
+    for path in sorted((out / "runs").glob("*.json")):
+        record = json.loads(path.read_text())
+        folder = Path(record["algorithm"]) / f"run-{record['run']:03d}"
+        assert first_scalar_time(tb / folder) < path.stat().st_mtime        # live
+        live = read_scalars(tb / folder)
+        steps = [round(t / problem.dt) for t in record["times"]]
+        plant_scores = as_dict(live["score/plant"])
+        assert sorted(plant_scores) == steps
+        for step, value in zip(steps, record["scores_plant"]):
+            assert f32_close(plant_scores[step], value)
+        assert all(f32_close(v, lqr_plant) for _, v in live["reference/lqr_plant"])
+        end = read_scalars(tmp_path / "end" / folder)
+        assert sorted(end) == sorted(live)
+        for tag in live:
+            a, b = as_dict(live[tag]), as_dict(end[tag])
+            assert a.keys() == b.keys() and all(f32_close(a[k], b[k]) for k in a), tag
 
 
 def test_reader_refuses_a_folder_without_events(tmp_path: Path) -> None:
