@@ -305,6 +305,26 @@ def test_live_reproduce_events_equal_the_end_of_run_path(reproduce_run: Path,
             assert as_dict(live["qp/solve_ms"])[0] == np.float32(record["qp_solve_ms"][0])
 
 
+def test_live_and_end_of_run_steps_agree_for_a_learner_that_holds_its_actions(
+        tmp_path: Path) -> None:
+    # hold = 2: a learner step is two samples; both paths count learner steps
+    from dataclasses import replace
+
+    from lqrl.reproduction import ReproduceConfig
+    from lqrl.reproduction.runner import run_one
+
+    lspi = replace(lqrl.LSPIConfig(), hold=2)
+    config = ReproduceConfig(runs=1, duration=6.0, lspi=lspi)
+    record = run_one(config.to_dict(), "monotone", 0, 5, (0, 0), tensorboard=str(tmp_path / "live"))
+    live = read_scalars(tmp_path / "live" / "monotone" / "run-000")
+    end = replayed(record, tmp_path / "end", lspi)
+    dt = 2 * lqrl.dc_motor_problem().dt
+    assert sorted(as_dict(live["score/model"])) == [round(t / dt) for t in record["times"]]
+    assert sorted(live) == sorted(end)
+    for tag in live:
+        assert as_dict(live[tag]).keys() == as_dict(end[tag]).keys(), tag
+
+
 def test_resumed_reproduce_writes_kept_runs_once(tmp_path: Path) -> None:
     from lqrl.reproduction import ReproduceConfig, reproduce
 
@@ -384,6 +404,26 @@ def test_reproduce_on_an_fmu_logs_plant_scores_live(tmp_path: Path, dc_motor_fmu
         for tag in live:
             a, b = as_dict(live[tag]), as_dict(end[tag])
             assert a.keys() == b.keys() and all(f32_close(a[k], b[k]) for k in a), tag
+
+
+@pytest.mark.parametrize("value", ["  ", 3])
+def test_reproduce_refuses_a_bad_tensorboard_folder(value: object, tmp_path: Path) -> None:
+    from lqrl.reproduction import ReproduceConfig, reproduce
+
+    with pytest.raises(lqrl.InvalidParameterError, match="tensorboard: expected a folder"):
+        reproduce(ReproduceConfig(runs=1, duration=2.0), tmp_path / "out", tensorboard=value)
+    assert not (tmp_path / "out" / "config.json").exists()
+
+
+def test_reproduce_without_tensorboardx_fails_before_any_run(
+        monkeypatch: pytest.MonkeyPatch, tmp_path: Path,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    monkeypatch.setitem(sys.modules, "tensorboardX", None)
+    code = main(["reproduce", "--runs", "1", "--duration", "2", "--out", str(tmp_path / "out"),
+                 "--tensorboard", str(tmp_path / "tb")])
+    assert code != 0
+    assert 'pip install "lqrl[tensorboard]"' in capsys.readouterr().err
+    assert not (tmp_path / "out" / "config.json").exists() and not (tmp_path / "tb").exists()
 
 
 def test_reader_refuses_a_folder_without_events(tmp_path: Path) -> None:
