@@ -37,6 +37,7 @@ compiled form is wrong).
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 import warnings
@@ -54,7 +55,7 @@ import numba
 from numba import types
 from numba.extending import intrinsic
 
-from lqrl.evaluation.tiles import LANES, MAX_AXIS, tile_rows
+from lqrl.evaluation.tiles import LANES, MAX_AXIS, exp_matches_numpy, tile_rows
 
 __all__ = ["compiled_returns", "split"]
 
@@ -161,7 +162,7 @@ def _gather(x: np.ndarray, t0: int, count: int, xt: np.ndarray) -> None:  # prag
 def _inputs(x: np.ndarray, w: np.ndarray, code: int, gain: np.ndarray, actions: np.ndarray,
             p_low: np.ndarray, p_high: np.ndarray, u_low: np.ndarray, u_high: np.ndarray,
             centers: np.ndarray, widths: np.ndarray, offsets: np.ndarray,
-            periods: np.ndarray, out: np.ndarray) -> None:  # pragma: no cover - compiled
+            periods: np.ndarray, table: bool, out: np.ndarray) -> None:  # pragma: no cover
     """The saturated inputs ``out[t]`` of one snapshot (weights ``w``) at states ``x[t]``."""
     M, n = x.shape
     m = out.shape[1]
@@ -175,7 +176,7 @@ def _inputs(x: np.ndarray, w: np.ndarray, code: int, gain: np.ndarray, actions: 
     for t0 in range(0, M, LANES):
         count = min(LANES, M - t0)
         _gather(x, t0, count, xt)
-        tile_rows(xt, w, centers, widths, offsets, periods, work, la, lb, acc, rows)
+        tile_rows(xt, w, centers, widths, offsets, periods, table, work, la, lb, acc, rows)
         _inputs_of_rows(rows, xt, code, gain, actions, p_low, p_high, u_low, u_high, arg, s,
                         ut)
         for b in range(count):
@@ -220,7 +221,8 @@ def _rollouts(x0: np.ndarray, out: np.ndarray, discs: np.ndarray, code: int, w: 
               u_low: np.ndarray, u_high: np.ndarray, A: np.ndarray, B: np.ndarray,
               x_low: np.ndarray, x_high: np.ndarray, wrap: np.ndarray, Q: np.ndarray,
               R: np.ndarray, centers: np.ndarray, widths: np.ndarray,
-              offsets: np.ndarray, periods: np.ndarray) -> None:  # pragma: no cover
+              offsets: np.ndarray, periods: np.ndarray,
+              table: bool) -> None:  # pragma: no cover - compiled
     """The discounted returns ``out[t]`` of one snapshot (weights ``w``) from the
     states ``x0[t]``, ``discs.size`` steps each.
 
@@ -252,7 +254,7 @@ def _rollouts(x0: np.ndarray, out: np.ndarray, discs: np.ndarray, code: int, w: 
         for t0 in range(0, live, LANES):
             count = min(LANES, live - t0)
             _gather(x, t0, count, xt)
-            tile_rows(xt, w, centers, widths, offsets, periods, work, la, lb, acc, rows)
+            tile_rows(xt, w, centers, widths, offsets, periods, table, work, la, lb, acc, rows)
             _inputs_of_rows(rows, xt, code, gain, actions, p_low, p_high, u_low, u_high,
                             arg, s, ut)
             _model_step(xt, ut, A, B, x_low, x_high, wrap, Q, R, s, rho, xn, same)
@@ -291,6 +293,17 @@ def _layout(policy: RBFPolicy) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.n
             np.ascontiguousarray(np.repeat(grid.widths, sizes), dtype=float),
             np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64),
             np.ascontiguousarray(grid.periods, dtype=float))
+
+
+def _owned(a: np.ndarray, dtype: type | None = None) -> np.ndarray:
+    """A writable C-ordered copy (one compiled signature, whatever the caller's flags)."""
+    return np.array(a, dtype=dtype, order="C")
+
+
+@functools.cache
+def _table_exp() -> bool:
+    """True if the kernels' table ``exp`` is numpy's here (probed once per process)."""
+    return exp_matches_numpy()
 
 
 def _discounts(gamma: float, steps: int) -> np.ndarray:
@@ -374,15 +387,15 @@ def compiled_returns(problem: Problem, prototype: Policy, params: np.ndarray,
         return None
     S, (M, n) = params.shape[0], x0.shape
     m = problem.ninputs
-    grid = _layout(prototype)
-    x0 = np.ascontiguousarray(x0, dtype=float)
-    weights = np.ascontiguousarray(params, dtype=float)
-    policy_args = (int(code), np.ascontiguousarray(gain, dtype=float),
-                   np.ascontiguousarray(actions, dtype=float).reshape(-1, m),
-                   np.asarray(prototype.input_low, dtype=float),
-                   np.asarray(prototype.input_high, dtype=float),
-                   np.asarray(problem.input_low, dtype=float),
-                   np.asarray(problem.input_high, dtype=float))
+    grid = (*(_owned(a) for a in _layout(prototype)), _table_exp())
+    x0 = _owned(x0, dtype=float)
+    weights = _owned(params, dtype=float)
+    policy_args = (int(code), _owned(gain, dtype=float),
+                   _owned(actions, dtype=float).reshape(-1, m),
+                   _owned(prototype.input_low, dtype=float),
+                   _owned(prototype.input_high, dtype=float),
+                   _owned(problem.input_low, dtype=float),
+                   _owned(problem.input_high, dtype=float))
     if steps and not _agrees(problem, prototype, weights, x0, policy_args, grid):
         cls = type(prototype)
         warnings.warn(f"{cls.__module__}.{cls.__qualname__}: the compiled form's inputs "
@@ -391,10 +404,10 @@ def compiled_returns(problem: Problem, prototype: Policy, params: np.ndarray,
         return None
     if wrap is None:
         wrap = np.zeros(n, dtype=np.bool_)
-    model = (*(np.ascontiguousarray(a, dtype=float) for a in dynamics),
-             np.ascontiguousarray(wrap, dtype=np.bool_),
-             np.ascontiguousarray(problem.Q, dtype=float),
-             np.ascontiguousarray(problem.R, dtype=float))
+    model = (*(_owned(a, dtype=float) for a in dynamics),
+             _owned(wrap, dtype=np.bool_),
+             _owned(problem.Q, dtype=float),
+             _owned(problem.R, dtype=float))
     discs = _discounts(problem.gamma, steps)
     out = np.zeros((S, M))
 

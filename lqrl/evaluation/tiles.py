@@ -30,10 +30,14 @@ vectorises.
 
 from __future__ import annotations
 
+from decimal import Decimal, localcontext
+
 import numba
 import numpy as np
+from numba import types
+from numba.extending import intrinsic
 
-__all__ = ["LANES", "MAX_AXIS", "tile_rows"]
+__all__ = ["LANES", "MAX_AXIS", "exp_matches_numpy", "table_exp", "tile_rows"]
 
 #: States evaluated together (the lanes of the vector instructions).
 LANES = 64
@@ -42,15 +46,132 @@ LANES = 64
 MAX_AXIS = 128
 
 
+def _exp_table(bits: int = 7) -> np.ndarray:
+    """``2^(k/N) ≈ H_k (1 + T_k)`` for ``k < N = 2^bits``: ``T_k``'s bits at ``2k`` and
+    ``H_k``'s bits less ``k 2^52 / N`` at ``2k + 1`` (the layout of the C library's)."""
+    n = 1 << bits
+    tab = np.empty(2 * n, dtype=np.uint64)
+    with localcontext() as ctx:
+        ctx.prec = 60
+        for k in range(n):
+            v = Decimal(2) ** (Decimal(k) / Decimal(n))
+            head = float(v)
+            tab[2 * k] = np.float64(float(v / Decimal(head) - 1)).view(np.uint64)
+            tab[2 * k + 1] = (int(np.float64(head).view(np.uint64)) - (k << 52) // n) % 2**64
+    return tab.view(np.int64)
+
+
+_TAB = _exp_table()
+_INV_LN2_N = float.fromhex("0x1.71547652b82fep0") * 128
+_SHIFT = float.fromhex("0x1.8p52")
+_NEG_LN2_HI_N = float.fromhex("-0x1.62e42fefa0000p-8")
+_NEG_LN2_LO_N = float.fromhex("-0x1.cf79abc9e3b3ap-47")
+_C2, _C3, _C4, _C5 = (float.fromhex(h) for h in (
+    "0x1.ffffffffffdbdp-2", "0x1.555555555543cp-3", "0x1.55555cf172b91p-5",
+    "0x1.1111167a4d017p-7"))
+#: Arguments at or below this take the C library's own ``exp`` (its special cases).
+_TABLE_FLOOR = -511.0
+
+
+@intrinsic
+def _fma(typingctx, a, b, c):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
+    """``a * b + c`` rounded once (LLVM's ``llvm.fma``)."""
+    sig = types.float64(types.float64, types.float64, types.float64)
+
+    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+        from llvmlite import ir
+
+        d = ir.DoubleType()
+        fn = builder.module.declare_intrinsic("llvm.fma", [d], ir.FunctionType(d, [d, d, d]))
+        return builder.call(fn, args)
+
+    return sig, codegen
+
+
+@intrinsic
+def _as_float(typingctx, bits):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
+    """The float64 whose bits are the int64 ``bits``."""
+    sig = types.float64(types.int64)
+
+    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+        from llvmlite import ir
+
+        return builder.bitcast(args[0], ir.DoubleType())
+
+    return sig, codegen
+
+
+@intrinsic
+def _as_int(typingctx, value):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
+    """The int64 whose bits are the float64 ``value``."""
+    sig = types.int64(types.float64)
+
+    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+        from llvmlite import ir
+
+        return builder.bitcast(args[0], ir.IntType(64))
+
+    return sig, codegen
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def table_exp(x: float) -> float:  # pragma: no cover - compiled
+    """``exp(x)`` for ``-511 < x <= 0`` by the C library's algorithm (the GNU C library's
+    since version 2.28, on a CPU with fused multiply-add).
+
+    ``x = k ln2 / 128 + r``, ``2^(k/128)`` from a table of 128 entries, ``exp(r)``
+    by a polynomial of degree 5, every step the library's fused multiply-add:
+    no branch, so a loop of it vectorises. Where it is that library's ``exp``,
+    the results are its bits (:func:`exp_matches_numpy` checks it)."""
+    kd = _INV_LN2_N * x + _SHIFT
+    ki = _as_int(kd)
+    kd = kd - _SHIFT
+    r = _fma(kd, _NEG_LN2_LO_N, _fma(kd, _NEG_LN2_HI_N, x))
+    idx = 2 * (ki & 127)
+    tail = _as_float(_TAB[idx])
+    scale = _as_float(_TAB[idx + 1] + (ki << 45))
+    r2 = r * r
+    tmp = _fma(r2 * r2, _fma(r, _C5, _C4), _fma(r2, _fma(r, _C3, _C2), tail + r))
+    return _fma(scale, tmp, scale)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _table_exps(x: np.ndarray, out: np.ndarray) -> None:  # pragma: no cover - compiled
+    for i in range(x.size):
+        out[i] = table_exp(x[i])
+
+
+def exp_matches_numpy(count: int = 1 << 17, seed: int = 0) -> bool:
+    """True if :func:`table_exp` gives :func:`numpy.exp`'s bits on a probe of ``count``
+    arguments spread over ``(-511, 0]`` (most near 0, where the RBF factors are).
+
+    Parameters
+    ----------
+    count : int
+        Arguments probed.
+    seed : int
+        Their seed.
+    """
+    rng = np.random.default_rng(seed)
+    q = count // 4
+    x = np.concatenate([-rng.uniform(0.0, 1.0, q), -rng.uniform(0.0, 40.0, q),
+                        -rng.uniform(0.0, 510.0, q), -rng.uniform(0.0, 1e-12, count - 3 * q),
+                        [0.0, -0.0, -5e-324, -2.0**-60]])
+    out = np.empty_like(x)
+    _table_exps(x, out)
+    return bool(np.array_equal(out, np.exp(x)))
+
+
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _factors(xt: np.ndarray, centers: np.ndarray, widths: np.ndarray, offsets: np.ndarray,
-             periods: np.ndarray, f: np.ndarray, emin: np.ndarray, r8: np.ndarray,
+             periods: np.ndarray, table: bool, f: np.ndarray, emin: np.ndarray, r8: np.ndarray,
              total: np.ndarray) -> None:  # pragma: no cover - compiled
     """The normalized 1-D factors ``f[i, b]`` of the lanes' states ``xt[d, b]``, as
     :meth:`lqrl.learning.basis.RBFGrid.factors` forms them.
 
     Per dimension: ``e_i = ((x_d - c_i) / b_i)²`` (the short way round for a
-    periodic dimension), ``g_i = exp(min_j e_j - e_i)`` and ``g_i / Σ_j g_j``,
+    periodic dimension), ``g_i = exp(min_j e_j - e_i)`` (by :func:`table_exp` if
+    ``table``, else the C library's) and ``g_i / Σ_j g_j``,
     the sum in numpy's pairwise order (a plain loop below 8 terms, 8
     interleaved partial sums up to :data:`MAX_AXIS`)."""
     lanes = xt.shape[1]
@@ -73,8 +194,17 @@ def _factors(xt: np.ndarray, centers: np.ndarray, widths: np.ndarray, offsets: n
             for b in range(lanes):
                 emin[b] = min(emin[b], f[i, b])
         for i in range(lo, hi):
-            for b in range(lanes):
-                f[i, b] = np.exp(emin[b] - f[i, b])
+            if table:
+                for b in range(lanes):             # far arguments kept, for the library
+                    a = emin[b] - f[i, b]
+                    v = table_exp(a)
+                    f[i, b] = v if a > _TABLE_FLOOR else a
+                for b in range(lanes):
+                    if f[i, b] < 0.0:
+                        f[i, b] = np.exp(f[i, b])
+            else:
+                for b in range(lanes):
+                    f[i, b] = np.exp(emin[b] - f[i, b])
         _normalize(f, lo, hi, r8, total)
 
 
@@ -147,7 +277,8 @@ def _leading(f: np.ndarray, offsets: np.ndarray, one: np.ndarray,
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def tile_rows(xt: np.ndarray, w: np.ndarray, centers: np.ndarray, widths: np.ndarray,
-              offsets: np.ndarray, periods: np.ndarray, work: np.ndarray, lead_a: np.ndarray,
+              offsets: np.ndarray, periods: np.ndarray, table: bool, work: np.ndarray,
+              lead_a: np.ndarray,
               lead_b: np.ndarray, acc: np.ndarray,
               rows: np.ndarray) -> None:  # pragma: no cover - compiled
     """``rows[p, b] = φᵀ(x_b) w[p]`` for the :data:`LANES` states ``xt[:, b]``.
@@ -164,6 +295,9 @@ def tile_rows(xt: np.ndarray, w: np.ndarray, centers: np.ndarray, widths: np.nda
         The centres of dimension ``d`` at ``offsets[d]:offsets[d + 1]``.
     periods : ndarray, shape (D,)
         Each dimension's period (0 if not periodic).
+    table : bool
+        Exponentials by :func:`table_exp` (where :func:`exp_matches_numpy`), else by
+        the C library.
     work : ndarray, shape (G + 10, LANES)
         Scratch: the factors, a minimum, 8 partial sums and a total.
     lead_a, lead_b : ndarray, shape (N / N_D, LANES)
@@ -175,7 +309,7 @@ def tile_rows(xt: np.ndarray, w: np.ndarray, centers: np.ndarray, widths: np.nda
     """
     G = centers.size
     f = work[:G]
-    _factors(xt, centers, widths, offsets, periods, f, work[G], work[G + 1:G + 9],
+    _factors(xt, centers, widths, offsets, periods, table, f, work[G], work[G + 1:G + 9],
              work[G + 9])
     lead = _leading(f, offsets, lead_a, lead_b)
     D = offsets.size - 1
