@@ -95,8 +95,9 @@ def test_dc_motor_runs_score_to_the_same_bits(problem: Problem, online_run: Lear
     assert spy, "the DC motor's model must take the compiled path"
     np.testing.assert_array_equal(times, result.times)
     np.testing.assert_allclose(fast, _general(problem, result), rtol=RTOL, atol=0)
-    # the same operations in the same order: on this machine, the same bits
-    np.testing.assert_array_equal(fast, _general(problem, result))
+    # the same operations in the same order and numpy's exp: on this machine, the same bits
+    if batch.exp_is_numpys():
+        np.testing.assert_array_equal(fast, _general(problem, result))
 
 
 @pytest.mark.parametrize("kind", ["greedy", "monotone", "lqr_plus"])

@@ -57,7 +57,7 @@ from numba.extending import intrinsic
 
 from lqrl.evaluation.tiles import LANES, MAX_AXIS, exp_matches_numpy, tile_rows
 
-__all__ = ["compiled_returns", "split"]
+__all__ = ["compiled_returns", "exp_is_numpys", "split"]
 
 #: Blocks per thread when the snapshots are too few to keep every thread busy.
 BLOCKS_PER_THREAD = 4
@@ -303,7 +303,16 @@ def _owned(a: np.ndarray, dtype: type | None = None) -> np.ndarray:
 @functools.cache
 def _table_exp() -> bool:
     """True if the kernels' table ``exp`` is numpy's here (probed once per process)."""
-    return exp_matches_numpy()
+    return exp_matches_numpy(table=True)
+
+
+@functools.cache
+def exp_is_numpys() -> bool:
+    """True if the scorer's ``exp`` gives :func:`numpy.exp`'s bits here (the table's, or
+    the C library's where the table's does not), so that its returns are the numpy
+    path's to the bit; False where numpy has its own vectorised ``exp`` (AVX-512),
+    and the returns agree to rounding."""
+    return _table_exp() or exp_matches_numpy(table=False)
 
 
 def _discounts(gamma: float, steps: int) -> np.ndarray:

@@ -136,17 +136,20 @@ def table_exp(x: float) -> float:  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def _table_exps(x: np.ndarray, out: np.ndarray) -> None:  # pragma: no cover - compiled
+def _exps(x: np.ndarray, table: bool, out: np.ndarray) -> None:  # pragma: no cover - compiled
+    """``out = exp(x)`` as the kernels take it (:func:`table_exp` or the C library's)."""
     for i in range(x.size):
-        out[i] = table_exp(x[i])
+        out[i] = table_exp(x[i]) if table else np.exp(x[i])
 
 
-def exp_matches_numpy(count: int = 1 << 17, seed: int = 0) -> bool:
-    """True if :func:`table_exp` gives :func:`numpy.exp`'s bits on a probe of ``count``
+def exp_matches_numpy(table: bool = True, count: int = 1 << 17, seed: int = 0) -> bool:
+    """True if the kernels' ``exp`` gives :func:`numpy.exp`'s bits on a probe of ``count``
     arguments spread over ``(-511, 0]`` (most near 0, where the RBF factors are).
 
     Parameters
     ----------
+    table : bool
+        Probe :func:`table_exp` (True) or the C library's ``exp`` as numba calls it.
     count : int
         Arguments probed.
     seed : int
@@ -158,7 +161,7 @@ def exp_matches_numpy(count: int = 1 << 17, seed: int = 0) -> bool:
                         -rng.uniform(0.0, 510.0, q), -rng.uniform(0.0, 1e-12, count - 3 * q),
                         [0.0, -0.0, -5e-324, -2.0**-60]])
     out = np.empty_like(x)
-    _table_exps(x, out)
+    _exps(x, table, out)
     return bool(np.array_equal(out, np.exp(x)))
 
 
