@@ -55,7 +55,7 @@ import numba
 from numba import types
 from numba.extending import intrinsic
 
-from lqrl.evaluation.tiles import LANES, MAX_AXIS, exp_matches_numpy, tile_rows
+from lqrl.evaluation.tiles import LANES, MAX_AXIS, exp_matches_numpy, scratch, tile_rows
 
 __all__ = ["compiled_returns", "exp_is_numpys", "split"]
 
@@ -167,16 +167,13 @@ def _inputs(x: np.ndarray, w: np.ndarray, code: int, gain: np.ndarray, actions: 
     M, n = x.shape
     m = out.shape[1]
     xt = np.empty((n, LANES))
-    work = np.empty((centers.size + 10, LANES))
-    lead_rows = max(1, w.shape[1] // (offsets[-1] - offsets[-2]))
-    la, lb = np.empty((lead_rows, LANES)), np.empty((lead_rows, LANES))
+    sc = scratch(centers.size, w.shape[1], offsets[-1] - offsets[-2], w.shape[0])
     rows, ut = np.empty((w.shape[0], LANES)), np.empty((m, LANES))
-    acc = np.empty((2 * w.shape[0], LANES))
     arg, s = np.empty(LANES, dtype=np.int64), np.empty((1, LANES))
     for t0 in range(0, M, LANES):
         count = min(LANES, M - t0)
         _gather(x, t0, count, xt)
-        tile_rows(xt, w, centers, widths, offsets, periods, table, work, la, lb, acc, rows)
+        tile_rows(xt, w, centers, widths, offsets, periods, table, sc, rows)
         _inputs_of_rows(rows, xt, code, gain, actions, p_low, p_high, u_low, u_high, arg, s,
                         ut)
         for b in range(count):
@@ -239,11 +236,8 @@ def _rollouts(x0: np.ndarray, out: np.ndarray, discs: np.ndarray, code: int, w: 
     still = np.zeros(M, dtype=np.bool_)
     reward = np.empty(M)
     xt, xn = np.empty((n, LANES)), np.empty((n, LANES))
-    work = np.empty((centers.size + 10, LANES))
-    lead_rows = max(1, w.shape[1] // (offsets[-1] - offsets[-2]))
-    la, lb = np.empty((lead_rows, LANES)), np.empty((lead_rows, LANES))
+    sc = scratch(centers.size, w.shape[1], offsets[-1] - offsets[-2], w.shape[0])
     rows, ut = np.empty((w.shape[0], LANES)), np.empty((m, LANES))
-    acc = np.empty((2 * w.shape[0], LANES))
     arg, s = np.empty(LANES, dtype=np.int64), np.empty((3, LANES))
     rho, same = np.empty(LANES), np.empty(LANES, dtype=np.bool_)
     live = M
@@ -254,7 +248,7 @@ def _rollouts(x0: np.ndarray, out: np.ndarray, discs: np.ndarray, code: int, w: 
         for t0 in range(0, live, LANES):
             count = min(LANES, live - t0)
             _gather(x, t0, count, xt)
-            tile_rows(xt, w, centers, widths, offsets, periods, table, work, la, lb, acc, rows)
+            tile_rows(xt, w, centers, widths, offsets, periods, table, sc, rows)
             _inputs_of_rows(rows, xt, code, gain, actions, p_low, p_high, u_low, u_high,
                             arg, s, ut)
             _model_step(xt, ut, A, B, x_low, x_high, wrap, Q, R, s, rho, xn, same)

@@ -280,10 +280,8 @@ def _leading(f: np.ndarray, offsets: np.ndarray, one: np.ndarray,
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def tile_rows(xt: np.ndarray, w: np.ndarray, centers: np.ndarray, widths: np.ndarray,
-              offsets: np.ndarray, periods: np.ndarray, table: bool, work: np.ndarray,
-              lead_a: np.ndarray,
-              lead_b: np.ndarray, acc: np.ndarray,
-              rows: np.ndarray) -> None:  # pragma: no cover - compiled
+              offsets: np.ndarray, periods: np.ndarray, table: bool,
+              scratch: tuple[np.ndarray, ...], rows: np.ndarray) -> None:  # pragma: no cover
     """``rows[p, b] = φᵀ(x_b) w[p]`` for the :data:`LANES` states ``xt[:, b]``.
 
     Parameters
@@ -301,22 +299,26 @@ def tile_rows(xt: np.ndarray, w: np.ndarray, centers: np.ndarray, widths: np.nda
     table : bool
         Exponentials by :func:`table_exp` (where :func:`exp_matches_numpy`), else by
         the C library.
-    work : ndarray, shape (G + 10, LANES)
-        Scratch: the factors, a minimum, 8 partial sums and a total.
-    lead_a, lead_b : ndarray, shape (N / N_D, LANES)
-        Scratch for the Kronecker product of the leading factors.
-    acc : ndarray, shape (2 P, LANES)
-        Scratch: the two lanes of each row's sum.
+    scratch : tuple of ndarray
+        From :func:`scratch`.
     rows : ndarray, shape (P, LANES)
         The rows (written).
     """
-    G = centers.size
-    f = work[:G]
-    _factors(xt, centers, widths, offsets, periods, table, f, work[G], work[G + 1:G + 9],
-             work[G + 9])
+    f, emin, r8, total, lead_a, lead_b, acc = scratch
+    _factors(xt, centers, widths, offsets, periods, table, f, emin, r8, total)
     lead = _leading(f, offsets, lead_a, lead_b)
     D = offsets.size - 1
     _contract(f, offsets[D - 1], offsets[D] - offsets[D - 1], lead, w, acc, rows)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def scratch(G: int, N: int, ND: int, P: int) -> tuple[np.ndarray, ...]:  # pragma: no cover
+    """The work arrays of :func:`tile_rows` for ``G = Σ_d N_d`` factors, ``N`` RBFs, a
+    last axis of ``ND`` and ``P`` rows. Each is its own allocation: a loop that
+    stores into one and reads others vectorises (its accesses cannot overlap)."""
+    lead = max(1, N // ND)
+    return (np.empty((G, LANES)), np.empty(LANES), np.empty((8, LANES)), np.empty(LANES),
+            np.empty((lead, LANES)), np.empty((lead, LANES)), np.empty((2 * P, LANES)))
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
