@@ -7,11 +7,19 @@ monotone RBF policy, 625 parameters per input, and the greedy Q policy,
 Times :func:`lqrl.evaluation.scoring.learning_curve` in CPU seconds
 (``time.process_time`` over all threads, and wall seconds, best of ``--repeat``)
 on ``NUMBA_NUM_THREADS`` threads (default 1 here; the scorer runs blocks of
-snapshots on that many threads), and the same for the DC motor's learning
+rollouts on that many threads), and the same for the DC motor's learning
 curve of a reproduce-sized run (its own X0, 45 states). The goal is the
 cart-pole case in at most 5 s on this 2-core machine. Records the 1-minute
-load average before and after (the machine may be shared). Prints the figures
-and writes them to ``benchmarks/scoring.json``.
+load average before and after (the machine may be shared).
+
+The scores must not change: ``score_differences`` compares the compiled
+scores with the numpy path's (every snapshot's ``stacked_inputs``, step by
+step: the scores of the scorer before it was compiled) on every tenth
+cart-pole snapshot and on every snapshot of the DC motor, the two-inertia
+drive, the three-mass chain and the pendulum's linear model with its angle
+wrapped (random monotone, LQR-plus and greedy snapshots), and reports the
+largest absolute difference of a score (the goal: at most 1e-9). Prints the
+figures and writes them to ``benchmarks/scoring.json``.
 
 Usage::
 
@@ -56,13 +64,13 @@ HERE = Path(__file__).resolve().parent
 
 
 def snapshots(problem: Problem, sizes: tuple[int, ...], kind: str, count: int,
-              seed: int = 0) -> LearningResult:
+              seed: int = 0, periodic: tuple[bool, ...] | None = None) -> LearningResult:
     """A learning result of ``count`` seeded random snapshots of a ``kind`` policy.
 
     Monotone: ``ϑ`` uniform on twice the input box (so some inputs saturate);
     greedy: ``θ`` standard normal. The first snapshot is all zeros, as a run's is.
     """
-    grid = RBFGrid(problem.state_low, problem.state_high, sizes)
+    grid = RBFGrid(problem.state_low, problem.state_high, sizes, periodic=periodic)
     rng = np.random.default_rng(seed)
     proto: Policy
     if kind == "monotone":
@@ -155,6 +163,91 @@ def thread_pairs(problem: Problem, x0: np.ndarray, count: int, pairs: int) -> di
     return out
 
 
+def _numpy_scores(problem: Problem, result: LearningResult, x0: np.ndarray | None,
+                  plant: Any = None) -> np.ndarray:
+    """Scores by the numpy batch: every snapshot's ``stacked_inputs``, step by step."""
+    from lqrl.evaluation.scoring import discounted_returns, horizon
+
+    states = problem.eval_states if x0 is None else x0
+    params = result.params
+    x_init = np.broadcast_to(states, (params.shape[0], *states.shape))
+
+    def act(x: np.ndarray) -> np.ndarray:
+        return problem.saturate_input(result.prototype.stacked_inputs(params, x))
+
+    return discounted_returns(problem, x_init, act, horizon(problem), plant).mean(axis=1)
+
+
+def _lqr_plus(problem: Problem, sizes: tuple[int, ...], count: int, seed: int,
+              periodic: tuple[bool, ...] | None = None) -> LearningResult:
+    """Seeded random LQR-plus snapshots (the LQR gain plus a correction of a quarter of
+    the input span)."""
+    import lqrl
+    from lqrl.policies.lqr_plus import LQRPlusRBFPolicy
+
+    grid = RBFGrid(problem.state_low, problem.state_high, sizes, periodic=periodic)
+    span = (problem.input_high - problem.input_low) / 4
+    proto = LQRPlusRBFPolicy(grid, np.zeros((problem.ninputs, grid.size)),
+                             lqrl.discounted_lqr(problem).L, problem.input_low,
+                             problem.input_high, problem.actions)
+    rng = np.random.default_rng(seed)
+    params = np.ascontiguousarray(
+        rng.uniform(-span, span, (count, grid.size, problem.ninputs)).transpose(0, 2, 1))
+    params[0] = 0.0
+    return LearningResult("lqr_plus", np.arange(count, dtype=float), params, grid,
+                          np.asarray(problem.actions), problem.input_low, problem.input_high,
+                          seed, 0.0, 0, 0, LSPIConfig(sizes=sizes), proto)
+
+
+def _linear_pendulum() -> Problem:
+    """The pendulum's linear model with its angle wrapped (no plant factory): an
+    unstable model (1.052 per step) whose rollouts amplify any difference of an input."""
+    p = PROBLEMS["pendulum_swingup"].problem()
+    return Problem(p.system, p.Q, p.R, p.gamma, p.state_low, p.state_high, p.input_low,
+                   p.input_high, p.actions, eval_states=p.eval_states, name="pendulum_linear",
+                   periodic=p.periodic)
+
+
+def score_differences(cart_pole: Problem, x0: np.ndarray, count: int) -> dict[str, Any]:
+    """Largest absolute score difference, compiled scorer against the numpy path, per
+    case and over all (see the module's docstring)."""
+    from lqrl.evaluation.scoring import learning_curve
+
+    out: dict[str, Any] = {}
+    for kind in ("monotone", "greedy"):
+        result = snapshots(cart_pole, (5, 5, 5, 5), kind, count)
+        pick = np.arange(0, count, 10)
+        sub = LearningResult(kind, result.times[pick], result.params[pick], result.grid,
+                             result.actions, result.input_low, result.input_high, 0, 0.0, 0,
+                             0, result.config, result.prototype)
+        fast = learning_curve(cart_pole, sub, x0=x0)[1]
+        out[f"cart_pole/{kind}"] = float(np.max(np.abs(fast - _numpy_scores(cart_pole, sub,
+                                                                           x0))))
+    pend = _linear_pendulum()
+    cases = [(name, PROBLEMS[name].problem(), sizes, None)
+             for name, sizes in (("dc_motor", (9, 9)), ("two_inertia", (5, 5, 5)),
+                                 ("three_mass", (3, 3, 3, 4, 4, 4)))]
+    cases.append(("pendulum_linear", pend, (11, 11), (True, False)))
+    for name, problem, sizes, periodic in cases:
+        for kind in ("monotone", "greedy", "lqr_plus"):
+            if kind == "lqr_plus":
+                if periodic:
+                    continue
+                result = _lqr_plus(problem, sizes, 40, seed=3)
+            else:
+                result = snapshots(problem, sizes, kind, 40, seed=3, periodic=periodic)
+            fast = learning_curve(problem, result)[1]
+            plant = problem.plant() if periodic else None   # wraps the angle
+            try:
+                slow = _numpy_scores(problem, result, None, plant)
+            finally:
+                if plant is not None:
+                    plant.close()
+            out[f"{name}/{kind}"] = float(np.max(np.abs(fast - slow)))
+    out["max"] = max(out.values())
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--snapshots", type=int, default=120)
@@ -170,6 +263,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--pairs", type=int, default=0,
                     help="also time the cart-pole cases on 1 and on 2 threads, alternately, "
                          "this many times (same invocation: the ratio under the same load)")
+    ap.add_argument("--no-differences", action="store_true",
+                    help="skip the comparison of the scores with the numpy path")
     args = ap.parse_args(argv)
     routes = {}
     for item in args.route:
@@ -216,6 +311,13 @@ def main(argv: list[str] | None = None) -> int:
                      f"{entry['max_rel_diff']:.1e})" if args.general else ""), flush=True)
     if args.pairs:
         report["threads_1_vs_2"] = thread_pairs(cp, x0, args.snapshots, args.pairs)
+    if not args.no_differences:
+        from lqrl.evaluation.batch import exp_is_numpys
+
+        report["exp_is_numpys"] = exp_is_numpys()
+        report["max_abs_score_difference"] = diffs = score_differences(cp, x0, args.snapshots)
+        print("max |score difference|, compiled scorer against the numpy path: "
+              + ", ".join(f"{k} {v:.1e}" for k, v in diffs.items()), flush=True)
     report["load_average_1min_after"] = os.getloadavg()[0]
     if args.before is not None:
         report["before"] = json.loads(args.before.read_text())
