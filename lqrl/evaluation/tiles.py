@@ -40,7 +40,7 @@ from numba.extending import intrinsic
 __all__ = ["LANES", "MAX_AXIS", "exp_matches_numpy", "table_exp", "tile_rows"]
 
 #: States evaluated together (the lanes of the vector instructions).
-LANES = 64
+LANES = 128
 #: Largest 1-D grid size whose normalizer sum the kernel reproduces (numpy's
 #: pairwise summation is a plain 8-way unrolled loop up to this length).
 MAX_AXIS = 128
