@@ -1,32 +1,34 @@
 """Compiled scoring: the rollouts of every snapshot from every initial state at once.
 
 :func:`lqrl.evaluation.scoring.learning_curve` simulates ``S`` policy
-snapshots from ``M`` initial states for ``K`` steps, and
-:func:`lqrl.evaluation.scoring.score` one policy. On saturated (or, for
+snapshots from ``M`` initial states for ``K`` steps. On saturated (or, for
 periodic states, wrapped) linear dynamics ``x' = A x + B u`` and a policy with
 a compiled form (:meth:`lqrl.policies.Policy.compiled`), :func:`compiled_returns`
-makes those ``S · M`` rollouts in numba, to the horizon in one call per block
-of them, instead of one numpy pass per step that forms every RBF vector of
-every rollout in memory.
+makes those ``S · M`` rollouts in numba, a block of them to the horizon in one
+call, instead of one numpy pass per step that forms every RBF vector of every
+rollout in memory.
 
 A block's rollouts step in lock-step, :data:`~lqrl.evaluation.tiles.LANES` at
-a time (:func:`lqrl.evaluation.tiles.tile_rows`: the RBF features by their
-product structure, never the ``N``-vector). A rollout whose step left its
-state unchanged to the bit (clipped in a corner of the box, or at a fixed
-point of the closed loop) would repeat that step to the horizon: its return is
-finished with the same additions, without stepping.
+a time: the policy's rows by :func:`lqrl.evaluation.tiles.tile_rows` (the RBF
+features by their product structure, never the ``N``-vector), then the
+input, the reward and the model step of every lane in loops over the lanes.
+A rollout whose step left its state unchanged to the bit (clipped in a corner
+of the box, or at a fixed point of the closed loop) would repeat that step to
+the horizon: its return is finished with the same additions, without
+stepping.
 
-The work is split into blocks of (snapshot, initial states) and the blocks run
-on ``NUMBA_NUM_THREADS`` threads (the kernels release the GIL), several blocks
-per snapshot when there are fewer snapshots than threads (one policy's score
-uses every core too). A rollout's arithmetic does not depend on the block, the
+The work is split into blocks of (snapshot, initial states) (:func:`split`)
+and the blocks run on ``NUMBA_NUM_THREADS`` threads (the kernels release the
+GIL), several blocks per snapshot when the snapshots are too few to keep
+every thread busy. A rollout's arithmetic does not depend on the block, the
 lanes or the thread it runs in, so the returns are the same bits for any
-number of threads. They agree with the numpy path's
-(:meth:`lqrl.policies.Policy.stacked_inputs` step by step) to rounding: the
-model step and the reward are the numpy path's operations in its order (the
-BLAS products' fused multiply-add chains, the ``einsum`` of
-:meth:`lqrl.problems.Problem.reward`); the policy's rows are not
-(:mod:`lqrl.evaluation.tiles` says how they differ).
+number of threads. Every operation is the numpy path's
+(:meth:`lqrl.policies.Policy.stacked_inputs` step by step), in its order: the
+policy's rows as :mod:`lqrl.evaluation.tiles` says, the model step and the
+reward as the BLAS products (a fused multiply-add chain) and the ``einsum``
+of :meth:`lqrl.problems.Problem.reward` (row by row) round them. So the
+returns are the numpy path's to the bit where the scorer's ``exp`` is
+numpy's (:func:`exp_is_numpys`), and agree to rounding elsewhere.
 
 Before it is trusted, the compiled policy's inputs at the initial states are
 checked against :meth:`lqrl.policies.Policy.stacked_inputs` for the first and
