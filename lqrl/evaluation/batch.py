@@ -123,7 +123,7 @@ def _inputs_of_rows(rows: np.ndarray, xt: np.ndarray, code: int, gain: np.ndarra
     lanes = rows.shape[1]
     m = ut.shape[0]
     if code == kernels.GREEDY:
-        best = s[0]
+        best = s
         for b in range(lanes):
             best[b] = rows[0, b]
             arg[b] = 0
@@ -139,15 +139,15 @@ def _inputs_of_rows(rows: np.ndarray, xt: np.ndarray, code: int, gain: np.ndarra
     else:
         for j in range(m):
             if code == kernels.LQR_PLUS:
-                _matvec(gain, j, xt, s[0])
+                _matvec(gain, j, xt, s)
                 for b in range(lanes):
-                    s[0, b] = rows[j, b] + s[0, b]
+                    s[b] = rows[j, b] + s[b]
             else:
                 for b in range(lanes):
-                    s[0, b] = rows[j, b]
+                    s[b] = rows[j, b]
             plo, phi, lo, hi = p_low[j], p_high[j], u_low[j], u_high[j]
             for b in range(lanes):
-                ut[j, b] = min(max(min(max(s[0, b], plo), phi), lo), hi)
+                ut[j, b] = min(max(min(max(s[b], plo), phi), lo), hi)
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -171,7 +171,7 @@ def _inputs(x: np.ndarray, w: np.ndarray, code: int, gain: np.ndarray, actions: 
     xt = np.empty((n, LANES))
     sc = scratch(centers.size, w.shape[1], offsets[-1] - offsets[-2], w.shape[0])
     rows, ut = np.empty((w.shape[0], LANES)), np.empty((m, LANES))
-    arg, s = np.empty(LANES, dtype=np.int64), np.empty((1, LANES))
+    arg, s = np.empty(LANES, dtype=np.int64), np.empty(LANES)
     for t0 in range(0, M, LANES):
         count = min(LANES, M - t0)
         _gather(x, t0, count, xt)
@@ -186,28 +186,30 @@ def _inputs(x: np.ndarray, w: np.ndarray, code: int, gain: np.ndarray, actions: 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _model_step(xt: np.ndarray, ut: np.ndarray, A: np.ndarray, B: np.ndarray,
                 x_low: np.ndarray, x_high: np.ndarray, wrap: np.ndarray, Q: np.ndarray,
-                R: np.ndarray, s: np.ndarray, rho: np.ndarray, xn: np.ndarray,
+                R: np.ndarray, s0: np.ndarray, s1: np.ndarray, s2: np.ndarray,
+                rho: np.ndarray, xn: np.ndarray,
                 same: np.ndarray) -> None:  # pragma: no cover - compiled
     """Every lane's reward ``rho = -xᵀQx - uᵀRu``, next state ``xn`` (``A x + B u``
     clipped, or wrapped) and whether it is the state itself to the bit (zeros of
-    one sign too: the next step would repeat this one)."""
+    one sign too: the next step would repeat this one). ``s0`` to ``s2`` are
+    scratch, each its own allocation (so that the loops vectorise)."""
     lanes = xt.shape[1]
-    _quadratic(xt, Q, s[0], s[1])
-    _quadratic(ut, R, s[0], s[2])
+    _quadratic(xt, Q, s0, s1)
+    _quadratic(ut, R, s0, s2)
     for b in range(lanes):
-        rho[b] = -s[1, b] - s[2, b]
+        rho[b] = -s1[b] - s2[b]
         same[b] = True
     for d in range(xt.shape[0]):
-        _matvec(A, d, xt, s[0])
-        _matvec(B, d, ut, s[1])
+        _matvec(A, d, xt, s0)
+        _matvec(B, d, ut, s1)
         lo_d, hi_d = x_low[d], x_high[d]
         if wrap[d]:
             for b in range(lanes):
-                v = lo_d + ((s[0, b] + s[1, b]) - lo_d) % (hi_d - lo_d)
+                v = lo_d + ((s0[b] + s1[b]) - lo_d) % (hi_d - lo_d)
                 xn[d, b] = lo_d if v >= hi_d else v
         else:
             for b in range(lanes):
-                xn[d, b] = min(max(s[0, b] + s[1, b], lo_d), hi_d)
+                xn[d, b] = min(max(s0[b] + s1[b], lo_d), hi_d)
         for b in range(lanes):
             v, old = xn[d, b], xt[d, b]
             same[b] = same[b] and v == old and (
@@ -240,7 +242,8 @@ def _rollouts(x0: np.ndarray, out: np.ndarray, discs: np.ndarray, code: int, w: 
     xt, xn = np.empty((n, LANES)), np.empty((n, LANES))
     sc = scratch(centers.size, w.shape[1], offsets[-1] - offsets[-2], w.shape[0])
     rows, ut = np.empty((w.shape[0], LANES)), np.empty((m, LANES))
-    arg, s = np.empty(LANES, dtype=np.int64), np.empty((3, LANES))
+    arg = np.empty(LANES, dtype=np.int64)
+    s0, s1, s2 = np.empty(LANES), np.empty(LANES), np.empty(LANES)
     rho, same = np.empty(LANES), np.empty(LANES, dtype=np.bool_)
     live = M
     for k in range(discs.size):
@@ -252,8 +255,8 @@ def _rollouts(x0: np.ndarray, out: np.ndarray, discs: np.ndarray, code: int, w: 
             _gather(x, t0, count, xt)
             tile_rows(xt, w, centers, widths, offsets, periods, table, sc, rows)
             _inputs_of_rows(rows, xt, code, gain, actions, p_low, p_high, u_low, u_high,
-                            arg, s, ut)
-            _model_step(xt, ut, A, B, x_low, x_high, wrap, Q, R, s, rho, xn, same)
+                            arg, s0, ut)
+            _model_step(xt, ut, A, B, x_low, x_high, wrap, Q, R, s0, s1, s2, rho, xn, same)
             for b in range(count):
                 t = t0 + b
                 reward[t] = rho[b]
