@@ -246,7 +246,7 @@ def build_transitions(problem: Problem, grid: StateGrid, levels: np.ndarray,
                 recipe = plant_recipe(problem, dynamics.plant)
                 if recipe is not None:
                     pooled_transitions(problem, recipe, nodes[lo:], levels, workers, rows,
-                                       functools.partial(_shifted, put, lo))
+                                       functools.partial(_shifted, put, lo), dynamics.plant)
                     break
     else:
         for level, u in enumerate(levels):

@@ -1,16 +1,33 @@
-"""Scoring a slow plant on every core: one plant instance per worker process.
+"""Scoring a slow plant on every core: this process and worker processes, one plant each.
 
 A plant that neither batch-steps nor hands its dynamics to compiled code (an
 FMU stepped through Python, a user's plant) is scored one trajectory after the
-other. :func:`pooled_scores` spreads the policies to score over a
-:class:`~concurrent.futures.ProcessPoolExecutor` (``spawn`` processes, as
-:mod:`lqrl.reproduction.runner` uses): each worker builds its own plant once,
-from a picklable *recipe* — the plant's ``factory()`` (:class:`SupportsFactory`;
-:meth:`lqrl.plants.fmu.FMUPlant.factory`) or, for the problem's own plant,
-:meth:`Problem.plant` — and scores the policies it is sent exactly as the
-serial path does, so the scores are the same numbers in any order and with
-any number of workers. :func:`pooled_transitions` spreads the rows of an
-optimal-control reference's transition table the same way.
+other. :func:`pooled_scores` spreads that work over ``workers`` processes in
+all: this process, on the plant it already has open, and ``workers - 1``
+worker processes of a :class:`~concurrent.futures.ProcessPoolExecutor`
+(``spawn`` processes, as :mod:`lqrl.reproduction.runner` uses). Each worker
+builds its own plant once, from a picklable *recipe* -- the plant's
+``factory()`` (:class:`SupportsFactory`; :meth:`lqrl.plants.fmu.FMUPlant.factory`)
+or, for the problem's own plant, :meth:`Problem.plant` -- while this process
+already works, so the workers' start (importing lqrl, opening the plant)
+costs little of the call's time.
+
+Tasks are handed out one at a time to whichever process is free (this one
+between two of its own tasks, a worker as soon as its previous result
+arrives), so no task waits behind another process's. A task is one policy on
+all the initial states, except for the last policies, which are cut into
+slices of their initial states so that the processes finish together. Each
+return depends only on its policy and its initial state (every trajectory
+starts with a reset), so the scores are the serial path's, bit for bit, for
+any number of workers and in any order. :func:`pooled_transitions` spreads
+the rows of an optimal-control reference's transition table the same way.
+
+The workers live for one call. An error in a worker is raised here as it was
+raised there; a worker that dies (a crash in the plant's library) is a
+:class:`~lqrl.errors.PlantError`; an error or an interrupt (Ctrl-C) in this
+process stops the hand-out. In every case the workers finish the task they
+are on (a terminal's Ctrl-C interrupts theirs too) and have exited before the
+call returns or raises.
 
 The recipe and the problem go to the workers pickled by :func:`dumps`, which
 sends a python-control ``StateSpace`` (whose constructor attaches local
@@ -23,21 +40,33 @@ from __future__ import annotations
 import atexit
 import functools
 import io
+import itertools
 import pickle
+import queue
+import threading
 from collections.abc import Callable, Sequence
+from concurrent.futures import Future
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from lqrl.errors import PlantError
 from lqrl.plants.base import Plant
 from lqrl.problems.problem import Problem
 
-__all__ = ["SupportsFactory", "dumps", "plant_recipe", "pooled_scores", "pooled_transitions"]
+__all__ = ["SupportsFactory", "dumps", "plant_recipe", "pooled_scores", "pooled_transitions",
+           "score_tasks"]
 
 #: The plant of this worker process (built once by :func:`_start`).
 _PLANT: Plant | None = None
 #: The problem of this worker process (sent once to :func:`_start`).
 _PROBLEM: Problem | None = None
+#: What building this worker's plant raised, re-raised by every task it is sent.
+_START_ERROR: BaseException | None = None
+#: Slices each of the last policies is cut into (one last policy per process).
+_TAIL_SLICES = 5
+#: Seconds between two looks of the hand-out thread at a stop request.
+_POLL_S = 0.1
 
 
 def _state_space(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, dt: Any,
@@ -108,60 +137,51 @@ def plant_recipe(problem: Problem, plant: Plant | None) -> Callable[[], Plant] |
     return recipe
 
 
+# -- in the worker processes ----------------------------------------------------------
 def _start(payload: bytes) -> None:
-    """Build this worker's plant from the pickled ``(recipe, problem)``."""
-    global _PLANT, _PROBLEM
-    recipe, _PROBLEM = pickle.loads(payload)
-    _PLANT = recipe()
+    """Build this worker's plant from the pickled ``(recipe, problem)``; what that
+    raises is kept and raised by each task, so it reaches the caller as it is."""
+    global _PLANT, _PROBLEM, _START_ERROR
+    try:
+        recipe, _PROBLEM = pickle.loads(payload)
+        _PLANT = recipe()
+    except BaseException as exc:  # sent to the caller with the first task
+        _START_ERROR = exc
+        return
     atexit.register(_PLANT.close)
 
 
-def _score_one(policy: Any, states: np.ndarray, tol: float) -> float:
-    from lqrl.evaluation.scoring import score
-
+def _worker_plant() -> tuple[Plant, Problem]:
+    if _START_ERROR is not None:
+        raise _START_ERROR
     assert _PLANT is not None and _PROBLEM is not None
-    return score(_PROBLEM, policy, states, tol, plant=_PLANT)
+    return _PLANT, _PROBLEM
 
 
-def pooled_scores(problem: Problem, recipe: Callable[[], Plant], policies: Sequence[Any],
-                  states: np.ndarray, tol: float, workers: int,
-                  progress: bool = False) -> np.ndarray:
-    """:func:`lqrl.evaluation.scoring.score` of each policy on a plant built by ``recipe``
-    in each of ``workers`` processes; a progress bar with ``progress``."""
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
-
-    out = np.empty(len(policies))
-    context = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_start,
-                             initargs=(dumps((recipe, problem)),)) as pool:
-        futures = {pool.submit(_score_one, policy, states, tol): i
-                   for i, policy in enumerate(policies)}
-        bar = None
-        if progress:
-            from tqdm import tqdm
-
-            bar = tqdm(total=len(futures), desc="scoring on the plant", unit="policy",
-                       leave=False)
-        from concurrent.futures import as_completed
-
-        try:
-            for future in as_completed(futures):
-                out[futures[future]] = future.result()
-                if bar is not None:
-                    bar.update()
-        finally:
-            if bar is not None:
-                bar.close()
-    return out
+def _ready() -> None:
+    """A first task: returns once the worker's plant is built (or raises why not)."""
+    _worker_plant()
 
 
-def _table_rows(x: np.ndarray, levels: np.ndarray) -> np.ndarray:
-    """The worker's plant's step after a reset at each row of ``x`` under each level."""
+def _returns_on(plant: Plant, problem: Problem, task: tuple[Any, np.ndarray, float]
+                ) -> np.ndarray:
+    from lqrl.evaluation.scoring import state_returns
+
+    policy, states, tol = task
+    return state_returns(problem, policy, states, tol, plant=plant)
+
+
+def _worker_returns(task: tuple[Any, np.ndarray, float]) -> np.ndarray:
+    plant, problem = _worker_plant()
+    return _returns_on(plant, problem, task)
+
+
+def _table_on(plant: Plant, task: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+    """``plant``'s step after a reset at each row of ``x`` under each level."""
     from lqrl.plants.capabilities import SupportsTransitionTable
 
-    plant = _PLANT
-    assert plant is not None
+    x, levels = task
+
     if isinstance(plant, SupportsTransitionTable):
         return np.asarray(plant.transition_table(x, levels), dtype=float)
     out = np.empty((x.shape[0], levels.shape[0], x.shape[1]))
@@ -172,29 +192,220 @@ def _table_rows(x: np.ndarray, levels: np.ndarray) -> np.ndarray:
     return out
 
 
+def _worker_table(task: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+    plant, _ = _worker_plant()
+    return _table_on(plant, task)
+
+
+# -- in the calling process -----------------------------------------------------------
+class _HandOut:
+    """Task indices handed out in order, each once, to whichever process asks first."""
+
+    def __init__(self, count: int) -> None:
+        self._next = itertools.count()
+        self._count = count
+        self._lock = threading.Lock()
+        self.stopped = threading.Event()
+
+    def take(self) -> int | None:
+        """The next task's index, or None when all are out or the hand-out stopped."""
+        with self._lock:
+            if self.stopped.is_set():
+                return None
+            index = next(self._next)
+            return index if index < self._count else None
+
+
+_END = object()
+
+
+def _dispatch(pool: Any, processes: int, tasks: Sequence[Any], remote: Callable[[Any], Any],
+              hand_out: _HandOut, finished: queue.SimpleQueue[Any],
+              failure: list[BaseException], what: str) -> None:
+    """Keep one task at each worker process: hand the next one out when a worker's
+    result arrives and put ``(index, result)`` on ``finished``; ``_END`` last."""
+    from concurrent.futures import FIRST_COMPLETED, wait
+    from concurrent.futures.process import BrokenProcessPool
+
+    inflight: dict[Future[Any], int | None] = {}
+    try:
+        for _ in range(processes):
+            inflight[pool.submit(_ready)] = None
+        while inflight and not hand_out.stopped.is_set():
+            ready, _ = wait(inflight, timeout=_POLL_S, return_when=FIRST_COMPLETED)
+            for future in ready:
+                index = inflight.pop(future)
+                result = future.result()
+                if index is not None:
+                    finished.put((index, result))
+                following = hand_out.take()
+                if following is not None:
+                    inflight[pool.submit(remote, tasks[following])] = following
+    except BrokenProcessPool as exc:
+        failure.append(PlantError(
+            f"{what}: a worker process stopped abruptly (a crash in the plant's library, "
+            f"or the process was killed): {exc}"))
+    except BaseException as exc:  # raised by the calling thread
+        failure.append(exc)
+    finally:
+        if failure:
+            hand_out.stopped.set()
+        finished.put(_END)
+
+
+def _spread(problem: Problem, recipe: Callable[[], Plant], tasks: Sequence[Any],
+            remote: Callable[[Any], Any], local: Callable[[Any], Any] | None,
+            done: Callable[[int, Any], None], processes: int, what: str) -> None:
+    """Each task once: ``remote(task)`` in one of ``processes`` worker processes (each
+    with a plant built by ``recipe``) or ``local(task)`` in this thread, whichever is
+    free first; ``done(index, result)`` in this thread as each finishes."""
+    hand_out = _HandOut(len(tasks))
+    if processes < 1:
+        assert local is not None
+        while (index := hand_out.take()) is not None:
+            done(index, local(tasks[index]))
+        return
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    finished: queue.SimpleQueue[Any] = queue.SimpleQueue()
+    failure: list[BaseException] = []
+    pool = ProcessPoolExecutor(max_workers=processes,
+                               mp_context=multiprocessing.get_context("spawn"),
+                               initializer=_start, initargs=(dumps((recipe, problem)),))
+    thread = threading.Thread(target=_dispatch, name="lqrl-pool-hand-out", daemon=True,
+                              args=(pool, processes, tasks, remote, hand_out, finished,
+                                    failure, what))
+    try:
+        thread.start()
+        ended = False
+        while local is not None and (index := hand_out.take()) is not None:
+            done(index, local(tasks[index]))
+            ended = _drain(finished, done, block=False)
+        if not ended:
+            _drain(finished, done, block=True)
+        if failure:
+            raise failure[0]
+    finally:
+        hand_out.stopped.set()
+        if thread.ident is not None:
+            thread.join()
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _drain(finished: queue.SimpleQueue[Any], done: Callable[[int, Any], None],
+           block: bool) -> bool:
+    """Pass the results on ``finished`` to ``done`` (with ``block``: until ``_END``);
+    True once ``_END`` is taken."""
+    while True:
+        try:
+            item = finished.get(timeout=_POLL_S) if block else finished.get_nowait()
+        except queue.Empty:
+            if block:
+                continue
+            return False
+        if item is _END:
+            return True
+        done(*item)
+
+
+def score_tasks(policies: int, states: int, processes: int) -> list[tuple[int, int, int]]:
+    """The tasks :func:`pooled_scores` hands out, in order: ``(policy, first, end)``
+    scores that policy on the initial states ``first:end``.
+
+    Whole policies first; each of the last ``processes`` policies (all of them if
+    there are fewer) cut into up to five slices, so that the processes finish
+    within about a fifth of a policy's time of each other.
+    """
+    cut = min(policies, processes)
+    tasks = [(p, 0, states) for p in range(policies - cut)]
+    edges = np.unique(np.linspace(0, states, min(states, _TAIL_SLICES) + 1).round().astype(int))
+    for p in range(policies - cut, policies):
+        tasks.extend((p, int(lo), int(hi)) for lo, hi in itertools.pairwise(edges))
+    return tasks
+
+
+def pooled_scores(problem: Problem, recipe: Callable[[], Plant], policies: Sequence[Any],
+                  states: np.ndarray, tol: float, workers: int,
+                  progress: bool = False, plant: Plant | None = None) -> np.ndarray:
+    """:func:`lqrl.evaluation.scoring.score` of each policy, on ``workers`` processes.
+
+    Parameters
+    ----------
+    problem : Problem
+    recipe : callable
+        Builds the plant in a worker process (:func:`plant_recipe`).
+    policies : sequence of Policy
+    states : ndarray, shape (M, nstates)
+        The initial states of every score.
+    tol : float
+        Truncation tolerance of each return.
+    workers : int
+        Processes that score, this one included where ``plant`` is given
+        (``workers - 1`` are started), else all started.
+    progress : bool
+        Show a progress bar (one step per policy scored).
+    plant : Plant, optional
+        The plant this process scores on meanwhile (left open); the one
+        ``recipe`` builds anew, e.g. the plant whose ``factory()`` it is.
+
+    Returns
+    -------
+    ndarray, shape (len(policies),)
+        The scores, each equal to ``score(problem, policy, states, tol, plant=...)``.
+    """
+    count = len(policies)
+    out = np.empty(count)
+    processes = workers if plant is None else workers - 1
+    slots = processes + (plant is not None)
+    plan = score_tasks(count, len(states), max(slots, 1))
+    processes = min(processes, len(plan))
+    tasks = [(policies[p], states[lo:hi], tol) for p, lo, hi in plan]
+    per_state = np.empty((count, len(states)))
+    left = np.bincount([p for p, _, _ in plan], minlength=count)
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=count, desc="scoring on the plant", unit="policy", leave=False)
+
+    def done(index: int, values: np.ndarray) -> None:
+        p, lo, hi = plan[index]
+        per_state[p, lo:hi] = values
+        left[p] -= 1
+        if left[p] == 0:                     # the mean of the whole row, as score takes it
+            out[p] = float(np.mean(per_state[p]))
+            if bar is not None:
+                bar.update()
+
+    local = None if plant is None else functools.partial(_returns_on, plant, problem)
+    try:
+        _spread(problem, recipe, tasks, _worker_returns, local, done, processes,
+                "scoring on the plant")
+    finally:
+        if bar is not None:
+            bar.close()
+    return out
+
+
 def pooled_transitions(problem: Problem, recipe: Callable[[], Plant], x: np.ndarray,
                        levels: np.ndarray, workers: int, rows: int,
-                       done: Callable[[int, np.ndarray], None]) -> None:
-    """The step after a reset at each row of ``x`` under each of ``levels``, on a plant
-    built by ``recipe`` (from :func:`plant_recipe` for ``problem``) in each of
+                       done: Callable[[int, np.ndarray], None],
+                       plant: Plant | None = None) -> None:
+    """The step after a reset at each row of ``x`` under each of ``levels``, on
     ``workers`` processes, ``rows`` rows per task.
 
+    Each worker process steps a plant built by ``recipe`` (from
+    :func:`plant_recipe` for ``problem``); with ``plant``, this process steps
+    that one meanwhile and ``workers - 1`` processes are started.
     ``done(start, next_states)`` receives each task's rows (``x[start:start + k]``,
-    next states of shape (k, L, n)) as it finishes, in any order; each is what
-    the plant's own ``transition_table`` (or ``reset`` and ``step``) gives.
+    next states of shape (k, L, n)) as it finishes, in any order, in this
+    thread; each is what the plant's own ``transition_table`` (or ``reset``
+    and ``step``) gives.
     """
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor, as_completed
-
-    context = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_start,
-                             initargs=(dumps((recipe, problem)),)) as pool:
-        futures = {pool.submit(_table_rows, x[lo:lo + rows], levels): lo
-                   for lo in range(0, x.shape[0], rows)}
-        try:
-            for future in as_completed(futures):
-                done(futures[future], future.result())
-        except BaseException:
-            for future in futures:
-                future.cancel()
-            raise
+    starts = list(range(0, x.shape[0], rows))
+    tasks = [(x[lo:lo + rows], levels) for lo in starts]
+    processes = min(workers if plant is None else workers - 1, len(tasks))
+    local = None if plant is None else functools.partial(_table_on, plant)
+    _spread(problem, recipe, tasks, _worker_table, local,
+            lambda index, nxt: done(starts[index], nxt), processes, "transitions")

@@ -31,7 +31,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from lqrl.learning.results import LearningResult
 
 __all__ = ["discounted_returns", "horizon", "learning_curve", "plant_linear_dynamics",
-           "plant_returns", "rollout", "score"]
+           "plant_returns", "rollout", "score", "state_returns"]
 
 
 def _initial_states(problem: Problem, x0: np.ndarray | None) -> np.ndarray:
@@ -65,6 +65,27 @@ def score(problem: Problem, policy: Callable[[np.ndarray], np.ndarray],
         is simulated in one batch, any other on a new instance of
         ``problem.plant()``.
     """
+    return float(np.mean(state_returns(problem, policy, x0, tol, plant)))
+
+
+def state_returns(problem: Problem, policy: Callable[[np.ndarray], np.ndarray],
+                  x0: np.ndarray | None = None, tol: float = 0.1,
+                  plant: Plant | None = None) -> np.ndarray:
+    """Discounted return of ``policy`` from each initial state, simulated as by
+    :func:`score` (whose value is their mean).
+
+    Parameters
+    ----------
+    problem, policy, x0, tol, plant
+        As for :func:`score`.
+
+    Returns
+    -------
+    ndarray, shape (M,)
+        One return per row of ``x0``; on a plant stepped one state at a time
+        each depends on its own initial state only, so any slice of ``x0`` gives
+        the same numbers for its rows.
+    """
     states = _initial_states(problem, x0)
     m = problem.ninputs
 
@@ -80,11 +101,11 @@ def score(problem: Problem, policy: Callable[[np.ndarray], np.ndarray],
 
     steps = horizon(problem, tol)
     if plant is None and problem.plant_is_model:
-        return float(np.mean(discounted_returns(problem, states, act, steps)))
+        return discounted_returns(problem, states, act, steps)
     with _plant_for(problem, plant) as sim:
         if _batch_steps(sim):
-            return float(np.mean(discounted_returns(problem, states, act, steps, sim)))
-        return float(np.mean(plant_returns(problem, sim, states, act, steps)))
+            return discounted_returns(problem, states, act, steps, sim)
+        return plant_returns(problem, sim, states, act, steps)
 
 
 def learning_curve(problem: Problem, result: LearningResult, x0: np.ndarray | None = None,
@@ -127,8 +148,9 @@ def learning_curve(problem: Problem, result: LearningResult, x0: np.ndarray | No
     progress : bool
         Show a progress bar (scoring on a plant one snapshot at a time).
     workers : int
-        Processes that score the snapshots on a plant stepped in Python (1: in
-        this process); the scores are the same for any number.
+        Processes that score the snapshots on a plant stepped in Python: this
+        one, on ``plant``, and ``workers - 1`` started for the call (1: this
+        process alone); the scores are the same for any number.
 
     Returns
     -------
@@ -177,7 +199,7 @@ def learning_curve(problem: Problem, result: LearningResult, x0: np.ndarray | No
         if recipe is not None:
             policies = [result.policy(i) for i in range(len(result.times))]
             return result.times.copy(), pooled_scores(problem, recipe, policies, states, tol,
-                                                       min(workers, len(policies)), progress)
+                                                       workers, progress, plant=sim)
         scores = [score(problem, result.policy(i), states, tol, plant=sim)
                   for i in _progress(range(len(result.times)), progress,
                                      "scoring on the plant")]
