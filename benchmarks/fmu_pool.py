@@ -38,6 +38,7 @@ folder (CMake and a C compiler needed).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import hashlib
 import json
 import os
@@ -54,6 +55,7 @@ for _name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
 import numpy as np  # noqa: E402
 
 import lqrl  # noqa: E402
+from lqrl.evaluation.pool import prepare_workers, worker_cpu_seconds  # noqa: E402
 from lqrl.plants.fmu import FMUPlant  # noqa: E402
 from lqrl.plants.fmu_build import build_fmu  # noqa: E402
 
@@ -67,10 +69,26 @@ def observed_state(outputs: np.ndarray) -> np.ndarray:
 
 
 def cpu() -> tuple[float, float]:
-    """CPU seconds of this process, and of its reaped children."""
+    """CPU seconds of this process, and of the processes working for it: its reaped
+    children and the pool's workers (forked from a server, not its children)."""
     own = resource.getrusage(resource.RUSAGE_SELF)
     kids = resource.getrusage(resource.RUSAGE_CHILDREN)
-    return own.ru_utime + own.ru_stime, kids.ru_utime + kids.ru_stime
+    return own.ru_utime + own.ru_stime, kids.ru_utime + kids.ru_stime + worker_cpu_seconds()
+
+
+def server_cpu() -> float | None:
+    """CPU seconds of this process's live children (the server the workers are forked
+    from: its start and imports), or None without psutil."""
+    try:
+        import psutil
+    except ImportError:
+        return None
+    total = 0.0
+    for child in psutil.Process().children():
+        with contextlib.suppress(psutil.Error):
+            times = child.cpu_times()
+            total += times.user + times.system
+    return total
 
 
 def measure(problem: lqrl.Problem, result: lqrl.LearningResult, plant: FMUPlant,
@@ -110,7 +128,9 @@ def main() -> None:
                "source": "--fmu" if args.fmu else "models/dc_motor (built by lqrl fmu build)"}
         with FMUPlant.for_problem(path, problem, interface=args.interface,
                                   observe=observed_state) as plant:
+            prepare_workers()                   # boots while the run learns, as lqrl train's
             result = lqrl.MonotoneOnlineLSPI(problem, plant=plant).learn(args.duration, seed=0)
+            server = server_cpu()
             for _ in range(args.repeats):
                 for workers in (1, args.workers):
                     figures, scores = measure(problem, result, plant, workers)
@@ -135,7 +155,7 @@ def main() -> None:
               "runs": {str(k): v for k, v in runs.items()},
               "speedup_wall": wall, "speedup_wall_median": statistics.median(wall),
               "speedup_cpu_bound": bound, "speedup_cpu_bound_median": statistics.median(bound),
-              "identical_scores": same, "final_score": float(curves[0][-1]),
+              "identical_scores": same, "server_cpu_s": server, "final_score": float(curves[0][-1]),
               "load_average_1min": os.getloadavg()[0],
               "clock": "wall: time.perf_counter; CPU: getrusage self + children; CPU-bound "
                        "speed-up: serial CPU / max(this process, children) CPU of the pooled "

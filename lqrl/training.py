@@ -423,6 +423,10 @@ def run_experiment(config: TrainConfig, problem: Problem | None = None,
     if watcher is not None:
         live = _watcher_callback(watcher, config, plant, on_model, on_plant, eval_plant)
         events.insert(0, live)
+    if on_plant and workers > 1:
+        from lqrl.evaluation.pool import prepare_workers
+
+        prepare_workers()       # boots while the run learns; the scoring's workers fork from it
     try:
         learning = learner.learn(config.duration, seed=source, callback=events,
                                  asynchronous=config.asynchronous, pace=config.pace,

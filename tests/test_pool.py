@@ -110,6 +110,14 @@ def _nothing_left() -> None:
     assert not [t for t in threading.enumerate() if t.name == "lqrl-pool-hand-out"]
 
 
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    return True
+
+
 @pytest.mark.parametrize("processes", [1, 2, 3, 5])
 def test_score_tasks_cover_every_state_of_every_policy_once(processes: int) -> None:
     for policies, states in itertools.product((1, 2, 7, 21), (1, 4, 45)):
@@ -134,12 +142,20 @@ def test_this_process_and_a_worker_score_together_and_give_the_serial_scores(
     # the home plant waits at its first reset for a worker's plant to have reset: both
     # processes score, whichever is faster takes the next task
     plant = SlowMotor(problem, os.getpid(), meet=str(tmp_path))
+    pool.prepare_workers()                       # the server the workers fork from
+    cpu = pool.worker_cpu_seconds()
     pooled = pool.pooled_scores(problem, plant.factory(), policies,
                                 problem.eval_states[::_EVERY], _TOL, 2, plant=plant)
     np.testing.assert_array_equal(pooled, serial)
     assert 0 < plant.resets < len(policies) * len(problem.eval_states[::_EVERY])
-    assert len(list(tmp_path.iterdir())) == 1            # one worker process was started
+    workers = [int(f.name) for f in tmp_path.iterdir()]
+    assert len(workers) == 1 and workers[0] != os.getpid()   # one worker was started
+    assert pool.worker_cpu_seconds() > cpu                    # and its CPU is counted
     _nothing_left()
+    deadline = time.monotonic() + 30.0
+    while _alive(workers[0]):                                 # and it has exited
+        assert time.monotonic() < deadline, f"worker process {workers[0]} still runs"
+        time.sleep(0.05)
 
 
 @pytest.mark.parametrize("workers, here", [(3, True), (2, False)])

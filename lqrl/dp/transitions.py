@@ -57,13 +57,15 @@ _POOL_AFTER_S = 20.0
 
 
 def _cpu() -> float:
-    """CPU seconds of this process and of its finished child processes."""
+    """CPU seconds of this process, its finished child processes and its pool workers."""
+    from lqrl.evaluation.pool import worker_cpu_seconds
+
     try:
         import resource
     except ImportError:  # pragma: no cover - not POSIX
-        return time.process_time()
+        return time.process_time() + worker_cpu_seconds()
     kids = resource.getrusage(resource.RUSAGE_CHILDREN)
-    return time.process_time() + kids.ru_utime + kids.ru_stime
+    return time.process_time() + kids.ru_utime + kids.ru_stime + worker_cpu_seconds()
 
 
 def table_bytes(n_nodes: int, n_levels: int, ndim: int) -> int:

@@ -41,9 +41,11 @@ import atexit
 import functools
 import io
 import itertools
+import os
 import pickle
 import queue
 import threading
+import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import Future
 from typing import Any, Protocol, runtime_checkable
@@ -55,18 +57,52 @@ from lqrl.plants.base import Plant
 from lqrl.problems.problem import Problem
 
 __all__ = ["SupportsFactory", "dumps", "plant_recipe", "pooled_scores", "pooled_transitions",
-           "score_tasks"]
+           "prepare_workers", "score_tasks", "worker_cpu_seconds"]
 
 #: The plant of this worker process (built once by :func:`_start`).
 _PLANT: Plant | None = None
 #: The problem of this worker process (sent once to :func:`_start`).
 _PROBLEM: Problem | None = None
+#: This worker process's name in the caller's CPU count (its id and start time).
+_IDENTITY: tuple[int, int] = (0, 0)
 #: What building this worker's plant raised, re-raised by every task it is sent.
 _START_ERROR: BaseException | None = None
 #: Slices each of the last policies is cut into (one last policy per process).
 _TAIL_SLICES = 5
 #: Seconds between two looks of the hand-out thread at a stop request.
 _POLL_S = 0.1
+#: CPU seconds of each worker process of this process's pools (by its identity), as of
+#: its latest result.
+_WORKER_CPU: dict[tuple[int, int], float] = {}
+_WORKER_CPU_LOCK = threading.Lock()
+#: What the process the workers are forked from imports once, before any worker starts.
+_PRELOAD = ["lqrl.evaluation.pool", "lqrl.evaluation.scoring", "lqrl.plants.fmu"]
+
+
+def _context() -> Any:
+    """The ``forkserver`` context with lqrl preloaded where the platform has it (POSIX),
+    else ``spawn``."""
+    import multiprocessing
+
+    if "forkserver" not in multiprocessing.get_all_start_methods():
+        return multiprocessing.get_context("spawn")
+    context = multiprocessing.get_context("forkserver")
+    context.set_forkserver_preload(_PRELOAD)
+    return context
+
+
+def prepare_workers() -> None:
+    """Start, in the background, the process worker processes are forked from, so that
+    those :func:`pooled_scores` and :func:`pooled_transitions` start later find lqrl
+    imported and begin within milliseconds (the ``forkserver`` of
+    :mod:`multiprocessing`, with lqrl preloaded; it lives as long as this process).
+
+    Returns at once. Does nothing where worker processes are spawned (Windows).
+    """
+    if _context().get_start_method() == "forkserver":
+        from multiprocessing import forkserver
+
+        forkserver.ensure_running()
 
 
 def _state_space(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, dt: Any,
@@ -141,7 +177,8 @@ def plant_recipe(problem: Problem, plant: Plant | None) -> Callable[[], Plant] |
 def _start(payload: bytes) -> None:
     """Build this worker's plant from the pickled ``(recipe, problem)``; what that
     raises is kept and raised by each task, so it reaches the caller as it is."""
-    global _PLANT, _PROBLEM, _START_ERROR
+    global _PLANT, _PROBLEM, _START_ERROR, _IDENTITY
+    _IDENTITY = (os.getpid(), time.time_ns())
     try:
         recipe, _PROBLEM = pickle.loads(payload)
         _PLANT = recipe()
@@ -151,6 +188,20 @@ def _start(payload: bytes) -> None:
     atexit.register(_PLANT.close)
 
 
+def worker_cpu_seconds() -> float:
+    """CPU seconds used so far by all the worker processes this process's
+    :func:`pooled_scores` and :func:`pooled_transitions` calls have started (each
+    as of its latest result): workers forked from a server are not this process's
+    children, so ``resource.getrusage(RUSAGE_CHILDREN)`` does not count them."""
+    with _WORKER_CPU_LOCK:
+        return float(sum(_WORKER_CPU.values()))
+
+
+def _timed(function: Callable[[Any], Any], task: Any) -> tuple[Any, tuple[int, int], float]:
+    """``function(task)`` in a worker, with the worker's identity and CPU seconds."""
+    return function(task), _IDENTITY, time.process_time()
+
+
 def _worker_plant() -> tuple[Plant, Problem]:
     if _START_ERROR is not None:
         raise _START_ERROR
@@ -158,7 +209,7 @@ def _worker_plant() -> tuple[Plant, Problem]:
     return _PLANT, _PROBLEM
 
 
-def _ready() -> None:
+def _ready(_: Any = None) -> None:
     """A first task: returns once the worker's plant is built (or raises why not)."""
     _worker_plant()
 
@@ -230,17 +281,19 @@ def _dispatch(pool: Any, processes: int, tasks: Sequence[Any], remote: Callable[
     inflight: dict[Future[Any], int | None] = {}
     try:
         for _ in range(processes):
-            inflight[pool.submit(_ready)] = None
+            inflight[pool.submit(_timed, _ready, None)] = None
         while inflight and not hand_out.stopped.is_set():
             ready, _ = wait(inflight, timeout=_POLL_S, return_when=FIRST_COMPLETED)
             for future in ready:
                 index = inflight.pop(future)
-                result = future.result()
+                result, worker, seconds = future.result()
+                with _WORKER_CPU_LOCK:
+                    _WORKER_CPU[worker] = seconds
                 if index is not None:
                     finished.put((index, result))
                 following = hand_out.take()
                 if following is not None:
-                    inflight[pool.submit(remote, tasks[following])] = following
+                    inflight[pool.submit(_timed, remote, tasks[following])] = following
     except BrokenProcessPool as exc:
         failure.append(PlantError(
             f"{what}: a worker process stopped abruptly (a crash in the plant's library, "
@@ -265,13 +318,11 @@ def _spread(problem: Problem, recipe: Callable[[], Plant], tasks: Sequence[Any],
         while (index := hand_out.take()) is not None:
             done(index, local(tasks[index]))
         return
-    import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
 
     finished: queue.SimpleQueue[Any] = queue.SimpleQueue()
     failure: list[BaseException] = []
-    pool = ProcessPoolExecutor(max_workers=processes,
-                               mp_context=multiprocessing.get_context("spawn"),
+    pool = ProcessPoolExecutor(max_workers=processes, mp_context=_context(),
                                initializer=_start, initargs=(dumps((recipe, problem)),))
     thread = threading.Thread(target=_dispatch, name="lqrl-pool-hand-out", daemon=True,
                               args=(pool, processes, tasks, remote, hand_out, finished,
