@@ -12,11 +12,16 @@ scored with :func:`lqrl.learning_curve` (``plant=``, 45 initial states each,
 seconds of CPU per snapshot) serially and with ``workers=N`` (this process
 and N - 1 started ones, each building its FMU instance from
 :meth:`FMUPlant.factory`), alternately ``--repeats`` times in this one
-invocation.
+invocation. As ``lqrl train --workers N`` does, the server the workers are
+forked from is booted (:func:`lqrl.evaluation.pool.prepare_workers`) before
+the learning run, which it overlaps; its CPU time is reported on its own
+(``server_cpu_s``, with psutil installed).
 
-Prints, for each call, wall and CPU seconds (this process, and its finished
-children, ``resource.getrusage``) and the 1-minute load average before and
-after; then the speed-ups and whether the scores are identical. Two
+Prints, for each call, wall and CPU seconds (this process, and the processes
+working for it: its finished children, ``resource.getrusage``, and the pool's
+workers, :func:`lqrl.evaluation.pool.worker_cpu_seconds`) and the 1-minute
+load average before and after; then the speed-ups and whether the scores are
+identical. Two
 speed-ups: the wall-clock one (means something only on an otherwise idle
 machine: compare the load averages with the core count) and the CPU-bound
 one, the serial CPU time over the larger of this process's and its

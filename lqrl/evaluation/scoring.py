@@ -127,11 +127,11 @@ def learning_curve(problem: Problem, result: LearningResult, x0: np.ndarray | No
     rounding). On a plant that batch-steps
     (:class:`~lqrl.plants.capabilities.SupportsBatchSteps`) the batch is
     numpy's; on any other plant each snapshot is scored by :func:`score`,
-    on ``workers`` processes where ``workers > 1`` and the plant can be built
-    in them (:mod:`lqrl.evaluation.pool`: a plant with a picklable
-    ``factory()``, such as :class:`~lqrl.plants.fmu.FMUPlant`, or the
-    problem's own plant), each with its own plant instance; the scores are
-    the serial path's.
+    where ``workers > 1`` and the plant can be built in other processes
+    (:mod:`lqrl.evaluation.pool`: a plant with a picklable ``factory()``,
+    such as :class:`~lqrl.plants.fmu.FMUPlant`, or the problem's own plant)
+    on this process and ``workers - 1`` worker processes, each with its own
+    plant instance; the scores are the serial path's.
 
     Parameters
     ----------
