@@ -67,9 +67,14 @@ from lqrl.plants.fmu_build import build_fmu  # noqa: E402
 HERE = Path(__file__).resolve().parent
 
 
+#: Calls of :func:`observed_state` in this process (one per reset and per step).
+OBSERVED = [0]
+
+
 def observed_state(outputs: np.ndarray) -> np.ndarray:
     """The plant state from the FMU's outputs (angle, speed): here the values
     themselves, as an engineer's unit conversion or reordering would be."""
+    OBSERVED[0] += 1
     return np.asarray(outputs, dtype=float)
 
 
@@ -100,13 +105,14 @@ def measure(problem: lqrl.Problem, result: lqrl.LearningResult, plant: FMUPlant,
             workers: int) -> tuple[dict[str, float | list[float]], np.ndarray]:
     """One learning-curve call on ``workers`` processes: its figures and scores."""
     load0 = os.getloadavg()[0]
-    (s0, k0), w0 = cpu(), time.perf_counter()
+    (s0, k0), w0, n0 = cpu(), time.perf_counter(), OBSERVED[0]
     _, scores = lqrl.learning_curve(problem, result, plant=plant, workers=workers)
     wall = time.perf_counter() - w0
     s1, k1 = cpu()
     figures: dict[str, float | list[float]] = {
         "wall_s": wall, "cpu_s": s1 - s0 + k1 - k0, "cpu_this_process_s": s1 - s0,
-        "cpu_children_s": k1 - k0, "load_average_1min": [load0, os.getloadavg()[0]]}
+        "cpu_children_s": k1 - k0, "plant_calls_this_process": OBSERVED[0] - n0,
+        "load_average_1min": [load0, os.getloadavg()[0]]}
     print(f"workers={workers}: wall {wall:.2f} s, CPU {s1 - s0 + k1 - k0:.2f} s (this "
           f"process {s1 - s0:.2f} s, started ones {k1 - k0:.2f} s), load average "
           f"{load0:.1f} before, {os.getloadavg()[0]:.1f} after ({os.cpu_count()} cores)",
@@ -143,6 +149,16 @@ def main() -> None:
                     curves.append(scores)
     same = all(np.array_equal(curves[0], c) for c in curves[1:])
     serial, pooled = runs[1], runs[args.workers]
+    for a, b in zip(serial, pooled):       # CPU per plant call (reset or step), in µs
+        calls, here = a["plant_calls_this_process"], b["plant_calls_this_process"]
+        b["share_this_process"] = here / calls
+        b["us_per_call"] = {"serial": 1e6 * a["cpu_s"] / calls,
+                            "this_process": 1e6 * b["cpu_this_process_s"] / max(here, 1),
+                            "workers": 1e6 * b["cpu_children_s"] / max(calls - here, 1)}
+        print(f"pooled call: this process made {here / calls:.1%} of the plant calls; CPU "
+              f"per call {b['us_per_call']['serial']:.1f} us serial, "
+              f"{b['us_per_call']['this_process']:.1f} us here, "
+              f"{b['us_per_call']['workers']:.1f} us in the workers")
     wall = [a["wall_s"] / b["wall_s"] for a, b in zip(serial, pooled)]
     bound = [a["cpu_s"] / max(b["cpu_this_process_s"], b["cpu_children_s"])
              for a, b in zip(serial, pooled)]
