@@ -236,3 +236,13 @@ def test_pooled_transitions_here_and_on_a_worker_are_the_plant_s_steps(
     assert sorted(starts) == list(range(0, 37, 5))            # each task once
     np.testing.assert_array_equal(table, serial)
     _nothing_left()
+
+
+def test_nothing_to_score_starts_no_process(problem: lqrl.Problem) -> None:
+    plant = SlowMotor(problem, os.getpid())
+    cpu = pool.worker_cpu_seconds()
+    scores = pool.pooled_scores(problem, plant.factory(), [], problem.eval_states, _TOL, 2,
+                                plant=plant)
+    assert scores.shape == (0,) and plant.resets == 0
+    assert pool.worker_cpu_seconds() == cpu
+    _nothing_left()

@@ -313,6 +313,8 @@ def _spread(problem: Problem, recipe: Callable[[], Plant], tasks: Sequence[Any],
     with a plant built by ``recipe``) or ``local(task)`` in this thread, whichever is
     free first; ``done(index, result)`` in this thread as each finishes."""
     hand_out = _HandOut(len(tasks))
+    if not tasks:
+        return
     if processes < 1:
         assert local is not None
         while (index := hand_out.take()) is not None:
@@ -332,7 +334,7 @@ def _spread(problem: Problem, recipe: Callable[[], Plant], tasks: Sequence[Any],
         ended = False
         while local is not None and (index := hand_out.take()) is not None:
             done(index, local(tasks[index]))
-            ended = _drain(finished, done, block=False)
+            ended = ended or _drain(finished, done, block=False)
         if not ended:
             _drain(finished, done, block=True)
         if failure:
