@@ -4,13 +4,16 @@ A plant that neither batch-steps nor hands its dynamics to compiled code (an
 FMU stepped through Python, a user's plant) is scored one trajectory after the
 other. :func:`pooled_scores` spreads that work over ``workers`` processes in
 all: this process, on the plant it already has open, and ``workers - 1``
-worker processes of a :class:`~concurrent.futures.ProcessPoolExecutor`
-(``spawn`` processes, as :mod:`lqrl.reproduction.runner` uses). Each worker
-builds its own plant once, from a picklable *recipe* -- the plant's
+worker processes of a :class:`~concurrent.futures.ProcessPoolExecutor`. Each
+worker builds its own plant once, from a picklable *recipe* -- the plant's
 ``factory()`` (:class:`SupportsFactory`; :meth:`lqrl.plants.fmu.FMUPlant.factory`)
 or, for the problem's own plant, :meth:`Problem.plant` -- while this process
-already works, so the workers' start (importing lqrl, opening the plant)
-costs little of the call's time.
+already works. On POSIX the workers are forked from a server process that
+has lqrl imported (the ``forkserver`` of :mod:`multiprocessing`, booted by
+:func:`prepare_workers` or by the first call, and serving every later one),
+so a worker starts in milliseconds with nothing of this process but its
+recipe; elsewhere they are ``spawn`` processes that import lqrl themselves.
+Their CPU time is in :func:`worker_cpu_seconds`.
 
 Tasks are handed out one at a time to whichever process is free (this one
 between two of its own tasks, a worker as soon as its previous result
@@ -22,12 +25,12 @@ starts with a reset), so the scores are the serial path's, bit for bit, for
 any number of workers and in any order. :func:`pooled_transitions` spreads
 the rows of an optimal-control reference's transition table the same way.
 
-The workers live for one call. An error in a worker is raised here as it was
-raised there; a worker that dies (a crash in the plant's library) is a
-:class:`~lqrl.errors.PlantError`; an error or an interrupt (Ctrl-C) in this
-process stops the hand-out. In every case the workers finish the task they
-are on (a terminal's Ctrl-C interrupts theirs too) and have exited before the
-call returns or raises.
+The workers live for one call (the server for the program). An error in a
+worker is raised here as it was raised there; a worker that dies (a crash in
+the plant's library) is a :class:`~lqrl.errors.PlantError`; an error or an
+interrupt (Ctrl-C) in this process stops the hand-out. In every case the
+workers finish the task they are on (a terminal's Ctrl-C interrupts theirs
+too) and have exited before the call returns or raises.
 
 The recipe and the problem go to the workers pickled by :func:`dumps`, which
 sends a python-control ``StateSpace`` (whose constructor attaches local
