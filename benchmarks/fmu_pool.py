@@ -28,8 +28,8 @@ one, the serial CPU time over the larger of this process's and its
 children's CPU time in the pooled call (the wall-clock speed-up the pool
 would reach with a core of its own per process, since no process waits for
 another but at the very end), which holds on a loaded machine too. Writes
-``benchmarks/fmu_pool.json``, which names the FMU by its file name and
-SHA-256 (not its path).
+``benchmarks/fmu_pool.json`` (``fmu_pool_cs.json`` for co-simulation), which
+names the FMU by its file name and SHA-256 (not its path).
 
 Usage::
 
@@ -127,8 +127,12 @@ def main() -> None:
     parser.add_argument("--duration", type=float, default=100.0)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--repeats", type=int, default=2)
-    parser.add_argument("--out", type=Path, default=HERE / "fmu_pool.json")
+    parser.add_argument("--out", type=Path, default=None,
+                        help="default benchmarks/fmu_pool.json (fmu_pool_cs.json with "
+                             "--interface cs)")
     args = parser.parse_args()
+    if args.out is None:
+        args.out = HERE / ("fmu_pool.json" if args.interface == "me" else "fmu_pool_cs.json")
     problem = lqrl.dc_motor_problem()
     runs: dict[int, list[dict[str, float | list[float]]]] = {1: [], args.workers: []}
     curves: list[np.ndarray] = []
