@@ -300,7 +300,8 @@ def _dispatch(pool: Any, processes: int, tasks: Sequence[Any], remote: Callable[
     except BrokenProcessPool as exc:
         failure.append(PlantError(
             f"{what}: a worker process stopped abruptly (a crash in the plant's library, "
-            f"or the process was killed): {exc}"))
+            f"the process was killed, or a script that starts the work at import, without "
+            f"an 'if __name__ == \"__main__\":' guard): {exc}"))
     except BaseException as exc:  # raised by the calling thread
         failure.append(exc)
     finally:
