@@ -78,8 +78,10 @@ _POLL_S = 0.1
 #: its latest result.
 _WORKER_CPU: dict[tuple[int, int], float] = {}
 _WORKER_CPU_LOCK = threading.Lock()
-#: What the process the workers are forked from imports once, before any worker starts.
-_PRELOAD = ["lqrl.evaluation.pool", "lqrl.evaluation.scoring", "lqrl.plants.fmu"]
+#: What the process the workers are forked from imports once, before any worker starts
+#: (with the compiled FMU step, whose machine code numba loads from its cache).
+_PRELOAD = ["lqrl.evaluation.pool", "lqrl.evaluation.scoring", "lqrl.plants.fmu",
+            "lqrl.plants.fmu_compiled"]
 
 
 def _context() -> Any:
@@ -258,6 +260,7 @@ class _HandOut:
     def __init__(self, count: int) -> None:
         self._next = itertools.count()
         self._count = count
+        self._taken = 0
         self._lock = threading.Lock()
         self.stopped = threading.Event()
 
@@ -267,7 +270,13 @@ class _HandOut:
             if self.stopped.is_set():
                 return None
             index = next(self._next)
+            self._taken = min(index + 1, self._count)
             return index if index < self._count else None
+
+    def left(self) -> int:
+        """The tasks not handed out yet."""
+        with self._lock:
+            return self._count - self._taken
 
 
 _END = object()
@@ -276,12 +285,22 @@ _END = object()
 def _dispatch(pool: Any, processes: int, tasks: Sequence[Any], remote: Callable[[Any], Any],
               hand_out: _HandOut, finished: queue.SimpleQueue[Any],
               failure: list[BaseException], what: str) -> None:
-    """Keep one task at each worker process: hand the next one out when a worker's
-    result arrives and put ``(index, result)`` on ``finished``; ``_END`` last."""
+    """Keep a task at each worker process and one queued behind it (while more than two
+    per process are left: a worker then never waits for this process to hand it the
+    next), hand out the next when a worker's result arrives, and put ``(index,
+    result)`` on ``finished``; ``_END`` last."""
     from concurrent.futures import FIRST_COMPLETED, wait
     from concurrent.futures.process import BrokenProcessPool
 
     inflight: dict[Future[Any], int | None] = {}
+
+    def top_up() -> None:
+        while len(inflight) < processes * (2 if hand_out.left() > 2 * processes else 1):
+            following = hand_out.take()
+            if following is None:
+                return
+            inflight[pool.submit(_timed, remote, tasks[following])] = following
+
     try:
         for _ in range(processes):
             inflight[pool.submit(_timed, _ready, None)] = None
@@ -294,9 +313,7 @@ def _dispatch(pool: Any, processes: int, tasks: Sequence[Any], remote: Callable[
                     _WORKER_CPU[worker] = seconds
                 if index is not None:
                     finished.put((index, result))
-                following = hand_out.take()
-                if following is not None:
-                    inflight[pool.submit(_timed, remote, tasks[following])] = following
+            top_up()
     except BrokenProcessPool as exc:
         failure.append(PlantError(
             f"{what}: a worker process stopped abruptly (a crash in the plant's library, "
@@ -441,6 +458,7 @@ def pooled_scores(problem: Problem, recipe: Callable[[], Plant], policies: Seque
                 "scoring on the plant")
     finally:
         if bar is not None:
+            bar.refresh()                    # the last count is drawn (tqdm skips some)
             bar.close()
     return out
 
