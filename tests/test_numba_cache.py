@@ -49,3 +49,26 @@ def test_configure_keeps_a_chosen_folder_and_prunes_only_stale_ones(
     _numba_cache.configure()
     assert os.environ["NUMBA_CACHE_DIR"] == str(tmp_path / "numba" / "now")
     assert (tmp_path / "numba" / "now").is_dir() and recent.is_dir() and not old.exists()
+
+
+def _numba_modules() -> list[str]:
+    root = Path(_numba_cache.__file__).parent
+    return sorted(".".join(("lqrl", *p.relative_to(root).with_suffix("").parts))
+                  for p in root.rglob("*.py")
+                  if "\nimport numba" in p.read_text() or "\nfrom numba" in p.read_text())
+
+
+def test_every_module_with_compiled_code_points_the_cache_first(tmp_path: Path) -> None:
+    """Whichever of them is imported first, numba caches into lqrl's folder, never
+    beside the installed sources."""
+    import subprocess
+    import sys
+
+    modules = _numba_modules()
+    assert "lqrl.plants.fmu_cvode" in modules and "lqrl.learning.kernels" in modules
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+    for module in modules:
+        out = subprocess.run(
+            [sys.executable, "-c", f"import {module}, numba; print(numba.config.CACHE_DIR)"],
+            capture_output=True, text=True, env=env, check=True, cwd=tmp_path).stdout
+        assert out.strip() == str(_numba_cache.cache_dir()), module

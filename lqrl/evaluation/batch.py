@@ -54,30 +54,13 @@ from lqrl.problems.problem import Problem
 
 # isort: split
 import numba
-from numba import types
-from numba.extending import intrinsic
 
-from lqrl.evaluation.tiles import LANES, MAX_AXIS, exp_matches_numpy, scratch, tile_rows
+from lqrl.evaluation.tiles import LANES, MAX_AXIS, exp_matches_numpy, fma, scratch, tile_rows
 
 __all__ = ["compiled_returns", "exp_is_numpys", "split"]
 
 #: Blocks per thread when the snapshots are too few to keep every thread busy.
 BLOCKS_PER_THREAD = 4
-
-
-@intrinsic
-def _fma(typingctx, a, b, c):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
-    """``a * b + c`` rounded once (LLVM's ``llvm.fma``)."""
-    sig = types.float64(types.float64, types.float64, types.float64)
-
-    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
-        from llvmlite import ir
-
-        d = ir.DoubleType()
-        fn = builder.module.declare_intrinsic("llvm.fma", [d], ir.FunctionType(d, [d, d, d]))
-        return builder.call(fn, args)
-
-    return sig, codegen
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -90,7 +73,7 @@ def _matvec(M: np.ndarray, row: int, v: np.ndarray, out: np.ndarray) -> None:  #
     for e in range(1, M.shape[1]):
         me = M[row, e]
         for b in range(lanes):
-            out[b] = _fma(v[e, b], me, out[b])
+            out[b] = fma(v[e, b], me, out[b])
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")

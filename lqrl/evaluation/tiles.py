@@ -30,6 +30,9 @@ vectorises.
 
 from __future__ import annotations
 
+import lqrl._numba_cache  # noqa: F401  (first: points numba's cache, see there)
+
+# isort: split
 from decimal import Decimal, localcontext
 
 import numba
@@ -37,7 +40,7 @@ import numpy as np
 from numba import types
 from numba.extending import intrinsic
 
-__all__ = ["LANES", "MAX_AXIS", "exp_matches_numpy", "table_exp", "tile_rows"]
+__all__ = ["LANES", "MAX_AXIS", "exp_matches_numpy", "fma", "table_exp", "tile_rows"]
 
 #: States evaluated together (the lanes of the vector instructions).
 LANES = 128
@@ -74,7 +77,7 @@ _TABLE_FLOOR = -511.0
 
 
 @intrinsic
-def _fma(typingctx, a, b, c):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
+def fma(typingctx, a, b, c):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
     """``a * b + c`` rounded once (LLVM's ``llvm.fma``)."""
     sig = types.float64(types.float64, types.float64, types.float64)
 
@@ -126,13 +129,13 @@ def table_exp(x: float) -> float:  # pragma: no cover - compiled
     kd = _INV_LN2_N * x + _SHIFT
     ki = _as_int(kd)
     kd = kd - _SHIFT
-    r = _fma(kd, _NEG_LN2_LO_N, _fma(kd, _NEG_LN2_HI_N, x))
+    r = fma(kd, _NEG_LN2_LO_N, fma(kd, _NEG_LN2_HI_N, x))
     idx = 2 * (ki & 127)
     tail = _as_float(_TAB[idx])
     scale = _as_float(_TAB[idx + 1] + (ki << 45))
     r2 = r * r
-    tmp = _fma(r2 * r2, _fma(r, _C5, _C4), _fma(r2, _fma(r, _C3, _C2), tail + r))
-    return _fma(scale, tmp, scale)
+    tmp = fma(r2 * r2, fma(r, _C5, _C4), fma(r2, fma(r, _C3, _C2), tail + r))
+    return fma(scale, tmp, scale)
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")

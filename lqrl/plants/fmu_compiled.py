@@ -20,6 +20,9 @@ The plant describes its FMU with the handle of :mod:`lqrl.plants.fmu_abi`.
 
 from __future__ import annotations
 
+import lqrl._numba_cache  # noqa: F401  (first: points numba's cache, see there)
+
+# isort: split
 import numba
 import numpy as np
 

@@ -29,6 +29,9 @@ statuses).
 
 from __future__ import annotations
 
+import lqrl._numba_cache  # noqa: F401  (first: points numba's cache, see there)
+
+# isort: split
 import ctypes
 import math
 from collections.abc import Callable

@@ -9,6 +9,9 @@ the FMU needs it.
 
 from __future__ import annotations
 
+import lqrl._numba_cache  # noqa: F401  (first: points numba's cache, see there)
+
+# isort: split
 import numba
 import numpy as np
 
