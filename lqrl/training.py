@@ -32,7 +32,7 @@ from lqrl.io.folders import check_output_name
 from lqrl.learning.config import LSPIConfig
 from lqrl.problems.record import ProblemRecord
 from lqrl.redesign.config import RedesignConfig
-from lqrl.watch.base import RunWatcher, replay
+from lqrl.watch.base import RunWatcher, learner_step, replay
 
 if TYPE_CHECKING:     # the learners, the plants and the scorer are imported where used
     from lqrl.io.checkpoint import LearnerState
@@ -473,15 +473,6 @@ def _watcher_callback(watcher: RunWatcher, config: TrainConfig, plant: Plant | N
                            description=json.dumps(config.to_dict()), close=False)
 
 
-def _lqr_score(problem: Problem, config: TrainConfig, plant: Plant | None = None) -> float:
-    """The saturated discounted LQR's score on the model (or on ``plant``)."""
-    from lqrl.control.lqr import discounted_lqr
-    from lqrl.evaluation.scoring import score
-
-    design = discounted_lqr(problem)
-    return score(problem, lambda x: design.policy(x, problem), tol=config.eval_tol, plant=plant)
-
-
 def _report_end(live: Any, result: ExperimentResult, problem: Problem,
                 plant: Plant | None) -> None:
     """Tell the watcher of ``live`` (a WatcherCallback) what it could not be told while
@@ -492,10 +483,12 @@ def _report_end(live: Any, result: ExperimentResult, problem: Problem,
     watcher, lr = live.watcher, result.learning
     plant_live = None if live.plant_eval is None else set(live.plant_eval.steps)
     if result.scores_plant is not None and plant_live is None:
-        watcher.on_reference("lqr_plant", _lqr_score(problem, result.config, plant))
-    replay(watcher, dt=problem.dt * getattr(lr.config, "hold", 1),  # the learner's steps
+        from lqrl.evaluation.scoring import lqr_score
+
+        watcher.on_reference("lqr_plant", lqr_score(problem, result.config.eval_tol, plant))
+    replay(watcher, dt=learner_step(problem.dt, lr.config),
            config=lr.config, times=result.times, scores=result.scores,
-           scores_plant=result.scores_plant, qp_ms=np.asarray(lr.qp_solve_ms, dtype=float),
+           scores_plant=result.scores_plant, qp_ms=lr.qp_solve_ms,
            n_improvements=lr.n_improvements, reported=live.reported,
            model_reported=set() if live.model is None else set(live.model.steps),
            plant_reported=plant_live or set(), improvements_reported=live.improvements)

@@ -298,8 +298,10 @@ DETECTION = pytest.mark.parametrize("detection", [0, 1], ids=["state-events", "s
 
 
 def test_the_plant_follows_the_plant_protocol(end_stop, problem) -> None:
+    from lqrl.plants.checks import plant_violations
+
     with problem_plant(end_stop, problem) as plant:
-        lqrl.check_plant(plant, rng=0)              # raises naming every rule it breaks
+        assert plant_violations(plant, rng=0) == []     # every rule the plant breaks
 
 
 def test_states_in_another_order_than_the_fmus(end_stop, problem) -> None:

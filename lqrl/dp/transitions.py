@@ -27,7 +27,6 @@ weights and rewards; int64 indices above 2^31 nodes): :func:`table_bytes`.
 
 from __future__ import annotations
 
-import functools
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -168,11 +167,6 @@ def _one_at_a_time(plant: Any, nodes: np.ndarray, u: np.ndarray, bar: Any) -> np
     return out
 
 
-def _shifted(put: Callable[[int, np.ndarray], None], first: int, at: int,
-             nxt: np.ndarray) -> None:
-    put(first + at, nxt)
-
-
 def build_transitions(problem: Problem, grid: StateGrid, levels: np.ndarray,
                       dynamics: Dynamics, bar: Any = None, workers: int = 1) -> Transitions:
     """Step every (node, level) pair once and store the interpolation of the next states.
@@ -248,7 +242,8 @@ def build_transitions(problem: Problem, grid: StateGrid, levels: np.ndarray,
                 recipe = plant_recipe(problem, dynamics.plant)
                 if recipe is not None:
                     pooled_transitions(problem, recipe, nodes[lo:], levels, workers, rows,
-                                       functools.partial(_shifted, put, lo), dynamics.plant)
+                                       lambda at, nxt, first=lo: put(first + at, nxt),
+                                       dynamics.plant)
                     break
     else:
         for level, u in enumerate(levels):

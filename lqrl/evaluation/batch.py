@@ -324,8 +324,8 @@ def split(snapshots: int, states: int, threads: int) -> list[tuple[int, int, int
     """
     want = BLOCKS_PER_THREAD * threads
     parts = 1 if threads <= 1 or snapshots >= want else -(-want // snapshots)
-    parts = max(1, min(parts, -(-states // LANES)))
     tiles = -(-states // LANES)
+    parts = max(1, min(parts, tiles))
     edges = [min(states, LANES * (tiles * i // parts)) for i in range(parts + 1)]
     return [(s, a, b) for s in range(snapshots) for a, b in itertools.pairwise(edges)
             if b > a]
@@ -422,9 +422,9 @@ def compiled_returns(problem: Problem, prototype: Policy, params: np.ndarray,
 def _agrees(problem: Problem, prototype: Policy, weights: np.ndarray, x0: np.ndarray,
             policy_args: tuple, grid: tuple) -> bool:
     """True if the kernels' inputs at ``x0`` are the policy's (first and last snapshot)."""
-    pick = [0, weights.shape[0] - 1]
+    pick = sorted({0, weights.shape[0] - 1})
     want = problem.saturate_input(prototype.stacked_inputs(
-        weights[pick], np.broadcast_to(x0, (2, *x0.shape))))
+        weights[pick], np.broadcast_to(x0, (len(pick), *x0.shape))))
     got = np.empty_like(want)
     for i, s in enumerate(pick):
         _inputs(x0, weights[s], *policy_args, *grid, got[i])

@@ -430,9 +430,8 @@ def pooled_scores(problem: Problem, recipe: Callable[[], Plant], policies: Seque
     """
     count = len(policies)
     out = np.empty(count)
-    processes = workers if plant is None else workers - 1
-    slots = processes + (plant is not None)
-    plan = score_tasks(count, len(states), max(slots, 1))
+    processes = workers if plant is None else workers - 1   # the caller is one of them
+    plan = score_tasks(count, len(states), max(workers, 1))
     processes = min(processes, len(plan))
     tasks = [(policies[p], states[lo:hi], tol) for p, lo, hi in plan]
     per_state = np.empty((count, len(states)))

@@ -30,13 +30,22 @@ from lqrl.problems.returns import discounted_returns, horizon
 if TYPE_CHECKING:  # pragma: no cover
     from lqrl.learning.results import LearningResult
 
-__all__ = ["discounted_returns", "horizon", "learning_curve", "plant_linear_dynamics",
-           "plant_returns", "rollout", "score", "state_returns"]
+__all__ = ["discounted_returns", "horizon", "learning_curve", "lqr_score",
+           "plant_linear_dynamics", "plant_returns", "rollout", "score", "state_returns"]
 
 
 def _initial_states(problem: Problem, x0: np.ndarray | None) -> np.ndarray:
     """``x0`` validated (shape, finite, inside the state box), or the problem's grid."""
     return problem.eval_states if x0 is None else problem.check_states("x0", x0)
+
+
+def lqr_score(problem: Problem, tol: float = 0.1, plant: Plant | None = None) -> float:
+    """:func:`score` of the saturated discounted LQR of ``problem`` (the reference line
+    of a learning curve), on the model or on ``plant``."""
+    from lqrl.control.lqr import discounted_lqr
+
+    design = discounted_lqr(problem)
+    return score(problem, lambda x: design.policy(x, problem), tol=tol, plant=plant)
 
 
 def score(problem: Problem, policy: Callable[[np.ndarray], np.ndarray],

@@ -10,7 +10,8 @@ report as solved, or that is not finite and feasible, is a failure.
 
 from __future__ import annotations
 
-from typing import Any
+import importlib
+from typing import Any, ClassVar
 
 import numpy as np
 import scipy.sparse as sp
@@ -52,7 +53,28 @@ def _finish(qp: MonotoneQP, x: Any, lam: Any, message: str) -> QPSolution:
     return QPSolution(x, lam, message)
 
 
-class DAQPBackend:
+class _LibraryBackend:
+    """What the native backends share: the library imported when the backend is made
+    (``_module``), lqrl's settings (``_defaults``) under the caller's, and a reset that
+    sets the solver up again (``_setup``)."""
+
+    _module = ""
+    _defaults: ClassVar[dict[str, Any]] = {}
+
+    def __init__(self, qp: MonotoneQP, options: dict[str, Any] | None = None) -> None:
+        self._lib = importlib.import_module(self._module)
+        self._qp = qp
+        self._settings = {**self._defaults, **(options or {})}
+        self._setup()
+
+    def _setup(self) -> None:
+        raise NotImplementedError
+
+    def reset(self) -> None:
+        self._setup()
+
+
+class DAQPBackend(_LibraryBackend):
     """DAQP (``daqp.Model``): ``H`` factorized once, each QP from the unconstrained optimum.
 
     Parameters
@@ -64,18 +86,12 @@ class DAQPBackend:
 
     name = "daqp"
 
-    def __init__(self, qp: MonotoneQP, options: dict[str, Any] | None = None) -> None:
-        import daqp
-
-        self._qp = qp
-        self._settings = {**DAQP_OPTIONS, **(options or {})}
-        self._daqp = daqp
-        self._setup()
+    _module, _defaults = "daqp", DAQP_OPTIONS
 
     def _setup(self) -> None:
         qp = self._qp
         a = np.ascontiguousarray(qp.constraints.toarray()) if qp.nc else np.zeros((0, qp.n))
-        model = self._daqp.Model()
+        model = self._lib.Model()
         unknown = sorted(set(self._settings) - set(model.settings))
         if unknown:
             raise fail("solver_options", f"DAQP settings (one of {sorted(model.settings)})",
@@ -98,11 +114,7 @@ class DAQPBackend:
             return QPSolution(None, None, f"DAQP exit flag {flag}")
         return _finish(self._qp, x, info.get("lam"), f"DAQP exit flag {flag}")
 
-    def reset(self) -> None:
-        self._setup()
-
-
-class OSQPBackend:
+class OSQPBackend(_LibraryBackend):
     """OSQP (``osqp.OSQP``): set up once, ``update(q=g)`` and a warm start per QP.
 
     Parameters
@@ -114,17 +126,11 @@ class OSQPBackend:
 
     name = "osqp"
 
-    def __init__(self, qp: MonotoneQP, options: dict[str, Any] | None = None) -> None:
-        import osqp
-
-        self._osqp = osqp
-        self._qp = qp
-        self._settings = {**OSQP_OPTIONS, **(options or {})}
-        self._setup()
+    _module, _defaults = "osqp", OSQP_OPTIONS
 
     def _setup(self) -> None:
         qp = self._qp
-        solver = self._osqp.OSQP()
+        solver = self._lib.OSQP()
         try:
             solver.setup(sp.triu(sp.csc_matrix(qp.hessian), format="csc"), np.zeros(qp.n),
                          sp.csc_matrix(qp.constraints), np.full(qp.nc, -np.inf),
@@ -145,15 +151,11 @@ class OSQPBackend:
         except (RuntimeError, ValueError, TypeError) as exc:
             return QPSolution(None, None, f"OSQP: {exc}")
         status = str(res.info.status)
-        if res.info.status_val != self._osqp.SolverStatus.OSQP_SOLVED:
+        if res.info.status_val != self._lib.SolverStatus.OSQP_SOLVED:
             return QPSolution(None, None, f"OSQP: {status}")
         return _finish(qp, res.x, res.y, f"OSQP: {status}")
 
-    def reset(self) -> None:
-        self._setup()
-
-
-class ProxQPBackend:
+class ProxQPBackend(_LibraryBackend):
     """ProxQP dense (``proxsuite.proxqp.dense.QP``): ``update(g=g)`` per QP, warm-started
     from the previous result.
 
@@ -166,16 +168,10 @@ class ProxQPBackend:
 
     name = "proxsuite"
 
-    def __init__(self, qp: MonotoneQP, options: dict[str, Any] | None = None) -> None:
-        import proxsuite
-
-        self._proxsuite = proxsuite
-        self._qp = qp
-        self._settings = {**PROXQP_OPTIONS, **(options or {})}
-        self._setup()
+    _module, _defaults = "proxsuite", PROXQP_OPTIONS
 
     def _setup(self) -> None:
-        proxqp = self._proxsuite.proxqp
+        proxqp = self._lib.proxqp
         qp = self._qp
         solver = proxqp.dense.QP(qp.n, 0, qp.nc)
         unknown = sorted(k for k in self._settings if not hasattr(solver.settings, k))
@@ -200,7 +196,7 @@ class ProxQPBackend:
         self._solver = solver
 
     def solve(self, g: np.ndarray, warm_start: np.ndarray) -> QPSolution:
-        proxqp = self._proxsuite.proxqp
+        proxqp = self._lib.proxqp
         try:
             self._g = np.array(g, dtype=float)          # kept alive, as in _setup
             self._solver.update(g=self._g)
@@ -212,6 +208,3 @@ class ProxQPBackend:
         if status != proxqp.QPSolverOutput.PROXQP_SOLVED:
             return QPSolution(None, None, f"ProxQP: {status}")
         return _finish(qp, self._solver.results.x, self._solver.results.z, f"ProxQP: {status}")
-
-    def reset(self) -> None:
-        self._setup()

@@ -105,8 +105,9 @@ from lqrl.plants.fmu_abi import (
 from lqrl.plants.fmu_cvode import advance, event_iteration
 from lqrl.plants.fmu_dopri import integrate
 
-__all__ = ["F_REINITIALISE", "after_period", "batch", "fail", "initialise", "initialise_me",
-           "levels_me", "read_state", "step", "table_cs"]
+__all__ = ["F_REINITIALISE", "after_period", "batch", "enter_continuous_time", "fail",
+           "initialise", "initialise_me", "levels_me", "read_state", "restart_integrator",
+           "step", "table_cs"]
 
 #: ``err[1]`` of :func:`levels_me` when an event changed the FMU during a level: the
 #: further levels need the row initialised again (not a failure).
@@ -393,7 +394,7 @@ def levels_me(h: np.ndarray, start: np.ndarray, levels: np.ndarray, t: float, dt
             if failed(st):
                 record(err, st, F_SET_X, 0)
                 return lv
-        memory[M_STEP], memory[M_RESTART] = 0.0, 1.0
+        restart_integrator(memory)
         for j in range(levels.shape[1]):
             ui[j] = levels[lv, j]
         events = memory[M_EVENTS]
@@ -407,22 +408,26 @@ def levels_me(h: np.ndarray, start: np.ndarray, levels: np.ndarray, t: float, dt
 
 
 @numba.njit(cache=True)
-def initialise_me(h: np.ndarray, start: np.ndarray, hidden: np.ndarray,
-                  hidden_start: np.ndarray, t: float, memory: np.ndarray,
-                  err: np.ndarray) -> bool:  # pragma: no cover - compiled
-    """:func:`initialise` for a model-exchange FMU, then as the driver does: the event
-    iteration, continuous-time mode, and the integrator reset (CVode restarts at
-    the next period; Dormand-Prince forgets its step size and takes the nominal
-    values of the states times the tolerance as absolute tolerances; a time event
-    is a failure for it, ``err[1] == F_INTEGRATOR``, ``err[2] == 3``)."""
-    if not initialise(h, start, hidden, hidden_start, t, False, err):
-        return False
+def restart_integrator(memory: np.ndarray) -> None:  # pragma: no cover - compiled
+    """The integrator starts afresh at the next period: CVode restarts,
+    Dormand-Prince forgets its step size."""
+    memory[M_RESTART], memory[M_STEP] = 1.0, 0.0
+
+
+@numba.njit(cache=True)
+def enter_continuous_time(h: np.ndarray, memory: np.ndarray,
+                          err: np.ndarray) -> bool:  # pragma: no cover - compiled
+    """What follows the initialisation of a model-exchange FMU: the event iteration,
+    continuous-time mode and the integrator reset (Dormand-Prince also takes the
+    nominal values of the states times the tolerance as absolute tolerances, and
+    fails on a time event, which it cannot integrate). False with ``err`` filled on
+    a failure."""
     if not event_iteration(h, memory, err):
         return False
     st = call1(h[ME_ENTER_CT], h[COMP])
     if failed(st):
         return record(err, st, F_CT_MODE, 0)
-    memory[M_RESTART], memory[M_STEP] = 1.0, 0.0
+    restart_integrator(memory)
     if h[ME_INTEGRATOR] != CVODE:
         if memory[M_EVENT_DEFINED] != 0.0:
             return record(err, np.int32(-1), F_INTEGRATOR, I_TIME_EVENT)
@@ -434,3 +439,13 @@ def initialise_me(h: np.ndarray, start: np.ndarray, hidden: np.ndarray,
         for i in range(nx):
             atol[i] *= memory[M_TOL]
     return True
+
+
+@numba.njit(cache=True)
+def initialise_me(h: np.ndarray, start: np.ndarray, hidden: np.ndarray,
+                  hidden_start: np.ndarray, t: float, memory: np.ndarray,
+                  err: np.ndarray) -> bool:  # pragma: no cover - compiled
+    """:func:`initialise` for a model-exchange FMU, then :func:`enter_continuous_time`,
+    as the driver does."""
+    return (initialise(h, start, hidden, hidden_start, t, False, err)
+            and enter_continuous_time(h, memory, err))

@@ -286,12 +286,6 @@ class ME2Driver(_FMI2):
 
         self.memory[M_RESTART] = 1.0
 
-    def _event_iteration(self) -> None:
-        from lqrl.plants.fmu_cvode import event_iteration
-
-        if not event_iteration(self.handle, self.memory, self.err):
-            raise self.failure(self.err)
-
     @property
     def next_event(self) -> float | None:
         """The time of the next time event the FMU announced, or None."""
@@ -300,13 +294,15 @@ class ME2Driver(_FMI2):
         return float(self.memory[M_EVENT_TIME]) if self.memory[M_EVENT_DEFINED] else None
 
     def initialise(self, before: Callable[[], None], t: float) -> None:
+        from lqrl.plants.fmu_compiled import enter_continuous_time
+
         self._setup(before, t)
-        self._event_iteration()
-        self.fmu.fmi2EnterContinuousTimeMode(self.c)
-        self.restart_integration()
+        if not enter_continuous_time(self.handle, self.memory, self.err):
+            raise self.failure(self.err)
         self._start_integrator(t)
 
     def _start_integrator(self, t: float) -> None:
+        """CVode's memory, set up at the first initialisation."""
         if self.solver is None:
             from lqrl.plants.fmu_cvode import CVodeSolver
 
@@ -389,20 +385,8 @@ class DopriME2Driver(ME2Driver):
     def restart_integration(self) -> None:
         """Nothing: the step size carries on over a jump of the input or the state."""
 
-    def initialise(self, before: Callable[[], None], t: float) -> None:
-        from lqrl.plants import fmu_abi as fa
-
-        self._setup(before, t)
-        self._event_iteration()
-        self.fmu.fmi2EnterContinuousTimeMode(self.c)
-        if self.next_event is not None:
-            err = np.array([-1.0, fa.F_INTEGRATOR, fa.I_TIME_EVENT, 0.0])
-            raise self.failure(err)
-        nominal = (c_double * max(self.nx, 1))()
-        self.fmu.fmi2GetNominalsOfContinuousStates(self.c, nominal, self.nx)
-        self.memory[fa.M_STEP] = 0.0
-        self.memory[fa.M_ATOL:fa.M_ATOL + self.nx] = np.array(nominal[:self.nx]) * (
-            self.tolerance)
+    def _start_integrator(self, t: float) -> None:
+        """Nothing to set up: the integrator is compiled code."""
 
     def advance(self, t: float, dt: float) -> None:
         from lqrl.plants import fmu_abi as fa

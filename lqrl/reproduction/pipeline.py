@@ -85,19 +85,12 @@ class _TensorBoardRuns:
         self._references: dict[str, float] = {}
 
     def _lqr(self, on_plant: bool) -> float:
-        from lqrl.control.lqr import discounted_lqr
-        from lqrl.evaluation.scoring import score
-
-        problem, tol = self.problem, self.config.eval_tol
-        design = discounted_lqr(problem)
-
-        def lqr(x: Any) -> Any:
-            return design.policy(x, problem)
+        from lqrl.evaluation.scoring import lqr_score
 
         if not on_plant:
-            return score(problem, lqr, tol=tol)
-        with make_plant(self.config.plant, problem) as plant:
-            return score(problem, lqr, tol=tol, plant=plant)
+            return lqr_score(self.problem, self.config.eval_tol)
+        with make_plant(self.config.plant, self.problem) as plant:
+            return lqr_score(self.problem, self.config.eval_tol, plant)
 
     def references(self, record: dict[str, Any]) -> dict[str, float]:
         """The reference lines of ``record``'s folder (each scored once)."""

@@ -9,7 +9,7 @@ from typing import Any
 from lqrl._validation import fail
 from lqrl.learning.config import LSPIConfig, exploration_schedule
 
-__all__ = ["RunWatcher", "epsilon_at", "replay", "snapshot_callback"]
+__all__ = ["RunWatcher", "epsilon_at", "learner_step", "replay", "snapshot_callback"]
 
 
 class RunWatcher:
@@ -50,6 +50,12 @@ def epsilon_at(config: LSPIConfig, dt: float, step: int) -> float:
     :func:`lqrl.learning.config.exploration_schedule`)."""
     eps0, decay = exploration_schedule(config, dt)
     return float(eps0 * decay ** step) if decay else (float(eps0) if step == 0 else 0.0)
+
+
+def learner_step(dt: float, config: Any) -> float:
+    """Simulated seconds per step of the learner: the sampling period ``dt`` times the
+    samples it holds each action for (``config.hold``, 1 without)."""
+    return dt * getattr(config, "hold", 1)
 
 
 def replay(watcher: RunWatcher, *, dt: float, config: LSPIConfig, times: Sequence[float],

@@ -265,20 +265,13 @@ class WatcherCallback(CallbackList):
         self.reported, self.improvements = set(), 0
         references = {}
         if self.lqr_reference and (self.model is not None or self.plant_eval is not None):
-            from lqrl.control.lqr import discounted_lqr
-            from lqrl.evaluation.scoring import score
-
-            problem = run.problem
-            design = discounted_lqr(problem)
-
-            def lqr(x: np.ndarray) -> np.ndarray:
-                return design.policy(x, problem)
+            from lqrl.evaluation.scoring import lqr_score
 
             if self.model is not None:
-                references["lqr_model"] = score(problem, lqr, tol=self.model.tol)
+                references["lqr_model"] = lqr_score(run.problem, self.model.tol)
             if self.plant_eval is not None:
-                references["lqr_plant"] = score(problem, lqr, tol=self.plant_eval.tol,
-                                                plant=self.plant_eval.plant)
+                references["lqr_plant"] = lqr_score(run.problem, self.plant_eval.tol,
+                                                    self.plant_eval.plant)
         self.watcher.on_start(dt=run.dt, references=references, description=self.description)
 
     def on_snapshot(self, step: int, policy: Policy) -> bool:

@@ -39,7 +39,7 @@ from pathlib import Path
 from typing import Any
 
 from lqrl.errors import DependencyError, ResultsError
-from lqrl.watch.base import RunWatcher
+from lqrl.watch.base import RunWatcher, learner_step
 
 __all__ = ["TAGS", "TensorBoardWriter", "check_available", "has_record", "read_scalars",
            "run_folder", "write_record"]
@@ -171,10 +171,10 @@ def write_record(record: dict[str, Any], logdir: str | os.PathLike, *, dt: float
     try:
         writer.on_start(dt=dt, references=references, description=description)
         qp_ms = record.get("qp_solve_ms", [])
-        replay(writer, dt=dt * getattr(config, "hold", 1), config=config,
+        replay(writer, dt=learner_step(dt, config), config=config,
                times=record["times"], scores=record.get("scores"),
                scores_plant=record.get("scores_plant"), qp_ms=qp_ms,
-               n_improvements=record.get("n_improvements", len(qp_ms)))
+               n_improvements=record.get("n_improvements"))
     finally:
         writer.on_end()
     return folder
@@ -188,7 +188,7 @@ def has_record(record: dict[str, Any], logdir: str | os.PathLike, *, dt: float,
     folder = run_folder(logdir, record["algorithm"], record["run"])
     if not any(folder.glob("events.out.tfevents.*")):
         return False
-    step_dt = dt * getattr(config, "hold", 1)
+    step_dt = learner_step(dt, config)
     logged = {s for s, _ in read_scalars(folder).get("exploration/epsilon", [])}
     return all(round(t / step_dt) in logged for t in record["times"])
 
